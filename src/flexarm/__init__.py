@@ -1,0 +1,46 @@
+"""flexarm: modelling, simulation and control of planar flexible-link robot arms.
+
+The layers, from the bottom up:
+
+* :mod:`flexarm.params` and :mod:`flexarm.presets`: the physical parameters
+  (frozen dataclasses, TOML files, the Quanser 2DSFL preset);
+* :mod:`flexarm.modes`: clamped-mass eigenfunctions of each link;
+* :mod:`flexarm.model`: the assumed-mode Lagrangian model, its outputs,
+  reduced hub dynamics, linearisation and modal analysis
+  (compiled kernels in :mod:`flexarm._kernels`);
+* :mod:`flexarm.cli`: the ``flexarm`` command.
+"""
+
+from importlib.metadata import PackageNotFoundError, version
+
+from .errors import ConfigError, SimulationError
+from .model import OUTPUTS, ArmModel, ModalAnalysis
+from .modes import LinkModes, frequency_roots, link_modes
+from .params import Arm, Hub, Link, Payload, arm_from_dict, load_arm
+from .presets import PRESETS, preset, preset_comments
+
+try:
+    __version__ = version("flexarm")
+except PackageNotFoundError:  # running from a source tree
+    __version__ = "0+unknown"
+
+__all__ = [
+    "OUTPUTS",
+    "PRESETS",
+    "Arm",
+    "ArmModel",
+    "ConfigError",
+    "Hub",
+    "Link",
+    "LinkModes",
+    "ModalAnalysis",
+    "Payload",
+    "SimulationError",
+    "__version__",
+    "arm_from_dict",
+    "frequency_roots",
+    "link_modes",
+    "load_arm",
+    "preset",
+    "preset_comments",
+]

@@ -1,0 +1,308 @@
+"""Compiled kernels of the assumed-mode model (numba, ``nopython``, cached on disk).
+
+Everything here works on plain arrays so that a compiled simulator loop can
+call it with no Python in between. :class:`ArmData` carries the arm; build it
+with :meth:`flexarm.model.ArmModel.data`.
+
+Generalised coordinates ``q = [theta_1..theta_N, delta_1 (n_1 modes), ...,
+delta_N (n_N modes)]``: joint angles first, then each link's modal
+coordinates.
+
+Derivation (DESIGN section 2). A point at distance x along link i is at
+``r = p_i + x e_r + w_i(x) e_n``, with ``p_i`` the tip of link i-1, ``e_r``,
+``e_n`` the link's root-frame axes at absolute angle ``phi_i = a_i . q``
+(``a_i`` holds 1 for theta_1..theta_i and phi_k'(l_k) for the modes of
+earlier links: the angle is *linear* in q). Its Jacobian and velocity-product
+acceleration are
+
+    J(x) = J_p + (x e_n - w e_r) a_i^T + e_n phi(x)^T E_i
+    gamma(x) = gamma_p - omega^2 (x e_r + w e_n) - 2 omega w_t e_r,
+
+with ``omega = a_i . q'`` and E_i selecting delta_i. Lagrange's equations
+give ``M = int rho J^T J`` and ``c = int rho J^T gamma`` (the virtual-work
+identity d/dt dT/dq' - dT/dq = int rho J^T r''), here integrated in closed
+form with the modal integrals v = int rho phi, w = int rho x phi and
+M_phi = int rho phi phi^T. Rotary inertias (hubs, housings, payload) turn with
+angles linear in q, so they add to M and nothing to c.
+
+Kept: every term of this kinetic energy, including those of second order in
+the deflections (delta^T M_phi delta in the link's inertia). Dropped, as in
+the usual AMM model: foreshortening (the axial shortening of a bent beam),
+rotary inertia of the beam cross-section, shear deformation, and mode shapes
+that change with the configuration (the clamped-mass modes are computed once,
+for the straight arm).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+class ArmData(NamedTuple):
+    """The arm as flat arrays for the compiled kernels (N links, P = max modes)."""
+
+    n_modes: IntArray  # (N,) modes per link
+    offset: IntArray  # (N,) index of link i's first modal coordinate in q
+    length: FloatArray  # (N,) m
+    mass: FloatArray  # (N,) beam masses, kg
+    first_moment: FloatArray  # (N,) m l / 2, kg m
+    second_moment: FloatArray  # (N,) m l^2 / 3, kg m^2
+    phi_tip: FloatArray  # (N, P) phi(l)
+    dphi_tip: FloatArray  # (N, P) phi'(l), 1/m
+    ddphi_root: FloatArray  # (N, P) phi''(0), 1/m^2
+    v: FloatArray  # (N, P) int rho phi, kg
+    w: FloatArray  # (N, P) int rho x phi, kg m
+    mphi: FloatArray  # (N, P, P) int rho phi phi^T, kg
+    stiffness: FloatArray  # (n,) diagonal of K over q (0 for the joints), N/m
+    damping: FloatArray  # (n,) diagonal of D over q (0 for the joints), N s/m
+    hub_inertia: FloatArray  # (N,) kg m^2
+    hub_mass: FloatArray  # (N,) kg
+    housing_inertia: FloatArray  # (N,) kg m^2
+    payload_mass: float  # kg
+    payload_inertia: float  # kg m^2
+
+
+@njit(cache=True)
+def _add_sym_outer(M: FloatArray, x: FloatArray, y: FloatArray, s: float) -> None:
+    """M += s (x y^T + y x^T)."""
+    n = x.shape[0]
+    for r in range(n):
+        for c in range(n):
+            M[r, c] += s * (x[r] * y[c] + y[r] * x[c])
+
+
+@njit(cache=True)
+def mass_and_bias(d: ArmData, q: FloatArray, qd: FloatArray, M: FloatArray, c: FloatArray,
+                  tip_J: FloatArray, tip_gamma: FloatArray, tip_pos: FloatArray,
+                  tip_angle_vec: FloatArray) -> None:
+    """Fill the mass matrix and the velocity-product (Coriolis/centrifugal) vector.
+
+    Parameters
+    ----------
+    d : ArmData
+    q, qd : (n,)
+        Generalised coordinates (rad, m) and velocities.
+    M : (n, n), out
+        Mass matrix M(q).
+    c : (n,), out
+        c(q, q'), so that M q'' + c + K q + D q' = [tau; 0].
+    tip_J : (N, 2, n), out
+        Jacobian of each link's tip position, d p_tip / d q.
+    tip_gamma : (N, 2), out
+        Velocity-product part of each tip's acceleration, m/s^2
+        (tip acceleration = tip_J q'' + tip_gamma).
+    tip_pos : (N, 2), out
+        Tip positions in the base frame, m.
+    tip_angle_vec : (N, n), out
+        Each link's tip-frame angle as a row: angle = tip_angle_vec[i] . q.
+    """
+    n = q.shape[0]
+    N = d.length.shape[0]
+    M[:, :] = 0.0
+    c[:] = 0.0
+    Jp = np.zeros((2, n))
+    gx = 0.0
+    gy = 0.0
+    px = 0.0
+    py = 0.0
+    a = np.zeros(n)
+    tmp = np.zeros(n)
+    ang = 0.0
+    for i in range(N):
+        # housing of hub i turns with link i-1's tip frame: a is that frame now
+        hi = d.housing_inertia[i]
+        if hi != 0.0:
+            for r in range(n):
+                for s in range(n):
+                    M[r, s] += hi * a[r] * a[s]
+        a[i] += 1.0
+        ang += q[i]
+        # hub i: inertia with link i's root frame, mass at p_i
+        ih = d.hub_inertia[i]
+        mh = d.hub_mass[i]
+        for r in range(n):
+            for s in range(n):
+                M[r, s] += ih * a[r] * a[s] + mh * (Jp[0, r] * Jp[0, s] + Jp[1, r] * Jp[1, s])
+            c[r] += mh * (Jp[0, r] * gx + Jp[1, r] * gy)
+        # link i
+        cs = math.cos(ang)
+        sn = math.sin(ang)
+        erx, ery, enx, eny = cs, sn, -sn, cs
+        om = 0.0
+        for r in range(n):
+            om += a[r] * qd[r]
+        o = d.offset[i]
+        k = d.n_modes[i]
+        m = d.mass[i]
+        X1 = d.first_moment[i]
+        W1 = 0.0
+        Wt1 = 0.0
+        wl = 0.0
+        wtl = 0.0
+        quad = 0.0
+        quadt = 0.0
+        for j in range(k):
+            W1 += d.v[i, j] * q[o + j]
+            Wt1 += d.v[i, j] * qd[o + j]
+            wl += d.phi_tip[i, j] * q[o + j]
+            wtl += d.phi_tip[i, j] * qd[o + j]
+            for jj in range(k):
+                quad += q[o + j] * d.mphi[i, j, jj] * q[o + jj]
+                quadt += q[o + j] * d.mphi[i, j, jj] * qd[o + jj]
+        # --- M: m Jp^T Jp + sym(Jp^T G a^T) + sym(Jp^T e_n v^T E) + a a^T (I2 + quad)
+        #        + E^T M_phi E + sym(a w^T E)
+        Gx = X1 * enx - W1 * erx
+        Gy = X1 * eny - W1 * ery
+        for r in range(n):
+            tmp[r] = Jp[0, r] * Gx + Jp[1, r] * Gy  # Jp^T G
+        I2 = d.second_moment[i] + quad
+        for r in range(n):
+            for s in range(n):
+                M[r, s] += (m * (Jp[0, r] * Jp[0, s] + Jp[1, r] * Jp[1, s])
+                            + tmp[r] * a[s] + a[r] * tmp[s] + I2 * a[r] * a[s])
+        for j in range(k):
+            col = o + j
+            vj = d.v[i, j]
+            wj = d.w[i, j]
+            for r in range(n):
+                t = vj * (Jp[0, r] * enx + Jp[1, r] * eny) + wj * a[r]
+                M[r, col] += t
+                M[col, r] += t
+            for jj in range(k):
+                M[col, o + jj] += d.mphi[i, j, jj]
+        # --- c = Jp^T (m g_p - om^2 X1 e_r - om^2 W1 e_n - 2 om Wt1 e_r)
+        #        + a (X1 e_n.g_p - W1 e_r.g_p + 2 om delta^T M_phi delta')
+        #        + E^T (v e_n.g_p - om^2 M_phi delta)
+        om2 = om * om
+        lx = m * gx - om2 * X1 * erx - om2 * W1 * enx - 2.0 * om * Wt1 * erx
+        ly = m * gy - om2 * X1 * ery - om2 * W1 * eny - 2.0 * om * Wt1 * ery
+        eng = enx * gx + eny * gy
+        erg = erx * gx + ery * gy
+        sa = X1 * eng - W1 * erg + 2.0 * om * quadt
+        for r in range(n):
+            c[r] += Jp[0, r] * lx + Jp[1, r] * ly + a[r] * sa
+        for j in range(k):
+            md = 0.0
+            for jj in range(k):
+                md += d.mphi[i, j, jj] * q[o + jj]
+            c[o + j] += d.v[i, j] * eng - om2 * md
+        # --- on to link i's tip
+        L = d.length[i]
+        gx += -om2 * L * erx - om2 * wl * enx - 2.0 * om * wtl * erx
+        gy += -om2 * L * ery - om2 * wl * eny - 2.0 * om * wtl * ery
+        px += L * erx + wl * enx
+        py += L * ery + wl * eny
+        Hx = L * enx - wl * erx
+        Hy = L * eny - wl * ery
+        for r in range(n):
+            Jp[0, r] += Hx * a[r]
+            Jp[1, r] += Hy * a[r]
+        slope = 0.0
+        for j in range(k):
+            Jp[0, o + j] += enx * d.phi_tip[i, j]
+            Jp[1, o + j] += eny * d.phi_tip[i, j]
+            a[o + j] += d.dphi_tip[i, j]
+            slope += d.dphi_tip[i, j] * q[o + j]
+        ang += slope
+        for r in range(n):
+            tip_J[i, 0, r] = Jp[0, r]
+            tip_J[i, 1, r] = Jp[1, r]
+            tip_angle_vec[i, r] = a[r]
+        tip_gamma[i, 0] = gx
+        tip_gamma[i, 1] = gy
+        tip_pos[i, 0] = px
+        tip_pos[i, 1] = py
+    # payload at the last tip: mass with Jp, inertia with the tip frame a
+    mp = d.payload_mass
+    jp = d.payload_inertia
+    for r in range(n):
+        for s in range(n):
+            M[r, s] += mp * (Jp[0, r] * Jp[0, s] + Jp[1, r] * Jp[1, s]) + jp * a[r] * a[s]
+        c[r] += mp * (Jp[0, r] * gx + Jp[1, r] * gy)
+
+
+@njit(cache=True)
+def cholesky_solve(M: FloatArray, b: FloatArray, L: FloatArray, out: FloatArray) -> None:
+    """Solve M out = b for symmetric positive definite M (L is an (n, n) workspace)."""
+    n = b.shape[0]
+    for j in range(n):
+        s = M[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if s <= 0.0:
+            # not positive definite: poison the result so the caller sees NaN
+            for r in range(n):
+                out[r] = np.nan
+            return
+        L[j, j] = math.sqrt(s)
+        for i in range(j + 1, n):
+            s = M[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * out[k]
+        out[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = out[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * out[k]
+        out[i] = s / L[i, i]
+
+
+class Workspace(NamedTuple):
+    """Scratch arrays for :func:`accelerations` (allocate once per run)."""
+
+    M: FloatArray
+    c: FloatArray
+    f: FloatArray
+    L: FloatArray
+    tip_J: FloatArray
+    tip_gamma: FloatArray
+    tip_pos: FloatArray
+    tip_angle_vec: FloatArray
+
+
+def make_workspace(n_links: int, n: int) -> Workspace:
+    """Scratch arrays for an arm with ``n_links`` links and ``n`` coordinates."""
+    return Workspace(np.zeros((n, n)), np.zeros(n), np.zeros(n), np.zeros((n, n)),
+                     np.zeros((n_links, 2, n)), np.zeros((n_links, 2)), np.zeros((n_links, 2)),
+                     np.zeros((n_links, n)))
+
+
+@njit(cache=True)
+def accelerations(d: ArmData, q: FloatArray, qd: FloatArray, tau: FloatArray,
+                  ws: Workspace, qdd: FloatArray) -> None:
+    """q'' from M q'' = [tau; 0] - c - K q - D q' (the right-hand side of the model).
+
+    ``tau`` (N,) are the joint torques, N m. ``qdd`` (n,) is written.
+    """
+    mass_and_bias(d, q, qd, ws.M, ws.c, ws.tip_J, ws.tip_gamma, ws.tip_pos, ws.tip_angle_vec)
+    n = q.shape[0]
+    N = tau.shape[0]
+    for r in range(n):
+        ws.f[r] = -ws.c[r] - d.stiffness[r] * q[r] - d.damping[r] * qd[r]
+    for r in range(N):
+        ws.f[r] += tau[r]
+    cholesky_solve(ws.M, ws.f, ws.L, qdd)
+
+
+@njit(cache=True)
+def state_derivative(d: ArmData, x: FloatArray, tau: FloatArray, ws: Workspace,
+                     dx: FloatArray) -> None:
+    """dx/dt for the state x = [q; q'] (2n,)."""
+    n = x.shape[0] // 2
+    q = x[:n]
+    qd = x[n:]
+    dx[:n] = qd
+    accelerations(d, q, qd, tau, ws, dx[n:])

@@ -1,0 +1,457 @@
+"""The assumed-mode Lagrangian model of a planar serial flexible arm.
+
+:class:`ArmModel` turns an :class:`~flexarm.params.Arm` into the equations of
+motion (DESIGN section 2, paper eq. 2)::
+
+    M(q) q'' + c(q, q') + K q + D q' = [tau; 0],   q = [theta; delta]
+
+with ``theta`` (N,) the joint angles (rad; theta_i is link i's hub angle
+relative to link i-1's tip frame), ``delta`` the modal coordinates (m), and
+``tau`` (N,) the joint torques (N m). K and D act on the modes only:
+K = diag(m omega^2) and D = diag(2 zeta omega m) with the clamped-mass modes
+of :mod:`flexarm.modes`. Hub friction belongs to the actuators (the
+simulator), not here.
+
+The heavy lifting is in :mod:`flexarm._kernels` (compiled with numba); the
+methods here are the convenient NumPy face of it. A simulator calls
+``flexarm._kernels.state_derivative(model.data, x, tau, workspace, dx)``
+directly from compiled code.
+
+Examples
+--------
+>>> import numpy as np
+>>> from flexarm import ArmModel, preset
+>>> model = ArmModel(preset("quanser-2dsfl"))
+>>> model.n_coordinates
+6
+>>> M = model.mass_matrix(np.zeros(6))
+>>> bool(np.allclose(M, M.T))
+True
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+
+from . import _kernels as K_
+from .errors import ConfigError
+from .modes import LinkModes, link_modes
+from .params import Arm
+
+__all__ = ["ArmModel", "ModalAnalysis", "OUTPUTS"]
+
+FloatArray = NDArray[np.float64]
+
+#: Outputs a linearised model (and :meth:`ArmModel.outputs`) can report, per link.
+OUTPUTS = {
+    "hub_angle": "theta_i, rad",
+    "tip_deflection": "w_i(l_i), m",
+    "tip_deflection_angle": "alpha_i = w_i(l_i) / l_i, rad",
+    "tip_angle": "y_i = theta_i + alpha_i (paper eq. 1), rad",
+    "gauge_deflection_angle": "alpha_gauge_i = (l_i / 3) w_i''(0), rad (what the rig's strain gauge reports)",
+    "root_strain": "eps_i = (T_i / 2) w_i''(0), - (needs the link thickness)",
+}
+
+
+@dataclass(frozen=True)
+class ModalAnalysis:
+    """Natural frequencies of the arm about one configuration.
+
+    Attributes
+    ----------
+    locked_joints_hz : (n_modes,)
+        Undamped frequencies with the hub angles held, Hz.
+    free_joints_hz : (n_modes,)
+        Undamped frequencies with zero joint torque (the N rigid-body zeros
+        left out), Hz.
+    free_joints_shapes : (n, n_modes)
+        Mode shapes over q for the free-joint frequencies (M-orthonormal).
+    eigenvalues : (2n,)
+        Eigenvalues of the damped free arm (1/s), from the quadratic
+        eigenvalue problem (lambda^2 M + lambda D + K) v = 0, sorted by
+        imaginary part.
+    damping_ratios : (n_modes,)
+        -Re(lambda) / |lambda| of the damped flexible modes, matching
+        ``free_joints_hz`` in order.
+    """
+
+    locked_joints_hz: FloatArray
+    free_joints_hz: FloatArray
+    free_joints_shapes: FloatArray
+    eigenvalues: NDArray[np.complex128]
+    damping_ratios: FloatArray
+
+
+def _as_vector(name: str, value: ArrayLike | None, n: int, default: float = 0.0) -> FloatArray:
+    if value is None:
+        return np.full(n, default)
+    x = np.asarray(value, dtype=float)
+    if x.ndim == 0:
+        x = np.full(n, float(x))
+    if x.shape != (n,):
+        raise ConfigError(f"{name}: shape {x.shape}, expected ({n},)")
+    if not np.all(np.isfinite(x)):
+        raise ConfigError(f"{name} = {x.tolist()}: all entries must be finite")
+    return np.ascontiguousarray(x)
+
+
+class ArmModel:
+    """Equations of motion, outputs, reduced hub dynamics and linearisation of an arm.
+
+    Parameters
+    ----------
+    arm : Arm
+        The physical parameters.
+
+    Attributes
+    ----------
+    arm : Arm
+    modes : list of LinkModes
+        Each link's clamped-mass modes with the load it carries at its tip.
+    data : flexarm._kernels.ArmData
+        The flat arrays the compiled kernels take.
+    """
+
+    def __init__(self, arm: Arm) -> None:
+        if not isinstance(arm, Arm):
+            raise ConfigError(f"arm = {arm!r}: must be a flexarm.Arm")
+        self.arm = arm
+        loads = arm.tip_loads()
+        self.modes: list[LinkModes] = [
+            link_modes(ln.length, ln.mass, ln.EI, ln.modes, tip_mass=ml, tip_inertia=jl)
+            for ln, (ml, jl) in zip(arm.links, loads)
+        ]
+        self.data = self._build_data()
+        self._ws = K_.make_workspace(self.n_links, self.n_coordinates)
+
+    # ------------------------------------------------------------- sizes
+    @property
+    def n_links(self) -> int:
+        """N, the number of links (= joints)."""
+        return self.arm.n_links
+
+    @property
+    def n_modes(self) -> int:
+        """Total number of modal coordinates."""
+        return sum(self.arm.n_modes)
+
+    @property
+    def n_coordinates(self) -> int:
+        """n = N + total modes, the length of q."""
+        return self.n_links + self.n_modes
+
+    @property
+    def coordinate_names(self) -> list[str]:
+        """Names of the entries of q: ``theta1..``, ``delta1_1`` (link 1, mode 1), ..."""
+        names = [f"theta{i + 1}" for i in range(self.n_links)]
+        for i, k in enumerate(self.arm.n_modes):
+            names += [f"delta{i + 1}_{j + 1}" for j in range(k)]
+        return names
+
+    def mode_slice(self, link: int) -> slice:
+        """Slice of q holding link ``link``'s (0-based) modal coordinates."""
+        o = int(self.data.offset[link])
+        return slice(o, o + int(self.data.n_modes[link]))
+
+    def _build_data(self) -> K_.ArmData:
+        arm = self.arm
+        N = arm.n_links
+        P = max(1, max(arm.n_modes))
+        nm = np.array(arm.n_modes, dtype=np.int64)
+        offset = np.zeros(N, dtype=np.int64)
+        offset[:] = N + np.concatenate([[0], np.cumsum(nm)[:-1]])
+        n = N + int(nm.sum())
+        phi_tip, dphi_tip, ddphi, v, w = (np.zeros((N, P)) for _ in range(5))
+        mphi = np.zeros((N, P, P))
+        stiff, damp = np.zeros(n), np.zeros(n)
+        for i, (ln, md) in enumerate(zip(arm.links, self.modes)):
+            k = md.n
+            phi_tip[i, :k], dphi_tip[i, :k], ddphi[i, :k] = md.phi_tip, md.dphi_tip, md.ddphi_root
+            v[i, :k], w[i, :k], mphi[i, :k, :k] = md.v, md.w, md.mass_matrix
+            sl = slice(offset[i], offset[i] + k)
+            stiff[sl] = md.stiffness
+            damp[sl] = 2.0 * ln.damping_ratio * md.omega * md.mass
+        L = np.array([ln.length for ln in arm.links])
+        m = np.array([ln.mass for ln in arm.links])
+        return K_.ArmData(
+            n_modes=nm, offset=offset, length=L, mass=m,
+            first_moment=m * L / 2.0, second_moment=m * L**2 / 3.0,
+            phi_tip=phi_tip, dphi_tip=dphi_tip, ddphi_root=ddphi, v=v, w=w, mphi=mphi,
+            stiffness=stiff, damping=damp,
+            hub_inertia=np.array([h.inertia for h in arm.hubs]),
+            hub_mass=np.array([h.mass for h in arm.hubs]),
+            housing_inertia=np.array([h.housing_inertia for h in arm.hubs]),
+            payload_mass=float(arm.payload.mass), payload_inertia=float(arm.payload.inertia),
+        )
+
+    # ------------------------------------------------------------- dynamics
+    def _q(self, q: ArrayLike | None, name: str = "q") -> FloatArray:
+        return _as_vector(name, q, self.n_coordinates)
+
+    def _eval(self, q: ArrayLike | None, qd: ArrayLike | None = None) -> K_.Workspace:
+        ws = self._ws
+        K_.mass_and_bias(self.data, self._q(q), self._q(qd, "qd"), ws.M, ws.c, ws.tip_J,
+                         ws.tip_gamma, ws.tip_pos, ws.tip_angle_vec)
+        return ws
+
+    def mass_matrix(self, q: ArrayLike | None = None) -> FloatArray:
+        """M(q), shape (n, n), symmetric positive definite (kg m^2, kg m, kg by block)."""
+        return self._eval(q).M.copy()
+
+    def bias(self, q: ArrayLike | None, qd: ArrayLike | None) -> FloatArray:
+        """c(q, q'): Coriolis and centrifugal terms, shape (n,) (N m for joints, N for modes)."""
+        return self._eval(q, qd).c.copy()
+
+    def coriolis_matrix(self, q: ArrayLike | None, qd: ArrayLike | None) -> FloatArray:
+        """C(q, q') with the Christoffel symbols of M, so c = C q' and M' - 2C is skew.
+
+        c is a quadratic form in q', c_k = sum_ij Gamma_kij q'_i q'_j with Gamma
+        symmetric in (i, j): Gamma is recovered exactly from c by polarisation,
+        and C_kj = sum_i Gamma_kij q'_i.
+        """
+        qv = self._q(q)
+        qdv = self._q(qd, "qd")
+        n = self.n_coordinates
+        eye = np.eye(n)
+        base = [self.bias(qv, eye[i]) for i in range(n)]
+        C = np.zeros((n, n))
+        for j in range(n):
+            for i in range(n):
+                if qdv[i] == 0.0:
+                    continue
+                gamma_ij = 0.5 * (self.bias(qv, eye[i] + eye[j]) - base[i] - base[j]) \
+                    if i != j else base[i]
+                C[:, j] += gamma_ij * qdv[i]
+        return C
+
+    def stiffness_matrix(self) -> FloatArray:
+        """K, shape (n, n): diag(m omega^2) on the modes, 0 on the joints, N/m."""
+        return np.diag(self.data.stiffness)
+
+    def damping_matrix(self) -> FloatArray:
+        """D, shape (n, n): diag(2 zeta omega m) on the modes, 0 on the joints, N s/m."""
+        return np.diag(self.data.damping)
+
+    def accelerations(self, q: ArrayLike | None, qd: ArrayLike | None = None,
+                      tau: ArrayLike | None = None) -> FloatArray:
+        """q'' (n,) from the equations of motion, given joint torques ``tau`` (N,), N m."""
+        out = np.empty(self.n_coordinates)
+        K_.accelerations(self.data, self._q(q), self._q(qd, "qd"),
+                         _as_vector("tau", tau, self.n_links), self._ws, out)
+        return out
+
+    def state_derivative(self, x: ArrayLike, tau: ArrayLike | None = None) -> FloatArray:
+        """dx/dt (2n,) for the state x = [q; q'] (2n,) and joint torques tau (N,), N m."""
+        xv = _as_vector("x", x, 2 * self.n_coordinates)
+        out = np.empty_like(xv)
+        K_.state_derivative(self.data, xv, _as_vector("tau", tau, self.n_links), self._ws, out)
+        return out
+
+    def energy(self, q: ArrayLike | None, qd: ArrayLike | None) -> tuple[float, float]:
+        """(kinetic, potential) energy, J. Potential = (1/2) sum int EI w''^2 = (1/2) q^T K q."""
+        qv, qdv = self._q(q), self._q(qd, "qd")
+        M = self.mass_matrix(qv)
+        return 0.5 * float(qdv @ M @ qdv), 0.5 * float(np.sum(self.data.stiffness * qv**2))
+
+    def reduced_hub_dynamics(self, q: ArrayLike | None,
+                             qd: ArrayLike | None = None) -> tuple[FloatArray, FloatArray]:
+        """P(q) and h(q, q') of P theta'' + h = tau (paper eqs. 4-8), exactly.
+
+        P = M11 - M12 M22^-1 M21 (Schur complement) and
+        h = c1 - M12 M22^-1 (c2 + K delta + D delta'), so that the joint
+        accelerations of the full model satisfy P theta'' + h = tau.
+
+        Returns
+        -------
+        P : (N, N), kg m^2
+        h : (N,), N m
+        """
+        qv, qdv = self._q(q), self._q(qd, "qd")
+        ws = self._eval(qv, qdv)
+        N = self.n_links
+        M, c = ws.M, ws.c
+        M11, M12, M22 = M[:N, :N], M[:N, N:], M[N:, N:]
+        if self.n_modes == 0:
+            return M11.copy(), c[:N].copy()
+        g2 = c[N:] + self.data.stiffness[N:] * qv[N:] + self.data.damping[N:] * qdv[N:]
+        X = np.linalg.solve(M22, np.column_stack([M12.T, g2]))
+        return M11 - M12 @ X[:, :N], c[:N] - M12 @ X[:, N]
+
+    # ------------------------------------------------------------- outputs
+    def outputs(self, q: ArrayLike | None, qd: ArrayLike | None = None,
+                qdd: ArrayLike | None = None) -> dict[str, FloatArray]:
+        """Physical outputs of DESIGN section 2 at one state.
+
+        Parameters
+        ----------
+        q, qd : (n,)
+            Coordinates and velocities.
+        qdd : (n,), optional
+            Accelerations; with them the tip accelerations are returned.
+
+        Returns
+        -------
+        dict of arrays, one entry per link unless noted:
+            ``hub_angle`` (rad), ``tip_deflection`` (m),
+            ``tip_deflection_angle`` (rad), ``tip_angle`` (rad),
+            ``gauge_deflection_angle`` (rad), ``root_strain`` (- ; only when
+            every link has a thickness), ``tip_position`` (N, 2) m,
+            ``tip_velocity`` (N, 2) m/s, and with ``qdd``:
+            ``tip_acceleration`` (N, 2) m/s^2 and ``tip_angle_acceleration``
+            (rad/s^2, of y_i).
+        """
+        qv, qdv = self._q(q), self._q(qd, "qd")
+        ws = self._eval(qv, qdv)
+        N = self.n_links
+        d = self.data
+        defl, curv = np.zeros(N), np.zeros(N)
+        for i in range(N):
+            sl = self.mode_slice(i)
+            k = sl.stop - sl.start
+            defl[i] = d.phi_tip[i, :k] @ qv[sl]
+            curv[i] = d.ddphi_root[i, :k] @ qv[sl]
+        alpha = defl / d.length
+        out: dict[str, FloatArray] = {
+            "hub_angle": qv[:N].copy(),
+            "tip_deflection": defl,
+            "tip_deflection_angle": alpha,
+            "tip_angle": qv[:N] + alpha,
+            "gauge_deflection_angle": d.length / 3.0 * curv,
+            "tip_position": ws.tip_pos.copy(),
+            "tip_velocity": np.einsum("ikn,n->ik", ws.tip_J, qdv),
+        }
+        thick = [ln.thickness for ln in self.arm.links]
+        if all(t is not None for t in thick):
+            out["root_strain"] = np.array(thick, dtype=float) / 2.0 * curv
+        if qdd is not None:
+            qddv = self._q(qdd, "qdd")
+            out["tip_acceleration"] = np.einsum("ikn,n->ik", ws.tip_J, qddv) + ws.tip_gamma
+            acc = qddv[:N].copy()
+            for i in range(N):
+                sl = self.mode_slice(i)
+                acc[i] += d.phi_tip[i, : sl.stop - sl.start] @ qddv[sl] / d.length[i]
+            out["tip_angle_acceleration"] = acc
+        return out
+
+    def output_matrix(self, outputs: Sequence[str] = ("hub_angle", "tip_deflection_angle")
+                      ) -> tuple[FloatArray, list[str]]:
+        """Rows over q that give linear outputs, and their names.
+
+        Every output of :data:`OUTPUTS` is linear in q. Returns ``C_q`` of
+        shape (N * len(outputs), n) and the output names (``hub_angle1``, ...).
+        """
+        N, n, d = self.n_links, self.n_coordinates, self.data
+        rows, names = [], []
+        for name in outputs:
+            if name not in OUTPUTS:
+                from .errors import unknown_choice
+                raise unknown_choice("output", name, OUTPUTS)
+            for i in range(N):
+                r = np.zeros(n)
+                sl = self.mode_slice(i)
+                k = sl.stop - sl.start
+                if name in ("hub_angle", "tip_angle"):
+                    r[i] = 1.0
+                if name in ("tip_deflection_angle", "tip_angle"):
+                    r[sl] += d.phi_tip[i, :k] / d.length[i]
+                elif name == "tip_deflection":
+                    r[sl] = d.phi_tip[i, :k]
+                elif name == "gauge_deflection_angle":
+                    r[sl] = d.length[i] / 3.0 * d.ddphi_root[i, :k]
+                elif name == "root_strain":
+                    t = self.arm.links[i].thickness
+                    if t is None:
+                        raise ConfigError(
+                            f"links[{i}].thickness is not set: root_strain needs it (m)")
+                    r[sl] = t / 2.0 * d.ddphi_root[i, :k]
+                rows.append(r)
+                names.append(f"{name}{i + 1}")
+        return np.array(rows).reshape(len(rows), n), names
+
+    # ------------------------------------------------------------- linearisation
+    def configuration(self, theta: ArrayLike | None = None) -> FloatArray:
+        """q (n,) for joint angles ``theta`` (N,) rad and undeflected links."""
+        q = np.zeros(self.n_coordinates)
+        q[: self.n_links] = _as_vector("theta", theta, self.n_links)
+        return q
+
+    def linearize(self, theta: ArrayLike | None = None,
+                  outputs: Sequence[str] = ("hub_angle", "tip_deflection_angle")
+                  ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """(A, B, C, D) about the equilibrium at joint angles ``theta`` (paper eq. 3).
+
+        With no gravity every configuration with straight links, at rest and
+        with zero torque, is an equilibrium; there c and its derivatives vanish
+        (c is quadratic in q') and so does the term of dM/dq, leaving::
+
+            A = [[0, I], [-M^-1 K, -M^-1 D]],  B = [[0], [M^-1 [I; 0]]]
+
+        State x = [q; q'] (2n,), input tau (N,) in N m, outputs as
+        :meth:`output_matrix` (C = [C_q, 0], D = 0).
+        """
+        q0 = self.configuration(theta)
+        n, N = self.n_coordinates, self.n_links
+        M = self.mass_matrix(q0)
+        Minv_K = np.linalg.solve(M, np.column_stack([self.stiffness_matrix(), self.damping_matrix(),
+                                                     np.eye(n)[:, :N]]))
+        A = np.zeros((2 * n, 2 * n))
+        A[:n, n:] = np.eye(n)
+        A[n:, :n] = -Minv_K[:, :n]
+        A[n:, n:] = -Minv_K[:, n: 2 * n]
+        B = np.zeros((2 * n, N))
+        B[n:] = Minv_K[:, 2 * n:]
+        Cq, _ = self.output_matrix(outputs)
+        C = np.hstack([Cq, np.zeros_like(Cq)])
+        return A, B, C, np.zeros((C.shape[0], N))
+
+    def state_space(self, theta: ArrayLike | None = None,
+                    outputs: Sequence[str] = ("hub_angle", "tip_deflection_angle")) -> Any:
+        """The linearisation as a named ``control.StateSpace`` (input: joint torques, N m)."""
+        import control
+
+        A, B, C, D = self.linearize(theta, outputs)
+        names = self.coordinate_names
+        _, out_names = self.output_matrix(outputs)
+        return control.ss(A, B, C, D, states=names + [f"{s}_dot" for s in names],
+                          inputs=[f"tau{i + 1}" for i in range(self.n_links)],
+                          outputs=out_names, name=self.arm.name)
+
+    def modal_analysis(self, theta: ArrayLike | None = None) -> ModalAnalysis:
+        """Natural frequencies about joint angles ``theta`` (rad), joints locked and free.
+
+        Solved as symmetric generalised eigenproblems on (K, M) (undamped) and
+        as the quadratic pencil (lambda^2 M + lambda D + K) for the damped
+        eigenvalues: no inverse of M is formed, so this is a check on
+        :meth:`linearize` as well as a result.
+        """
+        q0 = self.configuration(theta)
+        M = self.mass_matrix(q0)
+        Kf, Df = self.stiffness_matrix(), self.damping_matrix()
+        N, n = self.n_links, self.n_coordinates
+        if self.n_modes:
+            lam_locked = scipy.linalg.eigh(Kf[N:, N:], M[N:, N:], eigvals_only=True)
+        else:
+            lam_locked = np.zeros(0)
+        lam, vec = scipy.linalg.eigh(Kf, M)
+        # the N rigid-body modes have lambda = 0 exactly (K is zero on the joints)
+        order = np.argsort(lam)
+        lam, vec = lam[order][N:], vec[:, order][:, N:]
+        Z, I_ = np.zeros((n, n)), np.eye(n)
+        ev = scipy.linalg.eig(np.block([[Z, I_], [-Kf, -Df]]), np.block([[I_, Z], [Z, M]]),
+                              right=False)
+        ev = ev[np.argsort(ev.imag, kind="stable")]
+        # flexible modes: upper half-plane, sorted by frequency
+        upper = ev[ev.imag > 1e-9 * max(1.0, float(np.max(np.abs(ev))))]
+        upper = upper[np.argsort(np.abs(upper))]
+        zeta = -upper.real / np.abs(upper) if upper.size else np.zeros(0)
+        return ModalAnalysis(
+            locked_joints_hz=np.sqrt(np.clip(lam_locked, 0, None)) / (2 * np.pi),
+            free_joints_hz=np.sqrt(np.clip(lam, 0, None)) / (2 * np.pi),
+            free_joints_shapes=vec, eigenvalues=ev, damping_ratios=zeta,
+        )

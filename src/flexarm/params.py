@@ -1,0 +1,415 @@
+"""Physical parameters of a planar serial flexible arm, as frozen dataclasses.
+
+An :class:`Arm` is a chain of ``n >= 1`` :class:`Link` s, one :class:`Hub` per
+joint and a tip :class:`Payload`. ``hubs[0]`` turns link 1 at the fixed base;
+``hubs[i]`` sits at the tip of link ``i`` (counting from 0) and turns link
+``i + 1``. All values are SI: m, kg, kg m^2, N m^2, Pa.
+
+Arms load from and save to TOML (:func:`load_arm`, :meth:`Arm.to_toml`)::
+
+    [[links]]
+    length = 0.201              # m
+    mass = 0.15268              # kg, the beam alone
+    flexural_rigidity = 2.6905  # N m^2
+    modes = 2
+    damping_ratio = 0.01
+
+    [[hubs]]
+    inertia = 0.0635            # kg m^2
+    mass = 0.0                  # kg
+    housing_inertia = 0.0       # kg m^2
+
+    [payload]
+    mass = 0.157                # kg
+    inertia = 3.25e-5           # kg m^2
+
+Every value is checked when the object is built; a bad one raises
+:class:`~flexarm.errors.ConfigError` with a one-line message naming the field,
+the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import MISSING, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from .errors import ConfigError, unknown_choice
+
+__all__ = ["Arm", "Hub", "Link", "Payload", "arm_from_dict", "load_arm"]
+
+
+def _check_real(where: str, name: str, value: object, *, positive: bool = False,
+                nonneg: bool = False) -> float:
+    """Return ``value`` as a float, or raise a one-line ConfigError."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{where}.{name} = {value!r}: must be a real number")
+    x = float(value)
+    if not math.isfinite(x):
+        raise ConfigError(f"{where}.{name} = {value!r}: must be finite")
+    if positive and not x > 0:
+        raise ConfigError(f"{where}.{name} = {value!r}: must be > 0")
+    if nonneg and not x >= 0:
+        raise ConfigError(f"{where}.{name} = {value!r}: must be >= 0")
+    return x
+
+
+@dataclass(frozen=True)
+class Link:
+    """One uniform Euler-Bernoulli link, clamped in its hub.
+
+    Give the stiffness either as ``flexural_rigidity`` (EI) or as
+    ``youngs_modulus`` with ``width`` and ``thickness`` (EI = E w t^3 / 12).
+
+    Parameters
+    ----------
+    length : float
+        Beam length from the hub clamp to the tip, m.
+    mass : float
+        Mass of the beam alone (uniform), kg.
+    flexural_rigidity : float, optional
+        EI, N m^2.
+    youngs_modulus : float, optional
+        E, Pa (with ``width`` and ``thickness``).
+    width : float, optional
+        Beam width, m.
+    thickness : float, optional
+        Beam thickness T, m. Needed for the root strain output
+        eps = (T/2) w''(0); optional when ``flexural_rigidity`` is given.
+    modes : int
+        Number of assumed modes, >= 0 (0 makes the link rigid). Default 2.
+    damping_ratio : float
+        Modal damping ratio zeta of every mode, >= 0. Default 0.
+    """
+
+    length: float
+    mass: float
+    flexural_rigidity: float | None = None
+    youngs_modulus: float | None = None
+    width: float | None = None
+    thickness: float | None = None
+    modes: int = 2
+    damping_ratio: float = 0.0
+
+    def __post_init__(self) -> None:
+        w = "link"
+        _check_real(w, "length", self.length, positive=True)
+        _check_real(w, "mass", self.mass, positive=True)
+        for name in ("flexural_rigidity", "youngs_modulus", "width", "thickness"):
+            v = getattr(self, name)
+            if v is not None:
+                _check_real(w, name, v, positive=True)
+        if isinstance(self.modes, bool) or not isinstance(self.modes, int) or self.modes < 0:
+            raise ConfigError(f"link.modes = {self.modes!r}: must be an integer >= 0")
+        if self.modes > 12:
+            raise ConfigError(f"link.modes = {self.modes!r}: at most 12 modes per link are supported")
+        _check_real(w, "damping_ratio", self.damping_ratio, nonneg=True)
+        if self.flexural_rigidity is None:
+            missing = [n for n in ("youngs_modulus", "width", "thickness") if getattr(self, n) is None]
+            if missing:
+                raise ConfigError(
+                    "link: give flexural_rigidity (N m^2), or youngs_modulus, width and "
+                    f"thickness; missing: {', '.join(missing)}")
+        elif self.youngs_modulus is not None or self.width is not None:
+            raise ConfigError(
+                "link: give either flexural_rigidity or youngs_modulus with width and "
+                "thickness, not both")
+
+    @property
+    def EI(self) -> float:
+        """Flexural rigidity EI, N m^2."""
+        if self.flexural_rigidity is not None:
+            return float(self.flexural_rigidity)
+        assert self.youngs_modulus is not None and self.width is not None
+        assert self.thickness is not None
+        return self.youngs_modulus * self.width * self.thickness**3 / 12.0
+
+    @property
+    def linear_density(self) -> float:
+        """Mass per length rho, kg/m."""
+        return self.mass / self.length
+
+
+@dataclass(frozen=True)
+class Hub:
+    """A joint's hub: the drive that turns the next link.
+
+    Parameters
+    ----------
+    inertia : float
+        Everything that turns with the link's root (the link's own absolute
+        angle), reflected rotor included (Kg^2 Jm + drive), kg m^2.
+    mass : float
+        Mass of the hub, sitting at the tip of the previous link, kg. Default 0
+        (hub 0 sits at the fixed base, where its mass does not move).
+    housing_inertia : float
+        Inertia of the motor body, bolted to the previous link's tip and
+        turning with that tip's frame, kg m^2. Default 0. Must be 0 for hub 0.
+    """
+
+    inertia: float
+    mass: float = 0.0
+    housing_inertia: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_real("hub", "inertia", self.inertia, nonneg=True)
+        _check_real("hub", "mass", self.mass, nonneg=True)
+        _check_real("hub", "housing_inertia", self.housing_inertia, nonneg=True)
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A rigid payload at the last link's tip.
+
+    Parameters
+    ----------
+    mass : float
+        kg, default 0.
+    inertia : float
+        About its centre, which sits at the tip; turns with the tip frame.
+        kg m^2, default 0.
+    """
+
+    mass: float = 0.0
+    inertia: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_real("payload", "mass", self.mass, nonneg=True)
+        _check_real("payload", "inertia", self.inertia, nonneg=True)
+
+
+@dataclass(frozen=True)
+class Arm:
+    """A planar serial flexible arm (horizontal plane, no gravity).
+
+    Parameters
+    ----------
+    links : tuple of Link
+        From the base outwards; at least one.
+    hubs : tuple of Hub
+        One per link: ``hubs[i]`` turns ``links[i]``.
+    payload : Payload
+        At the last link's tip.
+    name : str
+        A label, used in reports.
+    """
+
+    links: tuple[Link, ...]
+    hubs: tuple[Hub, ...]
+    payload: Payload = field(default_factory=Payload)
+    name: str = "arm"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "links", tuple(self.links))
+        object.__setattr__(self, "hubs", tuple(self.hubs))
+        if len(self.links) < 1:
+            raise ConfigError("arm.links: at least one link is needed, got 0")
+        if len(self.hubs) != len(self.links):
+            raise ConfigError(
+                f"arm.hubs: {len(self.hubs)} hubs for {len(self.links)} links; "
+                "give exactly one hub per link")
+        for i, ln in enumerate(self.links):
+            if not isinstance(ln, Link):
+                raise ConfigError(f"arm.links[{i}] = {ln!r}: must be a Link")
+        for i, h in enumerate(self.hubs):
+            if not isinstance(h, Hub):
+                raise ConfigError(f"arm.hubs[{i}] = {h!r}: must be a Hub")
+        if self.hubs[0].housing_inertia != 0.0:
+            raise ConfigError(
+                f"hubs[0].housing_inertia = {self.hubs[0].housing_inertia!r}: must be 0 "
+                "(hub 0's housing is the fixed base)")
+        if not isinstance(self.payload, Payload):
+            raise ConfigError(f"arm.payload = {self.payload!r}: must be a Payload")
+
+    @property
+    def n_links(self) -> int:
+        """Number of links."""
+        return len(self.links)
+
+    @property
+    def n_modes(self) -> tuple[int, ...]:
+        """Modes per link."""
+        return tuple(ln.modes for ln in self.links)
+
+    def with_modes(self, modes: int | tuple[int, ...]) -> Arm:
+        """A copy with ``modes`` assumed modes per link (one int for all, or one each)."""
+        from dataclasses import replace
+
+        per = (modes,) * self.n_links if isinstance(modes, int) else tuple(modes)
+        if len(per) != self.n_links:
+            raise ConfigError(f"modes = {modes!r}: give one count or {self.n_links} counts")
+        return replace(self, links=tuple(replace(ln, modes=k) for ln, k in zip(self.links, per)))
+
+    def tip_loads(self) -> list[tuple[float, float]]:
+        """Mass (kg) and inertia about the next joint (kg m^2) each link carries at its tip.
+
+        Everything outboard of link ``i``, taken rigid and straight (DESIGN
+        section 2): for link i, M_L = sum of the outboard hub, link and payload
+        masses; J_L = the outboard hub and housing inertias, the outboard beams
+        (m l^2/3 about their root plus parallel-axis terms), the outboard hub
+        masses and the payload, all about link i's tip.
+        """
+        loads = []
+        n = self.n_links
+        for i in range(n):
+            mass = self.payload.mass
+            inertia = self.payload.inertia
+            # distance of each outboard point from link i's tip, along the straight chain
+            r = 0.0
+            for k in range(i + 1, n):
+                hub, ln = self.hubs[k], self.links[k]
+                mass += hub.mass + ln.mass
+                inertia += hub.inertia + hub.housing_inertia + hub.mass * r**2
+                inertia += ln.mass * (ln.length**2 / 3.0 + r * ln.length + r**2)
+                r += ln.length
+            inertia += self.payload.mass * r**2
+            loads.append((mass, inertia))
+        return loads
+
+    # ------------------------------------------------------------------ TOML
+    def to_dict(self) -> dict[str, Any]:
+        """The arm as plain data (the TOML layout)."""
+        def clean(obj: Any) -> dict[str, Any]:
+            return {f.name: getattr(obj, f.name) for f in fields(obj)
+                    if getattr(obj, f.name) is not None}
+        return {
+            "name": self.name,
+            "links": [clean(ln) for ln in self.links],
+            "hubs": [clean(h) for h in self.hubs],
+            "payload": clean(self.payload),
+        }
+
+    def to_toml(self, comments: Mapping[str, str] | None = None) -> str:
+        """The arm as TOML text, loadable by :func:`load_arm`.
+
+        ``comments`` maps ``"links[0].mass"``-style keys (and section names
+        such as ``"links[0]"``) to a comment written beside the value.
+        """
+        comments = dict(comments or {})
+        units = {"length": "m", "mass": "kg", "flexural_rigidity": "N m^2",
+                 "youngs_modulus": "Pa", "width": "m", "thickness": "m",
+                 "modes": "assumed modes (0 = rigid)", "damping_ratio": "modal damping ratio",
+                 "inertia": "kg m^2", "housing_inertia": "kg m^2"}
+        d = self.to_dict()
+        out = [f"name = {_toml_value(d['name'])}", ""]
+        for section in ("links", "hubs"):
+            for i, entry in enumerate(d[section]):
+                key = f"{section}[{i}]"
+                head = f"[[{section}]]"
+                if key in comments:
+                    head += f"  # {comments[key]}"
+                out.append(head)
+                for k, v in entry.items():
+                    c = comments.get(f"{key}.{k}", units.get(k, ""))
+                    out.append(_toml_line(k, v, c))
+                out.append("")
+        head = "[payload]"
+        if "payload" in comments:
+            head += f"  # {comments['payload']}"
+        out.append(head)
+        for k, v in d["payload"].items():
+            out.append(_toml_line(k, v, comments.get(f"payload.{k}", units.get(k, ""))))
+        return "\n".join(out) + "\n"
+
+    def save(self, path: str | Path) -> None:
+        """Write the arm to a TOML file (atomically: a temporary file renamed)."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(self.to_toml())
+        tmp.replace(path)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    x = float(v)
+    if x != 0.0 and not 1e-4 <= abs(x) < 1e6:
+        mant, exp = repr(x).split("e") if "e" in repr(x) else (f"{x:.15e}".split("e"))
+        mant = mant.rstrip("0").rstrip(".") if "." in mant else mant
+        return f"{mant}e{int(exp)}"
+    return repr(x)
+
+
+def _toml_line(key: str, value: Any, comment: str) -> str:
+    text = f"{key} = {_toml_value(value)}"
+    return f"{text:<32}# {comment}" if comment else text
+
+
+def _fields_of(cls: type) -> list[str]:
+    return [f.name for f in fields(cls)]
+
+
+def _build(cls: type, where: str, data: object) -> Any:
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{where}: must be a table of keys, got {data!r}")
+    valid = _fields_of(cls)
+    for key in data:
+        if key not in valid:
+            raise unknown_choice(f"key in {where}:", key, valid)
+    try:
+        return cls(**data)
+    except TypeError as exc:  # a required key is missing
+        required = [f.name for f in fields(cls)
+                    if f.default is MISSING and f.default_factory is MISSING]
+        missing = [r for r in required if r not in data]
+        raise ConfigError(f"{where}: missing required key(s) {', '.join(missing)}") from exc
+    except ConfigError as exc:
+        msg = str(exc)
+        # name the exact table: "link.mass" -> "links[1].mass"
+        head = where.split("[")[0].rstrip("s")
+        if msg.startswith(head + ".") or msg.startswith(head + ":"):
+            msg = where + msg[len(head):]
+        raise ConfigError(msg) from None
+
+
+def arm_from_dict(data: Mapping[str, Any], *, source: str = "arm") -> Arm:
+    """Build an :class:`Arm` from plain data laid out as the TOML file.
+
+    Unknown keys are refused with the list of valid ones.
+    """
+    valid = ["name", "links", "hubs", "payload"]
+    for key in data:
+        if key not in valid:
+            raise unknown_choice(f"top-level key in {source}:", key, valid)
+    for key in ("links", "hubs"):
+        if key not in data:
+            raise ConfigError(f"{source}: missing [[{key}]] tables")
+        if not isinstance(data[key], list):
+            raise ConfigError(f"{source}: {key} must be an array of tables ([[{key}]])")
+    links = tuple(_build(Link, f"links[{i}]", d) for i, d in enumerate(data["links"]))
+    hubs = tuple(_build(Hub, f"hubs[{i}]", d) for i, d in enumerate(data["hubs"]))
+    payload = _build(Payload, "payload", data.get("payload", {}))
+    name = data.get("name", "arm")
+    if not isinstance(name, str):
+        raise ConfigError(f"name = {name!r}: must be a string")
+    return Arm(links=links, hubs=hubs, payload=payload, name=name)
+
+
+def load_arm(path: str | Path) -> Arm:
+    """Load an arm from a TOML file.
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing, is not valid TOML (with line and column), or
+        holds an unknown key or a bad value.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    return arm_from_dict(data, source=str(path))

@@ -1,0 +1,100 @@
+"""Named arms: the Quanser 2-DOF Serial Flexible Link and its derivations.
+
+Each preset is an :class:`~flexarm.params.Arm` plus a comment for every value
+saying where it comes from (``flexarm params --preset NAME`` prints both as an
+editable TOML file). Sources: the paper's Table II and Quanser's configuration
+of the 2DSFL rig, decoded in DESIGN section 1.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from .errors import unknown_choice
+from .params import Arm, Hub, Link, Payload
+
+__all__ = ["PRESETS", "preset", "preset_comments"]
+
+# --- Quanser 2DSFL (DESIGN section 1) --------------------------------------
+E_STEEL = 2.068427e11  # Pa, Quanser's value for both links (paper: 2.0684e11)
+KG1, KG2 = 100.0, 50.0  # harmonic drive ratios
+JM1, JM2 = 6.28e-6, 1.03e-6  # kg m^2, rotor inertias at the motor shafts (Table II)
+J1_DRIVE, J2_DRIVE = 7.361e-4, 4.4455e-4  # kg m^2; the paper prints J2 = 44.55e-6 (a dropped digit)
+M12_STAGE2 = 1.578  # kg, Quanser's M12: all that link 1 carries at its tip
+M22_BLOCK = 0.157  # kg, Quanser's M22: end-effector block at link 2's tip
+BLOCK_A, BLOCK_B = 0.0445, 0.0224  # m, end-effector block sides
+M_LINK1, M_LINK2 = 0.15268, 0.0535  # kg, Table II (= the steel strips)
+
+_JP = M22_BLOCK * (BLOCK_A**2 + BLOCK_B**2) / 12.0
+
+
+def _quanser_2dsfl() -> Arm:
+    return Arm(
+        name="quanser-2dsfl",
+        links=(
+            Link(length=0.201, mass=M_LINK1, youngs_modulus=E_STEEL, width=0.0762,
+                 thickness=1.27e-3, modes=2, damping_ratio=0.01),
+            Link(length=0.200, mass=M_LINK2, youngs_modulus=E_STEEL, width=0.0381,
+                 thickness=0.889e-3, modes=2, damping_ratio=0.01),
+        ),
+        hubs=(
+            Hub(inertia=KG1**2 * JM1 + J1_DRIVE, mass=0.0, housing_inertia=0.0),
+            Hub(inertia=KG2**2 * JM2 + J2_DRIVE, mass=M12_STAGE2 - M_LINK2 - M22_BLOCK,
+                housing_inertia=0.0),
+        ),
+        payload=Payload(mass=M22_BLOCK, inertia=_JP),
+    )
+
+
+_QUANSER_COMMENTS = {
+    "links[0]": "link 1: steel strip, Quanser 2DSFL stage 1",
+    "links[0].length": "m, Table II L1",
+    "links[0].mass": "kg, Table II m1 (the steel strip)",
+    "links[0].youngs_modulus": "Pa, Quanser's E (paper 2.0684e11); EI1 = E w t^3/12 = 2.6905 N m^2",
+    "links[0].width": "m, Quanser configuration",
+    "links[0].thickness": "m, Quanser configuration (1.27 mm)",
+    "links[0].modes": "assumed modes",
+    "links[0].damping_ratio": "placeholder: the rig does not tell; identified from rig data later",
+    "links[1]": "link 2: steel strip, Quanser 2DSFL stage 2",
+    "links[1].length": "m, Table II L2",
+    "links[1].mass": "kg, Table II m2 (the steel strip)",
+    "links[1].youngs_modulus": "Pa, as link 1; EI2 = 0.46141 N m^2",
+    "links[1].width": "m, Quanser configuration",
+    "links[1].thickness": "m, Quanser configuration (0.889 mm)",
+    "links[1].modes": "assumed modes",
+    "links[1].damping_ratio": "placeholder: the rig does not tell; identified from rig data later",
+    "hubs[0]": "drive 1 at the base",
+    "hubs[0].inertia": "kg m^2, Kg1^2 Jm1 + J1 = 100^2 * 6.28e-6 + 7.361e-4",
+    "hubs[0].mass": "kg, at the fixed base: does not move",
+    "hubs[0].housing_inertia": "kg m^2, the base",
+    "hubs[1]": "drive 2, bolted to link 1's tip",
+    "hubs[1].inertia": "kg m^2, Kg2^2 Jm2 + J2 = 50^2 * 1.03e-6 + 4.4455e-4",
+    "hubs[1].mass": "kg, Quanser M12 - m2 - m_p = 1.578 - 0.0535 - 0.157",
+    "hubs[1].housing_inertia": "kg m^2, not given by the rig: identified from rig data later",
+    "payload": "end-effector block at link 2's tip (Quanser M22)",
+    "payload.mass": "kg, Quanser M22",
+    "payload.inertia": "kg m^2, m_p (a^2 + b^2)/12, a x b = 44.5 x 22.4 mm",
+}
+
+PRESETS: dict[str, Callable[[], Arm]] = {
+    "quanser-2dsfl": _quanser_2dsfl,
+}
+_COMMENTS: dict[str, dict[str, str]] = {"quanser-2dsfl": _QUANSER_COMMENTS}
+
+
+def preset(name: str) -> Arm:
+    """The arm of a named preset.
+
+    >>> preset("quanser-2dsfl").n_links
+    2
+    """
+    try:
+        return PRESETS[name]()
+    except KeyError:
+        raise unknown_choice("preset", name, PRESETS) from None
+
+
+def preset_comments(name: str) -> dict[str, str]:
+    """Source and derivation of each value of a preset, keyed like ``links[0].mass``."""
+    preset(name)  # validates the name
+    return dict(_COMMENTS.get(name, {}))
