@@ -1,0 +1,124 @@
+"""Independent derivations used as test oracles.
+
+:func:`symbolic_lagrange` derives M(q) and c(q, q') from the kinetic
+energy with sympy, by a route that shares nothing with
+``flexarm._kernels`` but the mode shapes: the position of a generic point of
+each link is written from the kinematics alone, T = (1/2) |r'|^2 is
+differentiated symbolically (Lagrange's equations), and the link's
+contribution is integrated over its length by Gauss quadrature of the
+*mode-shape values* (no modal integrals, no Jacobian recursion).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import sympy as sp
+
+from flexarm import ArmModel
+
+Oracle = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def _lagrange_terms(T: sp.Expr, q: list[sp.Symbol], qd: list[sp.Symbol]):
+    n = len(q)
+    grad_qd = [sp.diff(T, v) for v in qd]
+    M = sp.Matrix(n, n, lambda a, b: sp.diff(grad_qd[a], qd[b]))
+    c = sp.Matrix([sum(sp.diff(grad_qd[a], q[k]) * qd[k] for k in range(n)) - sp.diff(T, q[a])
+                   for a in range(n)])
+    return M, c
+
+
+def symbolic_lagrange(model: ArmModel, nquad: int = 48) -> Oracle:
+    """A function (q, qd) -> (M, c) from a symbolic Lagrangian derivation."""
+    arm = model.arm
+    N = arm.n_links
+    n = model.n_coordinates
+    q = list(sp.symbols(f"q0:{n}", real=True))
+    qd = list(sp.symbols(f"qd0:{n}", real=True))
+    xs = sp.Symbol("x", real=True)
+
+    def rot(a):
+        return sp.Matrix([[sp.cos(a), -sp.sin(a)], [sp.sin(a), sp.cos(a)]])
+
+    def vel(r):
+        return sp.Matrix([sum(sp.diff(r[k], q[j]) * qd[j] for j in range(n)) for k in range(2)])
+
+    def omega(angle):
+        return sum(sp.diff(angle, q[j]) * qd[j] for j in range(n))
+
+    lumped = sp.Integer(0)
+    per_link = []  # (lambdified point terms, F symbols, LinkModes)
+    p = sp.Matrix([0, 0])
+    tip_angle = sp.Integer(0)  # angle of the previous link's tip frame
+    for i in range(N):
+        hub = arm.hubs[i]
+        md = model.modes[i]
+        sl = model.mode_slice(i)
+        delta = q[sl]
+        # housing of hub i: previous tip frame; hub i: link i's root frame; hub mass at p_i
+        lumped += sp.Rational(1, 2) * hub.housing_inertia * omega(tip_angle) ** 2
+        root = tip_angle + q[i]
+        lumped += sp.Rational(1, 2) * hub.inertia * omega(root) ** 2
+        v = vel(p)
+        lumped += sp.Rational(1, 2) * hub.mass * (v.T * v)[0]
+        F = list(sp.symbols(f"F{i}_0:{md.n}", real=True))
+        w = sum((F[j] * delta[j] for j in range(md.n)), sp.Integer(0))
+        r = p + rot(root) * sp.Matrix([xs, w])
+        vr = vel(r)
+        Tpt = sp.Rational(1, 2) * (vr.T * vr)[0]
+        flat = [e for t in _lagrange_terms(Tpt, q, qd) for e in t]
+        fn = sp.lambdify([q, qd, xs, F], flat, "numpy", cse=True)
+        per_link.append((fn, md, arm.links[i]))
+        wl = sum((float(md.phi_tip[j]) * delta[j] for j in range(md.n)), sp.Integer(0))
+        p = p + rot(root) * sp.Matrix([arm.links[i].length, wl])
+        tip_angle = root + sum((float(md.dphi_tip[j]) * delta[j] for j in range(md.n)), sp.Integer(0))
+    v = vel(p)
+    lumped += sp.Rational(1, 2) * arm.payload.mass * (v.T * v)[0]
+    lumped += sp.Rational(1, 2) * arm.payload.inertia * omega(tip_angle) ** 2
+    lumped_fn = sp.lambdify([q, qd], _lagrange_terms(lumped, q, qd), "numpy")
+
+    xg, wg = np.polynomial.legendre.leggauss(nquad)
+
+    def evaluate(qv: np.ndarray, qdv: np.ndarray):
+        M, c = (np.array(t, dtype=float) for t in lumped_fn(list(qv), list(qdv)))
+        c = c.reshape(-1)
+        for fn, md, link in per_link:
+            L = link.length
+            rho = link.mass / L
+            xq = 0.5 * L * (xg + 1.0)
+            wq = 0.5 * L * wg * rho
+            shapes = md.shape(xq)
+            # all quadrature points at once: each entry broadcast over the points
+            vals = fn(list(qv), list(qdv), xq, list(shapes.T))
+            integ = np.array([wq @ np.broadcast_to(np.asarray(e, dtype=float), xq.shape) for e in vals])
+            M += integ[: n * n].reshape(n, n)
+            c += integ[n * n:]
+        return M, c
+
+    return evaluate
+
+
+def rigid_two_link(arm, theta2: float, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Textbook rigid two-link planar arm (uniform rods; Spong, Hutchinson & Vidyasagar, ch. 7).
+
+    Link i is a uniform rod (centre of mass at l_i / 2, central inertia
+    m l^2 / 12); hub 2's mass sits at l_1, its inertia turns with theta1 +
+    theta2 and its housing with theta1; the payload is at l_2.
+    """
+    (L1, L2), (m1, m2) = [ln.length for ln in arm.links], [ln.mass for ln in arm.links]
+    Ih1, Ih2 = arm.hubs[0].inertia, arm.hubs[1].inertia
+    mh2, Jh2 = arm.hubs[1].mass, arm.hubs[1].housing_inertia
+    mp, Jp = arm.payload.mass, arm.payload.inertia
+    lc2 = L2 / 2
+    I1 = m1 * L1**2 / 3  # rod 1 about the base
+    I2c = m2 * L2**2 / 12
+    c2 = np.cos(theta2)
+    M11 = (Ih1 + Jh2 + I1 + mh2 * L1**2 + Ih2 + I2c + m2 * (L1**2 + lc2**2 + 2 * L1 * lc2 * c2)
+           + Jp + mp * (L1**2 + L2**2 + 2 * L1 * L2 * c2))
+    M12 = Ih2 + I2c + m2 * (lc2**2 + L1 * lc2 * c2) + Jp + mp * (L2**2 + L1 * L2 * c2)
+    M22 = Ih2 + I2c + m2 * lc2**2 + Jp + mp * L2**2
+    H = (m2 * L1 * lc2 + mp * L1 * L2) * np.sin(theta2)
+    c = np.array([-H * (2 * qd[0] * qd[1] + qd[1] ** 2), H * qd[0] ** 2])
+    return np.array([[M11, M12], [M12, M22]]), c

@@ -1,0 +1,231 @@
+"""The assumed-mode model: physical facts against independent oracles."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import ARMS, random_state
+from oracles import rigid_two_link, symbolic_lagrange
+from scipy.integrate import solve_ivp
+
+from flexarm import ArmModel, preset
+
+
+@pytest.fixture(scope="module")
+def symbolic():
+    """Symbolic derivations, built once per arm (sympy is slow)."""
+    cache: dict[str, object] = {}
+
+    def get(name: str):
+        if name not in cache:
+            m = ArmModel(ARMS[name]())
+            cache[name] = (m, symbolic_lagrange(m))
+        return cache[name]
+
+    return get
+
+
+def test_mass_matrix_symmetric_positive_definite(model):
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        q, _ = random_state(model, rng)
+        M = model.mass_matrix(q)
+        np.testing.assert_allclose(M, M.T, rtol=0, atol=1e-15 * np.abs(M).max())
+        assert np.linalg.eigvalsh(M).min() > 0
+
+
+@pytest.mark.parametrize("name", ["quanser-2dsfl", "three-link", "one-link"])
+def test_matches_symbolic_lagrangian(symbolic, name):
+    # A second derivation (sympy, quadrature of the kinetic energy of every point)
+    # agrees to round-off.
+    model, oracle = symbolic(name)
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        q, qd = random_state(model, rng)
+        M_ref, c_ref = oracle(q, qd)
+        np.testing.assert_allclose(model.mass_matrix(q), M_ref, rtol=0, atol=1e-13 * np.abs(M_ref).max())
+        np.testing.assert_allclose(model.bias(q, qd), c_ref, rtol=0, atol=1e-12 * np.abs(c_ref).max())
+
+
+def test_mdot_minus_2c_is_skew(model):
+    # C from the model's c by polarisation (Christoffel form); dM/dt = dM/dq . q' by a
+    # Richardson-extrapolated central difference of M along q' (error ~1e-13 relative).
+    rng = np.random.default_rng(3)
+    q, qd = random_state(model, rng)
+
+    def dM(h):
+        return (model.mass_matrix(q + h * qd) - model.mass_matrix(q - h * qd)) / (2 * h)
+
+    Mdot = (4 * dM(5e-5) - dM(1e-4)) / 3
+    S = Mdot - 2.0 * model.coriolis_matrix(q, qd)
+    assert np.abs(S + S.T).max() < 1e-9 * np.abs(Mdot).max()
+    assert np.abs(S).max() > 1e-3 * np.abs(Mdot).max()  # not trivially zero
+
+
+def test_energy_conserved_without_damping_or_torque():
+    arm = preset("quanser-2dsfl")
+    from dataclasses import replace
+    arm = replace(arm, links=tuple(replace(ln, damping_ratio=0.0) for ln in arm.links))
+    model = ArmModel(arm)
+    rng = np.random.default_rng(4)
+    q0, qd0 = random_state(model, rng)
+    x0 = np.concatenate([q0, qd0])
+    n = model.n_coordinates
+
+    def energy(x):
+        kin, pot = model.energy(x[:n], x[n:])
+        return kin + pot
+
+    sol = solve_ivp(lambda t, x: model.state_derivative(x), (0.0, 1.0), x0, method="DOP853",
+                    rtol=1e-13, atol=1e-13, dense_output=False, t_eval=np.linspace(0, 1, 21))
+    assert sol.success
+    E = np.array([energy(sol.y[:, k]) for k in range(sol.y.shape[1])])
+    assert np.abs(E - E[0]).max() / E[0] < 1e-8
+    # and the arm really moved: the flexible coordinates exchanged energy
+    assert np.ptp(sol.y[n, :]) > 0.1
+
+
+def test_damping_dissipates_at_the_modal_rate():
+    # dE/dt = -q'^T D q' with zero torque: the power identity of the full model
+    model = ArmModel(preset("quanser-2dsfl"))
+    rng = np.random.default_rng(5)
+    q, qd = random_state(model, rng)
+    qdd = model.accelerations(q, qd)
+    def E(t):
+        qq, vv = q + qd * t + 0.5 * qdd * t**2, qd + qdd * t
+        k, p = model.energy(qq, vv)
+        return k + p
+
+    def D(h):
+        return (E(h) - E(-h)) / (2 * h)
+
+    # Richardson-extrapolated central difference: error O(h^4) with omega h ~ 1e-2
+    h = 1e-5
+    dEdt = (4 * D(h / 2) - D(h)) / 3
+    expected = -qd @ model.damping_matrix() @ qd
+    assert abs(dEdt - expected) < 1e-6 * abs(expected) + 1e-9
+
+
+def test_rigid_limit_equals_textbook_two_link_arm():
+    from dataclasses import replace
+    arm = preset("quanser-2dsfl").with_modes(0)
+    arm = replace(arm, hubs=(arm.hubs[0], replace(arm.hubs[1], housing_inertia=0.0007)))
+    model = ArmModel(arm)
+    rng = np.random.default_rng(6)
+    for _ in range(10):
+        q = rng.uniform(-np.pi, np.pi, 2)
+        qd = rng.normal(0, 3, 2)
+        M_ref, c_ref = rigid_two_link(arm, q[1], qd)
+        np.testing.assert_allclose(model.mass_matrix(q), M_ref, rtol=1e-14, atol=1e-16)
+        np.testing.assert_allclose(model.bias(q, qd), c_ref, rtol=1e-12, atol=1e-14)
+
+
+def test_reduced_hub_dynamics_reproduce_the_joint_accelerations(model):
+    rng = np.random.default_rng(7)
+    q, qd = random_state(model, rng)
+    tau = rng.normal(0, 0.5, model.n_links)
+    qdd = model.accelerations(q, qd, tau)
+    P, h = model.reduced_hub_dynamics(q, qd)
+    N = model.n_links
+    np.testing.assert_allclose(P @ qdd[:N] + h, tau, rtol=0, atol=1e-9 * (1 + np.abs(tau).max()))
+    np.testing.assert_allclose(P, P.T, atol=1e-15)
+    assert np.linalg.eigvalsh(P).min() > 0
+
+
+def test_linearisation_equals_finite_differences(model):
+    rng = np.random.default_rng(8)
+    theta = rng.uniform(-np.pi, np.pi, model.n_links)
+    A, B, _, _ = model.linearize(theta)
+    n = model.n_coordinates
+    x0 = np.concatenate([model.configuration(theta), np.zeros(n)])
+    u0 = np.zeros(model.n_links)
+    A_fd = np.zeros_like(A)
+    for k in range(2 * n):
+        h = 1e-6 * max(1.0, abs(x0[k]))
+        e = np.zeros(2 * n)
+        e[k] = h
+        A_fd[:, k] = (model.state_derivative(x0 + e, u0) - model.state_derivative(x0 - e, u0)) / (2 * h)
+    B_fd = np.zeros_like(B)
+    for k in range(model.n_links):
+        e = np.zeros(model.n_links)
+        e[k] = 1e-3
+        B_fd[:, k] = (model.state_derivative(x0, e) - model.state_derivative(x0, -e)) / 2e-3
+    np.testing.assert_allclose(A, A_fd, rtol=0, atol=1e-6 * np.abs(A).max())
+    np.testing.assert_allclose(B, B_fd, rtol=0, atol=1e-8 * np.abs(B).max())
+
+
+def test_python_control_poles_equal_modal_analysis(model):
+    theta = np.linspace(0.2, -0.7, model.n_links)
+    sys = model.state_space(theta)
+    ma = model.modal_analysis(theta)
+    poles = sys.poles()
+    ev = ma.eigenvalues
+    scale = np.abs(ev).max()
+    # the N double rigid-body poles at 0 are defective: their numerical spread is ~sqrt(eps)
+    poles = poles[np.abs(poles) > 1e-6 * scale]
+    flex = ev[np.abs(ev) > 1e-6 * scale]
+    assert ev.size - flex.size == 2 * model.n_links
+    order = lambda z: z[np.lexsort((z.real, z.imag))]  # noqa: E731
+    np.testing.assert_allclose(order(poles), order(flex), rtol=1e-9)
+    assert sys.ninputs == model.n_links and sys.nstates == 2 * model.n_coordinates
+
+
+def test_free_joint_frequencies_are_undamped_poles():
+    from dataclasses import replace
+    arm = preset("quanser-2dsfl")
+    arm = replace(arm, links=tuple(replace(ln, damping_ratio=0.0) for ln in arm.links))
+    model = ArmModel(arm)
+    sys = model.state_space([0.0, 0.5])
+    poles = sys.poles()
+    f = np.sort(np.abs(poles[poles.imag > 1e-3])) / (2 * np.pi)
+    np.testing.assert_allclose(f, model.modal_analysis([0.0, 0.5]).free_joints_hz, rtol=1e-9)
+
+
+def test_outputs_kinematics_consistent():
+    model = ArmModel(preset("quanser-2dsfl"))
+    arm = model.arm
+    out = model.outputs(np.zeros(model.n_coordinates))
+    np.testing.assert_allclose(out["tip_position"][-1], [arm.links[0].length + arm.links[1].length, 0],
+                               atol=1e-15)
+    rng = np.random.default_rng(9)
+    q, qd = random_state(model, rng)
+    qdd = model.accelerations(q, qd, [0.3, -0.1])
+    o = model.outputs(q, qd, qdd)
+    h = 1e-4
+
+    def pos(t):
+        return model.outputs(q + qd * t + 0.5 * qdd * t**2)["tip_position"]
+
+    # Richardson-extrapolated central differences along the path (error O(h^4))
+    def d1(h):
+        return (pos(h) - pos(-h)) / (2 * h)
+
+    def d2(h):
+        return (pos(h) - 2 * pos(0.0) + pos(-h)) / h**2
+
+    vel_fd = (4 * d1(h / 2) - d1(h)) / 3
+    acc_fd = (4 * d2(h / 2) - d2(h)) / 3
+    np.testing.assert_allclose(o["tip_velocity"], vel_fd, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(o["tip_acceleration"], acc_fd, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(o["tip_angle"], o["hub_angle"] + o["tip_deflection_angle"])
+    # gauge deflection angle: alpha_gauge = (2/3)(L/T) eps (the rig's conversion)
+    L = np.array([ln.length for ln in arm.links])
+    T = np.array([ln.thickness for ln in arm.links])
+    np.testing.assert_allclose(o["gauge_deflection_angle"], 2 / 3 * L / T * o["root_strain"])
+
+
+def test_static_tip_load_gauge_reads_deflection_angle():
+    # A tip force F on a clamped massless-tip cantilever: w(l) = F l^3/(3 EI),
+    # w''(0) = F l / EI, so alpha_gauge = (l/3) w''(0) = w(l)/l = alpha exactly (the
+    # rig's calibration). Solve K delta = Phi(l) F for a one-link arm with many modes.
+    from flexarm import Arm, Hub, Link
+    model = ArmModel(Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=2.0, modes=8),),
+                         hubs=(Hub(inertia=0.01),)))
+    phi_l = model.data.phi_tip[0, :8]
+    delta = phi_l * 1.0 / model.data.stiffness[1:]
+    q = np.concatenate([[0.0], delta])
+    o = model.outputs(q)
+    # the modal series of a point load converges as sum 1/lambda_k^4: 8 modes leave ~1e-4
+    assert abs(o["tip_deflection"][0] / (0.3**3 / (3 * 2.0)) - 1) < 2e-4
+    # curvature converges slowly in modes (w'' of a point load): a few per cent with 8
+    assert abs(o["gauge_deflection_angle"][0] / o["tip_deflection_angle"][0] - 1) < 0.03
