@@ -12,11 +12,16 @@ def three_link_arm() -> Arm:
     """An arbitrary 3-link arm with hub masses, housings and 1-2 modes per link."""
     return Arm(
         name="three-link",
-        links=(Link(length=0.5, mass=0.4, flexural_rigidity=12.0, modes=2, damping_ratio=0.02),
-               Link(length=0.35, mass=0.2, flexural_rigidity=3.0, modes=1, damping_ratio=0.01),
-               Link(length=0.25, mass=0.1, flexural_rigidity=0.8, modes=2, damping_ratio=0.0)),
-        hubs=(Hub(inertia=0.05), Hub(inertia=0.004, mass=0.6, housing_inertia=0.002),
-              Hub(inertia=0.001, mass=0.3, housing_inertia=0.0005)),
+        links=(
+            Link(length=0.5, mass=0.4, flexural_rigidity=12.0, modes=2, damping_ratio=0.02),
+            Link(length=0.35, mass=0.2, flexural_rigidity=3.0, modes=1, damping_ratio=0.01),
+            Link(length=0.25, mass=0.1, flexural_rigidity=0.8, modes=2, damping_ratio=0.0),
+        ),
+        hubs=(
+            Hub(inertia=0.05),
+            Hub(inertia=0.004, mass=0.6, housing_inertia=0.002),
+            Hub(inertia=0.001, mass=0.3, housing_inertia=0.0005),
+        ),
         payload=Payload(mass=0.12, inertia=2e-5),
     )
 
@@ -25,8 +30,11 @@ ARMS = {
     "quanser-2dsfl": lambda: preset("quanser-2dsfl"),
     "quanser-3modes": lambda: preset("quanser-2dsfl").with_modes(3),
     "three-link": three_link_arm,
-    "one-link": lambda: Arm(links=(Link(length=0.4, mass=0.3, flexural_rigidity=5.0, modes=3),),
-                            hubs=(Hub(inertia=0.02),), payload=Payload(mass=0.05, inertia=1e-5)),
+    "one-link": lambda: Arm(
+        links=(Link(length=0.4, mass=0.3, flexural_rigidity=5.0, modes=3),),
+        hubs=(Hub(inertia=0.02),),
+        payload=Payload(mass=0.05, inertia=1e-5),
+    ),
 }
 
 

@@ -25,8 +25,9 @@ def _lagrange_terms(T: sp.Expr, q: list[sp.Symbol], qd: list[sp.Symbol]):
     n = len(q)
     grad_qd = [sp.diff(T, v) for v in qd]
     M = sp.Matrix(n, n, lambda a, b: sp.diff(grad_qd[a], qd[b]))
-    c = sp.Matrix([sum(sp.diff(grad_qd[a], q[k]) * qd[k] for k in range(n)) - sp.diff(T, q[a])
-                   for a in range(n)])
+    c = sp.Matrix(
+        [sum(sp.diff(grad_qd[a], q[k]) * qd[k] for k in range(n)) - sp.diff(T, q[a]) for a in range(n)]
+    )
     return M, c
 
 
@@ -94,7 +95,7 @@ def symbolic_lagrange(model: ArmModel, nquad: int = 48) -> Oracle:
             vals = fn(list(qv), list(qdv), xq, list(shapes.T))
             integ = np.array([wq @ np.broadcast_to(np.asarray(e, dtype=float), xq.shape) for e in vals])
             M += integ[: n * n].reshape(n, n)
-            c += integ[n * n:]
+            c += integ[n * n :]
         return M, c
 
     return evaluate
@@ -115,8 +116,17 @@ def rigid_two_link(arm, theta2: float, qd: np.ndarray) -> tuple[np.ndarray, np.n
     I1 = m1 * L1**2 / 3  # rod 1 about the base
     I2c = m2 * L2**2 / 12
     c2 = np.cos(theta2)
-    M11 = (Ih1 + Jh2 + I1 + mh2 * L1**2 + Ih2 + I2c + m2 * (L1**2 + lc2**2 + 2 * L1 * lc2 * c2)
-           + Jp + mp * (L1**2 + L2**2 + 2 * L1 * L2 * c2))
+    M11 = (
+        Ih1
+        + Jh2
+        + I1
+        + mh2 * L1**2
+        + Ih2
+        + I2c
+        + m2 * (L1**2 + lc2**2 + 2 * L1 * lc2 * c2)
+        + Jp
+        + mp * (L1**2 + L2**2 + 2 * L1 * L2 * c2)
+    )
     M12 = Ih2 + I2c + m2 * (lc2**2 + L1 * lc2 * c2) + Jp + mp * (L2**2 + L1 * L2 * c2)
     M22 = Ih2 + I2c + m2 * lc2**2 + Jp + mp * L2**2
     H = (m2 * L1 * lc2 + mp * L1 * L2) * np.sin(theta2)

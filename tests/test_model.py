@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import ARMS, random_state
-from oracles import rigid_two_link, symbolic_lagrange
 from scipy.integrate import solve_ivp
 
+from conftest import ARMS, random_state
 from flexarm import ArmModel, preset
+from oracles import rigid_two_link, symbolic_lagrange
 
 
 @pytest.fixture(scope="module")
@@ -65,6 +65,7 @@ def test_mdot_minus_2c_is_skew(model):
 def test_energy_conserved_without_damping_or_torque():
     arm = preset("quanser-2dsfl")
     from dataclasses import replace
+
     arm = replace(arm, links=tuple(replace(ln, damping_ratio=0.0) for ln in arm.links))
     model = ArmModel(arm)
     rng = np.random.default_rng(4)
@@ -76,8 +77,16 @@ def test_energy_conserved_without_damping_or_torque():
         kin, pot = model.energy(x[:n], x[n:])
         return kin + pot
 
-    sol = solve_ivp(lambda t, x: model.state_derivative(x), (0.0, 1.0), x0, method="DOP853",
-                    rtol=1e-13, atol=1e-13, dense_output=False, t_eval=np.linspace(0, 1, 21))
+    sol = solve_ivp(
+        lambda t, x: model.state_derivative(x),
+        (0.0, 1.0),
+        x0,
+        method="DOP853",
+        rtol=1e-13,
+        atol=1e-13,
+        dense_output=False,
+        t_eval=np.linspace(0, 1, 21),
+    )
     assert sol.success
     E = np.array([energy(sol.y[:, k]) for k in range(sol.y.shape[1])])
     assert np.abs(E - E[0]).max() / E[0] < 1e-8
@@ -91,6 +100,7 @@ def test_damping_dissipates_at_the_modal_rate():
     rng = np.random.default_rng(5)
     q, qd = random_state(model, rng)
     qdd = model.accelerations(q, qd)
+
     def E(t):
         qq, vv = q + qd * t + 0.5 * qdd * t**2, qd + qdd * t
         k, p = model.energy(qq, vv)
@@ -108,6 +118,7 @@ def test_damping_dissipates_at_the_modal_rate():
 
 def test_rigid_limit_equals_textbook_two_link_arm():
     from dataclasses import replace
+
     arm = preset("quanser-2dsfl").with_modes(0)
     arm = replace(arm, hubs=(arm.hubs[0], replace(arm.hubs[1], housing_inertia=0.0007)))
     model = ArmModel(arm)
@@ -172,6 +183,7 @@ def test_python_control_poles_equal_modal_analysis(model):
 
 def test_free_joint_frequencies_are_undamped_poles():
     from dataclasses import replace
+
     arm = preset("quanser-2dsfl")
     arm = replace(arm, links=tuple(replace(ln, damping_ratio=0.0) for ln in arm.links))
     model = ArmModel(arm)
@@ -185,8 +197,9 @@ def test_outputs_kinematics_consistent():
     model = ArmModel(preset("quanser-2dsfl"))
     arm = model.arm
     out = model.outputs(np.zeros(model.n_coordinates))
-    np.testing.assert_allclose(out["tip_position"][-1], [arm.links[0].length + arm.links[1].length, 0],
-                               atol=1e-15)
+    np.testing.assert_allclose(
+        out["tip_position"][-1], [arm.links[0].length + arm.links[1].length, 0], atol=1e-15
+    )
     rng = np.random.default_rng(9)
     q, qd = random_state(model, rng)
     qdd = model.accelerations(q, qd, [0.3, -0.1])
@@ -219,8 +232,10 @@ def test_static_tip_load_gauge_reads_deflection_angle():
     # w''(0) = F l / EI, so alpha_gauge = (l/3) w''(0) = w(l)/l = alpha exactly (the
     # rig's calibration). Solve K delta = Phi(l) F for a one-link arm with many modes.
     from flexarm import Arm, Hub, Link
-    model = ArmModel(Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=2.0, modes=8),),
-                         hubs=(Hub(inertia=0.01),)))
+
+    model = ArmModel(
+        Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=2.0, modes=8),), hubs=(Hub(inertia=0.01),))
+    )
     phi_l = model.data.phi_tip[0, :8]
     delta = phi_l * 1.0 / model.data.stiffness[1:]
     q = np.concatenate([[0.0], delta])

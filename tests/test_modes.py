@@ -64,8 +64,11 @@ def loaded():
 def test_modes_orthonormal_with_tip_load(loaded):
     eye = np.eye(loaded.n)
     np.testing.assert_allclose(loaded.generalised_mass() / loaded.mass, eye, atol=1e-12)
-    np.testing.assert_allclose(loaded.stiffness_matrix() / (loaded.mass * loaded.omega[:, None]
-                                                            * loaded.omega[None, :]), eye, atol=1e-10)
+    np.testing.assert_allclose(
+        loaded.stiffness_matrix() / (loaded.mass * loaded.omega[:, None] * loaded.omega[None, :]),
+        eye,
+        atol=1e-10,
+    )
 
 
 def test_boundary_conditions_hold(loaded):
@@ -75,10 +78,18 @@ def test_boundary_conditions_hold(loaded):
     for d in (0, 1):
         assert np.all(np.abs(loaded.shape(0.0, d)) < 1e-12 * scale * l ** (3 - d))
     # each residual is relative to the size of the third derivative (the largest term)
-    np.testing.assert_allclose(EI * loaded.shape(l, 2), w2 * loaded.tip_inertia * loaded.shape(l, 1),
-                               rtol=1e-10, atol=1e-12 * EI * scale * l)
-    np.testing.assert_allclose(EI * loaded.shape(l, 3), -w2 * loaded.tip_mass * loaded.shape(l, 0),
-                               rtol=1e-10, atol=1e-12 * EI * scale)
+    np.testing.assert_allclose(
+        EI * loaded.shape(l, 2),
+        w2 * loaded.tip_inertia * loaded.shape(l, 1),
+        rtol=1e-10,
+        atol=1e-12 * EI * scale * l,
+    )
+    np.testing.assert_allclose(
+        EI * loaded.shape(l, 3),
+        -w2 * loaded.tip_mass * loaded.shape(l, 0),
+        rtol=1e-10,
+        atol=1e-12 * EI * scale,
+    )
 
 
 def test_frequencies_agree_with_rayleigh_ritz(loaded):

@@ -70,7 +70,7 @@ class ArmData(NamedTuple):
     payload_inertia: float  # kg m^2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _add_sym_outer(M: FloatArray, x: FloatArray, y: FloatArray, s: float) -> None:
     """M += s (x y^T + y x^T)."""
     n = x.shape[0]
@@ -79,10 +79,19 @@ def _add_sym_outer(M: FloatArray, x: FloatArray, y: FloatArray, s: float) -> Non
             M[r, c] += s * (x[r] * y[c] + y[r] * x[c])
 
 
-@njit(cache=True)
-def mass_and_bias(d: ArmData, q: FloatArray, qd: FloatArray, M: FloatArray, c: FloatArray,
-                  tip_J: FloatArray, tip_gamma: FloatArray, tip_pos: FloatArray,
-                  tip_angle_vec: FloatArray) -> None:
+@njit(cache=True, error_model="numpy", inline="always")
+def mass_and_bias(
+    d: ArmData,
+    q: FloatArray,
+    qd: FloatArray,
+    M: FloatArray,
+    c: FloatArray,
+    tip_J: FloatArray,
+    tip_gamma: FloatArray,
+    tip_pos: FloatArray,
+    tip_angle_vec: FloatArray,
+    scratch: FloatArray,
+) -> None:
     """Fill the mass matrix and the velocity-product (Coriolis/centrifugal) vector.
 
     Parameters
@@ -103,18 +112,22 @@ def mass_and_bias(d: ArmData, q: FloatArray, qd: FloatArray, M: FloatArray, c: F
         Tip positions in the base frame, m.
     tip_angle_vec : (N, n), out
         Each link's tip-frame angle as a row: angle = tip_angle_vec[i] . q.
+    scratch : (4, n)
+        Workspace (overwritten).
     """
     n = q.shape[0]
     N = d.length.shape[0]
     M[:, :] = 0.0
     c[:] = 0.0
-    Jp = np.zeros((2, n))
+    Jp = scratch[0:2]
+    a = scratch[2]
+    tmp = scratch[3]
+    Jp[:, :] = 0.0
+    a[:] = 0.0
     gx = 0.0
     gy = 0.0
     px = 0.0
     py = 0.0
-    a = np.zeros(n)
-    tmp = np.zeros(n)
     ang = 0.0
     for i in range(N):
         # housing of hub i turns with link i-1's tip frame: a is that frame now
@@ -166,8 +179,12 @@ def mass_and_bias(d: ArmData, q: FloatArray, qd: FloatArray, M: FloatArray, c: F
         I2 = d.second_moment[i] + quad
         for r in range(n):
             for s in range(n):
-                M[r, s] += (m * (Jp[0, r] * Jp[0, s] + Jp[1, r] * Jp[1, s])
-                            + tmp[r] * a[s] + a[r] * tmp[s] + I2 * a[r] * a[s])
+                M[r, s] += (
+                    m * (Jp[0, r] * Jp[0, s] + Jp[1, r] * Jp[1, s])
+                    + tmp[r] * a[s]
+                    + a[r] * tmp[s]
+                    + I2 * a[r] * a[s]
+                )
         for j in range(k):
             col = o + j
             vj = d.v[i, j]
@@ -229,7 +246,7 @@ def mass_and_bias(d: ArmData, q: FloatArray, qd: FloatArray, M: FloatArray, c: F
         c[r] += mp * (Jp[0, r] * gx + Jp[1, r] * gy)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def cholesky_solve(M: FloatArray, b: FloatArray, L: FloatArray, out: FloatArray) -> None:
     """Solve M out = b for symmetric positive definite M (L is an (n, n) workspace)."""
     n = b.shape[0]
@@ -271,23 +288,33 @@ class Workspace(NamedTuple):
     tip_gamma: FloatArray
     tip_pos: FloatArray
     tip_angle_vec: FloatArray
+    scratch: FloatArray
 
 
 def make_workspace(n_links: int, n: int) -> Workspace:
     """Scratch arrays for an arm with ``n_links`` links and ``n`` coordinates."""
-    return Workspace(np.zeros((n, n)), np.zeros(n), np.zeros(n), np.zeros((n, n)),
-                     np.zeros((n_links, 2, n)), np.zeros((n_links, 2)), np.zeros((n_links, 2)),
-                     np.zeros((n_links, n)))
+    return Workspace(
+        np.zeros((n, n)),
+        np.zeros(n),
+        np.zeros(n),
+        np.zeros((n, n)),
+        np.zeros((n_links, 2, n)),
+        np.zeros((n_links, 2)),
+        np.zeros((n_links, 2)),
+        np.zeros((n_links, n)),
+        np.zeros((4, n)),
+    )
 
 
-@njit(cache=True)
-def accelerations(d: ArmData, q: FloatArray, qd: FloatArray, tau: FloatArray,
-                  ws: Workspace, qdd: FloatArray) -> None:
+@njit(cache=True, error_model="numpy", inline="always")
+def accelerations(
+    d: ArmData, q: FloatArray, qd: FloatArray, tau: FloatArray, ws: Workspace, qdd: FloatArray
+) -> None:
     """q'' from M q'' = [tau; 0] - c - K q - D q' (the right-hand side of the model).
 
     ``tau`` (N,) are the joint torques, N m. ``qdd`` (n,) is written.
     """
-    mass_and_bias(d, q, qd, ws.M, ws.c, ws.tip_J, ws.tip_gamma, ws.tip_pos, ws.tip_angle_vec)
+    mass_and_bias(d, q, qd, ws.M, ws.c, ws.tip_J, ws.tip_gamma, ws.tip_pos, ws.tip_angle_vec, ws.scratch)
     n = q.shape[0]
     N = tau.shape[0]
     for r in range(n):
@@ -297,9 +324,8 @@ def accelerations(d: ArmData, q: FloatArray, qd: FloatArray, tau: FloatArray,
     cholesky_solve(ws.M, ws.f, ws.L, qdd)
 
 
-@njit(cache=True)
-def state_derivative(d: ArmData, x: FloatArray, tau: FloatArray, ws: Workspace,
-                     dx: FloatArray) -> None:
+@njit(cache=True, error_model="numpy")
+def state_derivative(d: ArmData, x: FloatArray, tau: FloatArray, ws: Workspace, dx: FloatArray) -> None:
     """dx/dt for the state x = [q; q'] (2n,)."""
     n = x.shape[0] // 2
     q = x[:n]

@@ -10,6 +10,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 import numpy as np
 
@@ -25,16 +26,19 @@ DEFAULT_PRESET = "quanser-2dsfl"
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2
+    def error(self, message: str) -> NoReturn:  # one line, exit 2
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def _add_arm_source(p: argparse.ArgumentParser) -> None:
-    p.add_argument("config", nargs="?", metavar="CONFIG.toml",
-                   help="an arm as a TOML file (see `flexarm params`)")
-    p.add_argument("--preset", metavar="NAME",
-                   help=f"a named arm instead of a file: {', '.join(PRESETS)} "
-                        f"(default {DEFAULT_PRESET})")
+    p.add_argument(
+        "config", nargs="?", metavar="CONFIG.toml", help="an arm as a TOML file (see `flexarm params`)"
+    )
+    p.add_argument(
+        "--preset",
+        metavar="NAME",
+        help=f"a named arm instead of a file: {', '.join(PRESETS)} (default {DEFAULT_PRESET})",
+    )
 
 
 def _arm_from_args(args: argparse.Namespace) -> tuple[Arm, str]:
@@ -53,9 +57,10 @@ def _cmd_params(args: argparse.Namespace) -> int:
     else:
         name = args.preset or DEFAULT_PRESET
         arm = preset(name)
-        text = (f"# flexarm arm '{name}': edit and load with `flexarm modes THIS.toml`.\n"
-                "# SI units throughout; each value's source is beside it.\n"
-                + arm.to_toml(preset_comments(name)))
+        text = (
+            f"# flexarm arm '{name}': edit and load with `flexarm modes THIS.toml`.\n"
+            "# SI units throughout; each value's source is beside it.\n" + arm.to_toml(preset_comments(name))
+        )
     sys.stdout.write(text)
     return 0
 
@@ -75,9 +80,14 @@ def _cmd_modes(args: argparse.Namespace) -> int:
     result = {
         "arm": source,
         "theta_rad": theta.tolist(),
-        "links": [{"frequencies_hz": md.frequencies_hz.tolist(),
-                   "tip_mass_kg": md.tip_mass, "tip_inertia_kg_m2": md.tip_inertia}
-                  for md in model.modes],
+        "links": [
+            {
+                "frequencies_hz": md.frequencies_hz.tolist(),
+                "tip_mass_kg": md.tip_mass,
+                "tip_inertia_kg_m2": md.tip_inertia,
+            }
+            for md in model.modes
+        ],
         "locked_joints_hz": ma.locked_joints_hz.tolist(),
         "free_joints_hz": ma.free_joints_hz.tolist(),
     }
@@ -100,18 +110,29 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"flexarm {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
-    pp = sub.add_parser("params", help="print an arm's parameters as an editable TOML file",
-                        description="Print an arm as TOML (SI units), with each preset value's source.")
+    pp = sub.add_parser(
+        "params",
+        help="print an arm's parameters as an editable TOML file",
+        description="Print an arm as TOML (SI units), with each preset value's source.",
+    )
     _add_arm_source(pp)
     pp.set_defaults(func=_cmd_params)
 
-    pm = sub.add_parser("modes", help="mode frequencies of each link and of the coupled arm (Hz)",
-                        description="Each link's clamped-mass mode frequencies, and the coupled "
-                                    "arm's natural frequencies about theta1 = 0, theta2 = RAD with "
-                                    "the joints locked and free (rigid-body zeros left out). Hz.")
+    pm = sub.add_parser(
+        "modes",
+        help="mode frequencies of each link and of the coupled arm (Hz)",
+        description="Each link's clamped-mass mode frequencies, and the coupled "
+        "arm's natural frequencies about theta1 = 0, theta2 = RAD with "
+        "the joints locked and free (rigid-body zeros left out). Hz.",
+    )
     _add_arm_source(pm)
-    pm.add_argument("--theta2", default=0.0, type=float, metavar="RAD",
-                    help="joint 2 angle of the configuration, rad (default 0)")
+    pm.add_argument(
+        "--theta2",
+        default=0.0,
+        type=float,
+        metavar="RAD",
+        help="joint 2 angle of the configuration, rad (default 0)",
+    )
     pm.add_argument("--json", action="store_true", help="print JSON instead of a table")
     pm.set_defaults(func=_cmd_modes)
     return p

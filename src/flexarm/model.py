@@ -180,14 +180,25 @@ class ArmModel:
         L = np.array([ln.length for ln in arm.links])
         m = np.array([ln.mass for ln in arm.links])
         return K_.ArmData(
-            n_modes=nm, offset=offset, length=L, mass=m,
-            first_moment=m * L / 2.0, second_moment=m * L**2 / 3.0,
-            phi_tip=phi_tip, dphi_tip=dphi_tip, ddphi_root=ddphi, v=v, w=w, mphi=mphi,
-            stiffness=stiff, damping=damp,
+            n_modes=nm,
+            offset=offset,
+            length=L,
+            mass=m,
+            first_moment=m * L / 2.0,
+            second_moment=m * L**2 / 3.0,
+            phi_tip=phi_tip,
+            dphi_tip=dphi_tip,
+            ddphi_root=ddphi,
+            v=v,
+            w=w,
+            mphi=mphi,
+            stiffness=stiff,
+            damping=damp,
             hub_inertia=np.array([h.inertia for h in arm.hubs]),
             hub_mass=np.array([h.mass for h in arm.hubs]),
             housing_inertia=np.array([h.housing_inertia for h in arm.hubs]),
-            payload_mass=float(arm.payload.mass), payload_inertia=float(arm.payload.inertia),
+            payload_mass=float(arm.payload.mass),
+            payload_inertia=float(arm.payload.inertia),
         )
 
     # ------------------------------------------------------------- dynamics
@@ -196,8 +207,18 @@ class ArmModel:
 
     def _eval(self, q: ArrayLike | None, qd: ArrayLike | None = None) -> K_.Workspace:
         ws = self._ws
-        K_.mass_and_bias(self.data, self._q(q), self._q(qd, "qd"), ws.M, ws.c, ws.tip_J,
-                         ws.tip_gamma, ws.tip_pos, ws.tip_angle_vec)
+        K_.mass_and_bias(
+            self.data,
+            self._q(q),
+            self._q(qd, "qd"),
+            ws.M,
+            ws.c,
+            ws.tip_J,
+            ws.tip_gamma,
+            ws.tip_pos,
+            ws.tip_angle_vec,
+            ws.scratch,
+        )
         return ws
 
     def mass_matrix(self, q: ArrayLike | None = None) -> FloatArray:
@@ -225,8 +246,7 @@ class ArmModel:
             for i in range(n):
                 if qdv[i] == 0.0:
                     continue
-                gamma_ij = 0.5 * (self.bias(qv, eye[i] + eye[j]) - base[i] - base[j]) \
-                    if i != j else base[i]
+                gamma_ij = 0.5 * (self.bias(qv, eye[i] + eye[j]) - base[i] - base[j]) if i != j else base[i]
                 C[:, j] += gamma_ij * qdv[i]
         return C
 
@@ -238,12 +258,14 @@ class ArmModel:
         """D, shape (n, n): diag(2 zeta omega m) on the modes, 0 on the joints, N s/m."""
         return np.diag(self.data.damping)
 
-    def accelerations(self, q: ArrayLike | None, qd: ArrayLike | None = None,
-                      tau: ArrayLike | None = None) -> FloatArray:
+    def accelerations(
+        self, q: ArrayLike | None, qd: ArrayLike | None = None, tau: ArrayLike | None = None
+    ) -> FloatArray:
         """q'' (n,) from the equations of motion, given joint torques ``tau`` (N,), N m."""
         out = np.empty(self.n_coordinates)
-        K_.accelerations(self.data, self._q(q), self._q(qd, "qd"),
-                         _as_vector("tau", tau, self.n_links), self._ws, out)
+        K_.accelerations(
+            self.data, self._q(q), self._q(qd, "qd"), _as_vector("tau", tau, self.n_links), self._ws, out
+        )
         return out
 
     def state_derivative(self, x: ArrayLike, tau: ArrayLike | None = None) -> FloatArray:
@@ -259,8 +281,9 @@ class ArmModel:
         M = self.mass_matrix(qv)
         return 0.5 * float(qdv @ M @ qdv), 0.5 * float(np.sum(self.data.stiffness * qv**2))
 
-    def reduced_hub_dynamics(self, q: ArrayLike | None,
-                             qd: ArrayLike | None = None) -> tuple[FloatArray, FloatArray]:
+    def reduced_hub_dynamics(
+        self, q: ArrayLike | None, qd: ArrayLike | None = None
+    ) -> tuple[FloatArray, FloatArray]:
         """P(q) and h(q, q') of P theta'' + h = tau (paper eqs. 4-8), exactly.
 
         P = M11 - M12 M22^-1 M21 (Schur complement) and
@@ -284,8 +307,9 @@ class ArmModel:
         return M11 - M12 @ X[:, :N], c[:N] - M12 @ X[:, N]
 
     # ------------------------------------------------------------- outputs
-    def outputs(self, q: ArrayLike | None, qd: ArrayLike | None = None,
-                qdd: ArrayLike | None = None) -> dict[str, FloatArray]:
+    def outputs(
+        self, q: ArrayLike | None, qd: ArrayLike | None = None, qdd: ArrayLike | None = None
+    ) -> dict[str, FloatArray]:
         """Physical outputs of DESIGN section 2 at one state.
 
         Parameters
@@ -339,8 +363,9 @@ class ArmModel:
             out["tip_angle_acceleration"] = acc
         return out
 
-    def output_matrix(self, outputs: Sequence[str] = ("hub_angle", "tip_deflection_angle")
-                      ) -> tuple[FloatArray, list[str]]:
+    def output_matrix(
+        self, outputs: Sequence[str] = ("hub_angle", "tip_deflection_angle")
+    ) -> tuple[FloatArray, list[str]]:
         """Rows over q that give linear outputs, and their names.
 
         Every output of :data:`OUTPUTS` is linear in q. Returns ``C_q`` of
@@ -351,6 +376,7 @@ class ArmModel:
         for name in outputs:
             if name not in OUTPUTS:
                 from .errors import unknown_choice
+
                 raise unknown_choice("output", name, OUTPUTS)
             for i in range(N):
                 r = np.zeros(n)
@@ -367,8 +393,7 @@ class ArmModel:
                 elif name == "root_strain":
                     t = self.arm.links[i].thickness
                     if t is None:
-                        raise ConfigError(
-                            f"links[{i}].thickness is not set: root_strain needs it (m)")
+                        raise ConfigError(f"links[{i}].thickness is not set: root_strain needs it (m)")
                     r[sl] = t / 2.0 * d.ddphi_root[i, :k]
                 rows.append(r)
                 names.append(f"{name}{i + 1}")
@@ -381,9 +406,9 @@ class ArmModel:
         q[: self.n_links] = _as_vector("theta", theta, self.n_links)
         return q
 
-    def linearize(self, theta: ArrayLike | None = None,
-                  outputs: Sequence[str] = ("hub_angle", "tip_deflection_angle")
-                  ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    def linearize(
+        self, theta: ArrayLike | None = None, outputs: Sequence[str] = ("hub_angle", "tip_deflection_angle")
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """(A, B, C, D) about the equilibrium at joint angles ``theta`` (paper eq. 3).
 
         With no gravity every configuration with straight links, at rest and
@@ -398,29 +423,38 @@ class ArmModel:
         q0 = self.configuration(theta)
         n, N = self.n_coordinates, self.n_links
         M = self.mass_matrix(q0)
-        Minv_K = np.linalg.solve(M, np.column_stack([self.stiffness_matrix(), self.damping_matrix(),
-                                                     np.eye(n)[:, :N]]))
+        Minv_K = np.linalg.solve(
+            M, np.column_stack([self.stiffness_matrix(), self.damping_matrix(), np.eye(n)[:, :N]])
+        )
         A = np.zeros((2 * n, 2 * n))
         A[:n, n:] = np.eye(n)
         A[n:, :n] = -Minv_K[:, :n]
-        A[n:, n:] = -Minv_K[:, n: 2 * n]
+        A[n:, n:] = -Minv_K[:, n : 2 * n]
         B = np.zeros((2 * n, N))
-        B[n:] = Minv_K[:, 2 * n:]
+        B[n:] = Minv_K[:, 2 * n :]
         Cq, _ = self.output_matrix(outputs)
         C = np.hstack([Cq, np.zeros_like(Cq)])
         return A, B, C, np.zeros((C.shape[0], N))
 
-    def state_space(self, theta: ArrayLike | None = None,
-                    outputs: Sequence[str] = ("hub_angle", "tip_deflection_angle")) -> Any:
+    def state_space(
+        self, theta: ArrayLike | None = None, outputs: Sequence[str] = ("hub_angle", "tip_deflection_angle")
+    ) -> Any:
         """The linearisation as a named ``control.StateSpace`` (input: joint torques, N m)."""
         import control
 
         A, B, C, D = self.linearize(theta, outputs)
         names = self.coordinate_names
         _, out_names = self.output_matrix(outputs)
-        return control.ss(A, B, C, D, states=names + [f"{s}_dot" for s in names],
-                          inputs=[f"tau{i + 1}" for i in range(self.n_links)],
-                          outputs=out_names, name=self.arm.name)
+        return control.ss(
+            A,
+            B,
+            C,
+            D,
+            states=names + [f"{s}_dot" for s in names],
+            inputs=[f"tau{i + 1}" for i in range(self.n_links)],
+            outputs=out_names,
+            name=self.arm.name,
+        )
 
     def modal_analysis(self, theta: ArrayLike | None = None) -> ModalAnalysis:
         """Natural frequencies about joint angles ``theta`` (rad), joints locked and free.
@@ -443,8 +477,7 @@ class ArmModel:
         order = np.argsort(lam)
         lam, vec = lam[order][N:], vec[:, order][:, N:]
         Z, I_ = np.zeros((n, n)), np.eye(n)
-        ev = scipy.linalg.eig(np.block([[Z, I_], [-Kf, -Df]]), np.block([[I_, Z], [Z, M]]),
-                              right=False)
+        ev = scipy.linalg.eig(np.block([[Z, I_], [-Kf, -Df]]), np.block([[I_, Z], [Z, M]]), right=False)
         ev = ev[np.argsort(ev.imag, kind="stable")]
         # flexible modes: upper half-plane, sorted by frequency
         upper = ev[ev.imag > 1e-9 * max(1.0, float(np.max(np.abs(ev))))]
@@ -453,5 +486,7 @@ class ArmModel:
         return ModalAnalysis(
             locked_joints_hz=np.sqrt(np.clip(lam_locked, 0, None)) / (2 * np.pi),
             free_joints_hz=np.sqrt(np.clip(lam, 0, None)) / (2 * np.pi),
-            free_joints_shapes=vec, eigenvalues=ev, damping_ratios=zeta,
+            free_joints_shapes=vec,
+            eigenvalues=ev,
+            damping_ratios=zeta,
         )

@@ -183,8 +183,11 @@ class LinkModes:
 
     def generalised_mass(self) -> FloatArray:
         """int rho phi phi^T + M_L phi(l) phi(l)^T + J_L phi'(l) phi'(l)^T, kg; = m I."""
-        return (self.mass_matrix + self.tip_mass * np.outer(self.phi_tip, self.phi_tip)
-                + self.tip_inertia * np.outer(self.dphi_tip, self.dphi_tip))
+        return (
+            self.mass_matrix
+            + self.tip_mass * np.outer(self.phi_tip, self.phi_tip)
+            + self.tip_inertia * np.outer(self.dphi_tip, self.dphi_tip)
+        )
 
     def stiffness_matrix(self) -> FloatArray:
         """int EI phi'' phi''^T dx by quadrature, N/m; = m diag(omega^2)."""
@@ -193,8 +196,9 @@ class LinkModes:
         return self.EI * self.length * (d2.T * _WQ) @ d2
 
 
-def link_modes(length: float, mass: float, EI: float, n: int,
-               tip_mass: float = 0.0, tip_inertia: float = 0.0) -> LinkModes:
+def link_modes(
+    length: float, mass: float, EI: float, n: int, tip_mass: float = 0.0, tip_inertia: float = 0.0
+) -> LinkModes:
     """The first ``n`` clamped-mass modes of a uniform link.
 
     Parameters
@@ -222,7 +226,9 @@ def link_modes(length: float, mass: float, EI: float, n: int,
         coeffs[m] = vt[-1]
     # values on the quadrature grid, then normalisation to generalised mass m
     xi = _XQ
-    phi = np.stack([_basis(lm, xi, 0) @ coeffs[m] for m, lm in enumerate(lam)], axis=-1) if n else np.zeros((xi.size, 0))
+    phi = np.zeros((xi.size, n))
+    for m, lm in enumerate(lam):
+        phi[:, m] = _basis(lm, xi, 0) @ coeffs[m]
     tip = np.array([_basis(lm, 1.0, 0) @ coeffs[m] for m, lm in enumerate(lam)])
     dtip = np.array([(_basis(lm, 1.0, 1) @ coeffs[m]) * lm / length for m, lm in enumerate(lam)])
     gm = rho * length * np.einsum("q,qm,qm->m", _WQ, phi, phi) + tip_mass * tip**2 + tip_inertia * dtip**2
@@ -236,10 +242,17 @@ def link_modes(length: float, mass: float, EI: float, n: int,
     x = xi * length
     ddroot = np.array([(_basis(lm, 0.0, 2) @ coeffs[m]) * (lm / length) ** 2 for m, lm in enumerate(lam)])
     return LinkModes(
-        length=float(length), mass=float(mass), EI=float(EI),
-        tip_mass=float(tip_mass), tip_inertia=float(tip_inertia),
-        lam=lam, coeffs=coeffs, omega=omega,
-        phi_tip=tip * scale, dphi_tip=dtip * scale, ddphi_root=ddroot,
+        length=float(length),
+        mass=float(mass),
+        EI=float(EI),
+        tip_mass=float(tip_mass),
+        tip_inertia=float(tip_inertia),
+        lam=lam,
+        coeffs=coeffs,
+        omega=omega,
+        phi_tip=tip * scale,
+        dphi_tip=dtip * scale,
+        ddphi_root=ddroot,
         v=rho * length * (_WQ @ phi) if n else np.zeros(0),
         w=rho * length * ((_WQ * x) @ phi) if n else np.zeros(0),
         mass_matrix=rho * length * (phi.T * _WQ) @ phi,

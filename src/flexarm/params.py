@@ -42,8 +42,9 @@ from .errors import ConfigError, unknown_choice
 __all__ = ["Arm", "Hub", "Link", "Payload", "arm_from_dict", "load_arm"]
 
 
-def _check_real(where: str, name: str, value: object, *, positive: bool = False,
-                nonneg: bool = False) -> float:
+def _check_real(
+    where: str, name: str, value: object, *, positive: bool = False, nonneg: bool = False
+) -> float:
     """Return ``value`` as a float, or raise a one-line ConfigError."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f"{where}.{name} = {value!r}: must be a real number")
@@ -112,11 +113,12 @@ class Link:
             if missing:
                 raise ConfigError(
                     "link: give flexural_rigidity (N m^2), or youngs_modulus, width and "
-                    f"thickness; missing: {', '.join(missing)}")
+                    f"thickness; missing: {', '.join(missing)}"
+                )
         elif self.youngs_modulus is not None or self.width is not None:
             raise ConfigError(
-                "link: give either flexural_rigidity or youngs_modulus with width and "
-                "thickness, not both")
+                "link: give either flexural_rigidity or youngs_modulus with width and thickness, not both"
+            )
 
     @property
     def EI(self) -> float:
@@ -209,8 +211,8 @@ class Arm:
             raise ConfigError("arm.links: at least one link is needed, got 0")
         if len(self.hubs) != len(self.links):
             raise ConfigError(
-                f"arm.hubs: {len(self.hubs)} hubs for {len(self.links)} links; "
-                "give exactly one hub per link")
+                f"arm.hubs: {len(self.hubs)} hubs for {len(self.links)} links; give exactly one hub per link"
+            )
         for i, ln in enumerate(self.links):
             if not isinstance(ln, Link):
                 raise ConfigError(f"arm.links[{i}] = {ln!r}: must be a Link")
@@ -220,7 +222,8 @@ class Arm:
         if self.hubs[0].housing_inertia != 0.0:
             raise ConfigError(
                 f"hubs[0].housing_inertia = {self.hubs[0].housing_inertia!r}: must be 0 "
-                "(hub 0's housing is the fixed base)")
+                "(hub 0's housing is the fixed base)"
+            )
         if not isinstance(self.payload, Payload):
             raise ConfigError(f"arm.payload = {self.payload!r}: must be a Payload")
 
@@ -272,9 +275,10 @@ class Arm:
     # ------------------------------------------------------------------ TOML
     def to_dict(self) -> dict[str, Any]:
         """The arm as plain data (the TOML layout)."""
+
         def clean(obj: Any) -> dict[str, Any]:
-            return {f.name: getattr(obj, f.name) for f in fields(obj)
-                    if getattr(obj, f.name) is not None}
+            return {f.name: getattr(obj, f.name) for f in fields(obj) if getattr(obj, f.name) is not None}
+
         return {
             "name": self.name,
             "links": [clean(ln) for ln in self.links],
@@ -289,10 +293,18 @@ class Arm:
         such as ``"links[0]"``) to a comment written beside the value.
         """
         comments = dict(comments or {})
-        units = {"length": "m", "mass": "kg", "flexural_rigidity": "N m^2",
-                 "youngs_modulus": "Pa", "width": "m", "thickness": "m",
-                 "modes": "assumed modes (0 = rigid)", "damping_ratio": "modal damping ratio",
-                 "inertia": "kg m^2", "housing_inertia": "kg m^2"}
+        units = {
+            "length": "m",
+            "mass": "kg",
+            "flexural_rigidity": "N m^2",
+            "youngs_modulus": "Pa",
+            "width": "m",
+            "thickness": "m",
+            "modes": "assumed modes (0 = rigid)",
+            "damping_ratio": "modal damping ratio",
+            "inertia": "kg m^2",
+            "housing_inertia": "kg m^2",
+        }
         d = self.to_dict()
         out = [f"name = {_toml_value(d['name'])}", ""]
         for section in ("links", "hubs"):
@@ -356,8 +368,7 @@ def _build(cls: type, where: str, data: object) -> Any:
     try:
         return cls(**data)
     except TypeError as exc:  # a required key is missing
-        required = [f.name for f in fields(cls)
-                    if f.default is MISSING and f.default_factory is MISSING]
+        required = [f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING]
         missing = [r for r in required if r not in data]
         raise ConfigError(f"{where}: missing required key(s) {', '.join(missing)}") from exc
     except ConfigError as exc:
@@ -365,7 +376,7 @@ def _build(cls: type, where: str, data: object) -> Any:
         # name the exact table: "link.mass" -> "links[1].mass"
         head = where.split("[")[0].rstrip("s")
         if msg.startswith(head + ".") or msg.startswith(head + ":"):
-            msg = where + msg[len(head):]
+            msg = where + msg[len(head) :]
         raise ConfigError(msg) from None
 
 

@@ -32,15 +32,28 @@ def _quanser_2dsfl() -> Arm:
     return Arm(
         name="quanser-2dsfl",
         links=(
-            Link(length=0.201, mass=M_LINK1, youngs_modulus=E_STEEL, width=0.0762,
-                 thickness=1.27e-3, modes=2, damping_ratio=0.01),
-            Link(length=0.200, mass=M_LINK2, youngs_modulus=E_STEEL, width=0.0381,
-                 thickness=0.889e-3, modes=2, damping_ratio=0.01),
+            Link(
+                length=0.201,
+                mass=M_LINK1,
+                youngs_modulus=E_STEEL,
+                width=0.0762,
+                thickness=1.27e-3,
+                modes=2,
+                damping_ratio=0.01,
+            ),
+            Link(
+                length=0.200,
+                mass=M_LINK2,
+                youngs_modulus=E_STEEL,
+                width=0.0381,
+                thickness=0.889e-3,
+                modes=2,
+                damping_ratio=0.01,
+            ),
         ),
         hubs=(
             Hub(inertia=KG1**2 * JM1 + J1_DRIVE, mass=0.0, housing_inertia=0.0),
-            Hub(inertia=KG2**2 * JM2 + J2_DRIVE, mass=M12_STAGE2 - M_LINK2 - M22_BLOCK,
-                housing_inertia=0.0),
+            Hub(inertia=KG2**2 * JM2 + J2_DRIVE, mass=M12_STAGE2 - M_LINK2 - M22_BLOCK, housing_inertia=0.0),
         ),
         payload=Payload(mass=M22_BLOCK, inertia=_JP),
     )

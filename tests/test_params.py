@@ -1,0 +1,146 @@
+"""Parameters and config files: round trips and one-line errors for bad input."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pytest
+
+from flexarm import Arm, ConfigError, Hub, Link, Payload, load_arm, preset
+
+
+def test_preset_matches_design_section_1():
+    arm = preset("quanser-2dsfl")
+    assert arm.links[0].EI == pytest.approx(2.6905, rel=1e-4)
+    assert arm.links[1].EI == pytest.approx(0.46141, rel=1e-4)
+    assert arm.hubs[0].inertia == pytest.approx(0.0635, rel=1e-3)
+    assert arm.hubs[1].inertia == pytest.approx(0.00302, rel=1e-3)
+    assert arm.hubs[1].mass == pytest.approx(1.3675, rel=1e-9)
+    assert arm.payload.inertia == pytest.approx(3.25e-5, rel=1e-2)
+    # what link 1 carries: all of stage 2 (Quanser's M12 = 1.578 kg)
+    assert arm.tip_loads()[0][0] == pytest.approx(1.578, rel=1e-12)
+
+
+def test_toml_round_trip(tmp_path):
+    arm = preset("quanser-2dsfl")
+    path = tmp_path / "arm.toml"
+    arm.save(path)
+    assert load_arm(path) == arm
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "arm.toml"
+    p.write_text(text)
+    return p
+
+
+GOOD_LINK = "[[links]]\nlength = 0.2\nmass = 0.05\nflexural_rigidity = 0.46\n"
+GOOD_HUB = "[[hubs]]\ninertia = 0.003\n"
+
+
+@pytest.mark.parametrize(
+    "field,value,match",
+    [
+        ("length", 0.0, r"length = 0.0: must be > 0"),
+        ("length", -0.2, r"length = -0.2: must be > 0"),
+        ("mass", -1.0, r"mass = -1.0: must be > 0"),
+        ("flexural_rigidity", 0.0, r"flexural_rigidity = 0.0: must be > 0"),
+        ("length", math.nan, r"length = nan: must be finite"),
+        ("mass", math.inf, r"mass = inf: must be finite"),
+        ("modes", -1, r"modes = -1: must be an integer >= 0"),
+        ("modes", 1.5, r"modes = 1.5: must be an integer >= 0"),
+        ("damping_ratio", -0.1, r"damping_ratio = -0.1: must be >= 0"),
+    ],
+)
+def test_bad_link_values(field, value, match):
+    kw = dict(length=0.2, mass=0.05, flexural_rigidity=0.46)
+    kw[field] = value
+    with pytest.raises(ConfigError, match=match) as exc:
+        Link(**kw)
+    assert "\n" not in str(exc.value)
+
+
+def test_bad_hub_and_payload_values():
+    with pytest.raises(ConfigError, match=r"hub.inertia = -1.0: must be >= 0"):
+        Hub(inertia=-1.0)
+    with pytest.raises(ConfigError, match=r"payload.mass = nan: must be finite"):
+        Payload(mass=math.nan)
+
+
+def test_stiffness_given_twice_or_not_at_all():
+    with pytest.raises(ConfigError, match=r"missing: youngs_modulus, width, thickness"):
+        Link(length=0.2, mass=0.05)
+    with pytest.raises(ConfigError, match=r"not both"):
+        Link(length=0.2, mass=0.05, flexural_rigidity=1.0, youngs_modulus=2e11, width=0.01)
+
+
+def test_hub_count_must_match_links():
+    link = Link(length=0.2, mass=0.05, flexural_rigidity=0.46)
+    with pytest.raises(ConfigError, match=r"2 hubs for 1 links"):
+        Arm(links=(link,), hubs=(Hub(inertia=0.1), Hub(inertia=0.1)))
+    with pytest.raises(ConfigError, match=r"at least one link"):
+        Arm(links=(), hubs=())
+
+
+def test_base_hub_has_no_housing():
+    link = Link(length=0.2, mass=0.05, flexural_rigidity=0.46)
+    with pytest.raises(ConfigError, match=r"hubs\[0\].housing_inertia = 0.1: must be 0"):
+        Arm(links=(link,), hubs=(Hub(inertia=0.1, housing_inertia=0.1),))
+
+
+def test_misspelled_toml_key_lists_valid_ones(tmp_path):
+    p = _write(tmp_path, GOOD_LINK.replace("mass", "mas") + GOOD_HUB)
+    with pytest.raises(
+        ConfigError,
+        match=r"unknown key in links\[0\]: 'mas' \(did you mean 'mass'\?\); "
+        r"valid: damping_ratio, flexural_rigidity, length, mass",
+    ):
+        load_arm(p)
+
+
+def test_unknown_top_level_key(tmp_path):
+    p = _write(tmp_path, GOOD_LINK + GOOD_HUB + "[payloads]\nmass = 1.0\n")
+    with pytest.raises(ConfigError, match=r"'payloads' \(did you mean 'payload'\?\)"):
+        load_arm(p)
+
+
+def test_bad_value_in_file_names_the_table(tmp_path):
+    p = _write(tmp_path, GOOD_LINK + GOOD_LINK.replace("0.05", "-0.05") + GOOD_HUB + GOOD_HUB)
+    with pytest.raises(ConfigError, match=r"^links\[1\].mass = -0.05: must be > 0$"):
+        load_arm(p)
+
+
+def test_hub_count_mismatch_in_file(tmp_path):
+    p = _write(tmp_path, GOOD_LINK + GOOD_LINK + GOOD_HUB)
+    with pytest.raises(ConfigError, match=r"1 hubs for 2 links"):
+        load_arm(p)
+
+
+def test_toml_syntax_error_has_line_and_column(tmp_path):
+    p = _write(tmp_path, GOOD_LINK + "length = = 3\n")
+    with pytest.raises(ConfigError, match=r"invalid TOML: .*line 5, column"):
+        load_arm(p)
+
+
+def test_missing_file():
+    with pytest.raises(ConfigError, match=r"nope.toml: no such file"):
+        load_arm("nope.toml")
+
+
+def test_missing_required_key(tmp_path):
+    p = _write(tmp_path, "[[links]]\nmass = 0.05\nflexural_rigidity = 0.4\n" + GOOD_HUB)
+    with pytest.raises(ConfigError, match=r"links\[0\]: missing required key\(s\) length"):
+        load_arm(p)
+
+
+def test_unknown_preset_lists_presets():
+    msg = r"unknown preset 'quanser-2dsf' \(did you mean 'quanser-2dsfl'\?\); valid: quanser-2dsfl"
+    with pytest.raises(ConfigError, match=msg):
+        preset("quanser-2dsf")
+
+
+def test_with_modes_changes_every_link():
+    arm = preset("quanser-2dsfl").with_modes(3)
+    assert arm.n_modes == (3, 3)
+    assert replace(arm.links[0], modes=2) == preset("quanser-2dsfl").links[0]
