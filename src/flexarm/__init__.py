@@ -8,6 +8,11 @@ The layers, from the bottom up:
 * :mod:`flexarm.model`: the assumed-mode Lagrangian model, its outputs,
   reduced hub dynamics, linearisation and modal analysis
   (compiled kernels in :mod:`flexarm._kernels`);
+* :mod:`flexarm.hardware`, :mod:`flexarm.signals`: drives, sensors,
+  references and disturbances;
+* :mod:`flexarm.control`: the controller interface, open loop and LQR;
+* :mod:`flexarm.simulate`: the sampled-data closed-loop simulator
+  (compiled loop in :mod:`flexarm._simkernel`);
 * :mod:`flexarm.cli`: the ``flexarm`` command.
 """
 
@@ -18,6 +23,7 @@ from .model import OUTPUTS, ArmModel, ModalAnalysis
 from .modes import LinkModes, frequency_roots, link_modes
 from .params import Arm, Hub, Link, Payload, arm_from_dict, load_arm
 from .presets import PRESETS, preset, preset_comments
+from .simulate import DivergenceError, SimulationResult, simulate, simulate_batch
 
 try:
     __version__ = version("flexarm")
@@ -30,6 +36,8 @@ __all__ = [
     "Arm",
     "ArmModel",
     "ConfigError",
+    "DivergenceError",
+    "SimulationResult",
     "Hub",
     "Link",
     "LinkModes",
@@ -43,4 +51,6 @@ __all__ = [
     "load_arm",
     "preset",
     "preset_comments",
+    "simulate",
+    "simulate_batch",
 ]

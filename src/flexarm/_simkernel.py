@@ -1,0 +1,212 @@
+"""The compiled sampled-data loop: RK4 between samples, zero-order hold, sensors, LTI controller.
+
+One call runs a whole simulation with no Python in between. The controller
+here is any discrete LTI system on [measurement; reference] (state feedback,
+filters, ...); other controllers run through :func:`advance`, one sample at a
+time, from Python.
+
+State passed to the plant right-hand side is x = [q; q'] (2n,), extended in
+the integrator by two energy accumulators (J): the work done on the joints by
+the motors and the external disturbance, and the energy dissipated by modal
+damping and hub friction. Both are integrated by the same RK4 steps as the
+state, so the energy balance holds to the integrator's accuracy.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ._kernels import accelerations
+
+OK = 0
+DIVERGED = 1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _rhs(d, x, tau_m, tau_dist, fric, ws, dx):
+    """dx/dt of [q; q'; W_act; W_diss]; tau_m motor torques (N,), tau_dist disturbance (N,).
+
+    fric rows: viscous b (N m s/rad), Coulomb F_c (N m), tanh velocity scale v_s (rad/s).
+    """
+    n = (x.shape[0] - 2) // 2
+    N = tau_m.shape[0]
+    q = x[:n]
+    qd = x[n : 2 * n]
+    tau = ws.tau
+    p_act = 0.0
+    p_diss = 0.0
+    for i in range(N):
+        w = qd[i]
+        f = fric[0, i] * w + fric[1, i] * math.tanh(w / fric[2, i])
+        tau[i] = tau_m[i] + tau_dist[i] - f
+        p_act += (tau_m[i] + tau_dist[i]) * w
+        p_diss += f * w
+    for r in range(n):
+        p_diss += d.damping[r] * qd[r] * qd[r]
+        dx[r] = qd[r]
+    accelerations(d, q, qd, tau[:N], ws.model, dx[n : 2 * n])
+    dx[2 * n] = p_act
+    dx[2 * n + 1] = p_diss
+
+
+@njit(cache=True, error_model="numpy")
+def advance(d, x, tau_m, dist, h, substeps, fric, ws):
+    """Integrate x (2n + 2,) over one sample by ``substeps`` RK4 steps of ``h`` s, in place.
+
+    ``dist`` (2 substeps + 1, N) holds the disturbance torque on the half-step
+    grid of the sample. Returns the number of right-hand-side evaluations.
+    """
+    m = x.shape[0]
+    k1, k2, k3, k4, xt = ws.k1, ws.k2, ws.k3, ws.k4, ws.xt
+    for s in range(substeps):
+        _rhs(d, x, tau_m, dist[2 * s], fric, ws, k1)
+        for r in range(m):
+            xt[r] = x[r] + 0.5 * h * k1[r]
+        _rhs(d, xt, tau_m, dist[2 * s + 1], fric, ws, k2)
+        for r in range(m):
+            xt[r] = x[r] + 0.5 * h * k2[r]
+        _rhs(d, xt, tau_m, dist[2 * s + 1], fric, ws, k3)
+        for r in range(m):
+            xt[r] = x[r] + h * k3[r]
+        _rhs(d, xt, tau_m, dist[2 * s + 2], fric, ws, k4)
+        for r in range(m):
+            x[r] += h / 6.0 * (k1[r] + 2.0 * k2[r] + 2.0 * k3[r] + k4[r])
+    return 4 * substeps
+
+
+@njit(cache=True, error_model="numpy")
+def measure(x, n, N, gauge_rows, enc_res, noise_k, vb, va, zf, first, y):
+    """Sensors at one sample: y[4i:4i+4] = [theta_i, alpha_i, theta_i', alpha_i'].
+
+    Encoders quantise theta to ``enc_res`` (0 = exact); the gauges report
+    gauge_rows . q plus ``noise_k``; velocities come from the filtered
+    differentiator (b = vb, a = va, transposed direct form II, state zf
+    (2N, 2)), started at rest on the first sample.
+    """
+    for i in range(N):
+        th = x[i]
+        if enc_res[i] > 0.0:
+            th = enc_res[i] * math.floor(th / enc_res[i] + 0.5)
+        al = noise_k[i]
+        for r in range(n):
+            al += gauge_rows[i, r] * x[r]
+        for ch in range(2):
+            u = th if ch == 0 else al
+            z = zf[2 * i + ch]
+            if first:
+                z[0] = (vb[1] + vb[2]) * u - (va[1] + va[2]) * 0.0
+                z[1] = vb[2] * u
+            v = vb[0] * u + z[0]
+            z[0] = vb[1] * u - va[1] * v + z[1]
+            z[1] = vb[2] * u - va[2] * v
+            y[4 * i + ch + 2] = v
+        y[4 * i] = th
+        y[4 * i + 1] = al
+
+
+@njit(cache=True, error_model="numpy")
+def diverged(x, n, N, limits):
+    """True if the state is not finite or beyond ``limits`` (q bounds, (n,))."""
+    for r in range(x.shape[0]):
+        if not np.isfinite(x[r]):
+            return True
+    for r in range(n):
+        if abs(x[r]) > limits[r]:
+            return True
+    return False
+
+
+@njit(cache=True, error_model="numpy")
+def run_lti(
+    d,
+    x0,
+    n_samples,
+    substeps,
+    Ts,
+    ktg,
+    ilim,
+    fric,
+    gauge_rows,
+    enc_res,
+    noise,
+    vb,
+    va,
+    Ac,
+    Bc,
+    Cc,
+    Dc,
+    xc0,
+    ref,
+    dist,
+    delay,
+    limits,
+    ws,
+    X,
+    Y,
+    U,
+    I_app,
+    TAU,
+    W,
+):
+    """The whole closed loop under a discrete LTI controller.
+
+    Sample k at t_k = k Ts: measure y_k, u_k = Cc xc + Dc [y_k; r_k],
+    xc <- Ac xc + Bc [y_k; r_k]; the applied current is u_k (or u_{k-1} with
+    ``delay``), saturated at ``ilim``, held over [t_k, t_{k+1}).
+
+    Returns (status, sample index reached, rhs evaluations).
+    """
+    N = ktg.shape[0]
+    n = (x0.shape[0]) // 2
+    ny = 4 * N
+    x = ws.x
+    x[: 2 * n] = x0
+    x[2 * n] = 0.0
+    x[2 * n + 1] = 0.0
+    xc = xc0.copy()
+    xcn = np.zeros_like(xc)
+    yr = np.zeros(ny + N)
+    u_prev = np.zeros(N)
+    tau_m = np.zeros(N)
+    nfev = 0
+    h = Ts / substeps
+    for k in range(n_samples + 1):
+        measure(x, n, N, gauge_rows, enc_res, noise[k], vb, va, ws.zf, k == 0, yr[:ny])
+        for i in range(N):
+            yr[ny + i] = ref[k, i]
+        for i in range(N):
+            s = 0.0
+            for j in range(xc.shape[0]):
+                s += Cc[i, j] * xc[j]
+            for j in range(ny + N):
+                s += Dc[i, j] * yr[j]
+            U[k, i] = s
+        for j in range(xc.shape[0]):
+            s = 0.0
+            for l in range(xc.shape[0]):
+                s += Ac[j, l] * xc[l]
+            for l in range(ny + N):
+                s += Bc[j, l] * yr[l]
+            xcn[j] = s
+        xc[:] = xcn
+        for i in range(N):
+            u = u_prev[i] if (delay and k > 0) else (0.0 if delay else U[k, i])
+            if delay:
+                u_prev[i] = U[k, i]
+            u = min(max(u, -ilim[i]), ilim[i])
+            I_app[k, i] = u
+            tau_m[i] = ktg[i] * u
+            TAU[k, i] = tau_m[i]
+        X[k] = x[: 2 * n]
+        Y[k] = yr[:ny]
+        W[k, 0] = x[2 * n]
+        W[k, 1] = x[2 * n + 1]
+        if k == n_samples:
+            break
+        nfev += advance(d, x, tau_m, dist[k], h, substeps, fric, ws)
+        if diverged(x, n, N, limits):
+            return DIVERGED, k + 1, nfev
+    return OK, n_samples, nfev

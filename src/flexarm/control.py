@@ -1,0 +1,218 @@
+"""Controllers: the interface, open loop, and LQR state feedback.
+
+A controller is any object with
+
+* ``n_inputs`` (int): it outputs that many commanded currents (A), one per joint;
+* ``initial_state() -> ndarray``;
+* ``step(state, measurement, reference) -> (current, new_state)``, with
+  ``measurement`` (4N,) laid out per link as [theta_i, alpha_i, theta_i',
+  alpha_i'] (rad, rad/s; alpha is the strain gauges' deflection angle and the
+  velocities are the rig's filtered derivatives), ``reference`` (N,) the hub
+  angle references (rad), and ``current`` (N,) in A. No hidden mutation:
+  everything the controller remembers is in ``state``.
+
+Writing your own: subclass nothing, just provide those three members; the
+simulator calls ``step`` once per sample from Python. A controller that is a
+discrete LTI system on [measurement; reference] should be a
+:class:`LinearController`: the simulator then runs the whole loop compiled.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import ConfigError
+from .hardware import Drive
+from .model import ArmModel
+
+__all__ = ["Controller", "LinearController", "lqr", "open_loop", "state_feedback"]
+
+FloatArray = NDArray[np.float64]
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """The controller interface (see the module docstring)."""
+
+    n_inputs: int
+
+    def initial_state(self) -> FloatArray: ...
+
+    def step(
+        self, state: FloatArray, measurement: FloatArray, reference: FloatArray
+    ) -> tuple[FloatArray, FloatArray]: ...
+
+
+@dataclass(frozen=True)
+class LinearController:
+    """A discrete LTI controller on v = [measurement (4N); reference (N)].
+
+    u_k = Cc xc_k + Dc v_k,  xc_{k+1} = Ac xc_k + Bc v_k.  Shapes: Ac (m, m),
+    Bc (m, 5N), Cc (N, m), Dc (N, 5N). Currents in A.
+    """
+
+    Ac: FloatArray
+    Bc: FloatArray
+    Cc: FloatArray
+    Dc: FloatArray
+    name: str = "linear"
+
+    def __post_init__(self) -> None:
+        mats = {k: np.atleast_2d(np.asarray(getattr(self, k), dtype=float)) for k in ("Ac", "Bc", "Cc", "Dc")}
+        N = mats["Dc"].shape[0]
+        m = mats["Ac"].shape[0] if mats["Ac"].size else 0
+        want = {"Ac": (m, m), "Bc": (m, 5 * N), "Cc": (N, m), "Dc": (N, 5 * N)}
+        for k, shape in want.items():
+            a = mats[k].reshape(shape) if mats[k].size == 0 else mats[k]
+            if a.shape != shape:
+                raise ConfigError(
+                    f"LinearController.{k}: shape {a.shape}, expected {shape} "
+                    f"(N = {N} joints, {m} controller states)"
+                )
+            if not np.all(np.isfinite(a)):
+                raise ConfigError(f"LinearController.{k}: all entries must be finite")
+            object.__setattr__(self, k, np.ascontiguousarray(a))
+
+    @property
+    def n_inputs(self) -> int:
+        """N, the number of commanded currents."""
+        return int(self.Dc.shape[0])
+
+    def initial_state(self) -> FloatArray:
+        return np.zeros(self.Ac.shape[0])
+
+    def step(
+        self, state: FloatArray, measurement: FloatArray, reference: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        v = np.concatenate([measurement, reference])
+        return self.Cc @ state + self.Dc @ v, self.Ac @ state + self.Bc @ v
+
+
+def state_feedback(
+    gains: ArrayLike, reference_gains: ArrayLike | None = None, name: str = "state-feedback"
+) -> LinearController:
+    """u = -G (y - y_d) with y_d = [theta_d_i, 0, 0, 0] per link (paper eq. 23).
+
+    Parameters
+    ----------
+    gains : (N, 4N) array, or a sequence of N per-link rows of 4
+        G over the measurement [theta_i, alpha_i, theta_i', alpha_i']
+        (A/rad, A s/rad). Per-link rows give the decentralised
+        (block-diagonal) law of the paper and of Quanser.
+    reference_gains : (N, N), optional
+        Gain on the references; default: the theta columns of G.
+    """
+    G = np.asarray(gains, dtype=float)
+    if G.ndim == 2 and G.shape[1] == 4 and G.shape[0] > 1:  # per-link rows -> block diagonal
+        N = G.shape[0]
+        blk = np.zeros((N, 4 * N))
+        for i in range(N):
+            blk[i, 4 * i : 4 * i + 4] = G[i]
+        G = blk
+    if G.ndim != 2 or G.shape[1] != 4 * G.shape[0]:
+        raise ConfigError(f"gains: shape {G.shape}; expected (N, 4) per-link rows or (N, 4N)")
+    N = G.shape[0]
+    Kr = G[:, 0::4] if reference_gains is None else np.asarray(reference_gains, dtype=float)
+    if Kr.shape != (N, N):
+        raise ConfigError(f"reference_gains: shape {Kr.shape}, expected ({N}, {N})")
+    return LinearController(
+        np.zeros((0, 0)), np.zeros((0, 5 * N)), np.zeros((N, 0)), np.hstack([-G, Kr]), name=name
+    )
+
+
+def open_loop(n_joints: int) -> LinearController:
+    """Open loop: the commanded current (A) *is* the reference signal passed to the simulator."""
+    N = int(n_joints)
+    return LinearController(
+        np.zeros((0, 0)),
+        np.zeros((0, 5 * N)),
+        np.zeros((N, 0)),
+        np.hstack([np.zeros((N, 4 * N)), np.eye(N)]),
+        name="open-loop",
+    )
+
+
+def measurement_transform(design: ArmModel) -> FloatArray:
+    """T with [theta_i, alpha_i, theta_i', alpha_i']_i = T [q; q'] for a 1-mode-per-link model."""
+    if any(k != 1 for k in design.arm.n_modes):
+        raise ConfigError(
+            f"design model modes = {design.arm.n_modes}: LQR on the measured state "
+            "needs exactly 1 mode per link (the measurement then is the state)"
+        )
+    N, n = design.n_links, design.n_coordinates
+    rows, _ = design.output_matrix(("hub_angle", "gauge_deflection_angle"))
+    T = np.zeros((4 * N, 2 * n))
+    for i in range(N):
+        T[4 * i, :n] = rows[i]
+        T[4 * i + 1, :n] = rows[N + i]
+        T[4 * i + 2, n:] = rows[i]
+        T[4 * i + 3, n:] = rows[N + i]
+    return T
+
+
+def lqr(
+    design: ArmModel,
+    drives: Sequence[Drive],
+    Q: ArrayLike | None = None,
+    R: ArrayLike | None = None,
+    *,
+    theta: ArrayLike | None = None,
+    decentralised: bool = False,
+) -> tuple[LinearController, dict[str, Any]]:
+    """LQR state feedback designed with python-control on the linearised design model.
+
+    The design model (1 mode per link) is linearised about ``theta`` (rad),
+    its input turned into current through each drive's Ktg, and its state
+    mapped to the measured [theta_i, alpha_i, theta_i', alpha_i'].
+
+    Parameters
+    ----------
+    Q : (4N, 4N), optional
+        Default by Bryson's rule: diag(1/0.05^2, 1/0.01^2, 1/1^2, 1/1^2) per
+        link (0.05 rad hub error, 0.01 rad deflection, 1 rad/s rates).
+    R : (N, N), optional
+        Default diag(1/0.5^2) (0.5 A).
+    decentralised : bool
+        Design one LQR per link on its own 4-state block (the coupling
+        ignored), the paper's structure; the closed loop of the full model is
+        still reported.
+
+    Returns
+    -------
+    controller : LinearController
+    info : dict
+        ``gains`` (N, 4N), ``closed_loop_poles`` of the linearised design model (1/s).
+    """
+    import control
+
+    N = design.n_links
+    if len(drives) != N:
+        raise ConfigError(f"drives: {len(drives)} given for {N} joints")
+    A, B, _, _ = design.linearize(theta)
+    T = measurement_transform(design)
+    Ti = np.linalg.inv(T)
+    Az = T @ A @ Ti
+    Bz = T @ B @ np.diag([dr.ktg for dr in drives])
+    Qm = np.diag(np.tile([1 / 0.05**2, 1 / 0.01**2, 1.0, 1.0], N)) if Q is None else np.asarray(Q, float)
+    Rm = np.diag(np.full(N, 1 / 0.5**2)) if R is None else np.asarray(R, float)
+    if Qm.shape != (4 * N, 4 * N) or Rm.shape != (N, N):
+        raise ConfigError(
+            f"Q: shape {Qm.shape} (expected {(4 * N, 4 * N)}); R: shape {Rm.shape} (expected {(N, N)})"
+        )
+    if decentralised:
+        G = np.zeros((N, 4 * N))
+        for i in range(N):
+            s = slice(4 * i, 4 * i + 4)
+            Ki, _, _ = control.lqr(Az[s, s], Bz[s, i : i + 1], Qm[s, s], Rm[i : i + 1, i : i + 1])
+            G[i, s] = Ki
+    else:
+        G, _, _ = control.lqr(Az, Bz, Qm, Rm)
+    G = np.asarray(G)
+    poles = np.linalg.eigvals(Az - Bz @ G)
+    name = "lqr-decentralised" if decentralised else "lqr"
+    return state_feedback(G, name=name), {"gains": G, "closed_loop_poles": poles}

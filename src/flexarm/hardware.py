@@ -1,0 +1,146 @@
+"""Actuators and sensors of a sampled-data rig (DESIGN section 3).
+
+* :class:`Drive` (one per joint): commanded motor current (A) saturated at
+  ``current_limit`` and turned into load-shaft torque by ``ktg`` (N m/A); hub
+  viscous and Coulomb friction.
+* :class:`Sensors`: quantised encoders on the hub angles, strain gauges
+  reporting the gauge deflection angle (DESIGN section 2) with Gaussian noise,
+  and velocities of both by a second-order filtered differentiator
+  wc^2 s / (s^2 + 2 zeta wc s + wc^2), discretised by Tustin at the sample rate,
+  as on the Quanser rig.
+
+Coulomb friction, -F_c sgn(theta'), is discontinuous at rest; a fixed-step
+integrator stepping over the discontinuity chatters and the exact stick phase
+needs an event-driven solver. flexarm uses the standard smooth regularisation
+-F_c tanh(theta' / v_s) with a stated velocity scale v_s
+(``coulomb_velocity``, default 0.01 rad/s): below v_s the friction acts as a
+steep viscous term F_c / v_s, which models stiction as "very slow creep".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.signal
+from numpy.typing import NDArray
+
+from .errors import ConfigError
+
+__all__ = ["Drive", "Sensors", "quanser_drives", "quanser_sensors"]
+
+
+def _pos(where: str, name: str, v: float, *, allow_zero: bool = False) -> None:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ConfigError(f"{where}.{name} = {v!r}: must be a finite real number")
+    if (v < 0) if allow_zero else (v <= 0):
+        raise ConfigError(f"{where}.{name} = {v!r}: must be {'>= 0' if allow_zero else '> 0'}")
+
+
+@dataclass(frozen=True)
+class Drive:
+    """One joint's drive: current-commanded motor, gearbox and hub friction.
+
+    Parameters
+    ----------
+    ktg : float
+        Load-shaft torque per ampere, N m/A (Quanser: 0.75 Kt Kg).
+    current_limit : float
+        Saturation of the commanded current, A.
+    viscous_friction : float
+        Hub viscous friction b, N m s/rad (torque -b theta').
+    coulomb_friction : float
+        Hub Coulomb friction F_c, N m.
+    coulomb_velocity : float
+        Velocity scale v_s of the tanh regularisation, rad/s.
+    """
+
+    ktg: float
+    current_limit: float = math.inf
+    viscous_friction: float = 0.0
+    coulomb_friction: float = 0.0
+    coulomb_velocity: float = 0.01
+
+    def __post_init__(self) -> None:
+        _pos("drive", "ktg", self.ktg)
+        if not (isinstance(self.current_limit, (int, float)) and self.current_limit > 0):
+            raise ConfigError(f"drive.current_limit = {self.current_limit!r}: must be > 0 (A)")
+        _pos("drive", "viscous_friction", self.viscous_friction, allow_zero=True)
+        _pos("drive", "coulomb_friction", self.coulomb_friction, allow_zero=True)
+        _pos("drive", "coulomb_velocity", self.coulomb_velocity)
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """The rig's measurements, one entry per joint in each tuple.
+
+    Parameters
+    ----------
+    encoder_resolution : tuple of float
+        Hub-angle quantum at the load shaft, rad/count (0 = unquantised).
+    gauge_noise : tuple of float
+        Standard deviation of the strain gauges' deflection-angle noise, rad.
+    velocity_cutoff_hz : float
+        Cut-off of the filtered differentiator, Hz.
+    velocity_damping : float
+        Its damping ratio.
+    """
+
+    encoder_resolution: tuple[float, ...] = field(default=(0.0, 0.0))
+    gauge_noise: tuple[float, ...] = field(default=(0.0, 0.0))
+    velocity_cutoff_hz: float = 40.0
+    velocity_damping: float = 0.9
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "encoder_resolution", tuple(self.encoder_resolution))
+        object.__setattr__(self, "gauge_noise", tuple(self.gauge_noise))
+        for name in ("encoder_resolution", "gauge_noise"):
+            for i, v in enumerate(getattr(self, name)):
+                _pos("sensors", f"{name}[{i}]", v, allow_zero=True)
+        _pos("sensors", "velocity_cutoff_hz", self.velocity_cutoff_hz)
+        _pos("sensors", "velocity_damping", self.velocity_damping)
+
+    def velocity_filter(self, sample_rate: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Discrete (b, a) of the filtered differentiator (Tustin at ``sample_rate`` Hz), a[0] = 1.
+
+        Plain Tustin without pre-warping, as in Quanser's controller (the rig
+        record's velocities are reproduced with it).
+        """
+        wc = 2 * np.pi * self.velocity_cutoff_hz
+        if self.velocity_cutoff_hz >= sample_rate / 2:
+            raise ConfigError(
+                f"sensors.velocity_cutoff_hz = {self.velocity_cutoff_hz}: must be below the "
+                f"Nyquist frequency {sample_rate / 2} Hz"
+            )
+        b, a = scipy.signal.bilinear(
+            [wc**2, 0.0], [1.0, 2 * self.velocity_damping * wc, wc**2], fs=sample_rate
+        )
+        b = np.concatenate([np.zeros(3 - len(b)), b]) if len(b) < 3 else b
+        return np.asarray(b, dtype=float) / a[0], np.asarray(a, dtype=float) / a[0]
+
+
+def quanser_drives() -> tuple[Drive, Drive]:
+    """The Quanser 2DSFL drives (DESIGN section 1): Ktg 8.925 and 0.87 N m/A, 0.94 A limit.
+
+    Friction is not known from the rig's documentation: 0 here, identified
+    from rig data in the validation.
+    """
+    return (Drive(ktg=8.925, current_limit=0.94), Drive(ktg=0.87, current_limit=0.94))
+
+
+def quanser_sensors() -> Sensors:
+    """The Quanser 2DSFL sensors.
+
+    Encoders: 4096 counts/rev at the motor through gear ratios 100 and 50,
+    i.e. 2 pi / (4096 Kg) = 1.534e-5 and 3.068e-5 rad at the load. Gauge
+    noise: 6e-7 and 8e-7 rad, the standard deviation of the second
+    differences of the recorded gauge channels in ``rig-data`` divided by
+    sqrt(6) (white-noise estimate). Velocities: 40 Hz, zeta 0.9.
+    """
+    return Sensors(
+        encoder_resolution=(2 * np.pi / (4096 * 100), 2 * np.pi / (4096 * 50)),
+        gauge_noise=(6e-7, 8e-7),
+        velocity_cutoff_hz=40.0,
+        velocity_damping=0.9,
+    )
