@@ -168,7 +168,7 @@ class BandLimitedNoise:
         sos = scipy.signal.butter(4, 2 * self.bandwidth_hz * dt, output="sos")
         y = scipy.signal.sosfilt(sos, white)[200:]  # drop the filter's start-up
         y = y * (self.std / y.std()) if y.std() > 0 else y
-        return np.arange(k) * dt, y
+        return np.arange(k, dtype=np.float64) * dt, np.asarray(y, dtype=np.float64)
 
     def __call__(self, t: FloatArray) -> FloatArray:
         tg, y = self._grid()

@@ -70,8 +70,9 @@ class _SimWorkspace(NamedTuple):
 def _sim_workspace(model: ArmModel) -> _SimWorkspace:
     n, N = model.n_coordinates, model.n_links
     m = 2 * n + 2
+    k1, k2, k3, k4, xt, x = (np.zeros(m) for _ in range(6))
     return _SimWorkspace(
-        _kernels.make_workspace(N, n), np.zeros(N), *(np.zeros(m) for _ in range(6)), np.zeros((2 * N, 2))
+        _kernels.make_workspace(N, n), np.zeros(N), k1, k2, k3, k4, xt, x, np.zeros((2 * N, 2))
     )
 
 
@@ -422,7 +423,7 @@ def simulate(plant: ArmModel | Arm, **kwargs: Any) -> SimulationResult:
     substeps = int(substeps)
     delay = bool(kwargs.get("delay", False))
     rng = np.random.default_rng(kwargs.get("seed"))
-    t = np.arange(K + 1) * Ts
+    t: FloatArray = np.arange(K + 1, dtype=np.float64) * Ts
     ref = _sample_array("reference", kwargs.get("reference"), t, N)
     dspec = kwargs.get("disturbance")
     h = Ts / substeps
@@ -430,7 +431,9 @@ def simulate(plant: ArmModel | Arm, **kwargs: Any) -> SimulationResult:
         dsamp = _sample_array("disturbance", dspec, t, N)
         dist = np.repeat(dsamp[:-1, None, :], 2 * substeps + 1, axis=1)
     else:
-        th = (np.arange(K)[:, None] * Ts + np.arange(2 * substeps + 1)[None, :] * (h / 2)).reshape(-1)
+        th: FloatArray = (
+            np.arange(K)[:, None] * Ts + np.arange(2 * substeps + 1)[None, :] * (h / 2)
+        ).reshape(-1)
         dist = _signal_on("disturbance", dspec, th, N).reshape(K, 2 * substeps + 1, N)
         dsamp = _signal_on("disturbance", dspec, t, N)
     dist = np.ascontiguousarray(dist)
