@@ -29,8 +29,12 @@ IDEAL = Sensors(encoder_resolution=(0.0,), gauge_noise=(0.0,))
 
 
 def one_link(modes=1, **kw):
-    return Arm(links=(Link(length=0.4, mass=0.3, flexural_rigidity=5.0, modes=modes, damping_ratio=0.02),),
-               hubs=(Hub(inertia=0.02),), payload=Payload(mass=0.05, inertia=1e-5), **kw)
+    return Arm(
+        links=(Link(length=0.4, mass=0.3, flexural_rigidity=5.0, modes=modes, damping_ratio=0.02),),
+        hubs=(Hub(inertia=0.02),),
+        payload=Payload(mass=0.05, inertia=1e-5),
+        **kw,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -44,8 +48,12 @@ def loop():
 
 def test_rk4_is_fourth_order():
     plant = ArmModel(preset("quanser-2dsfl").with_modes(1))
-    kw = dict(controller=open_loop(2), duration=0.1, sample_rate=200.0,
-              reference=[Sinusoid(0.3, 3.0), Sinusoid(0.05, 5.0)])
+    kw = dict(
+        controller=open_loop(2),
+        duration=0.1,
+        sample_rate=200.0,
+        reference=[Sinusoid(0.3, 3.0), Sinusoid(0.05, 5.0)],
+    )
     ref = simulate(plant, substeps=256, **kw)
     steps = np.array([4, 8, 16, 32])
     err = [np.abs(simulate(plant, substeps=int(s), **kw).q[-1] - ref.q[-1]).max() for s in steps]
@@ -59,14 +67,29 @@ def test_agrees_with_dop853_under_continuous_feedback():
     b = 0.05
     drives = (Drive(ktg=1.0, viscous_friction=b),)
     dist = Sinusoid(0.2, 2.0)
-    res = simulate(model, controller=open_loop(1), drives=drives, sensors=IDEAL, duration=1.0,
-                   disturbance=[dist], substeps=20, qd0=[1.0, 0.0, 0.0])
+    res = simulate(
+        model,
+        controller=open_loop(1),
+        drives=drives,
+        sensors=IDEAL,
+        duration=1.0,
+        disturbance=[dist],
+        substeps=20,
+        qd0=[1.0, 0.0, 0.0],
+    )
 
     def f(t, x):
         return model.state_derivative(x, [dist(np.array([t]))[0] - b * x[3]])
 
-    sol = solve_ivp(f, (0, 1.0), np.concatenate([np.zeros(3), [1.0, 0, 0]]), method="DOP853",
-                    rtol=1e-12, atol=1e-12, t_eval=res.t)
+    sol = solve_ivp(
+        f,
+        (0, 1.0),
+        np.concatenate([np.zeros(3), [1.0, 0, 0]]),
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-12,
+        t_eval=res.t,
+    )
     np.testing.assert_allclose(res.q, sol.y[:3].T, rtol=0, atol=1e-9)
     np.testing.assert_allclose(res.qd, sol.y[3:].T, rtol=0, atol=1e-8)
 
@@ -79,8 +102,16 @@ def test_zero_order_hold_exact_on_a_linear_plant():
     m_rod = 0.1 * 0.3**2 / 3
     rng = np.random.default_rng(0)
     u = rng.uniform(-1, 1, (51, 1))
-    res = simulate(arm, controller=open_loop(1), drives=(Drive(ktg=ktg, viscous_friction=b),), sensors=IDEAL,
-                   sample_rate=fs, duration=0.5, reference=u, substeps=40)
+    res = simulate(
+        arm,
+        controller=open_loop(1),
+        drives=(Drive(ktg=ktg, viscous_friction=b),),
+        sensors=IDEAL,
+        sample_rate=fs,
+        duration=0.5,
+        reference=u,
+        substeps=40,
+    )
     Jt = J + m_rod
     A = np.array([[0.0, 1.0], [0.0, -b / Jt]])
     B = np.array([[0.0], [ktg / Jt]])
@@ -95,8 +126,16 @@ def test_zero_order_hold_exact_on_a_linear_plant():
 def test_energy_balance(loop):
     plant, drives, ctrl = loop
     drives = (Drive(ktg=1.0, current_limit=2.0, viscous_friction=0.01, coulomb_friction=0.02),)
-    res = simulate(plant, controller=ctrl, drives=drives, sensors=IDEAL, duration=3.0, substeps=16,
-                   reference=[SmoothSquare(0.5, 0.5, rise_time=0.2)], disturbance=[Sinusoid(0.05, 1.3)])
+    res = simulate(
+        plant,
+        controller=ctrl,
+        drives=drives,
+        sensors=IDEAL,
+        duration=3.0,
+        substeps=16,
+        reference=[SmoothSquare(0.5, 0.5, rise_time=0.2)],
+        disturbance=[Sinusoid(0.05, 1.3)],
+    )
     E = res.energy(plant)
     balance = res.work[:, 0] - res.work[:, 1] - (E - E[0])
     assert np.abs(balance).max() < 1e-6 * np.abs(res.work).max()
@@ -106,8 +145,14 @@ def test_energy_balance(loop):
 def test_saturation_respected(loop):
     plant, _, ctrl = loop
     drives = (Drive(ktg=1.0, current_limit=0.3),)
-    res = simulate(plant, controller=ctrl, drives=drives, sensors=IDEAL, duration=2.0,
-                   reference=[SmoothSquare(0.8, 0.5, rise_time=0.05)])
+    res = simulate(
+        plant,
+        controller=ctrl,
+        drives=drives,
+        sensors=IDEAL,
+        duration=2.0,
+        reference=[SmoothSquare(0.8, 0.5, rise_time=0.05)],
+    )
     assert np.abs(res.current).max() <= 0.3
     assert np.abs(res.current_command).max() > 0.3
     np.testing.assert_array_equal(res.torque, 1.0 * res.current)
@@ -116,8 +161,14 @@ def test_saturation_respected(loop):
 def test_same_seed_same_run_bit_for_bit(loop):
     plant, drives, ctrl = loop
     sens = Sensors(encoder_resolution=(1e-4,), gauge_noise=(1e-3,))
-    kw = dict(controller=ctrl, drives=drives, sensors=sens, duration=1.0, reference=[Sinusoid(0.3, 1.0)],
-              disturbance=[BandLimitedNoise(0.01, 5.0, seed=3, duration=2.0)])
+    kw = dict(
+        controller=ctrl,
+        drives=drives,
+        sensors=sens,
+        duration=1.0,
+        reference=[Sinusoid(0.3, 1.0)],
+        disturbance=[BandLimitedNoise(0.01, 5.0, seed=3, duration=2.0)],
+    )
     a, b, c = simulate(plant, seed=7, **kw), simulate(plant, seed=7, **kw), simulate(plant, seed=8, **kw)
     for k in SimulationResult._ARRAYS:
         np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
@@ -149,9 +200,17 @@ def test_python_controller_path_equals_compiled(loop):
 
 def test_batch_equals_single_runs(loop):
     plant, drives, ctrl = loop
-    cases = [dict(controller=ctrl, drives=drives, duration=0.5, seed=s,
-                  sensors=Sensors(encoder_resolution=(1e-4,), gauge_noise=(1e-3,)),
-                  reference=[Sinusoid(0.2 + 0.1 * s, 1.0)]) for s in range(4)]
+    cases = [
+        dict(
+            controller=ctrl,
+            drives=drives,
+            duration=0.5,
+            seed=s,
+            sensors=Sensors(encoder_resolution=(1e-4,), gauge_noise=(1e-3,)),
+            reference=[Sinusoid(0.2 + 0.1 * s, 1.0)],
+        )
+        for s in range(4)
+    ]
     batch = simulate_batch(plant, cases, workers=2)
     for kw, r in zip(cases, batch):
         alone = simulate(plant, **kw)
@@ -165,8 +224,14 @@ def test_divergence_is_an_error(loop):
     with pytest.raises(DivergenceError, match=r"diverged at t = .* s .*sample_rate .*substeps") as exc:
         simulate(plant, controller=bad, drives=(Drive(ktg=1.0),), duration=5.0, qd0=[0.1, 0, 0])
     assert exc.value.time > 0 and exc.value.state.shape == (6,)
-    res = simulate(plant, controller=bad, drives=(Drive(ktg=1.0),), duration=5.0, qd0=[0.1, 0, 0],
-                   raise_on_divergence=False)
+    res = simulate(
+        plant,
+        controller=bad,
+        drives=(Drive(ktg=1.0),),
+        duration=5.0,
+        qd0=[0.1, 0, 0],
+        raise_on_divergence=False,
+    )
     assert not res.success and "diverged" in res.message
 
 
@@ -181,16 +246,22 @@ def test_export_round_trip(loop, tmp_path, suffix):
     assert not list(tmp_path.glob("*.part"))
 
 
-@pytest.mark.parametrize("kw,match", [
-    (dict(sample_rate=0.0), r"sample_rate = 0.0: must be a finite number > 0 \(Hz\)"),
-    (dict(sample_rate=-5), r"sample_rate = -5"),
-    (dict(duration=-1.0), r"duration = -1.0: must be a finite number > 0 \(s\)"),
-    (dict(substeps=0), r"substeps = 0: must be an integer >= 1"),
-    (dict(reference=np.zeros((3, 1))), r"reference: array of shape \(3, 1\), expected \(51, 1\)"),
-    (dict(q0=[np.nan, 0, 0]), r"q0 = \[nan, 0.0, 0.0\]: all entries must be finite"),
-    (dict(q0=[0.0, 0.0]), r"q0: shape \(2,\), expected \(3,\)"),
-    (dict(sample_rat=500.0), r"unknown option of simulate\(\): 'sample_rat' \(did you mean 'sample_rate'\?\)"),
-])
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        (dict(sample_rate=0.0), r"sample_rate = 0.0: must be a finite number > 0 \(Hz\)"),
+        (dict(sample_rate=-5), r"sample_rate = -5"),
+        (dict(duration=-1.0), r"duration = -1.0: must be a finite number > 0 \(s\)"),
+        (dict(substeps=0), r"substeps = 0: must be an integer >= 1"),
+        (dict(reference=np.zeros((3, 1))), r"reference: array of shape \(3, 1\), expected \(51, 1\)"),
+        (dict(q0=[np.nan, 0, 0]), r"q0 = \[nan, 0.0, 0.0\]: all entries must be finite"),
+        (dict(q0=[0.0, 0.0]), r"q0: shape \(2,\), expected \(3,\)"),
+        (
+            dict(sample_rat=500.0),
+            r"unknown option of simulate\(\): 'sample_rat' \(did you mean 'sample_rate'\?\)",
+        ),
+    ],
+)
 def test_bad_input_one_line(loop, kw, match):
     plant, drives, ctrl = loop
     base = dict(controller=ctrl, drives=drives, duration=0.1)

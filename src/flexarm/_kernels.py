@@ -134,16 +134,15 @@ def mass_and_bias(
         hi = d.housing_inertia[i]
         if hi != 0.0:
             for r in range(n):
-                for s in range(n):
+                for s in range(r, n):
                     M[r, s] += hi * a[r] * a[s]
         a[i] += 1.0
         ang += q[i]
         # hub i: inertia with link i's root frame, mass at p_i
         ih = d.hub_inertia[i]
         mh = d.hub_mass[i]
+        # (its M terms are merged into the link's loop below: same Jp and a)
         for r in range(n):
-            for s in range(n):
-                M[r, s] += ih * a[r] * a[s] + mh * (Jp[0, r] * Jp[0, s] + Jp[1, r] * Jp[1, s])
             c[r] += mh * (Jp[0, r] * gx + Jp[1, r] * gy)
         # link i
         cs = math.cos(ang)
@@ -176,11 +175,13 @@ def mass_and_bias(
         Gy = X1 * eny - W1 * ery
         for r in range(n):
             tmp[r] = Jp[0, r] * Gx + Jp[1, r] * Gy  # Jp^T G
-        I2 = d.second_moment[i] + quad
+        I2 = d.second_moment[i] + quad + ih
+        mm = m + mh
+        # upper triangle only; the lower one is mirrored at the end
         for r in range(n):
-            for s in range(n):
+            for s in range(r, n):
                 M[r, s] += (
-                    m * (Jp[0, r] * Jp[0, s] + Jp[1, r] * Jp[1, s])
+                    mm * (Jp[0, r] * Jp[0, s] + Jp[1, r] * Jp[1, s])
                     + tmp[r] * a[s]
                     + a[r] * tmp[s]
                     + I2 * a[r] * a[s]
@@ -241,9 +242,14 @@ def mass_and_bias(
     mp = d.payload_mass
     jp = d.payload_inertia
     for r in range(n):
-        for s in range(n):
+        for s in range(r, n):
             M[r, s] += mp * (Jp[0, r] * Jp[0, s] + Jp[1, r] * Jp[1, s]) + jp * a[r] * a[s]
         c[r] += mp * (Jp[0, r] * gx + Jp[1, r] * gy)
+    # every contribution above reached the upper triangle (the symmetric column
+    # updates write both halves): mirror it
+    for r in range(n):
+        for s in range(r + 1, n):
+            M[s, r] = M[r, s]
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -669,9 +669,10 @@ def _pad(rows: list[FloatArray], k: int) -> FloatArray:
     return out
 
 
-def _batch_member(args: tuple[Any, dict[str, Any]]) -> SimulationResult:
-    plant, kw = args
-    return simulate(plant, **kw)
+def _batch_member(args: tuple[Any, dict[str, Any], Any]) -> Any:
+    plant, kw, reduce = args
+    res = simulate(plant, **kw)
+    return res if reduce is None else reduce(res)
 
 
 def simulate_batch(
@@ -679,7 +680,8 @@ def simulate_batch(
     cases: Sequence[dict[str, Any]],
     *,
     workers: int | None = None,
-) -> list[SimulationResult]:
+    reduce: Callable[[SimulationResult], Any] | None = None,
+) -> list[Any]:
     """Run many simulations, spread over processes; each equals the same :func:`simulate` call alone.
 
     Parameters
@@ -689,6 +691,10 @@ def simulate_batch(
         Keyword arguments of :func:`simulate` for each case (seeds included).
     workers : int, optional
         Processes (default: the number of cores; 1 runs in this process).
+    reduce : callable, optional
+        Applied to each result in its worker (say, to keep only metrics, so
+        that a large batch does not hold every time series in memory);
+        must be picklable.
     """
     import os
     from concurrent.futures import ProcessPoolExecutor
@@ -697,7 +703,7 @@ def simulate_batch(
     plist = list(plants) if isinstance(plants, (list, tuple)) else [plants] * len(cases)
     if len(plist) != len(cases):
         raise ConfigError(f"plants: {len(plist)} given for {len(cases)} cases")
-    jobs = list(zip(plist, cases))
+    jobs = [(p, c, reduce) for p, c in zip(plist, cases)]
     workers = workers or os.cpu_count() or 1
     if workers == 1 or len(jobs) == 1:
         return [_batch_member(j) for j in jobs]
