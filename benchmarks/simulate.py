@@ -59,7 +59,7 @@ def _baseline(plant, ctrl, ref, duration, integrate):
     from flexarm.hardware import quanser_sensors
 
     vb, va = quanser_sensors().velocity_filter(FS)
-    n, N = plant.n_coordinates, 2
+    n = plant.n_coordinates
     K = int(round(duration * FS))
     x = np.zeros(2 * n)
     zi = None
