@@ -63,6 +63,8 @@ class ArmData(NamedTuple):
     mphi: FloatArray  # (N, P, P) int rho phi phi^T, kg
     stiffness: FloatArray  # (n,) diagonal of K over q (0 for the joints), N/m
     damping: FloatArray  # (n,) diagonal of D over q (0 for the joints), N s/m
+    active: IntArray  # (N, n) columns where link i's a and Jp can be nonzero, sorted, padded
+    n_active: IntArray  # (N,) how many of them
     hub_inertia: FloatArray  # (N,) kg m^2
     hub_mass: FloatArray  # (N,) kg
     housing_inertia: FloatArray  # (N,) kg m^2
@@ -131,10 +133,16 @@ def mass_and_bias(
     ang = 0.0
     for i in range(N):
         # housing of hub i turns with link i-1's tip frame: a is that frame now
+        # a and Jp are nonzero only on the active columns of link i (sorted):
+        # theta_1..theta_i and the modes of the links before it
+        act = d.active[i]
+        na = d.n_active[i]
         hi = d.housing_inertia[i]
         if hi != 0.0:
-            for r in range(n):
-                for s in range(r, n):
+            for ir in range(na):
+                r = act[ir]
+                for is_ in range(ir, na):
+                    s = act[is_]
                     M[r, s] += hi * a[r] * a[s]
         a[i] += 1.0
         ang += q[i]
@@ -142,14 +150,17 @@ def mass_and_bias(
         ih = d.hub_inertia[i]
         mh = d.hub_mass[i]
         # (its M terms are merged into the link's loop below: same Jp and a)
-        for r in range(n):
-            c[r] += mh * (Jp[0, r] * gx + Jp[1, r] * gy)
+        if mh != 0.0:
+            for ir in range(na):
+                r = act[ir]
+                c[r] += mh * (Jp[0, r] * gx + Jp[1, r] * gy)
         # link i
         cs = math.cos(ang)
         sn = math.sin(ang)
         erx, ery, enx, eny = cs, sn, -sn, cs
         om = 0.0
-        for r in range(n):
+        for ir in range(na):
+            r = act[ir]
             om += a[r] * qd[r]
         o = d.offset[i]
         k = d.n_modes[i]
@@ -173,13 +184,16 @@ def mass_and_bias(
         #        + E^T M_phi E + sym(a w^T E)
         Gx = X1 * enx - W1 * erx
         Gy = X1 * eny - W1 * ery
-        for r in range(n):
+        for ir in range(na):
+            r = act[ir]
             tmp[r] = Jp[0, r] * Gx + Jp[1, r] * Gy  # Jp^T G
         I2 = d.second_moment[i] + quad + ih
         mm = m + mh
         # upper triangle only; the lower one is mirrored at the end
-        for r in range(n):
-            for s in range(r, n):
+        for ir in range(na):
+            r = act[ir]
+            for is_ in range(ir, na):
+                s = act[is_]
                 M[r, s] += (
                     mm * (Jp[0, r] * Jp[0, s] + Jp[1, r] * Jp[1, s])
                     + tmp[r] * a[s]
@@ -190,10 +204,9 @@ def mass_and_bias(
             col = o + j
             vj = d.v[i, j]
             wj = d.w[i, j]
-            for r in range(n):
-                t = vj * (Jp[0, r] * enx + Jp[1, r] * eny) + wj * a[r]
-                M[r, col] += t
-                M[col, r] += t
+            for ir in range(na):  # every active column precedes this link's own modes
+                r = act[ir]
+                M[r, col] += vj * (Jp[0, r] * enx + Jp[1, r] * eny) + wj * a[r]
             for jj in range(k):
                 M[col, o + jj] += d.mphi[i, j, jj]
         # --- c = Jp^T (m g_p - om^2 X1 e_r - om^2 W1 e_n - 2 om Wt1 e_r)
@@ -205,7 +218,8 @@ def mass_and_bias(
         eng = enx * gx + eny * gy
         erg = erx * gx + ery * gy
         sa = X1 * eng - W1 * erg + 2.0 * om * quadt
-        for r in range(n):
+        for ir in range(na):
+            r = act[ir]
             c[r] += Jp[0, r] * lx + Jp[1, r] * ly + a[r] * sa
         for j in range(k):
             md = 0.0
@@ -220,7 +234,8 @@ def mass_and_bias(
         py += L * ery + wl * eny
         Hx = L * enx - wl * erx
         Hy = L * eny - wl * ery
-        for r in range(n):
+        for ir in range(na):
+            r = act[ir]
             Jp[0, r] += Hx * a[r]
             Jp[1, r] += Hy * a[r]
         slope = 0.0
@@ -245,8 +260,7 @@ def mass_and_bias(
         for s in range(r, n):
             M[r, s] += mp * (Jp[0, r] * Jp[0, s] + Jp[1, r] * Jp[1, s]) + jp * a[r] * a[s]
         c[r] += mp * (Jp[0, r] * gx + Jp[1, r] * gy)
-    # every contribution above reached the upper triangle (the symmetric column
-    # updates write both halves): mirror it
+    # every contribution above reached the upper triangle: mirror it
     for r in range(n):
         for s in range(r + 1, n):
             M[s, r] = M[r, s]

@@ -40,7 +40,9 @@ def _rhs(d, x, tau_m, tau_dist, fric, ws, dx):
     p_diss = 0.0
     for i in range(N):
         w = qd[i]
-        f = fric[0, i] * w + fric[1, i] * math.tanh(w / fric[2, i])
+        f = fric[0, i] * w
+        if fric[1, i] != 0.0:
+            f += fric[1, i] * math.tanh(w / fric[2, i])
         tau[i] = tau_m[i] + tau_dist[i] - f
         p_act += (tau_m[i] + tau_dist[i]) * w
         p_diss += f * w

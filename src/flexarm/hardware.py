@@ -23,7 +23,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.signal
 from numpy.typing import NDArray
 
 from .errors import ConfigError
@@ -107,17 +106,19 @@ class Sensors:
         Plain Tustin without pre-warping, as in Quanser's controller (the rig
         record's velocities are reproduced with it).
         """
-        wc = 2 * np.pi * self.velocity_cutoff_hz
         if self.velocity_cutoff_hz >= sample_rate / 2:
             raise ConfigError(
                 f"sensors.velocity_cutoff_hz = {self.velocity_cutoff_hz}: must be below the "
                 f"Nyquist frequency {sample_rate / 2} Hz"
             )
-        b, a = scipy.signal.bilinear(
-            [wc**2, 0.0], [1.0, 2 * self.velocity_damping * wc, wc**2], fs=sample_rate
-        )
-        b = np.concatenate([np.zeros(3 - len(b)), b]) if len(b) < 3 else b
-        return np.asarray(b, dtype=float) / a[0], np.asarray(a, dtype=float) / a[0]
+        # s = k (z - 1)/(z + 1), k = 2 fs, in wc^2 s / (s^2 + 2 zeta wc s + wc^2)
+        wc = 2 * np.pi * self.velocity_cutoff_hz
+        k = 2.0 * sample_rate
+        z = self.velocity_damping
+        a0 = k * k + 2 * z * wc * k + wc * wc
+        b = np.array([wc * wc * k, 0.0, -wc * wc * k]) / a0
+        a = np.array([a0, 2 * (wc * wc - k * k), k * k - 2 * z * wc * k + wc * wc]) / a0
+        return b, a
 
 
 def quanser_drives() -> tuple[Drive, Drive]:

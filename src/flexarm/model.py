@@ -177,6 +177,13 @@ class ArmModel:
             sl = slice(offset[i], offset[i] + k)
             stiff[sl] = md.stiffness
             damp[sl] = 2.0 * ln.damping_ratio * md.omega * md.mass
+        active = np.zeros((N, n), dtype=np.int64)
+        n_active = np.zeros(N, dtype=np.int64)
+        for i in range(N):
+            cols = list(range(i + 1)) + [int(offset[k]) + j for k in range(i) for j in range(int(nm[k]))]
+            cols.sort()
+            active[i, : len(cols)] = cols
+            n_active[i] = len(cols)
         L = np.array([ln.length for ln in arm.links])
         m = np.array([ln.mass for ln in arm.links])
         return K_.ArmData(
@@ -194,6 +201,8 @@ class ArmModel:
             mphi=mphi,
             stiffness=stiff,
             damping=damp,
+            active=active,
+            n_active=n_active,
             hub_inertia=np.array([h.inertia for h in arm.hubs]),
             hub_mass=np.array([h.mass for h in arm.hubs]),
             housing_inertia=np.array([h.housing_inertia for h in arm.hubs]),

@@ -15,7 +15,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.signal
 from numpy.typing import NDArray
 
 from .errors import ConfigError
@@ -165,6 +164,8 @@ class BandLimitedNoise:
         k = int(math.ceil(self.duration / dt)) + 2
         rng = np.random.default_rng(self.seed)
         white = rng.standard_normal(k + 200)
+        import scipy.signal  # imported here: it is slow to import and only noise needs it
+
         sos = scipy.signal.butter(4, 2 * self.bandwidth_hz * dt, output="sos")
         y = scipy.signal.sosfilt(sos, white)[200:]  # drop the filter's start-up
         y = y * (self.std / y.std()) if y.std() > 0 else y
