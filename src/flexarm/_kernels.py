@@ -117,8 +117,27 @@ def mass_and_bias(
     scratch : (4, n)
         Workspace (overwritten).
     """
+    # locals, not tuple fields, inside the loops: numba re-extracts a field on every access
+    d_active = d.active
+    d_dphi_tip = d.dphi_tip
+    d_first_moment = d.first_moment
+    d_housing_inertia = d.housing_inertia
+    d_hub_inertia = d.hub_inertia
+    d_hub_mass = d.hub_mass
+    d_length = d.length
+    d_mass = d.mass
+    d_mphi = d.mphi
+    d_n_active = d.n_active
+    d_n_modes = d.n_modes
+    d_offset = d.offset
+    d_payload_inertia = d.payload_inertia
+    d_payload_mass = d.payload_mass
+    d_phi_tip = d.phi_tip
+    d_second_moment = d.second_moment
+    d_v = d.v
+    d_w = d.w
     n = q.shape[0]
-    N = d.length.shape[0]
+    N = d_length.shape[0]
     M[:, :] = 0.0
     c[:] = 0.0
     Jp = scratch[0:2]
@@ -135,9 +154,9 @@ def mass_and_bias(
         # housing of hub i turns with link i-1's tip frame: a is that frame now
         # a and Jp are nonzero only on the active columns of link i (sorted):
         # theta_1..theta_i and the modes of the links before it
-        act = d.active[i]
-        na = d.n_active[i]
-        hi = d.housing_inertia[i]
+        act = d_active[i]
+        na = d_n_active[i]
+        hi = d_housing_inertia[i]
         if hi != 0.0:
             for ir in range(na):
                 r = act[ir]
@@ -147,8 +166,8 @@ def mass_and_bias(
         a[i] += 1.0
         ang += q[i]
         # hub i: inertia with link i's root frame, mass at p_i
-        ih = d.hub_inertia[i]
-        mh = d.hub_mass[i]
+        ih = d_hub_inertia[i]
+        mh = d_hub_mass[i]
         # (its M terms are merged into the link's loop below: same Jp and a)
         if mh != 0.0:
             for ir in range(na):
@@ -162,10 +181,10 @@ def mass_and_bias(
         for ir in range(na):
             r = act[ir]
             om += a[r] * qd[r]
-        o = d.offset[i]
-        k = d.n_modes[i]
-        m = d.mass[i]
-        X1 = d.first_moment[i]
+        o = d_offset[i]
+        k = d_n_modes[i]
+        m = d_mass[i]
+        X1 = d_first_moment[i]
         W1 = 0.0
         Wt1 = 0.0
         wl = 0.0
@@ -173,13 +192,13 @@ def mass_and_bias(
         quad = 0.0
         quadt = 0.0
         for j in range(k):
-            W1 += d.v[i, j] * q[o + j]
-            Wt1 += d.v[i, j] * qd[o + j]
-            wl += d.phi_tip[i, j] * q[o + j]
-            wtl += d.phi_tip[i, j] * qd[o + j]
+            W1 += d_v[i, j] * q[o + j]
+            Wt1 += d_v[i, j] * qd[o + j]
+            wl += d_phi_tip[i, j] * q[o + j]
+            wtl += d_phi_tip[i, j] * qd[o + j]
             for jj in range(k):
-                quad += q[o + j] * d.mphi[i, j, jj] * q[o + jj]
-                quadt += q[o + j] * d.mphi[i, j, jj] * qd[o + jj]
+                quad += q[o + j] * d_mphi[i, j, jj] * q[o + jj]
+                quadt += q[o + j] * d_mphi[i, j, jj] * qd[o + jj]
         # --- M: m Jp^T Jp + sym(Jp^T G a^T) + sym(Jp^T e_n v^T E) + a a^T (I2 + quad)
         #        + E^T M_phi E + sym(a w^T E)
         Gx = X1 * enx - W1 * erx
@@ -187,7 +206,7 @@ def mass_and_bias(
         for ir in range(na):
             r = act[ir]
             tmp[r] = Jp[0, r] * Gx + Jp[1, r] * Gy  # Jp^T G
-        I2 = d.second_moment[i] + quad + ih
+        I2 = d_second_moment[i] + quad + ih
         mm = m + mh
         # upper triangle only; the lower one is mirrored at the end
         for ir in range(na):
@@ -202,13 +221,13 @@ def mass_and_bias(
                 )
         for j in range(k):
             col = o + j
-            vj = d.v[i, j]
-            wj = d.w[i, j]
+            vj = d_v[i, j]
+            wj = d_w[i, j]
             for ir in range(na):  # every active column precedes this link's own modes
                 r = act[ir]
                 M[r, col] += vj * (Jp[0, r] * enx + Jp[1, r] * eny) + wj * a[r]
             for jj in range(k):
-                M[col, o + jj] += d.mphi[i, j, jj]
+                M[col, o + jj] += d_mphi[i, j, jj]
         # --- c = Jp^T (m g_p - om^2 X1 e_r - om^2 W1 e_n - 2 om Wt1 e_r)
         #        + a (X1 e_n.g_p - W1 e_r.g_p + 2 om delta^T M_phi delta')
         #        + E^T (v e_n.g_p - om^2 M_phi delta)
@@ -224,10 +243,10 @@ def mass_and_bias(
         for j in range(k):
             md = 0.0
             for jj in range(k):
-                md += d.mphi[i, j, jj] * q[o + jj]
-            c[o + j] += d.v[i, j] * eng - om2 * md
+                md += d_mphi[i, j, jj] * q[o + jj]
+            c[o + j] += d_v[i, j] * eng - om2 * md
         # --- on to link i's tip
-        L = d.length[i]
+        L = d_length[i]
         gx += -om2 * L * erx - om2 * wl * enx - 2.0 * om * wtl * erx
         gy += -om2 * L * ery - om2 * wl * eny - 2.0 * om * wtl * ery
         px += L * erx + wl * enx
@@ -240,10 +259,10 @@ def mass_and_bias(
             Jp[1, r] += Hy * a[r]
         slope = 0.0
         for j in range(k):
-            Jp[0, o + j] += enx * d.phi_tip[i, j]
-            Jp[1, o + j] += eny * d.phi_tip[i, j]
-            a[o + j] += d.dphi_tip[i, j]
-            slope += d.dphi_tip[i, j] * q[o + j]
+            Jp[0, o + j] += enx * d_phi_tip[i, j]
+            Jp[1, o + j] += eny * d_phi_tip[i, j]
+            a[o + j] += d_dphi_tip[i, j]
+            slope += d_dphi_tip[i, j] * q[o + j]
         ang += slope
         for r in range(n):
             tip_J[i, 0, r] = Jp[0, r]
@@ -254,8 +273,8 @@ def mass_and_bias(
         tip_pos[i, 0] = px
         tip_pos[i, 1] = py
     # payload at the last tip: mass with Jp, inertia with the tip frame a
-    mp = d.payload_mass
-    jp = d.payload_inertia
+    mp = d_payload_mass
+    jp = d_payload_inertia
     for r in range(n):
         for s in range(r, n):
             M[r, s] += mp * (Jp[0, r] * Jp[0, s] + Jp[1, r] * Jp[1, s]) + jp * a[r] * a[s]
@@ -280,11 +299,12 @@ def cholesky_solve(M: FloatArray, b: FloatArray, L: FloatArray, out: FloatArray)
                 out[r] = np.nan
             return
         L[j, j] = math.sqrt(s)
+        inv = 1.0 / L[j, j]
         for i in range(j + 1, n):
             s = M[i, j]
             for k in range(j):
                 s -= L[i, k] * L[j, k]
-            L[i, j] = s / L[j, j]
+            L[i, j] = s * inv
     for i in range(n):
         s = b[i]
         for k in range(i):
@@ -309,6 +329,9 @@ class Workspace(NamedTuple):
     tip_pos: FloatArray
     tip_angle_vec: FloatArray
     scratch: FloatArray
+    q: FloatArray  # contiguous copies for state_derivative: numba compiles sliced
+    qd: FloatArray  # arrays with a general layout that makes the kernels ~1.7x slower
+    qdd: FloatArray
 
 
 def make_workspace(n_links: int, n: int) -> Workspace:
@@ -323,6 +346,9 @@ def make_workspace(n_links: int, n: int) -> Workspace:
         np.zeros((n_links, 2)),
         np.zeros((n_links, n)),
         np.zeros((4, n)),
+        np.zeros(n),
+        np.zeros(n),
+        np.zeros(n),
     )
 
 
@@ -334,21 +360,27 @@ def accelerations(
 
     ``tau`` (N,) are the joint torques, N m. ``qdd`` (n,) is written.
     """
-    mass_and_bias(d, q, qd, ws.M, ws.c, ws.tip_J, ws.tip_gamma, ws.tip_pos, ws.tip_angle_vec, ws.scratch)
+    M, c, f = ws.M, ws.c, ws.f
+    mass_and_bias(d, q, qd, M, c, ws.tip_J, ws.tip_gamma, ws.tip_pos, ws.tip_angle_vec, ws.scratch)
     n = q.shape[0]
     N = tau.shape[0]
+    stiff, damp = d.stiffness, d.damping
     for r in range(n):
-        ws.f[r] = -ws.c[r] - d.stiffness[r] * q[r] - d.damping[r] * qd[r]
+        f[r] = -c[r] - stiff[r] * q[r] - damp[r] * qd[r]
     for r in range(N):
-        ws.f[r] += tau[r]
-    cholesky_solve(ws.M, ws.f, ws.L, qdd)
+        f[r] += tau[r]
+    cholesky_solve(M, f, ws.L, qdd)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def state_derivative(d: ArmData, x: FloatArray, tau: FloatArray, ws: Workspace, dx: FloatArray) -> None:
     """dx/dt for the state x = [q; q'] (2n,)."""
     n = x.shape[0] // 2
-    q = x[:n]
-    qd = x[n:]
-    dx[:n] = qd
-    accelerations(d, q, qd, tau, ws, dx[n:])
+    q, qd, qdd = ws.q, ws.qd, ws.qdd
+    for r in range(n):
+        q[r] = x[r]
+        qd[r] = x[n + r]
+    accelerations(d, q, qd, tau, ws, qdd)
+    for r in range(n):
+        dx[r] = qd[r]
+        dx[n + r] = qdd[r]

@@ -26,30 +26,34 @@ DIVERGED = 1
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _rhs(d, x, tau_m, tau_dist, fric, ws, dx):
+def _rhs(d, x, tau_m, tau_dist, fric, tau, mws, dx):
     """dx/dt of [q; q'; W_act; W_diss]; tau_m motor torques (N,), tau_dist disturbance (N,).
 
-    fric rows: viscous b (N m s/rad), Coulomb F_c (N m), tanh velocity scale v_s (rad/s).
+    fric rows: viscous b (N m s/rad), Coulomb F_c (N m), 1 / v_s of the tanh velocity
+    scale (s/rad; an inverse, because a division here costs the whole kernel ~2x in numba).
     """
     n = (x.shape[0] - 2) // 2
     N = tau_m.shape[0]
-    q = x[:n]
-    qd = x[n : 2 * n]
-    tau = ws.tau
+    q, qd, qdd = mws.q, mws.qd, mws.qdd
+    for r in range(n):
+        q[r] = x[r]
+        qd[r] = x[n + r]
+    damp = d.damping
     p_act = 0.0
     p_diss = 0.0
     for i in range(N):
         w = qd[i]
         f = fric[0, i] * w
         if fric[1, i] != 0.0:
-            f += fric[1, i] * math.tanh(w / fric[2, i])
+            f += fric[1, i] * math.tanh(w * fric[2, i])
         tau[i] = tau_m[i] + tau_dist[i] - f
         p_act += (tau_m[i] + tau_dist[i]) * w
         p_diss += f * w
+    accelerations(d, q, qd, tau, mws, qdd)
     for r in range(n):
-        p_diss += d.damping[r] * qd[r] * qd[r]
+        p_diss += damp[r] * qd[r] * qd[r]
         dx[r] = qd[r]
-    accelerations(d, q, qd, tau[:N], ws.model, dx[n : 2 * n])
+        dx[n + r] = qdd[r]
     dx[2 * n] = p_act
     dx[2 * n + 1] = p_diss
 
@@ -62,20 +66,22 @@ def advance(d, x, tau_m, dist, h, substeps, fric, ws):
     grid of the sample. Returns the number of right-hand-side evaluations.
     """
     m = x.shape[0]
-    k1, k2, k3, k4, xt = ws.k1, ws.k2, ws.k3, ws.k4, ws.xt
+    kk, xt = ws.k, ws.xt
+    tau, mws = ws.tau, ws.model  # unpacked once: tuple fields inside hot loops are slow
+    hh = 0.5 * h
+    h6 = h * (1.0 / 6.0)  # no division in the loop (numba guards each one)
     for s in range(substeps):
-        _rhs(d, x, tau_m, dist[2 * s], fric, ws, k1)
+        # one call site of the inlined right-hand side for the four stages, and the
+        # stage input built branch-free with 2-D indexing: written as four call sites,
+        # or with a row view of k, the compiled loop runs ~2x slower (measured)
+        for stage in range(4):
+            j = stage - 1 if stage > 0 else 0
+            cc = (h if stage == 3 else hh) if stage > 0 else 0.0
+            for r in range(m):
+                xt[r] = x[r] + cc * kk[j, r]
+            _rhs(d, xt, tau_m, dist[2 * s + (stage + 1) // 2], fric, tau, mws, kk[stage])
         for r in range(m):
-            xt[r] = x[r] + 0.5 * h * k1[r]
-        _rhs(d, xt, tau_m, dist[2 * s + 1], fric, ws, k2)
-        for r in range(m):
-            xt[r] = x[r] + 0.5 * h * k2[r]
-        _rhs(d, xt, tau_m, dist[2 * s + 1], fric, ws, k3)
-        for r in range(m):
-            xt[r] = x[r] + h * k3[r]
-        _rhs(d, xt, tau_m, dist[2 * s + 2], fric, ws, k4)
-        for r in range(m):
-            x[r] += h / 6.0 * (k1[r] + 2.0 * k2[r] + 2.0 * k3[r] + k4[r])
+            x[r] += h6 * (kk[0, r] + 2.0 * kk[1, r] + 2.0 * kk[2, r] + kk[3, r])
     return 4 * substeps
 
 

@@ -58,10 +58,7 @@ class DivergenceError(SimulationError):
 class _SimWorkspace(NamedTuple):
     model: _kernels.Workspace
     tau: FloatArray
-    k1: FloatArray
-    k2: FloatArray
-    k3: FloatArray
-    k4: FloatArray
+    k: FloatArray  # (4, 2n + 2) RK4 stages
     xt: FloatArray
     x: FloatArray
     zf: FloatArray
@@ -70,9 +67,13 @@ class _SimWorkspace(NamedTuple):
 def _sim_workspace(model: ArmModel) -> _SimWorkspace:
     n, N = model.n_coordinates, model.n_links
     m = 2 * n + 2
-    k1, k2, k3, k4, xt, x = (np.zeros(m) for _ in range(6))
     return _SimWorkspace(
-        _kernels.make_workspace(N, n), np.zeros(N), k1, k2, k3, k4, xt, x, np.zeros((2 * N, 2))
+        _kernels.make_workspace(N, n),
+        np.zeros(N),
+        np.zeros((4, m)),
+        np.zeros(m),
+        np.zeros(m),
+        np.zeros((2 * N, 2)),
     )
 
 
@@ -446,7 +447,7 @@ def simulate(plant: ArmModel | Arm, **kwargs: Any) -> SimulationResult:
         [
             [d.viscous_friction for d in drives],
             [d.coulomb_friction for d in drives],
-            [d.coulomb_velocity for d in drives],
+            [1.0 / d.coulomb_velocity for d in drives],
         ]
     )
     enc = np.array(sensors.encoder_resolution, dtype=float)
