@@ -166,20 +166,26 @@ def main() -> None:
     print(f"* run over the first {BASE_DURATION:g} s and scaled to {DURATION:g} s; ratio = time / flexarm's")
 
     # a second process: how soon is compiled code running (disk cache)?
-    code = (
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    first_sim = (
+        "import time; t0 = time.perf_counter(); from flexarm import ArmModel, preset, simulate; "
+        "from flexarm.control import state_feedback; p = ArmModel(preset('quanser-2dsfl')); "
+        "c = state_feedback([[15.81, -42.93, 2.183, -0.7065], [15.81, -40.33, 0.4239, -0.7109]]); "
+        "simulate(p, controller=c, duration=0.1); print(time.perf_counter() - t0)"
+    )
+    with_lqr = (
         "import time; t0 = time.perf_counter(); import benchmarks.simulate as b; p, c, r = b.setup(); "
         "from flexarm import simulate; simulate(p, controller=c, duration=0.1, reference=r); "
         "print(time.perf_counter() - t0)"
     )
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    t_cold = float(
-        subprocess.run(
+    for label, code in (
+        ("with Quanser's gains", first_sim),
+        ("with the LQR designed in it (imports python-control)", with_lqr),
+    ):
+        out = subprocess.run(
             [sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=True
-        ).stdout.strip()
-    )
-    print(
-        f"new process, import to first simulated result (compiled code from the disk cache): {t_cold:.2f} s"
-    )
+        )
+        print(f"new process, start to first simulated result, {label}: {float(out.stdout.strip()):.2f} s")
 
     if args.batch:
         cases = [dict(controller=ctrl, duration=DURATION, reference=ref, seed=s) for s in range(args.batch)]
