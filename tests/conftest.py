@@ -19,7 +19,7 @@ def three_link_arm() -> Arm:
         ),
         hubs=(
             Hub(inertia=0.05),
-            Hub(inertia=0.004, mass=0.6, housing_inertia=0.002),
+            Hub(inertia=0.004, mass=0.6, housing_inertia=0.002, rotor_inertia=0.003),
             Hub(inertia=0.001, mass=0.3, housing_inertia=0.0005),
         ),
         payload=Payload(mass=0.12, inertia=2e-5),

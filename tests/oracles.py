@@ -62,6 +62,7 @@ def symbolic_lagrange(model: ArmModel, nquad: int = 48) -> Oracle:
         lumped += sp.Rational(1, 2) * hub.housing_inertia * omega(tip_angle) ** 2
         root = tip_angle + q[i]
         lumped += sp.Rational(1, 2) * hub.inertia * omega(root) ** 2
+        lumped += sp.Rational(1, 2) * hub.rotor_inertia * qd[i] ** 2
         v = vel(p)
         lumped += sp.Rational(1, 2) * hub.mass * (v.T * v)[0]
         F = list(sp.symbols(f"F{i}_0:{md.n}", real=True))
@@ -106,7 +107,8 @@ def rigid_two_link(arm, theta2: float, qd: np.ndarray) -> tuple[np.ndarray, np.n
 
     Link i is a uniform rod (centre of mass at l_i / 2, central inertia
     m l^2 / 12); hub 2's mass sits at l_1, its inertia turns with theta1 +
-    theta2 and its housing with theta1; the payload is at l_2.
+    theta2 and its housing with theta1; rotor inertias act on the relative
+    joint rates; the payload is at l_2.
     """
     (L1, L2), (m1, m2) = [ln.length for ln in arm.links], [ln.mass for ln in arm.links]
     Ih1, Ih2 = arm.hubs[0].inertia, arm.hubs[1].inertia
@@ -129,6 +131,9 @@ def rigid_two_link(arm, theta2: float, qd: np.ndarray) -> tuple[np.ndarray, np.n
     )
     M12 = Ih2 + I2c + m2 * (lc2**2 + L1 * lc2 * c2) + Jp + mp * (L2**2 + L1 * L2 * c2)
     M22 = Ih2 + I2c + m2 * lc2**2 + Jp + mp * L2**2
+    # reflected rotors on the relative joint angles: (1/2) J_r theta_i'^2
+    M11 += arm.hubs[0].rotor_inertia
+    M22 += arm.hubs[1].rotor_inertia
     H = (m2 * L1 * lc2 + mp * L1 * L2) * np.sin(theta2)
     c = np.array([-H * (2 * qd[0] * qd[1] + qd[1] ** 2), H * qd[0] ** 2])
     return np.array([[M11, M12], [M12, M22]]), c

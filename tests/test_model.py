@@ -120,7 +120,13 @@ def test_rigid_limit_equals_textbook_two_link_arm():
     from dataclasses import replace
 
     arm = preset("quanser-2dsfl").with_modes(0)
-    arm = replace(arm, hubs=(arm.hubs[0], replace(arm.hubs[1], housing_inertia=0.0007)))
+    arm = replace(
+        arm,
+        hubs=(
+            replace(arm.hubs[0], rotor_inertia=0.01),
+            replace(arm.hubs[1], housing_inertia=0.0007, rotor_inertia=0.002),
+        ),
+    )
     model = ArmModel(arm)
     rng = np.random.default_rng(6)
     for _ in range(10):

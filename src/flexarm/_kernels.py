@@ -68,6 +68,7 @@ class ArmData(NamedTuple):
     hub_inertia: FloatArray  # (N,) kg m^2
     hub_mass: FloatArray  # (N,) kg
     housing_inertia: FloatArray  # (N,) kg m^2
+    rotor_inertia: FloatArray  # (N,) kg m^2, on the relative joint angle theta_i
     payload_mass: float  # kg
     payload_inertia: float  # kg m^2
 
@@ -122,6 +123,7 @@ def mass_and_bias(
     d_dphi_tip = d.dphi_tip
     d_first_moment = d.first_moment
     d_housing_inertia = d.housing_inertia
+    d_rotor_inertia = d.rotor_inertia
     d_hub_inertia = d.hub_inertia
     d_hub_mass = d.hub_mass
     d_length = d.length
@@ -279,6 +281,9 @@ def mass_and_bias(
         for s in range(r, n):
             M[r, s] += mp * (Jp[0, r] * Jp[0, s] + Jp[1, r] * Jp[1, s]) + jp * a[r] * a[s]
         c[r] += mp * (Jp[0, r] * gx + Jp[1, r] * gy)
+    # reflected rotors turn with the relative joint angles: (1/2) J_r theta_i'^2
+    for i in range(N):
+        M[i, i] += d_rotor_inertia[i]
     # every contribution above reached the upper triangle: mirror it
     for r in range(n):
         for s in range(r + 1, n):

@@ -206,6 +206,7 @@ class ArmModel:
             hub_inertia=np.array([h.inertia for h in arm.hubs]),
             hub_mass=np.array([h.mass for h in arm.hubs]),
             housing_inertia=np.array([h.housing_inertia for h in arm.hubs]),
+            rotor_inertia=np.array([h.rotor_inertia for h in arm.hubs]),
             payload_mass=float(arm.payload.mass),
             payload_inertia=float(arm.payload.inertia),
         )

@@ -150,16 +150,26 @@ class Hub:
     housing_inertia : float
         Inertia of the motor body, bolted to the previous link's tip and
         turning with that tip's frame, kg m^2. Default 0. Must be 0 for hub 0.
+    rotor_inertia : float
+        Reflected rotor inertia Kg^2 Jm that turns with the joint's *relative*
+        angle theta_i (the rotor spins relative to its housing through the
+        gear), kg m^2; kinetic energy (1/2) J_r theta_i'^2. Default 0 (then,
+        as in DESIGN section 2, the rotor is counted in ``inertia``). The
+        gyroscopic cross term Kg Jm w_housing theta_i' (a fraction 1/Kg of
+        this) is neglected; with the joint locked the rotor adds only Jm, so
+        it is not part of the previous link's tip load.
     """
 
     inertia: float
     mass: float = 0.0
     housing_inertia: float = 0.0
+    rotor_inertia: float = 0.0
 
     def __post_init__(self) -> None:
         _check_real("hub", "inertia", self.inertia, nonneg=True)
         _check_real("hub", "mass", self.mass, nonneg=True)
         _check_real("hub", "housing_inertia", self.housing_inertia, nonneg=True)
+        _check_real("hub", "rotor_inertia", self.rotor_inertia, nonneg=True)
 
 
 @dataclass(frozen=True)
@@ -304,6 +314,7 @@ class Arm:
             "damping_ratio": "modal damping ratio",
             "inertia": "kg m^2",
             "housing_inertia": "kg m^2",
+            "rotor_inertia": "kg m^2, on the relative joint angle",
         }
         d = self.to_dict()
         out = [f"name = {_toml_value(d['name'])}", ""]
