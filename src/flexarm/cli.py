@@ -105,6 +105,51 @@ def _cmd_modes(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from .rig import load_record
+    from .validate import validate
+
+    record = load_record(args.data)
+    arm, source = _arm_from_args(args)
+    if arm.n_links != 2:
+        raise ConfigError(f"{source}: the rig record has 2 joints, the arm has {arm.n_links} links")
+    try:
+        summary = validate(record, arm, args.out, label=source)
+    except PermissionError:
+        raise ConfigError(f"--out {args.out}: not writable") from None
+    print(
+        f"validation of {source} against {record.source} "
+        f"({record.duration:.1f} s, {summary['samples']} samples)"
+    )
+    print(
+        f"  simulation: {summary['simulation']['message']}, {summary['simulation']['substeps']} RK4 sub-steps"
+    )
+    print(f"{'':24}{'link 1':>12}{'link 2':>12}")
+    for key, label in (
+        ("hub_angle_rmse_deg", "hub angle RMSE (deg)"),
+        ("deflection_angle_rmse_deg", "deflection RMSE (deg)"),
+        ("current_rmse_A", "current RMSE (A)"),
+        ("current_saturated_fraction", "current saturated"),
+    ):
+        v = summary[key]
+        print(f"  {label:<22}{v[0]:>12.4g}{v[1]:>12.4g}")
+    pk = summary["peak_deflection_angle_deg"]
+    print(f"  {'peak deflection, rig':<22}{pk['measured'][0]:>12.4g}{pk['measured'][1]:>12.4g}")
+    print(f"  {'peak deflection, sim':<22}{pk['simulated'][0]:>12.4g}{pk['simulated'][1]:>12.4g}")
+    for j in (1, 2):
+        r = summary["ringing"][f"link{j}"]
+        for kind in ("measured", "simulated"):
+            fs = [x["frequency_hz"] for x in r[kind]]
+            zs = [x["damping_ratio"] for x in r[kind]]
+            if fs:
+                print(
+                    f"  link {j} ringing, {kind:<9}: {np.median(fs):.3g} Hz, zeta {np.median(zs):.3g} "
+                    f"(median of {len(fs)} steps)"
+                )
+    print(f"written: {args.out}/summary.json, {args.out}/validation.png")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="flexarm", description="Model, simulate and control planar flexible-link arms.")
     p.add_argument("--version", action="version", version=f"flexarm {__version__}")
@@ -135,6 +180,23 @@ def _parser() -> argparse.ArgumentParser:
     )
     pm.add_argument("--json", action="store_true", help="print JSON instead of a table")
     pm.set_defaults(func=_cmd_modes)
+
+    pv = sub.add_parser(
+        "validate",
+        help="replay a measured rig experiment in simulation and compare (RMSE, ringing, figures)",
+        description="Replay the recorded experiment (controller, references, sensors) on an arm and "
+        "compare with the measurement: RMSE of hub angles (deg), gauge deflection angles (deg) "
+        "and currents (A), peak deflections, ringing frequency (Hz) and damping after each step.",
+    )
+    pv.add_argument(
+        "--data",
+        metavar="FILE.csv",
+        help="a rig record with its .json sidecar (default: the packaged Quanser run)",
+    )
+    pv.add_argument("--arm", dest="config", metavar="CONFIG.toml", help="an arm as a TOML file")
+    pv.add_argument("--preset", metavar="NAME", help=f"a named arm (default {DEFAULT_PRESET})")
+    pv.add_argument("--out", required=True, metavar="DIR", help="folder for summary.json and validation.png")
+    pv.set_defaults(func=_cmd_validate)
     return p
 
 
