@@ -150,6 +150,54 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .identify import held_out, identify
+    from .rig import load_record
+
+    record = load_record(args.data)
+    arm, source = _arm_from_args(args)
+    fit = (0.0, record.duration / 2)
+    judge = (record.duration / 2, record.duration)
+    print(
+        f"identifying on {fit[0]:g}-{fit[1]:g} s of {record.source}, "
+        f"judging on {judge[0]:g}-{judge[1]:g} s ...",
+        flush=True,
+    )
+    res = identify(arm, record, fit_window=fit, max_nfev=args.max_nfev)
+    print(res.table())
+    before, after = held_out(arm, record, {}, judge), held_out(arm, record, res.values, judge)
+    print(f"\nheld-out window {judge[0]:g}-{judge[1]:g} s        before (link 1, 2)        after (link 1, 2)")
+    for key, label in (
+        ("hub_angle_rmse_deg", "hub angle RMSE (deg)"),
+        ("deflection_angle_rmse_deg", "deflection RMSE (deg)"),
+        ("current_rmse_A", "current RMSE (A)"),
+    ):
+        b, a = before[key], after[key]
+        print(f"  {label:<26}{b[0]:>10.4g}{b[1]:>10.4g}      {a[0]:>10.4g}{a[1]:>10.4g}")
+    for j in (1, 2):
+        m = [x["frequency_hz"] for x in after["ringing"][f"link{j}"]["measured"]]
+        s = [x["frequency_hz"] for x in after["ringing"][f"link{j}"]["simulated"]]
+        if m and s:
+            print(
+                f"  link {j} ringing: rig {np.median(m):.3g} Hz, model {np.median(s):.3g} Hz "
+                f"({100 * (np.median(s) / np.median(m) - 1):+.1f} %)"
+            )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {
+        **res.to_dict(),
+        "arm": source,
+        "held_out": {"window_s": list(judge), "before": before, "after": after},
+    }
+    tmp = out / "identified.json.part"
+    tmp.write_text(json.dumps(doc, indent=2))
+    tmp.replace(out / "identified.json")
+    print(f"written: {out}/identified.json")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="flexarm", description="Model, simulate and control planar flexible-link arms.")
     p.add_argument("--version", action="version", version=f"flexarm {__version__}")
@@ -197,6 +245,20 @@ def _parser() -> argparse.ArgumentParser:
     pv.add_argument("--preset", metavar="NAME", help=f"a named arm (default {DEFAULT_PRESET})")
     pv.add_argument("--out", required=True, metavar="DIR", help="folder for summary.json and validation.png")
     pv.set_defaults(func=_cmd_validate)
+
+    pi = sub.add_parser(
+        "identify",
+        help="fit friction, damping and inertias to a rig record (first half), judge on the second half",
+        description="Least-squares identification of what the rig does not tell (hub friction, modal "
+        "damping, hub-2 housing inertia, hub inertia scales) on the first half of a record; the "
+        "result is judged on the second half and written to DIR/identified.json.",
+    )
+    pi.add_argument("--data", metavar="FILE.csv", help="a rig record (default: the packaged Quanser run)")
+    pi.add_argument("--arm", dest="config", metavar="CONFIG.toml", help="an arm as a TOML file")
+    pi.add_argument("--preset", metavar="NAME", help=f"a named arm (default {DEFAULT_PRESET})")
+    pi.add_argument("--out", required=True, metavar="DIR", help="folder for identified.json")
+    pi.add_argument("--max-nfev", type=int, default=40, help="least-squares evaluations (default 40)")
+    pi.set_defaults(func=_cmd_identify)
     return p
 
 

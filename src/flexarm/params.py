@@ -362,7 +362,7 @@ def _toml_value(v: Any) -> str:
 
 def _toml_line(key: str, value: Any, comment: str) -> str:
     text = f"{key} = {_toml_value(value)}"
-    return f"{text:<32}# {comment}" if comment else text
+    return f"{text:<31} # {comment}" if comment else text
 
 
 def _fields_of(cls: type) -> list[str]:

@@ -8,12 +8,17 @@ of the 2DSFL rig, decoded in DESIGN section 1.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
+from dataclasses import replace
+from importlib import resources
+from typing import Any
 
 from .errors import unknown_choice
+from .hardware import Drive, quanser_drives
 from .params import Arm, Hub, Link, Payload
 
-__all__ = ["PRESETS", "preset", "preset_comments"]
+__all__ = ["PRESETS", "identified_drives", "identified_values", "preset", "preset_comments"]
 
 # --- Quanser 2DSFL (DESIGN section 1) --------------------------------------
 E_STEEL = 2.068427e11  # Pa, Quanser's value for both links (paper: 2.0684e11)
@@ -89,8 +94,55 @@ _QUANSER_COMMENTS = {
     "payload.inertia": "kg m^2, m_p (a^2 + b^2)/12, a x b = 44.5 x 22.4 mm",
 }
 
+IDENTIFIED_FILE = "quanser-2dsfl-identified.json"
+
+
+def identified_values() -> dict[str, Any]:
+    """The packaged identification of the Quanser rig (values, 1-sigma, correlation, provenance).
+
+    Written by ``flexarm identify --out DIR`` on the packaged rig record
+    (fitted on its first 10 s, judged on the last 10 s) and copied into
+    ``flexarm/data``.
+    """
+    text = (resources.files("flexarm") / "data" / IDENTIFIED_FILE).read_text()
+    return dict(json.loads(text))
+
+
+def _quanser_identified() -> Arm:
+    base = _quanser_2dsfl()
+    v = identified_values()["values"]
+    h1, h2 = base.hubs
+    return replace(
+        base,
+        name="quanser-2dsfl-identified",
+        hubs=(
+            replace(h1, inertia=h1.inertia * v["hub1_inertia_scale"]),
+            replace(
+                h2, inertia=h2.inertia * v["hub2_inertia_scale"], housing_inertia=v["hub2_housing_inertia"]
+            ),
+        ),
+        links=tuple(
+            replace(ln, damping_ratio=v[f"link{i + 1}_damping_ratio"]) for i, ln in enumerate(base.links)
+        ),
+    )
+
+
+def identified_drives() -> tuple[Drive, Drive]:
+    """The Quanser drives with the identified hub friction (viscous and Coulomb)."""
+    v = identified_values()["values"]
+    return tuple(
+        replace(
+            d,
+            viscous_friction=v[f"hub{i + 1}_viscous_friction"],
+            coulomb_friction=v[f"hub{i + 1}_coulomb_friction"],
+        )
+        for i, d in enumerate(quanser_drives())
+    )  # type: ignore[return-value]
+
+
 PRESETS: dict[str, Callable[[], Arm]] = {
     "quanser-2dsfl": _quanser_2dsfl,
+    "quanser-2dsfl-identified": _quanser_identified,
 }
 _COMMENTS: dict[str, dict[str, str]] = {"quanser-2dsfl": _QUANSER_COMMENTS}
 
@@ -110,4 +162,24 @@ def preset(name: str) -> Arm:
 def preset_comments(name: str) -> dict[str, str]:
     """Source and derivation of each value of a preset, keyed like ``links[0].mass``."""
     preset(name)  # validates the name
+    if name == "quanser-2dsfl-identified":
+        ident = identified_values()
+        v, s, prov = ident["values"], ident["sigma"], ident["provenance"]
+        fit = (
+            f"identified from {prov['data']}, window {prov['fit_window_s']} s, cost {prov['cost']:.4g}, "
+            f"{prov['date']}"
+        )
+        c = dict(_QUANSER_COMMENTS)
+        c["hubs[0].inertia"] = (
+            f"kg m^2, ({c['hubs[0].inertia'].split(', ', 1)[1]}) x "
+            f"{v['hub1_inertia_scale']:.4g} +- {s['hub1_inertia_scale']:.2g}, {fit}"
+        )
+        c["hubs[1].inertia"] = (
+            f"kg m^2, ({c['hubs[1].inertia'].split(', ', 1)[1]}) x "
+            f"{v['hub2_inertia_scale']:.4g} +- {s['hub2_inertia_scale']:.2g}, {fit}"
+        )
+        c["hubs[1].housing_inertia"] = f"kg m^2, +- {s['hub2_housing_inertia']:.2g}, {fit}"
+        for i in (0, 1):
+            c[f"links[{i}].damping_ratio"] = f"+- {s[f'link{i + 1}_damping_ratio']:.2g}, {fit}"
+        return c
     return dict(_COMMENTS.get(name, {}))

@@ -43,13 +43,20 @@ def rig_drives(
     )
 
 
-def rig_sensors(record: RigRecord) -> Sensors:
-    """The record's sensors: encoder quanta and velocity filter from the sidecar, no added noise."""
+def rig_sensors(record: RigRecord, *, quantise: bool = True) -> Sensors:
+    """The record's sensors: encoder quanta and velocity filter from the sidecar, no added noise.
+
+    ``quantise=False`` drops the encoder quantisation (1.5e-5 rad, far below
+    any RMSE of interest): identification uses it, because quantisation makes
+    the cost piecewise constant at the small steps of a finite-difference
+    Jacobian.
+    """
     rp = record.meta.get("rig_parameters_recorded_with_the_run", {})
     vf = record.meta["controller"].get("velocity_filter", {})
     base = quanser_sensors()
+    enc = tuple(rp.get("encoder_rad_per_count_at_load", base.encoder_resolution)) if quantise else (0.0, 0.0)
     return Sensors(
-        encoder_resolution=tuple(rp.get("encoder_rad_per_count_at_load", base.encoder_resolution)),
+        encoder_resolution=enc,
         gauge_noise=(0.0, 0.0),
         velocity_cutoff_hz=float(vf.get("cutoff_hz", 40.0)),
         velocity_damping=float(vf.get("damping", 0.9)),
@@ -63,6 +70,7 @@ def replay(
     drives: Sequence[Drive] | None = None,
     substeps: int | None = None,
     window: slice | None = None,
+    quantise: bool = True,
 ) -> SimulationResult:
     """Simulate the recorded experiment (see the module docstring) over ``window`` (samples)."""
     model = plant if isinstance(plant, ArmModel) else ArmModel(plant)
@@ -74,7 +82,7 @@ def replay(
         model,
         controller=record.controller(),
         drives=tuple(drives or rig_drives(record)),
-        sensors=rig_sensors(record),
+        sensors=rig_sensors(record, quantise=quantise),
         sample_rate=record.sample_rate,
         duration=(ref.shape[0] - 1) / record.sample_rate,
         reference=np.ascontiguousarray(ref),
