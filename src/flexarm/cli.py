@@ -10,6 +10,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import NoReturn
 
 import numpy as np
@@ -113,8 +114,18 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     arm, source = _arm_from_args(args)
     if arm.n_links != 2:
         raise ConfigError(f"{source}: the rig record has 2 joints, the arm has {arm.n_links} links")
+    drives = None
+    if source == "quanser-2dsfl-identified":  # its hub friction belongs to the drives
+        from .presets import identified_drives
+        from .validate import rig_drives
+
+        base = rig_drives(record)
+        drives = tuple(
+            replace(b, viscous_friction=d.viscous_friction, coulomb_friction=d.coulomb_friction)
+            for b, d in zip(base, identified_drives())
+        )
     try:
-        summary = validate(record, arm, args.out, label=source)
+        summary = validate(record, arm, args.out, label=source, drives=drives)
     except PermissionError:
         raise ConfigError(f"--out {args.out}: not writable") from None
     print(
