@@ -290,3 +290,23 @@ def test_controller_returning_wrong_shape(loop):
 def test_linear_controller_shapes_checked():
     with pytest.raises(ConfigError, match=r"LinearController.Dc: shape \(1, 3\), expected \(1, 5\)"):
         LinearController(np.zeros((0, 0)), np.zeros((0, 5)), np.zeros((1, 0)), np.zeros((1, 3)))
+
+
+def test_step_and_user_function_disturbances_on_a_rigid_link():
+    # J theta'' = d(t): a step at a sample instant gives theta = d (t - t0)^2 / (2 J) exactly
+    J = 0.05
+    arm = Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=1.0, modes=0),), hubs=(Hub(inertia=J),))
+    Jt = J + 0.1 * 0.3**2 / 3
+    from flexarm.signals import Step
+
+    kw = dict(
+        controller=open_loop(1), drives=(Drive(ktg=1.0),), sensors=IDEAL, sample_rate=100.0, duration=1.0
+    )
+    res = simulate(arm, disturbance=[Step(0.2, time=0.3)], **kw)
+    t = res.t
+    expected = np.where(t > 0.3, 0.2 * (t - 0.3) ** 2 / (2 * Jt), 0.0)
+    np.testing.assert_allclose(res.q[:, 0], expected, rtol=1e-12, atol=1e-15)
+    # a user function of time (vectorised): d(t) = 0.1 t, theta = 0.1 t^3 / (6 J)
+    res = simulate(arm, disturbance=lambda tt: 0.1 * tt[:, None], **kw)
+    np.testing.assert_allclose(res.q[:, 0], 0.1 * t**3 / (6 * Jt), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(res.disturbance[:, 0], 0.1 * t)

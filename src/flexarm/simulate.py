@@ -368,6 +368,8 @@ def simulate(plant: ArmModel | Arm, **kwargs: Any) -> SimulationResult:
         callable t -> (len(t), N), or an array (K+1, N). Default 0.
     disturbance : see below
         External joint torques, N m, same forms (arrays are held per sample).
+        Signals are evaluated at every RK4 stage time, the end of each sample
+        as a left limit, so a step at a sample instant starts exactly there.
     q0, qd0 : (n,), optional
         Initial coordinates and rates (default rest at 0).
     substeps : int, optional
@@ -432,9 +434,11 @@ def simulate(plant: ArmModel | Arm, **kwargs: Any) -> SimulationResult:
         dsamp = _sample_array("disturbance", dspec, t, N)
         dist = np.repeat(dsamp[:-1, None, :], 2 * substeps + 1, axis=1)
     else:
-        th: FloatArray = (
-            np.arange(K)[:, None] * Ts + np.arange(2 * substeps + 1)[None, :] * (h / 2)
-        ).reshape(-1)
+        grid = np.arange(K)[:, None] * Ts + np.arange(2 * substeps + 1)[None, :] * (h / 2)
+        # the last point of each sample is taken as a left limit (one ulp earlier), so
+        # that a step at a sample instant starts exactly there and not a stage early
+        grid[:, -1] = np.nextafter(np.arange(1, K + 1) * Ts, -np.inf)
+        th: FloatArray = grid.reshape(-1)
         dist = _signal_on("disturbance", dspec, th, N).reshape(K, 2 * substeps + 1, N)
         dsamp = _signal_on("disturbance", dspec, t, N)
     dist = np.ascontiguousarray(dist)
