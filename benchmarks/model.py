@@ -36,7 +36,7 @@ def _loop(d, x, tau, ws, dx, n):
 
 def _interpreted():
     """The kernels as plain Python functions (each njit replaced by its py_func)."""
-    names = ["_add_sym_outer", "mass_and_bias", "cholesky_solve", "accelerations", "state_derivative"]
+    names = ["mass_and_bias", "cholesky_solve", "accelerations", "state_derivative"]
     ns = dict(vars(K))
     for name in names:
         ns[name] = getattr(K, name).py_func

@@ -73,15 +73,6 @@ class ArmData(NamedTuple):
     payload_inertia: float  # kg m^2
 
 
-@njit(cache=True, error_model="numpy")
-def _add_sym_outer(M: FloatArray, x: FloatArray, y: FloatArray, s: float) -> None:
-    """M += s (x y^T + y x^T)."""
-    n = x.shape[0]
-    for r in range(n):
-        for c in range(n):
-            M[r, c] += s * (x[r] * y[c] + y[r] * x[c])
-
-
 @njit(cache=True, error_model="numpy", inline="always")
 def mass_and_bias(
     d: ArmData,

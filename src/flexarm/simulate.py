@@ -715,6 +715,3 @@ def simulate_batch(
     chunk = max(1, len(jobs) // (4 * workers))
     with ProcessPoolExecutor(workers, mp_context=get_context("fork")) as ex:
         return list(ex.map(_batch_member, jobs, chunksize=chunk))
-
-
-Signal = Callable[[FloatArray], FloatArray]
