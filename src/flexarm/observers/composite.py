@@ -1,0 +1,65 @@
+"""The composite controller of the paper (eq. 22): state feedback minus the observer's estimate.
+
+u = u_c - d_hat / Ktg, with u_c = -G (y - y_d) the SFC of eq. 23 (currents,
+A) and d_hat the observer's disturbance-torque estimate (N m) turned into
+current by each drive's Ktg. It runs on the controller interface of
+:mod:`flexarm.control` (from Python, one step per sample); the observer sees
+the measured hub angle and filtered rate and the torque applied over the
+previous sample (the saturated current times Ktg).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..control import state_feedback
+from ..errors import ConfigError
+
+FloatArray = NDArray[np.float64]
+
+
+class CompositeController:
+    """SFC plus disturbance compensation by an observer (paper eq. 22).
+
+    Parameters
+    ----------
+    gains : (N, 4) per-link rows or (N, 4N)
+        SFC gains on [theta_i, alpha_i, theta_i', alpha_i'] (A/rad, A s/rad).
+    observer : ESO, SMO or any object with initial_state() and
+        step(state, theta, theta_dot, tau) -> (d_hat, state)
+    ktg : (N,) N m/A
+    current_limit : (N,) A
+    """
+
+    def __init__(
+        self,
+        gains: ArrayLike,
+        observer: Any,
+        ktg: ArrayLike,
+        current_limit: ArrayLike,
+        name: str | None = None,
+    ) -> None:
+        self.sfc = state_feedback(gains)
+        self.observer = observer
+        self.n_inputs = self.sfc.n_inputs
+        self.ktg = np.broadcast_to(np.asarray(ktg, dtype=float), (self.n_inputs,)).copy()
+        self.limit = np.broadcast_to(np.asarray(current_limit, dtype=float), (self.n_inputs,)).copy()
+        if np.any(self.ktg <= 0):
+            raise ConfigError(f"ktg = {self.ktg.tolist()}: must be > 0 (N m/A)")
+        self.name = name or f"sfc+{getattr(observer, 'name', 'observer')}"
+
+    def initial_state(self) -> tuple[Any, FloatArray]:
+        return (self.observer.initial_state(), np.zeros(self.n_inputs))
+
+    def step(
+        self, state: tuple[Any, FloatArray], measurement: FloatArray, reference: FloatArray
+    ) -> tuple[FloatArray, tuple[Any, FloatArray]]:
+        obs_state, tau_prev = state
+        uc, _ = self.sfc.step(np.zeros(0), measurement, reference)
+        d_hat, obs_state = self.observer.step(obs_state, measurement[0::4], measurement[2::4], tau_prev)
+        u = uc - d_hat / self.ktg
+        tau = self.ktg * np.clip(u, -self.limit, self.limit)
+        return u, (obs_state, tau)

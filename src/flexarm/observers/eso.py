@@ -1,0 +1,97 @@
+"""Extended state observer (ESO), the paper's baseline (its ref. [14]; DESIGN section 4).
+
+Per joint, on theta'' = b0 tau + f with b0 = 1 / P0 (P0 the nominal hub
+inertia, kg m^2) and f = d / P0 the lumped unknown acceleration::
+
+    z1' = z2 + beta1 e,  z2' = z3 + b0 tau + beta2 e,  z3' = beta3 e,  e = theta - z1
+
+Default tuning by bandwidth w0 (rad/s): beta = (3 w0, 3 w0^2, w0^3), all three
+observer poles at -w0. The estimate of the disturbance torque is
+d_hat = z3 / b0 = P0 z3. The observer is linear, so it is discretised exactly
+(zero-order hold on its inputs theta and tau) at the sample period.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ConfigError
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ESO:
+    """Extended state observer, per joint.
+
+    Parameters
+    ----------
+    P0 : array_like, shape (N,)
+        Nominal hub inertias, kg m^2.
+    dt : float
+        Sample period, s.
+    bandwidth : float or array_like (N,), optional
+        w0, rad/s (default 60).
+    betas : array_like (3, N), optional
+        Explicit gains (beta1 1/s, beta2 1/s^2, beta3 1/s^3) instead of the bandwidth.
+    """
+
+    P0: FloatArray
+    dt: float
+    bandwidth: FloatArray | float = 60.0
+    betas: FloatArray | None = None
+    name: str = "eso"
+    _Ad: FloatArray = field(init=False, repr=False, compare=False, default_factory=lambda: np.zeros(0))
+    _Bd: FloatArray = field(init=False, repr=False, compare=False, default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self) -> None:
+        P0 = np.atleast_1d(np.asarray(self.P0, dtype=float))
+        if np.any(P0 <= 0) or not np.all(np.isfinite(P0)):
+            raise ConfigError(f"ESO.P0 = {P0.tolist()}: must be finite and > 0 (kg m^2)")
+        if not self.dt > 0:
+            raise ConfigError(f"ESO.dt = {self.dt}: must be > 0 (s)")
+        N = P0.size
+        if self.betas is None:
+            w0 = np.broadcast_to(np.asarray(self.bandwidth, dtype=float), (N,))
+            if np.any(w0 <= 0):
+                raise ConfigError(f"ESO.bandwidth = {w0.tolist()}: must be > 0 (rad/s)")
+            b = np.array([3 * w0, 3 * w0**2, w0**3])
+        else:
+            b = np.asarray(self.betas, dtype=float).reshape(3, -1) * np.ones((1, N))
+            if b.shape != (3, N) or np.any(b <= 0):
+                raise ConfigError(f"ESO.betas: shape {b.shape}, need (3, {N}) positive gains")
+        object.__setattr__(self, "P0", P0)
+        object.__setattr__(self, "betas", b)
+        # exact discretisation of each joint's observer: state z (3), inputs [theta, tau]
+        Ad, Bd = [], []
+        for i in range(N):
+            b1, b2, b3 = b[:, i]
+            A = np.array([[-b1, 1, 0], [-b2, 0, 1], [-b3, 0, 0]])
+            B = np.array([[b1, 0], [b2, 1 / P0[i]], [b3, 0]])
+            E = scipy.linalg.expm(np.block([[A, B], [np.zeros((2, 5))]]) * self.dt)
+            Ad.append(E[:3, :3])
+            Bd.append(E[:3, 3:])
+        object.__setattr__(self, "_Ad", np.array(Ad))
+        object.__setattr__(self, "_Bd", np.array(Bd))
+
+    def poles(self) -> FloatArray:
+        """Continuous observer poles per joint (3, N), 1/s."""
+        b = self.betas
+        assert b is not None
+        return np.array([np.roots([1, b[0, i], b[1, i], b[2, i]]) for i in range(self.P0.size)]).T
+
+    def initial_state(self) -> FloatArray:
+        return np.zeros((self.P0.size, 3))
+
+    def step(
+        self, state: FloatArray, theta: ArrayLike, theta_dot: ArrayLike, tau: ArrayLike
+    ) -> tuple[FloatArray, FloatArray]:
+        """One sample: returns d_hat (N,) in N m and the new state. theta_dot is not used."""
+        th, ta = np.asarray(theta, dtype=float), np.asarray(tau, dtype=float)
+        u = np.column_stack([th, ta])
+        z = np.einsum("nij,nj->ni", self._Ad, state) + np.einsum("nij,nj->ni", self._Bd, u)
+        return self.P0 * z[:, 2], z

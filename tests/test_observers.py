@@ -1,0 +1,113 @@
+"""Disturbance observers (ESO, SMO) and the composite controller: facts from their theory."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flexarm import Arm, ConfigError, Hub, Link, simulate
+from flexarm.control import state_feedback
+from flexarm.hardware import Drive, Sensors
+from flexarm.observers import ESO, SMO, CompositeController
+from flexarm.signals import Step
+
+
+def test_smo_reaches_sliding_within_tf_and_tracks_the_disturbance():
+    # P0 theta'' = tau + d with tau = 0 and the known bounded d = 0.3 sin(2t) (< a1 = 0.72)
+    P0, dt = 0.1, 1e-3
+    smo = SMO(P0=[P0], dt=dt, a1=0.72, a2=0.8, K=0.05, p=0.5, filter_time=0.01, substeps=20)
+    t = np.arange(0, 3.0, dt)
+    d = 0.3 * np.sin(2 * t)
+    theta_dot = 0.3 * (1 - np.cos(2 * t)) / (2 * P0)  # exact rate of the plant
+    S0 = 2.0
+    state = smo.initial_state(theta_dot0=[theta_dot[0] - S0])
+    tf = smo.finite_time_bound([S0])
+    S, est = np.zeros(t.size), np.zeros(t.size)
+    for k in range(t.size):
+        S[k] = theta_dot[k] - state[0][0]
+        dh, state = smo.step(state, [0.0], [theta_dot[k]], [0.0])
+        est[k] = dh[0]
+    # discrete ("real") sliding band: the measured rate moves by up to sup|d| dt / P0 between
+    # samples, plus the observer's own Euler chattering, a few times h (a1 + |d|) / P0
+    band = 0.3 * dt / P0 + 4 * (dt / 20) * (0.72 + 0.3) / P0
+    reached = t[np.argmax(np.abs(S) < band)]
+    assert 0 < reached <= tf, (reached, tf)
+    assert np.all(np.abs(S[t > reached]) < band)
+    after = t > tf + 5 * 0.01  # the estimate's filter has settled
+    # filter lag |d'| T = 0.6 * 0.01 plus residual chattering
+    assert np.abs(est[after] - d[after]).max() < 0.01
+
+
+def test_eso_error_decays_at_its_bandwidth():
+    # constant disturbance, exact hub angle of P0 theta'' = d: the estimation error of an ESO
+    # with all poles at -w0 settles in a time proportional to 1 / w0
+    P0, dt, dist = 0.05, 1e-4, 0.5
+    t = np.arange(0, 0.6, dt)
+    theta = dist * t**2 / (2 * P0)
+    settle = []
+    for w0 in (40.0, 80.0):
+        eso = ESO(P0=[P0], dt=dt, bandwidth=w0)
+        np.testing.assert_allclose(eso.poles().ravel(), -w0, rtol=1e-4)
+        z = eso.initial_state()
+        err = np.zeros(t.size)
+        for k in range(t.size):
+            dh, z = eso.step(z, [theta[k]], [0.0], [0.0])
+            err[k] = dh[0] - dist
+        outside = np.flatnonzero(np.abs(err) > 0.02 * dist)
+        settle.append(t[outside[-1]])
+        # zero steady error up to the bias of holding theta over a sample, O(w0 dt)
+        assert np.abs(err[-100:]).max() < 1e-3 * dist
+    assert settle[0] / settle[1] == pytest.approx(2.0, rel=0.05)
+
+
+def test_paper_eso_betas_stability_verdict():
+    # s^3 + b1 s^2 + b2 s + b3 is Hurwitz iff all b > 0 and b1 b2 > b3 (Routh)
+    betas = np.array([[5.0, 120.0], [1000.0, 1000.0], [10.0, 10.0]])
+    eso = ESO(P0=[0.1, 0.01], dt=0.002, betas=betas)
+    stable = np.all(eso.poles().real < 0, axis=0)
+    routh = betas[0] * betas[1] > betas[2]
+    np.testing.assert_array_equal(stable, routh)
+    assert stable.all()
+
+
+@pytest.mark.parametrize("observer", [None, "eso", "smo"])
+def test_composite_controller_removes_step_disturbance_offset(observer):
+    J = 0.05
+    arm = Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=1.0, modes=0),), hubs=(Hub(inertia=J),))
+    P0 = J + 0.1 * 0.3**2 / 3
+    gains = [[4.0, 0.0, 0.4, 0.0]]  # A/rad, A s/rad (PD on the hub)
+    drives = (Drive(ktg=1.0, current_limit=5.0),)
+    dt = 0.002
+    if observer is None:
+        ctrl = state_feedback(gains)
+    elif observer == "eso":
+        ctrl = CompositeController(gains, ESO(P0=[P0], dt=dt, bandwidth=40.0), ktg=[1.0], current_limit=[5.0])
+    else:
+        ctrl = CompositeController(
+            gains,
+            SMO(P0=[P0], dt=dt, a1=0.5, a2=0.3, K=0.05, boundary_layer=0.05),
+            ktg=[1.0],
+            current_limit=[5.0],
+        )
+    res = simulate(
+        arm,
+        controller=ctrl,
+        drives=drives,
+        sensors=Sensors((0.0,), (0.0,)),
+        duration=4.0,
+        disturbance=[Step(0.2, time=0.5)],
+    )
+    final = abs(res.q[-250:, 0]).max()
+    if observer is None:
+        assert final == pytest.approx(0.2 / 4.0, rel=0.02)  # SFC alone: offset d / (Ktg Kp)
+    else:
+        assert final < 0.02 * 0.2 / 4.0
+
+
+def test_observer_gains_violating_conditions_are_refused():
+    with pytest.raises(ConfigError, match=r"SMO.p = 1.2: must be in \(0, 1\)"):
+        SMO(P0=[0.1], dt=0.002, p=1.2)
+    with pytest.raises(ConfigError, match=r"SMO.a1 = \[-0.1\]: must be finite and > 0"):
+        SMO(P0=[0.1], dt=0.002, a1=-0.1)
+    with pytest.raises(ConfigError, match=r"ESO.bandwidth = \[0.0\]: must be > 0"):
+        ESO(P0=[0.1], dt=0.002, bandwidth=0.0)
