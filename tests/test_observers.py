@@ -111,3 +111,28 @@ def test_observer_gains_violating_conditions_are_refused():
         SMO(P0=[0.1], dt=0.002, a1=-0.1)
     with pytest.raises(ConfigError, match=r"ESO.bandwidth = \[0.0\]: must be > 0"):
         ESO(P0=[0.1], dt=0.002, bandwidth=0.0)
+
+
+def _sto_error(dt):
+    from flexarm.observers import SuperTwistingObserver
+
+    P0 = 0.1
+    t = np.arange(0, 3, dt)
+    d = 0.3 * np.sin(2 * t) + 0.1  # |d'| / P0 <= 6 < L
+    theta = (0.3 * (t / 2 - np.sin(2 * t) / 4) + 0.05 * t**2) / P0  # P0 theta'' = d, tau = 0
+    obs = SuperTwistingObserver(P0=[P0], dt=dt, L=10.0)
+    z = obs.initial_state(theta0=[theta[0]])
+    est = np.zeros(t.size)
+    for k in range(t.size):
+        dh, z = obs.step(z, [theta[k]], [np.nan], [0.0])  # no velocity: it is not used
+        est[k] = dh[0]
+    return t, np.abs(est - d)
+
+
+def test_super_twisting_recovers_the_disturbance_from_angles_alone():
+    # finite-time convergence, then the accuracy O(L dt) of a sampled 2nd-order differentiator
+    t, err = _sto_error(1e-3)
+    tf, err_fine = _sto_error(5e-4)
+    coarse, fine = err[t > 0.5].max(), err_fine[tf > 0.5].max()
+    assert coarse < 0.005
+    assert fine < 0.6 * coarse, (coarse, fine)

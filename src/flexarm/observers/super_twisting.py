@@ -1,0 +1,90 @@
+"""A super-twisting (higher-order sliding mode) disturbance observer that needs no velocity.
+
+Per joint, on P0 theta'' = tau + d, Levant's robust exact differentiator of
+order 2 is run on the measured hub angle alone, with the known part of the
+acceleration (tau / P0) fed forward::
+
+    z0' = v0 = -l2 L^(1/3) |z0 - theta|^(2/3) sgn(z0 - theta) + z1
+    z1' = v1 = -l1 L^(1/2) |z1 - v0|^(1/2) sgn(z1 - v0) + z2 + tau / P0
+    z2'      = -l0 L sgn(z2 - v1)
+
+With |d'| / P0 <= L, z0, z1 and z2 converge in finite time to theta, theta'
+and d / P0 exactly (noise-free, continuous time), so d_hat = P0 z2 needs no
+low-pass filter: the discontinuity sits behind two integrators.
+(Levant, "Higher-order sliding modes, differentiation and output-feedback
+control", Int. J. Control 76, 2003; gains l0, l1, l2 = 1.1, 1.5, 2.)
+Run with one explicit Euler step per sample (``substeps = 1``, the default):
+sub-stepping against a held angle makes the differentiator chase the
+staircase of the samples, and its accuracy, O(L dt) for the estimated
+acceleration, gets worse, not better (measured).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ConfigError
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SuperTwistingObserver:
+    """Second-order sliding mode observer on the hub angle (see the module docstring).
+
+    Parameters
+    ----------
+    P0 : (N,) kg m^2
+    dt : float, s
+    L : float or (N,), rad/s^3
+        Bound on |d'| / P0, the Lipschitz constant of the estimated acceleration.
+    substeps : int
+    """
+
+    P0: FloatArray
+    dt: float
+    L: FloatArray | float = 200.0
+    substeps: int = 1
+    gains: tuple[float, float, float] = (1.1, 1.5, 2.0)
+    name: str = "super-twisting"
+
+    def __post_init__(self) -> None:
+        P0 = np.atleast_1d(np.asarray(self.P0, dtype=float))
+        if np.any(P0 <= 0):
+            raise ConfigError(f"SuperTwistingObserver.P0 = {P0.tolist()}: must be > 0 (kg m^2)")
+        L = np.broadcast_to(np.asarray(self.L, dtype=float), P0.shape).copy()
+        if np.any(L <= 0):
+            raise ConfigError(f"SuperTwistingObserver.L = {L.tolist()}: must be > 0 (rad/s^3)")
+        if not self.dt > 0 or self.substeps < 1:
+            raise ConfigError("SuperTwistingObserver: need dt > 0 and substeps >= 1")
+        object.__setattr__(self, "P0", P0)
+        object.__setattr__(self, "L", L)
+
+    def initial_state(self, theta0: ArrayLike | None = None) -> FloatArray:
+        """Rows z0 (rad), z1 (rad/s), z2 (rad/s^2)."""
+        N = self.P0.size
+        z = np.zeros((3, N))
+        if theta0 is not None:
+            z[0] = np.asarray(theta0, dtype=float)
+        return z
+
+    def step(
+        self, state: FloatArray, theta: ArrayLike, theta_dot: ArrayLike, tau: ArrayLike
+    ) -> tuple[FloatArray, FloatArray]:
+        """One sample: returns d_hat (N,) in N m and the new state; theta_dot is not used."""
+        th = np.asarray(theta, dtype=float)
+        acc = np.asarray(tau, dtype=float) / self.P0
+        l0, l1, l2 = self.gains
+        L = np.asarray(self.L)
+        z0, z1, z2 = state[0].copy(), state[1].copy(), state[2].copy()
+        h = self.dt / self.substeps
+        for _ in range(self.substeps):
+            e0 = z0 - th
+            v0 = -l2 * L ** (1 / 3) * np.abs(e0) ** (2 / 3) * np.sign(e0) + z1
+            e1 = z1 - v0
+            v1 = -l1 * L**0.5 * np.abs(e1) ** 0.5 * np.sign(e1) + z2 + acc
+            z0, z1, z2 = z0 + h * v0, z1 + h * v1, z2 + h * (-l0 * L * np.sign(z2 + acc - v1))
+        return self.P0 * z2, np.array([z0, z1, z2])
