@@ -30,7 +30,7 @@ from .errors import ConfigError
 from .hardware import Drive
 from .model import ArmModel
 
-__all__ = ["Controller", "LinearController", "lqr", "open_loop", "state_feedback"]
+__all__ = ["Controller", "LinearController", "lqr", "open_loop", "paper_sfc_gains", "state_feedback"]
 
 FloatArray = NDArray[np.float64]
 
@@ -216,3 +216,15 @@ def lqr(
     poles = np.linalg.eigvals(Az - Bz @ G)
     name = "lqr-decentralised" if decentralised else "lqr"
     return state_feedback(G, name=name), {"gains": G, "closed_loop_poles": poles}
+
+
+def paper_sfc_gains() -> list[list[float]]:
+    """The paper's SFC gains (Table I): G1 = [14.21, -9.18, 0.68, -0.05], G2 = [12.15, -8.67, 0.36, -0.11].
+
+    Per link on [theta_i, alpha_i, theta_i', alpha_i'] (A/rad, A s/rad). Eq. 23 prints
+    u_c = G x; read literally (positive feedback) the sampled loop is unstable on the
+    identified Quanser model, while Quanser's convention u = -G (x - x_d), the one
+    :func:`state_feedback` implements, is stable (``tests/test_analysis.py``, by
+    :func:`flexarm.analysis.sampled_loop`).
+    """
+    return [[14.21, -9.18, 0.68, -0.05], [12.15, -8.67, 0.36, -0.11]]

@@ -1,0 +1,105 @@
+"""Linear analysis of the sampled-data loop: is a gain set stable on the rig as it is sampled?
+
+:func:`sampled_loop` builds the exact discrete-time closed loop of the
+linearised arm (zero-order hold at the sample rate, ``scipy.linalg.expm``)
+under decentralised or centralised state feedback on the rig's measurement
+[theta_i, alpha_i, theta_i', alpha_i'], with the velocities from the rig's
+Tustin filtered differentiator and hub viscous friction included. Its
+spectral radius says whether the sampled loop is stable (< 1), which the
+continuous-time closed-loop poles do not: a loop can be stable in continuous
+time and unstable at 500 Hz. Coulomb friction, saturation and quantisation
+are nonlinear and left out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+
+from .control import state_feedback
+from .hardware import Drive, Sensors
+from .model import ArmModel
+
+__all__ = ["SampledLoop", "sampled_loop"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SampledLoop:
+    """The discrete closed loop: state [x (2n); filter states (4N)], one step per sample."""
+
+    Ad: FloatArray
+    sample_rate: float
+
+    @property
+    def eigenvalues(self) -> NDArray[np.complex128]:
+        """Discrete closed-loop eigenvalues."""
+        return np.asarray(np.linalg.eigvals(self.Ad), dtype=np.complex128)
+
+    @property
+    def spectral_radius(self) -> float:
+        """max |eigenvalue|: below 1 the sampled loop is stable."""
+        return float(np.abs(self.eigenvalues).max())
+
+    def unstable_modes(self) -> list[tuple[float, float]]:
+        """(frequency Hz, growth rate 1/s) of each eigenvalue outside the unit circle."""
+        ev = self.eigenvalues
+        s = np.log(ev[np.abs(ev) > 1].astype(complex)) * self.sample_rate
+        return sorted({(round(abs(x.imag) / (2 * np.pi), 6), round(x.real, 6)) for x in s})
+
+
+def sampled_loop(
+    model: ArmModel,
+    gains: ArrayLike,
+    drives: Sequence[Drive],
+    sensors: Sensors,
+    sample_rate: float = 500.0,
+    theta: ArrayLike | None = None,
+) -> SampledLoop:
+    """The linearised sampled closed loop under u = -G y (see the module docstring).
+
+    Parameters
+    ----------
+    model : ArmModel
+        The plant, linearised about joint angles ``theta`` (rad).
+    gains : (N, 4) per-link rows or (N, 4N), A/rad and A s/rad
+    drives : one Drive per joint (Ktg, viscous friction used)
+    sensors : Sensors (the velocity filter used)
+    sample_rate : Hz
+    """
+    N, n = model.n_links, model.n_coordinates
+    G = -state_feedback(gains).Dc[:, : 4 * N]
+    A, B, _, _ = model.linearize(theta)
+    A = A.copy()
+    A[:, n : n + N] -= B @ np.diag([d.viscous_friction for d in drives])  # hub viscous friction
+    Bi = B @ np.diag([d.ktg for d in drives])  # current input
+    Ts = 1.0 / sample_rate
+    E = scipy.linalg.expm(np.block([[A, Bi], [np.zeros((N, 2 * n + N))]]) * Ts)
+    Ad, Bd = E[: 2 * n, : 2 * n], E[: 2 * n, 2 * n :]
+    rows, _ = model.output_matrix(("hub_angle", "gauge_deflection_angle"))
+    b, a = sensors.velocity_filter(sample_rate)
+    nx = 2 * n + 8 * N // 2  # 2 filter states per channel, 2N channels
+    pos = np.zeros((2 * N, nx))  # channel c: theta_1..N, then alpha_1..N
+    pos[:, :n] = rows
+    Z0 = np.zeros((2 * N, nx))
+    for c in range(2 * N):
+        Z0[c, 2 * n + 2 * c] = 1.0
+    vel = b[0] * pos + Z0  # filter output v = b0 u + z0 (transposed direct form II)
+    Y = np.zeros((4 * N, nx))
+    for i in range(N):
+        Y[4 * i], Y[4 * i + 1], Y[4 * i + 2], Y[4 * i + 3] = pos[i], pos[N + i], vel[i], vel[N + i]
+    U = -G @ Y
+    Acl = np.zeros((nx, nx))
+    Acl[: 2 * n, : 2 * n] = Ad
+    Acl[: 2 * n] += Bd @ U
+    for c in range(2 * N):
+        k = 2 * n + 2 * c
+        Acl[k] = b[1] * pos[c] - a[1] * vel[c]
+        Acl[k, k + 1] += 1.0
+        Acl[k + 1] = b[2] * pos[c] - a[2] * vel[c]
+    return SampledLoop(Ad=Acl, sample_rate=sample_rate)

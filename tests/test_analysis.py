@@ -1,0 +1,71 @@
+"""The linear sampled-loop analysis against the nonlinear simulator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flexarm import ArmModel, preset, simulate
+from flexarm.analysis import sampled_loop
+from flexarm.control import paper_sfc_gains
+from flexarm.hardware import Drive, Sensors
+from flexarm.presets import identified_drives
+from flexarm.rig import load_record
+
+GAINS = [load_record().meta["controller"]["K1"], load_record().meta["controller"]["K2"]]
+IDEAL = Sensors(encoder_resolution=(0.0, 0.0), gauge_noise=(0.0, 0.0))
+
+
+@pytest.mark.parametrize("name", ["quanser-2dsfl", "quanser-2dsfl-identified"])
+def test_sampled_loop_predicts_the_simulator(name):
+    # a tiny perturbation stays linear: the simulator's samples equal the discrete loop's powers
+    model = ArmModel(preset(name).with_modes(1))
+    drives = tuple(
+        Drive(ktg=d.ktg, current_limit=1e9, viscous_friction=d.viscous_friction)
+        for d in (identified_drives() if "identified" in name else (Drive(8.925), Drive(0.87)))
+    )
+    loop = sampled_loop(model, GAINS, drives, IDEAL)
+    n = model.n_coordinates
+    q0 = np.zeros(n)
+    q0[2:] = 1e-7  # m, the modal coordinates
+    res = simulate(
+        model,
+        controller=__import__("flexarm.control", fromlist=["x"]).state_feedback(GAINS),
+        drives=drives,
+        sensors=IDEAL,
+        duration=0.2,
+        q0=q0,
+        substeps=20,
+    )
+    rows, _ = model.output_matrix(("hub_angle", "gauge_deflection_angle"))
+    b = IDEAL.velocity_filter(500.0)[0]
+    z0 = []
+    for c in range(4):
+        u0 = rows[c] @ q0
+        z0 += [(b[1] + b[2]) * u0, b[2] * u0]
+    x = np.concatenate([q0, np.zeros(n), z0])
+    for k in range(1, res.t.size):
+        x = loop.Ad @ x
+        scale = np.abs(res.q[k]).max() + 1e-30
+        assert np.abs(x[:n] - res.q[k]).max() < 1e-6 * scale + 1e-15, k
+
+
+def test_rig_gains_are_unstable_on_the_plain_preset_and_stable_on_the_identified_one():
+    plain = sampled_loop(
+        ArmModel(preset("quanser-2dsfl").with_modes(2)), GAINS, (Drive(8.925), Drive(0.87)), IDEAL
+    )
+    ident = sampled_loop(
+        ArmModel(preset("quanser-2dsfl-identified").with_modes(2)), GAINS, identified_drives(), IDEAL
+    )
+    assert plain.spectral_radius > 1 and ident.spectral_radius < 1
+    freqs = [f for f, _ in plain.unstable_modes()]
+    assert any(30 < f < 45 for f in freqs)  # the velocity loop near the 40 Hz filter
+
+
+def test_paper_sfc_gains_stabilise_the_identified_model_with_negative_feedback():
+    # eq. 23 printed as u = G x is unstable; u = -G (x - x_d), Quanser's convention, is stable
+    model = ArmModel(preset("quanser-2dsfl-identified").with_modes(2))
+    G = np.array(paper_sfc_gains())
+    neg = sampled_loop(model, G, identified_drives(), IDEAL).spectral_radius
+    pos = sampled_loop(model, -G, identified_drives(), IDEAL).spectral_radius
+    assert neg < 1 < pos
