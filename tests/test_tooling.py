@@ -18,9 +18,9 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
 
 @pytest.mark.skipif(not (ROOT / "pyproject.toml").exists(), reason="needs the source tree")
 def test_ruff_clean():
-    r = _run("ruff", "check", "src", "tests", "benchmarks")
+    r = _run("ruff", "check", "src", "tests", "benchmarks", "examples")
     assert r.returncode == 0, r.stdout + r.stderr
-    r = _run("ruff", "format", "--check", "src", "tests", "benchmarks")
+    r = _run("ruff", "format", "--check", "src", "tests", "benchmarks", "examples")
     assert r.returncode == 0, r.stdout + r.stderr
 
 
