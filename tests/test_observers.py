@@ -8,7 +8,7 @@ import pytest
 from flexarm import Arm, ConfigError, Hub, Link, simulate
 from flexarm.control import state_feedback
 from flexarm.hardware import Drive, Sensors
-from flexarm.observers import ESO, SMO, CompositeController
+from flexarm.observers import ESO, REGISTRY, SMO, CompositeController
 from flexarm.signals import Step
 
 
@@ -136,3 +136,25 @@ def test_super_twisting_recovers_the_disturbance_from_angles_alone():
     coarse, fine = err[t > 0.5].max(), err_fine[tf > 0.5].max()
     assert coarse < 0.005
     assert fine < 0.6 * coarse, (coarse, fine)
+
+
+@pytest.mark.parametrize("name", sorted(REGISTRY))
+def test_observer_contract(name):
+    # every registered observer: estimate of shape (N,), finite, and deterministic
+    rng = np.random.default_rng(1)
+    P0 = np.array([0.3, 0.012])
+    obs = REGISTRY[name](P0, 0.002)
+    theta = np.cumsum(rng.normal(0, 1e-3, (200, 2)), axis=0)
+    rate = np.gradient(theta, 0.002, axis=0)
+    tau = rng.normal(0, 0.1, (200, 2))
+
+    def run():
+        s, out = obs.initial_state(), []
+        for k in range(200):
+            d, s = obs.step(s, theta[k], rate[k], tau[k])
+            out.append(np.asarray(d))
+        return np.array(out)
+
+    a, b = run(), run()
+    assert a.shape == (200, 2) and np.all(np.isfinite(a))
+    np.testing.assert_array_equal(a, b)

@@ -11,9 +11,32 @@ P0 theta'' = tau + d and has ``initial_state()`` and
 period ``dt``.
 """
 
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
 from .composite import CompositeController
 from .eso import ESO
-from .smo import SMO
+from .smo import SMO, paper_gains
 from .super_twisting import SuperTwistingObserver
 
-__all__ = ["ESO", "SMO", "CompositeController", "SuperTwistingObserver"]
+
+def _smo(P0: Any, dt: float) -> SMO:
+    """The SMO with the paper's gains a1, a2 on two joints (the defaults otherwise)."""
+    if np.size(P0) == 2:
+        g = paper_gains()
+        return SMO(P0=P0, dt=dt, a1=g["a1"], a2=g["a2"])
+    return SMO(P0=P0, dt=dt)
+
+
+#: Every observer by name, built with its default tuning from the nominal hub
+#: inertias P0 (kg m^2, one per joint) and the sample period dt (s). The contract
+#: tests take their cases from here: a new observer added here is checked.
+REGISTRY: dict[str, Callable[[Any, float], Any]] = {
+    "eso": lambda P0, dt: ESO(P0=P0, dt=dt),
+    "smo": _smo,
+    "super-twisting": lambda P0, dt: SuperTwistingObserver(P0=P0, dt=dt),
+}
+
+__all__ = ["ESO", "REGISTRY", "SMO", "CompositeController", "SuperTwistingObserver"]
