@@ -93,3 +93,14 @@ def test_validate_command_writes_summary(tmp_path, capsys):
     assert len(s["hub_angle_rmse_deg"]) == 2 and all(np.isfinite(s["hub_angle_rmse_deg"]))
     assert "hub angle RMSE" in capsys.readouterr().out
     assert preset("quanser-2dsfl").n_links == 2
+
+
+def test_validate_identified_preset_uses_its_drives(tmp_path):
+    from flexarm.presets import identified_drives, preset_drives
+
+    assert preset_drives("quanser-2dsfl-identified") == identified_drives()
+    assert main(["validate", "--preset", "quanser-2dsfl-identified", "--out", str(tmp_path / "id")]) == 0
+    assert main(["validate", "--preset", "quanser-2dsfl", "--out", str(tmp_path / "plain")]) == 0
+    ident = json.loads((tmp_path / "id" / "summary.json").read_text())
+    plain = json.loads((tmp_path / "plain" / "summary.json").read_text())
+    assert all(a < b for a, b in zip(ident["current_rmse_A"], plain["current_rmse_A"]))

@@ -15,14 +15,63 @@ state, so the energy balance holds to the integrator's accuracy.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+from numpy.typing import NDArray
 
 from ._kernels import accelerations
 
 OK = 0
 DIVERGED = 1
+
+FloatArray = NDArray[np.float64]
+
+
+class LoopInputs(NamedTuple):
+    """Everything the sampled loop needs besides the model and the controller."""
+
+    x0: FloatArray  # (2n,) initial [q; q']
+    n_samples: int  # K: the loop visits samples 0..K
+    substeps: int  # RK4 steps per sample
+    Ts: float  # sample period, s
+    ktg: FloatArray  # (N,) N m/A
+    ilim: FloatArray  # (N,) current limits, A
+    fric: FloatArray  # (3, N) viscous, Coulomb, 1 / tanh velocity scale
+    gauge_rows: FloatArray  # (N, n) gauge deflection angle over q
+    enc_res: FloatArray  # (N,) encoder quanta, rad (0 = exact)
+    noise: FloatArray  # (K+1, N) gauge noise per sample, rad
+    vb: FloatArray  # (3,) velocity filter numerator
+    va: FloatArray  # (3,) velocity filter denominator
+    ref: FloatArray  # (K+1, N) references, rad
+    dist: FloatArray  # (K, 2 substeps + 1, N) disturbance on the half-step grid, N m
+    delay: bool  # one-sample computation delay
+    limits: FloatArray  # (n,) |q| beyond which the run has diverged
+
+
+class LoopOutputs(NamedTuple):
+    """Time series the loop writes, one row per sample."""
+
+    X: FloatArray  # (K+1, 2n) state
+    Y: FloatArray  # (K+1, 4N) measurement
+    U: FloatArray  # (K+1, N) commanded current
+    I_app: FloatArray  # (K+1, N) applied current
+    TAU: FloatArray  # (K+1, N) motor torque
+    W: FloatArray  # (K+1, 2) work in, energy dissipated
+
+
+def make_outputs(n_samples: int, n: int, N: int) -> LoopOutputs:
+    """Zeroed outputs for K = ``n_samples`` and an arm of n coordinates and N joints."""
+    K1 = n_samples + 1
+    return LoopOutputs(
+        np.zeros((K1, 2 * n)),
+        np.zeros((K1, 4 * N)),
+        np.zeros((K1, N)),
+        np.zeros((K1, N)),
+        np.zeros((K1, N)),
+        np.zeros((K1, 2)),
+    )
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -128,37 +177,7 @@ def diverged(x, n, N, limits):
 
 
 @njit(cache=True, error_model="numpy")
-def run_lti(
-    d,
-    x0,
-    n_samples,
-    substeps,
-    Ts,
-    ktg,
-    ilim,
-    fric,
-    gauge_rows,
-    enc_res,
-    noise,
-    vb,
-    va,
-    Ac,
-    Bc,
-    Cc,
-    Dc,
-    xc0,
-    ref,
-    dist,
-    delay,
-    limits,
-    ws,
-    X,
-    Y,
-    U,
-    I_app,
-    TAU,
-    W,
-):
+def run_lti(d, inp, Ac, Bc, Cc, Dc, xc0, ws, out):
     """The whole closed loop under a discrete LTI controller.
 
     Sample k at t_k = k Ts: measure y_k, u_k = Cc xc + Dc [y_k; r_k],
@@ -167,6 +186,19 @@ def run_lti(
 
     Returns (status, sample index reached, rhs evaluations).
     """
+    # tuple fields unpacked once: read inside the loop they cost a re-extraction each time
+    x0, n_samples, substeps, Ts, ktg, ilim, fric = (
+        inp.x0,
+        inp.n_samples,
+        inp.substeps,
+        inp.Ts,
+        inp.ktg,
+        inp.ilim,
+        inp.fric,
+    )
+    gauge_rows, enc_res, noise, vb, va = inp.gauge_rows, inp.enc_res, inp.noise, inp.vb, inp.va
+    ref, dist, delay, limits = inp.ref, inp.dist, inp.delay, inp.limits
+    X, Y, U, I_app, TAU, W = out.X, out.Y, out.U, out.I_app, out.TAU, out.W
     N = ktg.shape[0]
     n = (x0.shape[0]) // 2
     ny = 4 * N

@@ -10,7 +10,6 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
-from dataclasses import replace
 from typing import NoReturn
 
 import numpy as np
@@ -19,7 +18,7 @@ from . import __version__
 from .errors import ConfigError
 from .model import ArmModel
 from .params import Arm, load_arm
-from .presets import PRESETS, preset, preset_comments
+from .presets import PRESETS, preset, preset_comments, preset_drives
 
 __all__ = ["main"]
 
@@ -40,6 +39,19 @@ def _add_arm_source(p: argparse.ArgumentParser) -> None:
         metavar="NAME",
         help=f"a named arm instead of a file: {', '.join(PRESETS)} (default {DEFAULT_PRESET})",
     )
+
+
+def _add_rig_source(p: argparse.ArgumentParser, out_help: str) -> None:
+    p.add_argument(
+        "--data",
+        metavar="FILE.csv",
+        help="a rig record with its .json sidecar (default: the packaged Quanser run)",
+    )
+    p.add_argument("--arm", dest="config", metavar="CONFIG.toml", help="an arm as a TOML file")
+    p.add_argument(
+        "--preset", metavar="NAME", help=f"a named arm: {', '.join(PRESETS)} (default {DEFAULT_PRESET})"
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help=out_help)
 
 
 def _arm_from_args(args: argparse.Namespace) -> tuple[Arm, str]:
@@ -114,16 +126,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     arm, source = _arm_from_args(args)
     if arm.n_links != 2:
         raise ConfigError(f"{source}: the rig record has 2 joints, the arm has {arm.n_links} links")
-    drives = None
-    if source == "quanser-2dsfl-identified":  # its hub friction belongs to the drives
-        from .presets import identified_drives
-        from .validate import rig_drives
-
-        base = rig_drives(record)
-        drives = tuple(
-            replace(b, viscous_friction=d.viscous_friction, coulomb_friction=d.coulomb_friction)
-            for b, d in zip(base, identified_drives())
-        )
+    # a preset carries its drives (the identified one: its hub friction); a file, the record's
+    drives = None if args.config else preset_drives(source)
     try:
         summary = validate(record, arm, args.out, label=source, drives=drives)
     except PermissionError:
@@ -247,14 +251,7 @@ def _parser() -> argparse.ArgumentParser:
         "compare with the measurement: RMSE of hub angles (deg), gauge deflection angles (deg) "
         "and currents (A), peak deflections, ringing frequency (Hz) and damping after each step.",
     )
-    pv.add_argument(
-        "--data",
-        metavar="FILE.csv",
-        help="a rig record with its .json sidecar (default: the packaged Quanser run)",
-    )
-    pv.add_argument("--arm", dest="config", metavar="CONFIG.toml", help="an arm as a TOML file")
-    pv.add_argument("--preset", metavar="NAME", help=f"a named arm (default {DEFAULT_PRESET})")
-    pv.add_argument("--out", required=True, metavar="DIR", help="folder for summary.json and validation.png")
+    _add_rig_source(pv, "folder for summary.json and validation.png")
     pv.set_defaults(func=_cmd_validate)
 
     pi = sub.add_parser(
@@ -264,10 +261,7 @@ def _parser() -> argparse.ArgumentParser:
         "damping, hub-2 housing inertia, hub inertia scales) on the first half of a record; the "
         "result is judged on the second half and written to DIR/identified.json.",
     )
-    pi.add_argument("--data", metavar="FILE.csv", help="a rig record (default: the packaged Quanser run)")
-    pi.add_argument("--arm", dest="config", metavar="CONFIG.toml", help="an arm as a TOML file")
-    pi.add_argument("--preset", metavar="NAME", help=f"a named arm (default {DEFAULT_PRESET})")
-    pi.add_argument("--out", required=True, metavar="DIR", help="folder for identified.json")
+    _add_rig_source(pi, "folder for identified.json")
     pi.add_argument("--max-nfev", type=int, default=40, help="least-squares evaluations (default 40)")
     pi.set_defaults(func=_cmd_identify)
     return p

@@ -18,7 +18,7 @@ from .errors import unknown_choice
 from .hardware import Drive, quanser_drives
 from .params import Arm, Hub, Link, Payload
 
-__all__ = ["PRESETS", "identified_drives", "identified_values", "preset", "preset_comments"]
+__all__ = ["PRESETS", "identified_drives", "identified_values", "preset", "preset_comments", "preset_drives"]
 
 # --- Quanser 2DSFL (DESIGN section 1) --------------------------------------
 E_STEEL = 2.068427e11  # Pa, Quanser's value for both links (paper: 2.0684e11)
@@ -138,6 +138,12 @@ def identified_drives() -> tuple[Drive, Drive]:
         )
         for i, d in enumerate(quanser_drives())
     )  # type: ignore[return-value]
+
+
+def preset_drives(name: str) -> tuple[Drive, ...]:
+    """The drives that go with a preset (Ktg, current limit, hub friction)."""
+    preset(name)  # validates the name
+    return identified_drives() if name == "quanser-2dsfl-identified" else quanser_drives()
 
 
 PRESETS: dict[str, Callable[[], Arm]] = {

@@ -465,77 +465,34 @@ def simulate(plant: ArmModel | Arm, **kwargs: Any) -> SimulationResult:
         ]
     )
     ws = _sim_workspace(model)
-    X = np.zeros((K + 1, 2 * n))
-    Y = np.zeros((K + 1, 4 * N))
-    U = np.zeros((K + 1, N))
-    I_app = np.zeros((K + 1, N))
-    TAU = np.zeros((K + 1, N))
-    W = np.zeros((K + 1, 2))
-    x0 = np.concatenate([q0, qd0])
+    inp = _simkernel.LoopInputs(
+        x0=np.concatenate([q0, qd0]),
+        n_samples=K,
+        substeps=substeps,
+        Ts=Ts,
+        ktg=ktg,
+        ilim=ilim,
+        fric=fric,
+        gauge_rows=gauge_rows,
+        enc_res=enc,
+        noise=noise,
+        vb=vb,
+        va=va,
+        ref=ref,
+        dist=dist,
+        delay=delay,
+        limits=limits,
+    )
+    out = _simkernel.make_outputs(K, n, N)
     estimates: dict[str, FloatArray] = {}
     observer = kwargs.get("observer")
     if isinstance(controller, LinearController) and observer is None:
+        c = controller
         status, k_end, nfev = _simkernel.run_lti(
-            model.data,
-            x0,
-            K,
-            substeps,
-            Ts,
-            ktg,
-            ilim,
-            fric,
-            gauge_rows,
-            enc,
-            noise,
-            vb,
-            va,
-            controller.Ac,
-            controller.Bc,
-            controller.Cc,
-            controller.Dc,
-            controller.initial_state(),
-            ref,
-            dist,
-            delay,
-            limits,
-            ws,
-            X,
-            Y,
-            U,
-            I_app,
-            TAU,
-            W,
+            model.data, inp, c.Ac, c.Bc, c.Cc, c.Dc, c.initial_state(), ws, out
         )
     else:
-        status, k_end, nfev = _run_python(
-            model,
-            controller,
-            observer,
-            x0,
-            K,
-            substeps,
-            Ts,
-            ktg,
-            ilim,
-            fric,
-            gauge_rows,
-            enc,
-            noise,
-            vb,
-            va,
-            ref,
-            dist,
-            delay,
-            limits,
-            ws,
-            X,
-            Y,
-            U,
-            I_app,
-            TAU,
-            W,
-            estimates,
-        )
+        status, k_end, nfev = _run_python(model, controller, observer, inp, ws, out, estimates)
     config = {
         "arm": model.arm.to_dict(),
         "controller": getattr(controller, "name", type(controller).__name__),
@@ -551,6 +508,7 @@ def simulate(plant: ArmModel | Arm, **kwargs: Any) -> SimulationResult:
         "delay": delay,
         "seed": kwargs.get("seed") if isinstance(kwargs.get("seed"), (int, type(None))) else "generator",
     }
+    X, Y, U, I_app, TAU, W = out
     success = status == _simkernel.OK
     message = "completed" if success else f"diverged at t = {k_end * Ts:.6g} s"
     kk = K + 1 if success else k_end
@@ -594,38 +552,20 @@ def _vec(name: str, v: ArrayLike | None, n: int) -> FloatArray:
 
 
 def _run_python(
-    model,
-    controller,
-    observer,
-    x0,
-    K,
-    substeps,
-    Ts,
-    ktg,
-    ilim,
-    fric,
-    gauge_rows,
-    enc,
-    noise,
-    vb,
-    va,
-    ref,
-    dist,
-    delay,
-    limits,
-    ws,
-    X,
-    Y,
-    U,
-    I_app,
-    TAU,
-    W,
-    estimates,
-):
+    model: ArmModel,
+    controller: Any,
+    observer: Any,
+    inp: _simkernel.LoopInputs,
+    ws: _SimWorkspace,
+    out: _simkernel.LoopOutputs,
+    estimates: dict[str, FloatArray],
+) -> tuple[int, int, int]:
     """The same loop as ``_simkernel.run_lti`` with the controller (and observer) in Python."""
     N, n = model.n_links, model.n_coordinates
+    K, substeps, Ts, delay, ilim, ktg = inp.n_samples, inp.substeps, inp.Ts, inp.delay, inp.ilim, inp.ktg
+    X, Y, U, I_app, TAU, W = out
     x = ws.x
-    x[: 2 * n] = x0
+    x[: 2 * n] = inp.x0
     x[2 * n :] = 0.0
     xc = controller.initial_state()
     xo = observer.initial_state() if observer is not None else None
@@ -636,11 +576,13 @@ def _run_python(
     nfev = 0
     h = Ts / substeps
     for k in range(K + 1):
-        _simkernel.measure(x, n, N, gauge_rows, enc, noise[k], vb, va, ws.zf, k == 0, y)
+        _simkernel.measure(
+            x, n, N, inp.gauge_rows, inp.enc_res, inp.noise[k], inp.vb, inp.va, ws.zf, k == 0, y
+        )
         if observer is not None:
             est, xo = observer.step(xo, y.copy(), applied.copy())
             est_list.append(np.atleast_1d(np.asarray(est, dtype=float)))
-        u, xc = controller.step(xc, y.copy(), ref[k])
+        u, xc = controller.step(xc, y.copy(), inp.ref[k])
         u = np.asarray(u, dtype=float)
         if u.shape != (N,) or not np.all(np.isfinite(u)):
             raise ConfigError(
@@ -658,8 +600,8 @@ def _run_python(
         W[k] = x[2 * n :]
         if k == K:
             break
-        nfev += _simkernel.advance(model.data, x, TAU[k].copy(), dist[k], h, substeps, fric, ws)
-        if _simkernel.diverged(x, n, N, limits):
+        nfev += _simkernel.advance(model.data, x, TAU[k].copy(), inp.dist[k], h, substeps, inp.fric, ws)
+        if _simkernel.diverged(x, n, N, inp.limits):
             if est_list:
                 estimates[getattr(observer, "name", "observer")] = _pad(est_list, K + 1)
             return _simkernel.DIVERGED, k + 1, nfev
