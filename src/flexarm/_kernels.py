@@ -380,3 +380,17 @@ def state_derivative(d: ArmData, x: FloatArray, tau: FloatArray, ws: Workspace, 
     for r in range(n):
         dx[r] = qd[r]
         dx[n + r] = qdd[r]
+
+
+@njit(cache=True, error_model="numpy")
+def accelerations_series(d: ArmData, Q: FloatArray, QD: FloatArray, TAU: FloatArray, ws: Workspace, QDD: FloatArray) -> None:
+    """q'' at every row of Q, QD (m, n) under joint torques TAU (m, N); QDD (m, n) is written."""
+    q, qd, qdd = ws.q, ws.qd, ws.qdd
+    n = Q.shape[1]
+    for k in range(Q.shape[0]):
+        for r in range(n):
+            q[r] = Q[k, r]
+            qd[r] = QD[k, r]
+        accelerations(d, q, qd, TAU[k], ws, qdd)
+        for r in range(n):
+            QDD[k, r] = qdd[r]

@@ -278,6 +278,21 @@ class ArmModel:
         )
         return out
 
+    def accelerations_series(self, q: ArrayLike, qd: ArrayLike, tau: ArrayLike) -> FloatArray:
+        """q'' (m, n) at m states: rows of q, qd (m, n) under joint torques tau (m, N), N m."""
+        Q = np.ascontiguousarray(q, dtype=float)
+        QD = np.ascontiguousarray(qd, dtype=float)
+        T = np.ascontiguousarray(tau, dtype=float)
+        m, n = Q.shape[0], self.n_coordinates
+        if Q.shape != (m, n) or QD.shape != (m, n) or T.shape != (m, self.n_links):
+            raise ConfigError(
+                f"accelerations_series: shapes q {Q.shape}, qd {QD.shape}, tau {T.shape}; "
+                f"expected ({m}, {n}), ({m}, {n}), ({m}, {self.n_links})"
+            )
+        out = np.empty((m, n))
+        K_.accelerations_series(self.data, Q, QD, T, self._ws, out)
+        return out
+
     def state_derivative(self, x: ArrayLike, tau: ArrayLike | None = None) -> FloatArray:
         """dx/dt (2n,) for the state x = [q; q'] (2n,) and joint torques tau (N,), N m."""
         xv = _as_vector("x", x, 2 * self.n_coordinates)

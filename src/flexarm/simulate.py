@@ -98,7 +98,11 @@ class SimulationResult:
     disturbance : (K+1, N) N m
         External torque at the sample instants.
     estimates : dict of (K+1, ...) arrays
-        Every observer estimate, by name.
+        Every observer estimate, by name; under a composite controller
+        (:class:`~flexarm.observers.CompositeController`) ``d_hat`` (K+1, N),
+        its disturbance-torque estimate in N m, and, when the loop ran
+        compiled, the observer's auxiliary signal (``sliding_variable`` S of
+        the SMO, ``rate_estimate`` of the ESO and super-twisting observer, rad/s).
     work : (K+1, 2) J
         Cumulative work done on the joints by motors and disturbance, and
         energy dissipated by modal damping and friction.
@@ -486,11 +490,22 @@ def simulate(plant: ArmModel | Arm, **kwargs: Any) -> SimulationResult:
     out = _simkernel.make_outputs(K, n, N)
     estimates: dict[str, FloatArray] = {}
     observer = kwargs.get("observer")
+    kdata = _compiled_observer(controller) if observer is None else None
     if isinstance(controller, LinearController) and observer is None:
         c = controller
         status, k_end, nfev = _simkernel.run_lti(
             model.data, inp, c.Ac, c.Bc, c.Cc, c.Dc, c.initial_state(), ws, out
         )
+    elif kdata is not None:
+        from .observers import _compiled
+
+        kind, par, st0 = kdata
+        E = np.zeros((K + 1, 2 * N))
+        status, k_end, nfev = _compiled.run_composite(
+            model.data, inp, controller.sfc.Dc, kind, par, st0, ws, out, E
+        )
+        estimates["d_hat"] = E[:, :N]
+        estimates[_compiled.AUX_NAMES[kind]] = E[:, N:]
     else:
         status, k_end, nfev = _run_python(model, controller, observer, inp, ws, out, estimates)
     config = {
@@ -540,6 +555,16 @@ def simulate(plant: ArmModel | Arm, **kwargs: Any) -> SimulationResult:
     return res
 
 
+def _compiled_observer(controller: Any) -> tuple[int, FloatArray, FloatArray] | None:
+    """The compiled form of a composite controller's observer, if it has one."""
+    from .observers import CompositeController
+    from .observers._compiled import kernel_data_or_none
+
+    if not isinstance(controller, CompositeController):
+        return None
+    return kernel_data_or_none(controller.observer)
+
+
 def _vec(name: str, v: ArrayLike | None, n: int) -> FloatArray:
     if v is None:
         return np.zeros(n)
@@ -570,6 +595,8 @@ def _run_python(
     xc = controller.initial_state()
     xo = observer.initial_state() if observer is not None else None
     est_list: list[FloatArray] = []
+    estimate_of = getattr(controller, "estimate", None)  # a composite controller's d_hat
+    dh_list: list[FloatArray] = []
     u_prev = np.zeros(N)
     applied = np.zeros(N)
     y = np.zeros(4 * N)
@@ -583,6 +610,8 @@ def _run_python(
             est, xo = observer.step(xo, y.copy(), applied.copy())
             est_list.append(np.atleast_1d(np.asarray(est, dtype=float)))
         u, xc = controller.step(xc, y.copy(), inp.ref[k])
+        if estimate_of is not None:
+            dh_list.append(np.atleast_1d(np.asarray(estimate_of(xc), dtype=float)))
         u = np.asarray(u, dtype=float)
         if u.shape != (N,) or not np.all(np.isfinite(u)):
             raise ConfigError(
@@ -602,12 +631,19 @@ def _run_python(
             break
         nfev += _simkernel.advance(model.data, x, TAU[k].copy(), inp.dist[k], h, substeps, inp.fric, ws)
         if _simkernel.diverged(x, n, N, inp.limits):
-            if est_list:
-                estimates[getattr(observer, "name", "observer")] = _pad(est_list, K + 1)
+            _store_estimates(estimates, observer, est_list, dh_list, K + 1)
             return _simkernel.DIVERGED, k + 1, nfev
-    if est_list:
-        estimates[getattr(observer, "name", "observer")] = _pad(est_list, K + 1)
+    _store_estimates(estimates, observer, est_list, dh_list, K + 1)
     return _simkernel.OK, K, nfev
+
+
+def _store_estimates(
+    estimates: dict[str, FloatArray], observer: Any, est: list[FloatArray], dh: list[FloatArray], k: int
+) -> None:
+    if est:
+        estimates[getattr(observer, "name", "observer")] = _pad(est, k)
+    if dh:
+        estimates["d_hat"] = _pad(dh, k)
 
 
 def _pad(rows: list[FloatArray], k: int) -> FloatArray:

@@ -5,7 +5,9 @@ A) and d_hat the observer's disturbance-torque estimate (N m) turned into
 current by each drive's Ktg. It runs on the controller interface of
 :mod:`flexarm.control` (from Python, one step per sample); the observer sees
 the measured hub angle and filtered rate and the torque applied over the
-previous sample (the saturated current times Ktg).
+previous sample (the saturated current times Ktg). When the observer has
+``kernel_data()`` (the ESO, the SMO and the super-twisting observer do), the
+simulator runs this law compiled (:mod:`._compiled`), with the same numbers.
 """
 
 from __future__ import annotations
@@ -51,15 +53,21 @@ class CompositeController:
             raise ConfigError(f"ktg = {self.ktg.tolist()}: must be > 0 (N m/A)")
         self.name = name or f"sfc+{getattr(observer, 'name', 'observer')}"
 
-    def initial_state(self) -> tuple[Any, FloatArray]:
-        return (self.observer.initial_state(), np.zeros(self.n_inputs))
+    def initial_state(self) -> tuple[Any, FloatArray, FloatArray]:
+        """(observer state, torque applied over the last sample (N m), last estimate (N m))."""
+        return (self.observer.initial_state(), np.zeros(self.n_inputs), np.zeros(self.n_inputs))
+
+    @staticmethod
+    def estimate(state: tuple[Any, FloatArray, FloatArray]) -> FloatArray:
+        """The observer's disturbance estimate d_hat (N,), N m, held in a controller state."""
+        return state[2]
 
     def step(
-        self, state: tuple[Any, FloatArray], measurement: FloatArray, reference: FloatArray
-    ) -> tuple[FloatArray, tuple[Any, FloatArray]]:
-        obs_state, tau_prev = state
+        self, state: tuple[Any, FloatArray, FloatArray], measurement: FloatArray, reference: FloatArray
+    ) -> tuple[FloatArray, tuple[Any, FloatArray, FloatArray]]:
+        obs_state, tau_prev, _ = state
         uc, _ = self.sfc.step(np.zeros(0), measurement, reference)
         d_hat, obs_state = self.observer.step(obs_state, measurement[0::4], measurement[2::4], tau_prev)
         u = uc - d_hat / self.ktg
         tau = self.ktg * np.clip(u, -self.limit, self.limit)
-        return u, (obs_state, tau)
+        return u, (obs_state, tau, np.asarray(d_hat, dtype=float))

@@ -35,14 +35,14 @@ class ESO:
     dt : float
         Sample period, s.
     bandwidth : float or array_like (N,), optional
-        w0, rad/s (default 60).
+        w0, rad/s (default 30).
     betas : array_like (3, N), optional
         Explicit gains (beta1 1/s, beta2 1/s^2, beta3 1/s^3) instead of the bandwidth.
     """
 
     P0: FloatArray
     dt: float
-    bandwidth: FloatArray | float = 60.0
+    bandwidth: FloatArray | float = 30.0
     betas: FloatArray | None = None
     name: str = "eso"
     _Ad: FloatArray = field(init=False, repr=False, compare=False, default_factory=lambda: np.zeros(0))
@@ -86,6 +86,14 @@ class ESO:
 
     def initial_state(self) -> FloatArray:
         return np.zeros((self.P0.size, 3))
+
+    def kernel_data(self) -> tuple[int, FloatArray, FloatArray]:
+        """(kind, parameter rows, initial state rows) for the compiled loop (:mod:`._compiled`)."""
+        from ._compiled import ESO_KIND
+
+        N = self.P0.size
+        par = np.vstack([self._Ad.reshape(N, 9).T, self._Bd.reshape(N, 6).T, self.P0[None, :]])
+        return ESO_KIND, par, self.initial_state().T.copy()
 
     def step(
         self, state: FloatArray, theta: ArrayLike, theta_dot: ArrayLike, tau: ArrayLike

@@ -17,7 +17,10 @@ V' <= -a V - b V^((1+p)/2), hence
 t_f <= lambda2 / (K (1 - p)) ln(1 + a V(0)^((1-p)/2) / b).
 
 The paper gives a1 = diag[0.72, 0.24] and a2 = diag[0.8, 0.42] (:func:`paper_gains`);
-K and p are not given: the defaults here are K = 0.05 N m s/rad and p = 0.5.
+K and p are not given. Here p = 0.5, and K = P0 w0 by default, with w0 =
+``bandwidth`` (30 rad/s): away from the switching terms, P0 S' = -K S puts
+the observer's linear pole at -w0, so the SMO and an ESO tuned to the same
+bandwidth w0 (:class:`~flexarm.observers.ESO`) are compared on equal terms.
 The observer integrates xi with ``substeps`` explicit Euler steps per sample
 (inputs held), so that its own chattering stays below a1 dt / (P0 substeps).
 """
@@ -52,8 +55,10 @@ class SMO:
         Sample period.
     a1, a2 : (N,) N m
         Switching and power-rate gains (a1 must exceed the disturbance bound).
-    K : (N,) N m s/rad
-        Linear gain.
+    K : (N,) N m s/rad, optional
+        Linear gain (default P0 * bandwidth).
+    bandwidth : float, rad/s
+        w0, used for K when K is not given (default 30).
     p : float
         Exponent in (0, 1).
     filter_time : float, s
@@ -68,7 +73,8 @@ class SMO:
     dt: float
     a1: FloatArray | float = 0.72
     a2: FloatArray | float = 0.8
-    K: FloatArray | float = 0.05
+    K: FloatArray | float | None = None
+    bandwidth: float = 30.0
     p: float = 0.5
     filter_time: float = 0.01
     boundary_layer: float = 0.0
@@ -86,6 +92,10 @@ class SMO:
             raise ConfigError(
                 f"SMO.dt = {self.dt}, substeps = {self.substeps}: need dt > 0 and substeps >= 1"
             )
+        if not self.bandwidth > 0:
+            raise ConfigError(f"SMO.bandwidth = {self.bandwidth}: must be > 0 (rad/s)")
+        if self.K is None:
+            object.__setattr__(self, "K", P0 * self.bandwidth)
         for nm in ("a1", "a2", "K"):
             v = np.broadcast_to(np.asarray(getattr(self, nm), dtype=float), (N,)).copy()
             if np.any(v <= 0) or not np.all(np.isfinite(v)):
@@ -99,7 +109,7 @@ class SMO:
         """The corrected eq. 19 bound t_f (s) for an initial sliding variable S0 (rad/s)."""
         S0 = np.asarray(S0, dtype=float)
         lam2 = float(self.P0.max())
-        K = float(np.min(self.K))
+        K = float(np.min(np.asarray(self.K)))
         a2 = float(np.min(self.a2))
         V0 = 0.5 * float(np.sum(self.P0 * S0**2))
         a = 2 * K / lam2
@@ -121,6 +131,16 @@ class SMO:
         N = self.P0.size
         xi0 = np.zeros(N) if theta_dot0 is None else np.asarray(theta_dot0, dtype=float)
         return np.array([xi0, np.zeros(N)])
+
+    def kernel_data(self) -> tuple[int, FloatArray, FloatArray]:
+        """(kind, parameter rows, initial state rows) for the compiled loop (:mod:`._compiled`)."""
+        from ._compiled import SMO_KIND
+
+        N = self.P0.size
+        fc = 1 - math.exp(-self.dt / self.filter_time) if self.filter_time > 0 else 1.0
+        scalars = [self.p, fc, self.boundary_layer, self.substeps, self.dt]
+        par = np.vstack([self.P0, self.a1, self.a2, self.K, np.outer(scalars, np.ones(N))])
+        return SMO_KIND, par, self.initial_state()
 
     def step(
         self, state: FloatArray, theta: ArrayLike, theta_dot: ArrayLike, tau: ArrayLike

@@ -71,6 +71,15 @@ class SuperTwistingObserver:
             z[0] = np.asarray(theta0, dtype=float)
         return z
 
+    def kernel_data(self) -> tuple[int, FloatArray, FloatArray]:
+        """(kind, parameter rows, initial state rows) for the compiled loop (:mod:`._compiled`)."""
+        from ._compiled import STO_KIND
+
+        N = self.P0.size
+        scalars = [*self.gains, self.substeps, self.dt]
+        par = np.vstack([self.P0, np.asarray(self.L), np.outer(scalars, np.ones(N))])
+        return STO_KIND, par, self.initial_state()
+
     def step(
         self, state: FloatArray, theta: ArrayLike, theta_dot: ArrayLike, tau: ArrayLike
     ) -> tuple[FloatArray, FloatArray]:

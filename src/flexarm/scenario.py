@@ -1,0 +1,325 @@
+"""Scenario files: a closed-loop study written down as TOML, every key with its unit.
+
+A scenario names the truth plant (a preset, how many modes, the payload the
+controller does not know, the drives' current limit), the nominal design
+model the controllers are built from, the sample rate, the references, the
+external disturbance, the state-feedback gains and the observers to compare.
+The paper's study ships as the scenario ``paper``
+(``flexarm/data/scenarios/paper.toml``, every number explained in it);
+:func:`load_scenario` reads it or any file of the same layout, and
+:meth:`Scenario.build` turns it into the objects :func:`flexarm.simulate`
+takes. :data:`SCHEMA` documents every key (``flexarm reproduce --help`` and
+the README's reference list are made from it).
+
+Unknown keys, wrong types and out-of-range values are refused with one-line
+errors naming the key (and the nearest valid key for a misspelling).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .control import LinearController, lqr, paper_sfc_gains, state_feedback
+from .errors import ConfigError, unknown_choice
+from .hardware import Drive, Sensors, quanser_sensors
+from .model import ArmModel
+from .observers import REGISTRY, CompositeController, build_observer
+from .presets import PRESETS, preset, preset_drives
+from .signals import Sinusoid
+
+__all__ = ["SCHEMA", "SCENARIOS", "Scenario", "StudySetup", "load_scenario"]
+
+FloatArray = NDArray[np.float64]
+
+#: the scenarios shipped with the package, by name
+SCENARIOS = ("paper",)
+
+
+def _num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _pos_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+
+def _per_joint(pred: Callable[[float], bool]) -> Callable[[Any], bool]:
+    def check(v: Any) -> bool:
+        vals = v if isinstance(v, list) else [v]
+        return len(vals) > 0 and all(_num(x) and pred(float(x)) for x in vals)
+
+    return check
+
+
+_positive = _per_joint(lambda x: x > 0)
+_finite = _per_joint(math.isfinite)
+_positive_finite = _per_joint(lambda x: x > 0 and math.isfinite(x))
+
+#: Every key of a scenario file: section -> key -> (check, allowed values in words, meaning with units).
+SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
+    "scenario": {
+        "name": (lambda v: isinstance(v, str), "a string", "the scenario's name"),
+        "version": (_pos_int, "an integer >= 1", "version of the scenario's numbers (bump on any change)"),
+        "description": (lambda v: isinstance(v, str), "a string", "what the scenario is"),
+        "periods": (_pos_int, "an integer >= 1", "duration in whole periods of the reference"),
+        "sample_rate_hz": (_positive_finite, "a number > 0", "controller sample rate, Hz"),
+        "seed": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer", "sensor-noise seed"),
+    },
+    "plant": {
+        "preset": (lambda v: v in PRESETS, f"one of {', '.join(sorted(PRESETS))}", "the truth arm"),
+        "modes": (lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0, "an integer >= 0", "assumed modes per link of the truth plant"),
+        "payload_mass_factor": (_positive_finite, "a number > 0", "truth payload mass / nominal (-)"),
+        "payload_inertia_factor": (_positive_finite, "a number > 0", "truth payload inertia / nominal (-)"),
+        "current_limit_a": (_positive, "a number > 0 (inf: no saturation), or one per joint", "drive current limit, A (default: the preset's drives)"),
+    },
+    "design": {
+        "preset": (lambda v: v in PRESETS, f"one of {', '.join(sorted(PRESETS))}", "the nominal model the controllers know"),
+        "modes": (lambda v: v == 1, "1", "modes per link of the design model (the measured state is its state)"),
+    },
+    "reference": {
+        "amplitude_deg": (_finite, "a number or one per joint", "hub-angle reference amplitude, deg"),
+        "frequency_hz": (_positive_finite, "a number > 0 or one per joint", "reference frequency, Hz (the first sets the period)"),
+    },
+    "disturbance": {
+        "amplitude_nm": (_finite, "a number or one per joint", "external joint torque amplitude, N m"),
+        "frequency_hz": (_positive_finite, "a number > 0 or one per joint", "its frequency, Hz"),
+        "phase_deg": (_finite, "a number or one per joint", "its phase, deg (default 0)"),
+    },
+    "calibration": {
+        "target_sfc_rmse_deg": (_positive_finite, "numbers > 0, one per joint", "the SFC hub RMSE the disturbance amplitudes were calibrated to, deg"),
+        "method": (lambda v: isinstance(v, str), "a string", "how the calibration was done (a record, not used)"),
+    },
+    "controller": {
+        "gains": (
+            lambda v: v in ("paper", "lqr", "lqr-decentralised") or (isinstance(v, list) and all(isinstance(r, list) for r in v)),
+            "'paper', 'lqr', 'lqr-decentralised' or per-link rows [[A/rad, A/rad, A s/rad, A s/rad], ...]",
+            "state-feedback gains of eq. 23 on [theta_i, alpha_i, theta_i', alpha_i']",
+        ),
+    },
+}
+_REQUIRED = {
+    "scenario": ("periods", "sample_rate_hz"),
+    "plant": ("preset",),
+    "design": ("preset",),
+    "reference": ("amplitude_deg", "frequency_hz"),
+    "controller": ("gains",),
+}
+_SECTIONS = [*SCHEMA, "observers"]
+
+
+@dataclass(frozen=True)
+class StudySetup:
+    """A scenario built into the objects of a simulation (see :meth:`Scenario.build`)."""
+
+    plant: ArmModel
+    design: ArmModel
+    drives: tuple[Drive, ...]
+    sensors: Sensors
+    sample_rate: float  # Hz
+    duration: float  # s
+    reference: list[Sinusoid]  # rad
+    disturbance: list[Sinusoid]  # N m
+    P0: FloatArray  # nominal hub inertias, kg m^2
+    gains: FloatArray  # (N, 4N) SFC gains, A/rad and A s/rad
+    controllers: dict[str, Any]  # column name -> controller
+    observers: dict[str, Any] = field(default_factory=dict)  # column name -> observer
+    seed: int = 0
+
+    def simulate_kwargs(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`flexarm.simulate` besides the controller."""
+        return {
+            "drives": self.drives,
+            "sensors": self.sensors,
+            "sample_rate": self.sample_rate,
+            "duration": self.duration,
+            "reference": self.reference,
+            "disturbance": self.disturbance,
+            "seed": self.seed,
+        }
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario file. ``data`` is the parsed TOML; ``sha256`` hashes its bytes."""
+
+    data: dict[str, Any]
+    source: str
+    sha256: str
+    text: str = field(repr=False, default="")
+
+    @property
+    def name(self) -> str:
+        return str(self.data.get("scenario", {}).get("name", Path(self.source).stem))
+
+    def with_values(self, section: str, **values: Any) -> Scenario:
+        """A copy with keys of one section replaced (validated; the hash is of the new content)."""
+        data = {k: dict(v) if isinstance(v, dict) else v for k, v in self.data.items()}
+        data.setdefault(section, {}).update(values)
+        return _validated(data, f"{self.source} (modified)", text=repr(sorted(data.items())))
+
+    def build(self) -> StudySetup:
+        """The plant, design model, drives, signals and controllers this scenario describes."""
+        d = self.data
+        sc, pl, de = d["scenario"], d["plant"], d["design"]
+        arm = preset(pl["preset"])
+        if "modes" in pl:
+            arm = arm.with_modes(pl["modes"])
+        pay = arm.payload
+        arm = replace(
+            arm,
+            payload=replace(
+                pay,
+                mass=pay.mass * pl.get("payload_mass_factor", 1.0),
+                inertia=pay.inertia * pl.get("payload_inertia_factor", 1.0),
+            ),
+        )
+        plant = ArmModel(arm)
+        N = plant.n_links
+        design = ArmModel(preset(de["preset"]).with_modes(1))
+        if design.n_links != N:
+            raise ConfigError(f"design.preset {de['preset']!r}: {design.n_links} links, the plant has {N}")
+        drives = tuple(preset_drives(pl["preset"]))
+        if "current_limit_a" in pl:
+            lim = self._joint("plant", "current_limit_a", N)
+            drives = tuple(replace(dr, current_limit=float(v)) for dr, v in zip(drives, lim))
+        fs = float(sc["sample_rate_hz"])
+        ref_a = np.radians(self._joint("reference", "amplitude_deg", N))
+        ref_f = self._joint("reference", "frequency_hz", N)
+        duration = sc["periods"] / ref_f[0]
+        dist = d.get("disturbance", {})
+        if dist:
+            da = self._joint("disturbance", "amplitude_nm", N)
+            dfq = self._joint("disturbance", "frequency_hz", N)
+            dph = np.radians(self._joint("disturbance", "phase_deg", N, default=0.0))
+            disturbance = [Sinusoid(float(a), float(f), float(p)) for a, f, p in zip(da, dfq, dph)]
+        else:
+            disturbance = [Sinusoid(0.0, 1.0) for _ in range(N)]
+        P0 = np.diag(design.reduced_hub_dynamics(design.configuration(np.zeros(N)))[0]).copy()
+        g = d["controller"]["gains"]
+        sfc: LinearController
+        if g == "paper":
+            if N != 2:
+                raise ConfigError(f"controller.gains = 'paper': the paper's gains are for 2 joints, not {N}")
+            sfc = state_feedback(paper_sfc_gains(), name="sfc")
+        elif g in ("lqr", "lqr-decentralised"):
+            sfc, _ = lqr(design, drives, decentralised=g == "lqr-decentralised")
+        else:
+            sfc = state_feedback(g, name="sfc")
+            if sfc.n_inputs != N:
+                raise ConfigError(f"controller.gains: {sfc.n_inputs} rows for {N} joints")
+        G = -sfc.Dc[:, : 4 * N]
+        ktg = [dr.ktg for dr in drives]
+        limit = [dr.current_limit for dr in drives]
+        controllers: dict[str, Any] = {"SFC": sfc}
+        observers: dict[str, Any] = {}
+        for label, spec in d.get("observers", {}).items():
+            opts = {k: v for k, v in spec.items() if k not in ("kind", "column")}
+            obs = build_observer(spec["kind"], P0, 1.0 / fs, opts, where=f"observers.{label}")
+            column = spec.get("column", f"SFC+{label}")
+            observers[column] = obs
+            controllers[column] = CompositeController(G, obs, ktg, limit, name=column)
+        return StudySetup(
+            plant=plant,
+            design=design,
+            drives=drives,
+            sensors=quanser_sensors() if N == 2 else Sensors((0.0,) * N, (0.0,) * N),
+            sample_rate=fs,
+            duration=float(duration),
+            reference=[Sinusoid(float(a), float(f)) for a, f in zip(ref_a, ref_f)],
+            disturbance=disturbance,
+            P0=P0,
+            gains=G,
+            controllers=controllers,
+            observers=observers,
+            seed=int(sc.get("seed", 0)),
+        )
+
+    def _joint(self, section: str, key: str, N: int, default: float | None = None) -> FloatArray:
+        v = self.data.get(section, {}).get(key, default)
+        a = np.atleast_1d(np.asarray(v, dtype=float))
+        if a.size == 1:
+            a = np.full(N, a[0])
+        if a.size != N:
+            raise ConfigError(f"{section}.{key} = {v!r}: give one value or {N} (one per joint)")
+        return a
+
+
+def _validated(data: dict[str, Any], source: str, text: str) -> Scenario:
+    for sec in data:
+        if sec not in _SECTIONS:
+            raise unknown_choice(f"section in {source}:", sec, _SECTIONS)
+        if not isinstance(data[sec], dict):
+            raise ConfigError(f"{source}: [{sec}] must be a table")
+    for sec, keys in SCHEMA.items():
+        for key, value in data.get(sec, {}).items():
+            if key not in keys:
+                raise unknown_choice(f"key in [{sec}] of {source}:", key, keys)
+            check, allowed, _ = keys[key]
+            if not check(value):
+                raise ConfigError(f"{source}: {sec}.{key} = {value!r}: must be {allowed}")
+    for sec, keys in _REQUIRED.items():
+        for key in keys:
+            if key not in data.get(sec, {}):
+                raise ConfigError(f"{source}: missing {sec}.{key} ({SCHEMA[sec][key][2]})")
+    for label, spec in data.get("observers", {}).items():
+        if not isinstance(spec, dict) or "kind" not in spec:
+            raise ConfigError(
+                f"{source}: [observers.{label}] needs kind = one of {', '.join(sorted(REGISTRY))}"
+            )
+        if spec["kind"] not in REGISTRY:
+            raise unknown_choice(f"observers.{label}.kind in {source}:", spec["kind"], REGISTRY)
+    sha = hashlib.sha256(text.encode()).hexdigest()
+    return Scenario(data=data, source=source, sha256=sha, text=text)
+
+
+def load_scenario(name_or_path: str | Path = "paper") -> Scenario:
+    """A shipped scenario by name (``"paper"``) or a scenario TOML file by path.
+
+    Raises
+    ------
+    ConfigError
+        Missing file, invalid TOML (with line and column), unknown section or
+        key (with the nearest valid one), or a value out of range.
+    """
+    s = str(name_or_path)
+    if s in SCENARIOS:
+        text = resources.files("flexarm").joinpath("data", "scenarios", f"{s}.toml").read_text()
+        source = f"scenario {s!r}"
+    else:
+        path = Path(s)
+        if path.suffix != ".toml" and not path.exists():
+            raise unknown_choice("scenario", s, [*SCENARIOS, "<file>.toml"])
+        try:
+            text = path.read_text()
+        except FileNotFoundError:
+            raise ConfigError(f"{path}: no such file") from None
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+        source = str(path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: invalid TOML: {exc}") from None
+    return _validated(data, source, text)
+
+
+def schema_reference() -> str:
+    """Every key of a scenario file with its meaning, units and allowed values, as plain text."""
+    lines = []
+    for sec, keys in SCHEMA.items():
+        lines.append(f"[{sec}]")
+        for key, (_, allowed, meaning) in keys.items():
+            lines.append(f"  {key}: {meaning} ({allowed})")
+    lines.append("[observers.LABEL]  one table per observer column 'SFC+LABEL'")
+    lines.append(f"  kind: one of {', '.join(sorted(REGISTRY))}; the other keys are that observer's options")
+    return "\n".join(lines)
