@@ -383,7 +383,9 @@ def state_derivative(d: ArmData, x: FloatArray, tau: FloatArray, ws: Workspace, 
 
 
 @njit(cache=True, error_model="numpy")
-def accelerations_series(d: ArmData, Q: FloatArray, QD: FloatArray, TAU: FloatArray, ws: Workspace, QDD: FloatArray) -> None:
+def accelerations_series(
+    d: ArmData, Q: FloatArray, QD: FloatArray, TAU: FloatArray, ws: Workspace, QDD: FloatArray
+) -> None:
     """q'' at every row of Q, QD (m, n) under joint torques TAU (m, N); QDD (m, n) is written."""
     q, qd, qdd = ws.q, ws.qd, ws.qdd
     n = Q.shape[1]

@@ -213,6 +213,33 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    import time
+
+    from .study import reproduce
+
+    t0 = time.perf_counter()
+    print(f"flexarm reproduce: scenario {args.scenario} -> {args.out}", file=sys.stderr)
+    study = reproduce(args.out, args.scenario, progress=lambda m: print(f"  {m}", file=sys.stderr))
+    rows = study.table()
+    cols = list(rows[0])
+    width = {c: max(len(c), 8) for c in cols}
+    print("Table III, ours beside the paper's:")
+    print("  ".join(c.ljust(width[c]) if i == 0 else c.rjust(width[c]) for i, c in enumerate(cols)))
+    for r in rows:
+        cells = []
+        for i, c in enumerate(cols):
+            v = r[c]
+            txt = "" if v is None else (f"{v:.4f}" if isinstance(v, float) else str(v))
+            cells.append(txt.ljust(width[c]) if i == 0 else txt.rjust(width[c]))
+        print("  ".join(cells))
+    print(
+        f"wrote table3.csv, table3.md, summary.json and Figs. 3-7 to {args.out} "
+        f"in {time.perf_counter() - t0:.1f} s"
+    )
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="flexarm", description="Model, simulate and control planar flexible-link arms.")
     p.add_argument("--version", action="version", version=f"flexarm {__version__}")
@@ -264,6 +291,26 @@ def _parser() -> argparse.ArgumentParser:
     _add_rig_source(pi, "folder for identified.json")
     pi.add_argument("--max-nfev", type=int, default=40, help="least-squares evaluations (default 40)")
     pi.set_defaults(func=_cmd_identify)
+
+    from .observers import REGISTRY
+
+    pr = sub.add_parser(
+        "reproduce",
+        help="reproduce the paper's simulation study: Table III, Figs. 3-7, summary.json",
+        description="Run the SFC alone and with each observer of a scenario (default: the packaged "
+        "'paper' scenario; observer kinds: " + ", ".join(sorted(REGISTRY)) + ") and write "
+        "table3.csv, table3.md (hub angle error RMSE in deg, tip acceleration error RMSE in "
+        "rad/s^2, beside the paper's), summary.json (every metric, the scenario's hash) and "
+        "fig3_validation.png ... fig7_acceleration_error.png to DIR.",
+    )
+    pr.add_argument(
+        "--scenario",
+        default="paper",
+        metavar="NAME|FILE.toml",
+        help="a packaged scenario (paper) or a scenario file (default paper)",
+    )
+    pr.add_argument("--out", default="results", metavar="DIR", help="output folder (default ./results)")
+    pr.set_defaults(func=_cmd_reproduce)
     return p
 
 

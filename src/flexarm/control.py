@@ -30,7 +30,15 @@ from .errors import ConfigError
 from .hardware import Drive
 from .model import ArmModel
 
-__all__ = ["Controller", "LinearController", "lqr", "open_loop", "paper_sfc_gains", "state_feedback"]
+__all__ = [
+    "Controller",
+    "LinearController",
+    "lqr",
+    "measured_state_model",
+    "open_loop",
+    "paper_sfc_gains",
+    "state_feedback",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -155,6 +163,26 @@ def measurement_transform(design: ArmModel) -> FloatArray:
     return T
 
 
+def measured_state_model(
+    design: ArmModel, drives: Sequence[Drive], theta: ArrayLike | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """(A, B) of the linearised design model on the measured state z.
+
+    z = [theta_i, alpha_i, theta_i', alpha_i'] per link.
+
+    Input: motor currents (A), through each drive's Ktg; linearised about
+    joint angles ``theta`` (rad) at rest. The closed loop under u = -G z has
+    the matrix A - B G (its eigenvalues in 1/s).
+    """
+    N = design.n_links
+    if len(drives) != N:
+        raise ConfigError(f"drives: {len(drives)} given for {N} joints")
+    A, B, _, _ = design.linearize(theta)
+    T = measurement_transform(design)
+    Ti = np.linalg.inv(T)
+    return T @ A @ Ti, T @ B @ np.diag([dr.ktg for dr in drives])
+
+
 def lqr(
     design: ArmModel,
     drives: Sequence[Drive],
@@ -191,13 +219,7 @@ def lqr(
     import control
 
     N = design.n_links
-    if len(drives) != N:
-        raise ConfigError(f"drives: {len(drives)} given for {N} joints")
-    A, B, _, _ = design.linearize(theta)
-    T = measurement_transform(design)
-    Ti = np.linalg.inv(T)
-    Az = T @ A @ Ti
-    Bz = T @ B @ np.diag([dr.ktg for dr in drives])
+    Az, Bz = measured_state_model(design, drives, theta)
     Qm = np.diag(np.tile([1 / 0.05**2, 1 / 0.01**2, 1.0, 1.0], N)) if Q is None else np.asarray(Q, float)
     Rm = np.diag(np.full(N, 1 / 0.5**2)) if R is None else np.asarray(R, float)
     if Qm.shape != (4 * N, 4 * N) or Rm.shape != (N, N):

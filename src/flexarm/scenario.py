@@ -77,18 +77,38 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
     },
     "plant": {
         "preset": (lambda v: v in PRESETS, f"one of {', '.join(sorted(PRESETS))}", "the truth arm"),
-        "modes": (lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0, "an integer >= 0", "assumed modes per link of the truth plant"),
+        "modes": (
+            lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
+            "an integer >= 0",
+            "assumed modes per link of the truth plant",
+        ),
         "payload_mass_factor": (_positive_finite, "a number > 0", "truth payload mass / nominal (-)"),
         "payload_inertia_factor": (_positive_finite, "a number > 0", "truth payload inertia / nominal (-)"),
-        "current_limit_a": (_positive, "a number > 0 (inf: no saturation), or one per joint", "drive current limit, A (default: the preset's drives)"),
+        "current_limit_a": (
+            _positive,
+            "a number > 0 (inf: no saturation), or one per joint",
+            "drive current limit, A (default: the preset's drives)",
+        ),
     },
     "design": {
-        "preset": (lambda v: v in PRESETS, f"one of {', '.join(sorted(PRESETS))}", "the nominal model the controllers know"),
-        "modes": (lambda v: v == 1, "1", "modes per link of the design model (the measured state is its state)"),
+        "preset": (
+            lambda v: v in PRESETS,
+            f"one of {', '.join(sorted(PRESETS))}",
+            "the nominal model the controllers know",
+        ),
+        "modes": (
+            lambda v: v == 1,
+            "1",
+            "modes per link of the design model (the measured state is its state)",
+        ),
     },
     "reference": {
         "amplitude_deg": (_finite, "a number or one per joint", "hub-angle reference amplitude, deg"),
-        "frequency_hz": (_positive_finite, "a number > 0 or one per joint", "reference frequency, Hz (the first sets the period)"),
+        "frequency_hz": (
+            _positive_finite,
+            "a number > 0 or one per joint",
+            "reference frequency, Hz (the first sets the period)",
+        ),
     },
     "disturbance": {
         "amplitude_nm": (_finite, "a number or one per joint", "external joint torque amplitude, N m"),
@@ -96,12 +116,23 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
         "phase_deg": (_finite, "a number or one per joint", "its phase, deg (default 0)"),
     },
     "calibration": {
-        "target_sfc_rmse_deg": (_positive_finite, "numbers > 0, one per joint", "the SFC hub RMSE the disturbance amplitudes were calibrated to, deg"),
-        "method": (lambda v: isinstance(v, str), "a string", "how the calibration was done (a record, not used)"),
+        "target_sfc_rmse_deg": (
+            _positive_finite,
+            "numbers > 0, one per joint",
+            "the SFC hub RMSE the disturbance amplitudes were calibrated to, deg",
+        ),
+        "method": (
+            lambda v: isinstance(v, str),
+            "a string",
+            "how the calibration was done (a record, not used)",
+        ),
     },
     "controller": {
         "gains": (
-            lambda v: v in ("paper", "lqr", "lqr-decentralised") or (isinstance(v, list) and all(isinstance(r, list) for r in v)),
+            lambda v: (
+                v in ("paper", "lqr", "lqr-decentralised")
+                or (isinstance(v, list) and all(isinstance(r, list) for r in v))
+            ),
             "'paper', 'lqr', 'lqr-decentralised' or per-link rows [[A/rad, A/rad, A s/rad, A s/rad], ...]",
             "state-feedback gains of eq. 23 on [theta_i, alpha_i, theta_i', alpha_i']",
         ),
@@ -267,8 +298,8 @@ def _validated(data: dict[str, Any], source: str, text: str) -> Scenario:
             check, allowed, _ = keys[key]
             if not check(value):
                 raise ConfigError(f"{source}: {sec}.{key} = {value!r}: must be {allowed}")
-    for sec, keys in _REQUIRED.items():
-        for key in keys:
+    for sec, required in _REQUIRED.items():
+        for key in required:
             if key not in data.get(sec, {}):
                 raise ConfigError(f"{source}: missing {sec}.{key} ({SCHEMA[sec][key][2]})")
     for label, spec in data.get("observers", {}).items():

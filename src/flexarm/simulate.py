@@ -499,11 +499,9 @@ def simulate(plant: ArmModel | Arm, **kwargs: Any) -> SimulationResult:
     elif kdata is not None:
         from .observers import _compiled
 
-        kind, par, st0 = kdata
+        Dc, kind, par, st0 = kdata
         E = np.zeros((K + 1, 2 * N))
-        status, k_end, nfev = _compiled.run_composite(
-            model.data, inp, controller.sfc.Dc, kind, par, st0, ws, out, E
-        )
+        status, k_end, nfev = _compiled.run_composite(model.data, inp, Dc, kind, par, st0, ws, out, E)
         estimates["d_hat"] = E[:, :N]
         estimates[_compiled.AUX_NAMES[kind]] = E[:, N:]
     else:
@@ -555,14 +553,15 @@ def simulate(plant: ArmModel | Arm, **kwargs: Any) -> SimulationResult:
     return res
 
 
-def _compiled_observer(controller: Any) -> tuple[int, FloatArray, FloatArray] | None:
-    """The compiled form of a composite controller's observer, if it has one."""
+def _compiled_observer(controller: Any) -> tuple[FloatArray, int, FloatArray, FloatArray] | None:
+    """(SFC matrix Dc, observer kind, parameters, state) of a composite controller the compiled loop runs."""
     from .observers import CompositeController
     from .observers._compiled import kernel_data_or_none
 
     if not isinstance(controller, CompositeController):
         return None
-    return kernel_data_or_none(controller.observer)
+    kd = kernel_data_or_none(controller.observer)
+    return None if kd is None else (controller.sfc.Dc, *kd)
 
 
 def _vec(name: str, v: ArrayLike | None, n: int) -> FloatArray:

@@ -51,7 +51,11 @@ FloatArray = NDArray[np.float64]
 #: The paper's Table III (simulation RMSE) and Fig. 6 peak link-2 deflection errors.
 PAPER_TABLE3: dict[str, dict[str, list[float]]] = {
     "hub_angle_rmse_deg": {"SFC": [3.1132, 3.2648], "SFC+ESO": [2.6471, 2.7158], "SFC+SMO": [1.0218, 1.1251]},
-    "tip_acceleration_rmse": {"SFC": [1.3672, 0.1097], "SFC+ESO": [0.1117, 0.0999], "SFC+SMO": [0.0654, 0.0287]},
+    "tip_acceleration_rmse": {
+        "SFC": [1.3672, 0.1097],
+        "SFC+ESO": [0.1117, 0.0999],
+        "SFC+SMO": [0.0654, 0.0287],
+    },
 }
 PAPER_PEAK_DEFLECTION_MM = {"SFC": 20.0, "SFC+ESO": 7.1, "SFC+SMO": 4.0}  # link 2, Fig. 6
 
@@ -77,7 +81,10 @@ class StudyResult:
     def table(self) -> list[dict[str, Any]]:
         """Table III rows: quantity, link, then one value per column (ours) and the paper's."""
         rows = []
-        for key, label in (("hub_angle_rmse_deg", "hub angle error RMSE (deg)"), ("tip_acceleration_rmse", "tip acceleration error RMSE (rad/s^2)")):
+        for key, label in (
+            ("hub_angle_rmse_deg", "hub angle error RMSE (deg)"),
+            ("tip_acceleration_rmse", "tip acceleration error RMSE (rad/s^2)"),
+        ):
             for j in range(self.setup.plant.n_links):
                 row: dict[str, Any] = {"quantity": label, "link": j + 1}
                 for col, run in self.runs.items():
@@ -89,20 +96,20 @@ class StudyResult:
 
 
 def _signals(setup: StudySetup, res: SimulationResult) -> dict[str, FloatArray]:
-    """Accelerations, tip angle/deflection and the lumped disturbance of one run (see the module docstring)."""
+    """Accelerations, tip angle and deflection, and the lumped disturbance of one run (module docstring)."""
     model: ArmModel = setup.plant
     N = model.n_links
     drives = setup.drives
     w = res.qd[:, :N]
     fric = np.array([dr.viscous_friction for dr in drives]) * w
-    fric += np.array([dr.coulomb_friction for dr in drives]) * np.tanh(w / np.array([dr.coulomb_velocity for dr in drives]))
+    fric += np.array([dr.coulomb_friction for dr in drives]) * np.tanh(
+        w / np.array([dr.coulomb_velocity for dr in drives])
+    )
     tau_total = res.torque + res.disturbance - fric
     qdd = model.accelerations_series(res.q, res.qd, tau_total)
     C_tip, _ = model.output_matrix(("tip_angle",))
     C_def, _ = model.output_matrix(("tip_deflection",))
-    ref_dd = np.column_stack(
-        [-((2 * np.pi * s.frequency_hz) ** 2) * s(res.t) for s in setup.reference]
-    )
+    ref_dd = np.column_stack([-((2 * np.pi * s.frequency_hz) ** 2) * s(res.t) for s in setup.reference])
     return {
         "qdd": qdd,
         "tip_angle_acceleration": qdd @ C_tip.T,
@@ -112,7 +119,9 @@ def _signals(setup: StudySetup, res: SimulationResult) -> dict[str, FloatArray]:
     }
 
 
-def metrics(setup: StudySetup, res: SimulationResult, sig: dict[str, FloatArray], observer: Any = None) -> dict[str, Any]:
+def metrics(
+    setup: StudySetup, res: SimulationResult, sig: dict[str, FloatArray], observer: Any = None
+) -> dict[str, Any]:
     """Every metric of one run (units in the keys; one value per link unless noted)."""
     N = setup.plant.n_links
     T = res.t[-1] - res.t[0]
@@ -131,7 +140,9 @@ def metrics(setup: StudySetup, res: SimulationResult, sig: dict[str, FloatArray]
         "peak_tip_deflection_mm": [1e3 * float(x) for x in np.abs(sig["tip_deflection"]).max(axis=0)],
         "current_rms_A": rms(res.current),
         "current_peak_A": [float(x) for x in np.abs(res.current).max(axis=0)],
-        "chattering_A_per_s": [float(x) for x in np.abs(np.diff(res.current_command, axis=0)).sum(axis=0) / T],
+        "chattering_A_per_s": [
+            float(x) for x in np.abs(np.diff(res.current_command, axis=0)).sum(axis=0) / T
+        ],
         "lumped_disturbance_peak_Nm": [float(x) for x in np.abs(d).max(axis=0)],
     }
     if "d_hat" in res.estimates:
@@ -157,7 +168,7 @@ def smo_diagnostics(smo: SMO, res: SimulationResult, d: FloatArray) -> dict[str,
     out: dict[str, Any] = {
         "a1_Nm": a1.tolist(),
         "sliding_condition_held_fraction": [float(x) for x in held.mean(axis=0)],
-        "sliding_condition_held": [bool(x) for x in held.all(axis=0)],
+        "sliding_condition_held": [bool(x) for x in np.atleast_1d(held.all(axis=0))],
         "finite_time_bound_s": None,
     }
     S = res.estimates.get("sliding_variable")
@@ -172,6 +183,40 @@ def smo_diagnostics(smo: SMO, res: SimulationResult, d: FloatArray) -> dict[str,
         None if k is None else float(inband[k:, j].mean()) for j, k in enumerate(first)
     ]
     out["finite_time_bound_s"] = smo.finite_time_bound(S[0])
+    return out
+
+
+def sfc_analysis(setup: StudySetup) -> dict[str, Any]:
+    """The scenario's SFC and two LQR designs: gains, closed-loop eigenvalues, sampled-loop stability.
+
+    For each gain set: the continuous closed-loop eigenvalues (1/s) of the
+    linearised design model on the measured state, and the spectral radius
+    of the exact sampled loop (:func:`flexarm.analysis.sampled_loop`, 500 Hz,
+    velocity filter, viscous friction) on the design model and on the truth
+    plant (< 1: stable).
+    """
+    from .analysis import sampled_loop
+    from .control import lqr, measured_state_model
+
+    Az, Bz = measured_state_model(setup.design, setup.drives)
+    designs: dict[str, FloatArray] = {"scenario SFC": setup.gains}
+    for dec in (True, False):
+        _, info = lqr(setup.design, setup.drives, decentralised=dec)
+        designs["LQR, decentralised" if dec else "LQR, centralised"] = np.asarray(info["gains"])
+    out: dict[str, Any] = {}
+    for name, G in designs.items():
+        ev = np.linalg.eigvals(Az - Bz @ G)
+        ev = ev[np.argsort(ev.real)]
+        out[name] = {
+            "gains": G.tolist(),
+            "closed_loop_eigenvalues_per_s": [[float(e.real), float(e.imag)] for e in ev],
+            "sampled_spectral_radius_design": sampled_loop(
+                setup.design, G, setup.drives, setup.sensors, setup.sample_rate
+            ).spectral_radius,
+            "sampled_spectral_radius_truth": sampled_loop(
+                setup.plant, G, setup.drives, setup.sensors, setup.sample_rate
+            ).spectral_radius,
+        }
     return out
 
 
@@ -202,7 +247,9 @@ def run_study(
     return study
 
 
-def calibrate_disturbance(scenario: Scenario, targets: Sequence[float] | None = None, sweeps: int = 3) -> list[float]:
+def calibrate_disturbance(
+    scenario: Scenario, targets: Sequence[float] | None = None, sweeps: int = 3
+) -> list[float]:
     """Disturbance amplitudes (N m) that make the SFC-only hub RMSE equal ``targets`` (deg).
 
     Default targets: the scenario's ``calibration.target_sfc_rmse_deg``. Each
@@ -211,7 +258,11 @@ def calibrate_disturbance(scenario: Scenario, targets: Sequence[float] | None = 
     """
     import scipy.optimize
 
-    tg = list(targets if targets is not None else scenario.data.get("calibration", {}).get("target_sfc_rmse_deg", []))
+    tg = list(
+        targets
+        if targets is not None
+        else scenario.data.get("calibration", {}).get("target_sfc_rmse_deg", [])
+    )
     amp = [float(a) for a in np.atleast_1d(scenario.data["disturbance"]["amplitude_nm"])]
     if len(tg) != len(amp):
         raise ConfigError(f"calibration targets {tg}: need one per joint ({len(amp)})")
@@ -270,13 +321,12 @@ def _fig3(path: Path) -> dict[str, Any]:
     """Fig. 3: the identified model against the measured rig on the held-out half of the record."""
     import matplotlib.pyplot as plt
 
-    from .identify import held_out
     from .presets import identified_drives, preset
     from .rig import load_record
     from .validate import compare, replay
 
     rec = load_record()
-    sl = held_out(rec)
+    sl = rec.window(10.0, 19.998)  # the half the identification did not see (flexarm.identify)
     res = replay(rec, preset("quanser-2dsfl-identified"), drives=identified_drives(), window=sl)
     cmp = compare(rec, res, sl)
     t = res.t + rec.t[sl.start]
@@ -292,7 +342,9 @@ def _fig3(path: Path) -> dict[str, Any]:
         ax = axes[1, j]
         ax.plot(t, np.degrees(rec.deflection_angle[sl][:n, j]), "k", lw=1.0, label="measured")
         ax.plot(t, np.degrees(res.measurement[:, 4 * j + 1]), "C1", lw=0.9, label="identified model")
-        ax.set_title(f"link {j + 1} gauge deflection angle (RMSE {cmp['deflection_angle_rmse_deg'][j]:.2f} deg)")
+        ax.set_title(
+            f"link {j + 1} gauge deflection angle (RMSE {cmp['deflection_angle_rmse_deg'][j]:.2f} deg)"
+        )
         ax.set_ylabel("deg")
         ax.set_xlabel("time (s)")
     for ax in axes.flat:
@@ -317,7 +369,13 @@ def _figures(study: StudyResult, out: Path) -> list[str]:
     first = next(iter(study.runs.values()))
     t = first.result.t
 
-    def each(fn: Callable[[Any, str, Run], None], title: str, ylabel: str, fname: str, ref: FloatArray | None = None) -> None:
+    def each(
+        fn: Callable[[Any, str, Run], None],
+        title: str,
+        ylabel: str,
+        fname: str,
+        ref: FloatArray | None = None,
+    ) -> None:
         fig, ax = plt.subplots(figsize=(9, 4.2))
         if ref is not None:
             ax.plot(t, ref, color="k", ls="--", lw=1.0, label="reference")
@@ -334,16 +392,18 @@ def _figures(study: StudyResult, out: Path) -> list[str]:
     # Fig. 4: hub tracking, with the observers' estimates beside the true lumped disturbance
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
     a1.plot(t, np.degrees(first.result.reference[:, j]), "k--", lw=1.0, label="reference")
-    for c, run in study.runs.items():
-        a1.plot(t, np.degrees(run.result.q[:, j]), lw=0.9, label=c)
+    for i, (c, run) in enumerate(study.runs.items()):
+        a1.plot(t, np.degrees(run.result.q[:, j]), color=f"C{i}", lw=0.9, label=c)
         if "d_hat" in run.result.estimates:
-            a2.plot(t, run.result.estimates["d_hat"][:, j], lw=0.8, label=f"{c} estimate")
-    a2.plot(t, first.signals["lumped_disturbance"][:, j], "k", lw=1.0, alpha=0.7, label="true lumped d (SFC run)")
+            a2.plot(t, run.result.estimates["d_hat"][:, j], color=f"C{i}", lw=0.8, label=f"{c} estimate")
+    truth = "SFC+SMO" if "SFC+SMO" in study.runs else next(iter(study.runs))
+    d_true = study.runs[truth].signals["lumped_disturbance"][:, j]
+    a2.plot(t, d_true, "k", lw=1.0, alpha=0.7, label=f"true lumped d ({truth} run)")
     a1.set_ylabel("hub angle (deg)")
     a1.set_title("Fig. 4: link-2 hub tracking and disturbance estimation")
     a2.set_ylabel("d, d_hat (N m)")
     a2.set_xlabel("time (s)")
-    a2.set_ylim(*np.percentile(first.signals["lumped_disturbance"][:, j], [0.5, 99.5]) * 1.6)
+    a2.set_ylim(*np.percentile(d_true, [0.5, 99.5]) * 1.6)
     for ax in (a1, a2):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, ncol=2)
@@ -364,7 +424,10 @@ def _figures(study: StudyResult, out: Path) -> list[str]:
     )
     each(
         lambda ax, c, r: ax.plot(
-            t, r.signals["tip_angle_acceleration"][:, j] - r.signals["reference_acceleration"][:, j], lw=0.8, label=c
+            t,
+            r.signals["tip_angle_acceleration"][:, j] - r.signals["reference_acceleration"][:, j],
+            lw=0.8,
+            label=c,
         ),
         "Fig. 7: link-2 tip acceleration error y2'' - theta_d2''",
         "rad/s^2",
@@ -385,7 +448,11 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def reproduce(out_dir: str | Path, scenario: Scenario | str | Path = "paper", progress: Callable[[str], None] | None = None) -> StudyResult:
+def reproduce(
+    out_dir: str | Path,
+    scenario: Scenario | str | Path = "paper",
+    progress: Callable[[str], None] | None = None,
+) -> StudyResult:
     """Run the study and write table3.csv/.md, summary.json and Figs. 3-7 to ``out_dir``."""
     import matplotlib
 
@@ -424,7 +491,11 @@ def reproduce(out_dir: str | Path, scenario: Scenario | str | Path = "paper", pr
             "duration_s": setup.duration,
             "sample_rate_hz": setup.sample_rate,
         },
-        "columns": {c: {**r.metrics, "run_seconds": r.seconds, "substeps": r.result.substeps} for c, r in study.runs.items()},
+        "columns": {
+            c: {**r.metrics, "run_seconds": r.seconds, "substeps": r.result.substeps}
+            for c, r in study.runs.items()
+        },
+        "state_feedback": sfc_analysis(setup),
         "paper": {"table3": PAPER_TABLE3, "peak_link2_deflection_error_mm": PAPER_PEAK_DEFLECTION_MM},
         "fig3_validation": validation,
         "figures": ["fig3_validation.png", *figs],

@@ -53,7 +53,9 @@ def option_names(kind: str) -> list[str]:
     ]
 
 
-def build_observer(kind: str, P0: Any, dt: float, options: Mapping[str, Any] | None = None, where: str = "") -> Any:
+def build_observer(
+    kind: str, P0: Any, dt: float, options: Mapping[str, Any] | None = None, where: str = ""
+) -> Any:
     """The observer ``kind`` of :data:`REGISTRY` with ``options``; one-line errors for unknown names."""
     where = where or "observer"
     if kind not in REGISTRY:

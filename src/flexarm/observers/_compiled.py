@@ -69,7 +69,15 @@ def _smo_step(par, st, i, w, tau):
 @njit(cache=True, error_model="numpy")
 def _sto_step(par, st, i, th, tau):
     """Rows of par: P0, L, l0, l1, l2, substeps, dt."""
-    P0, L, l0, l1, l2, ns, dt = par[0, i], par[1, i], par[2, i], par[3, i], par[4, i], int(par[5, i]), par[6, i]
+    P0, L, l0, l1, l2, ns, dt = (
+        par[0, i],
+        par[1, i],
+        par[2, i],
+        par[3, i],
+        par[4, i],
+        int(par[5, i]),
+        par[6, i],
+    )
     acc = tau / P0
     z0, z1, z2 = st[0, i], st[1, i], st[2, i]
     h = dt / ns
@@ -181,4 +189,12 @@ def kernel_data_or_none(observer: object) -> tuple[int, np.ndarray, np.ndarray] 
     return int(kind), np.ascontiguousarray(par, dtype=float), np.ascontiguousarray(st, dtype=float)
 
 
-__all__ = ["AUX_NAMES", "ESO_KIND", "SMO_KIND", "STO_KIND", "kernel_data_or_none", "observer_step", "run_composite"]
+__all__ = [
+    "AUX_NAMES",
+    "ESO_KIND",
+    "SMO_KIND",
+    "STO_KIND",
+    "kernel_data_or_none",
+    "observer_step",
+    "run_composite",
+]

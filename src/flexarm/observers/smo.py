@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -71,9 +72,10 @@ class SMO:
 
     P0: FloatArray
     dt: float
-    a1: FloatArray | float = 0.72
-    a2: FloatArray | float = 0.8
-    K: FloatArray | float | None = None
+    # (N,) arrays after construction; scalars or sequences accepted
+    a1: Any = 0.72
+    a2: Any = 0.8
+    K: Any = None
     bandwidth: float = 30.0
     p: float = 0.5
     filter_time: float = 0.01

@@ -1,0 +1,189 @@
+"""The paper's study: the scenario file, the compiled composite loop, the metrics, and the ranking."""
+
+from __future__ import annotations
+
+import hashlib
+from importlib import resources
+
+import numpy as np
+import pytest
+
+from flexarm import Arm, ConfigError, Hub, Link, simulate
+from flexarm.hardware import Drive, Sensors
+from flexarm.observers import REGISTRY, CompositeController, build_observer
+from flexarm.scenario import load_scenario
+from flexarm.signals import Sinusoid
+from flexarm.study import run_study
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return run_study("paper", columns=["SFC", "SFC+ESO", "SFC+SMO"])
+
+
+def test_paper_ranking_sfc_eso_smo_on_both_links(paper):
+    # the paper's claim (Table III), on the full 20 s scenario: SFC > SFC+ESO > SFC+SMO
+    r = {c: np.array(run.metrics["hub_angle_rmse_deg"]) for c, run in paper.runs.items()}
+    assert np.all(r["SFC"] > r["SFC+ESO"])
+    assert np.all(r["SFC+ESO"] > r["SFC+SMO"])
+
+
+def test_shipped_calibration_reproduces_its_targets(paper):
+    # the one calibrated quantity (disturbance amplitudes) gives the paper's SFC column
+    targets = paper.scenario.data["calibration"]["target_sfc_rmse_deg"]
+    np.testing.assert_allclose(paper.runs["SFC"].metrics["hub_angle_rmse_deg"], targets, atol=0.005)
+
+
+def test_scenario_hash_is_of_the_shipped_file(paper):
+    text = (resources.files("flexarm") / "data" / "scenarios" / "paper.toml").read_text()
+    assert paper.scenario.sha256 == hashlib.sha256(text.encode()).hexdigest()
+
+
+def test_design_model_has_fewer_modes_than_the_truth(paper):
+    assert paper.setup.design.arm.n_modes == (1, 1)
+    assert min(paper.setup.plant.arm.n_modes) >= 2
+    nominal = load_scenario("paper").build().design.arm.payload.mass
+    assert paper.setup.plant.arm.payload.mass == pytest.approx(1.5 * nominal)
+
+
+class _PythonOnly:
+    """The same observer without kernel_data(): the simulator runs it from Python."""
+
+    def __init__(self, obs):
+        self.obs, self.name = obs, obs.name
+
+    def initial_state(self):
+        return self.obs.initial_state()
+
+    def step(self, *args):
+        return self.obs.step(*args)
+
+
+@pytest.mark.parametrize("kind", sorted(REGISTRY))
+def test_compiled_composite_loop_equals_the_python_reference(kind):
+    # two implementations of eq. 22 with each observer: numba kernels against the Python steps
+    sc = load_scenario("paper")
+    setup = sc.build()
+    obs = build_observer(kind, setup.P0, 1 / setup.sample_rate)
+    ktg = [d.ktg for d in setup.drives]
+    lim = [d.current_limit for d in setup.drives]
+    kw = {**setup.simulate_kwargs(), "duration": 2.0}
+    fast = simulate(setup.plant, controller=CompositeController(setup.gains, obs, ktg, lim), **kw)
+    slow = simulate(
+        setup.plant, controller=CompositeController(setup.gains, _PythonOnly(obs), ktg, lim), **kw
+    )
+    np.testing.assert_allclose(fast.q, slow.q, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(fast.estimates["d_hat"], slow.estimates["d_hat"], rtol=0, atol=1e-9)
+    assert np.abs(fast.estimates["d_hat"]).max() > 0.1  # it did estimate something
+
+
+def _rigid_joint_study(amplitude):
+    # one rigid joint with no friction: P0 theta'' = tau + d holds exactly, so the lumped
+    # disturbance the study computes must equal the applied one
+    from flexarm.model import ArmModel
+    from flexarm.scenario import StudySetup
+    from flexarm.study import _signals, metrics
+
+    J = 0.05
+    arm = Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=1.0, modes=0),), hubs=(Hub(inertia=J),))
+    model = ArmModel(arm)
+    P0 = np.array([J + 0.1 * 0.3**2 / 3])
+    drives = (Drive(ktg=1.0, current_limit=50.0),)
+    gains = np.array([[4.0, 0.0, 0.4, 0.0]])
+    smo = build_observer("smo", P0, 0.002, {"a1": [0.5], "a2": [0.3]})
+    setup = StudySetup(
+        plant=model,
+        design=model,
+        drives=drives,
+        sensors=Sensors((0.0,), (0.0,)),
+        sample_rate=500.0,
+        duration=4.0,
+        reference=[Sinusoid(0.2, 0.25)],
+        disturbance=[Sinusoid(amplitude, 0.5)],
+        P0=P0,
+        gains=gains,
+        controllers={},
+    )
+    res = simulate(
+        model, controller=CompositeController(gains, smo, [1.0], [50.0]), **setup.simulate_kwargs()
+    )
+    sig = _signals(setup, res)
+    return res, sig, metrics(setup, res, sig, smo)
+
+
+def test_lumped_disturbance_is_exact_on_a_rigid_joint_and_smo_diagnostics_see_the_bound():
+    res, sig, m = _rigid_joint_study(0.3)
+    np.testing.assert_allclose(sig["lumped_disturbance"][:, 0], res.disturbance[:, 0], atol=1e-9)
+    assert m["smo"]["sliding_condition_held"] == [True]  # 0.3 < a1 = 0.5
+    assert m["estimate_rmse_Nm"][0] < 0.01
+    _, _, m_big = _rigid_joint_study(0.8)  # 0.8 > a1: the condition is seen to fail
+    assert m_big["smo"]["sliding_condition_held"] == [False]
+    assert 0 < m_big["smo"]["sliding_condition_held_fraction"][0] < 1
+
+
+def test_accelerations_series_equals_pointwise(paper):
+    run = paper.runs["SFC"]
+    model = paper.setup.plant
+    k = 1234
+    tau = run.result.torque[k] + run.result.disturbance[k]
+    w = run.result.qd[k, :2]
+    dr = paper.setup.drives
+    tau = tau - np.array([d.viscous_friction for d in dr]) * w
+    tau = tau - np.array([d.coulomb_friction for d in dr]) * np.tanh(w / 0.01)
+    np.testing.assert_allclose(
+        run.signals["qdd"][k],
+        model.accelerations(run.result.q[k], run.result.qd[k], tau),
+        rtol=1e-12,
+        atol=1e-12,
+    )
+
+
+BAD = [
+    (
+        "[scenario]\nperiods = 2\nsample_rate = 500.0\n",
+        r"unknown key in \[scenario\].*'sample_rate' \(did you mean 'sample_rate_hz'\?\)",
+    ),
+    ("[scenaro]\n", r"unknown section .*'scenaro' \(did you mean 'scenario'\?\)"),
+    ("[scenario]\nperiods = 0\n", r"scenario.periods = 0: must be an integer >= 1"),
+    (
+        '[scenario]\nperiods = 2\nsample_rate_hz = 500.0\n[plant]\npreset = "nope"\n',
+        r"plant.preset = 'nope': must be one of",
+    ),
+    ("[scenario\n", r"invalid TOML: .*line 1, column"),
+]
+
+
+@pytest.mark.parametrize("text, message", BAD)
+def test_bad_scenario_files_get_one_line_errors(tmp_path, text, message):
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    with pytest.raises(ConfigError, match=message) as exc:
+        load_scenario(p)
+    assert "\n" not in str(exc.value)
+
+
+def _paper_text_with(old: str, new: str) -> str:
+    text = (resources.files("flexarm") / "data" / "scenarios" / "paper.toml").read_text()
+    assert old in text
+    return text.replace(old, new)
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ('kind = "super-twisting"', 'kind = "super-twister"', r"did you mean 'super-twisting'\?"),
+        ("p = 0.5 ", "p = 1.5 ", r"SMO.p = 1.5: must be in \(0, 1\)"),
+        (
+            "bandwidth = 30.0  # rad/s: beta",
+            "bandwith = 30.0  # rad/s: beta",
+            r"'bandwith' \(did you mean 'bandwidth'\?\)",
+        ),
+        ('gains = "paper"', "gains = [[1.0, 2.0, 3.0]]", r"gains: shape \(1, 3\)"),
+    ],
+)
+def test_bad_values_in_the_paper_scenario_are_refused(tmp_path, old, new, message):
+    p = tmp_path / "paper.toml"
+    p.write_text(_paper_text_with(old, new))
+    with pytest.raises(ConfigError, match=message) as exc:
+        load_scenario(p).build()
+    assert "\n" not in str(exc.value)
