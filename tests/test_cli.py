@@ -57,3 +57,67 @@ def test_bad_usage_exit_2(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["modes", "--theta2", "abc"])
     assert exc.value.code == 2
+
+
+def test_reproduce_writes_the_study_consistently(tmp_path, capsys):
+    import csv
+
+    out = tmp_path / "results"
+    assert main(["reproduce", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    names = {p.name for p in out.iterdir()}
+    figs = {
+        f"fig{k}_{s}.png"
+        for k, s in [
+            (3, "validation"),
+            (4, "hub_tracking"),
+            (5, "tip_acceleration"),
+            (6, "deflection_error"),
+            (7, "acceleration_error"),
+        ]
+    }
+    assert names == {"table3.csv", "table3.md", "summary.json", *figs}  # nothing half-written left over
+    for f in figs:
+        assert (out / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    summary = json.loads((out / "summary.json").read_text())
+    with (out / "table3.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    hub = [r for r in rows if r["quantity"].startswith("hub angle")]
+    for col in ("SFC", "SFC+ESO", "SFC+SMO", "SFC+super-twisting"):
+        ours = summary["columns"][col]["hub_angle_rmse_deg"]
+        assert [float(r[col]) for r in hub] == pytest.approx(ours, rel=1e-12)
+        assert f"{ours[0]:.4f}" in printed  # the printed table holds the computed numbers
+    assert [float(r["paper SFC+SMO"]) for r in hub] == [1.0218, 1.1251]
+    assert len(summary["scenario"]["sha256"]) == 64
+    assert summary["columns"]["SFC+SMO"]["smo"]["a1_Nm"] == [0.72, 0.24]
+    # the truth plant is stable under the paper's gains in sampled data (spectral radius < 1)
+    assert summary["state_feedback"]["scenario SFC"]["sampled_spectral_radius_truth"] < 1
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("PAPER", "did you mean 'eso'"),
+        ("[scenario\n", "invalid TOML"),
+    ],
+)
+def test_reproduce_bad_scenario_exit_2(tmp_path, capsys, text, match):
+    if text == "PAPER":  # the packaged scenario with a misspelled observer kind
+        from importlib import resources
+
+        paper = (resources.files("flexarm") / "data" / "scenarios" / "paper.toml").read_text()
+        text = paper.replace('kind = "eso"', 'kind = "esx"', 1)
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    assert main(["reproduce", "--scenario", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert match in err and "\n" not in err
+    assert not (tmp_path / "o" / "summary.json").exists()
+
+
+def test_reproduce_unwritable_out_exit_2(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main(["reproduce", "--out", str(blocker / "sub")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "cannot write there" in err and "\n" not in err

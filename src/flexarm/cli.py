@@ -219,7 +219,6 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from .study import reproduce
 
     t0 = time.perf_counter()
-    print(f"flexarm reproduce: scenario {args.scenario} -> {args.out}", file=sys.stderr)
     study = reproduce(args.out, args.scenario, progress=lambda m: print(f"  {m}", file=sys.stderr))
     rows = study.table()
     cols = list(rows[0])

@@ -465,8 +465,12 @@ def reproduce(
         probe.unlink()
     except OSError as exc:
         raise ConfigError(f"--out {out}: cannot write there ({exc.strerror})") from None
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    sc.build()  # every error in the file before any work
+    if progress:
+        progress(f"scenario {sc.name!r} ({sc.source}, sha256 {sc.sha256[:12]}) -> {out}")
     t0 = time.perf_counter()
-    study = run_study(scenario, progress=progress)
+    study = run_study(sc, progress=progress)
     rows = study.table()
     tmp = out / "table3.csv.part"
     with tmp.open("w", newline="") as fh:
