@@ -138,6 +138,10 @@ def metrics(
         "tip_acceleration_rmse": rms(acc_err),
         "tip_deflection_rmse_mm": [1e3 * x for x in rms(sig["tip_deflection"])],
         "peak_tip_deflection_mm": [1e3 * float(x) for x in np.abs(sig["tip_deflection"]).max(axis=0)],
+        # the start-up transient (the reference starts at full slope) left out
+        "peak_tip_deflection_after_1s_mm": [
+            1e3 * float(x) for x in np.abs(sig["tip_deflection"][res.t >= 1.0]).max(axis=0)
+        ],
         "current_rms_A": rms(res.current),
         "current_peak_A": [float(x) for x in np.abs(res.current).max(axis=0)],
         "chattering_A_per_s": [
@@ -376,16 +380,19 @@ def _figures(study: StudyResult, out: Path) -> list[str]:
         fname: str,
         ref: FloatArray | None = None,
     ) -> None:
-        fig, ax = plt.subplots(figsize=(9, 4.2))
-        if ref is not None:
-            ax.plot(t, ref, color="k", ls="--", lw=1.0, label="reference")
-        for c, run in study.runs.items():
-            fn(ax, c, run)
-        ax.set_title(title)
-        ax.set_xlabel("time (s)")
-        ax.set_ylabel(ylabel)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, ncol=2)
+        # one panel per column, on shared axes: overlaid, the chattering ones hide the rest
+        cols = list(study.runs)
+        fig, axes = plt.subplots(len(cols), 1, figsize=(9, 1.6 + 1.5 * len(cols)), sharex=True, sharey=True)
+        for i, (c, ax) in enumerate(zip(cols, np.atleast_1d(axes))):
+            if ref is not None:
+                ax.plot(t, ref, color="k", ls="--", lw=0.9, label="reference")
+            fn(ax, c, study.runs[c])
+            ax.lines[-1].set_color(f"C{i}")
+            ax.set_ylabel(ylabel)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8, loc="upper right")
+        np.atleast_1d(axes)[0].set_title(title)
+        np.atleast_1d(axes)[-1].set_xlabel("time (s)")
         _save_fig(fig, out / fname)
         names.append(fname)
 
