@@ -62,12 +62,18 @@ def _basis(lam: float, xi: FloatArray | float, k: int) -> FloatArray:
     return np.stack([trig[0], trig[1], sign1 * e1, e2], axis=-1)
 
 
-def _boundary_matrix(lam: float, mu: float, j: float) -> FloatArray:
-    b0, b1, b2, b3 = (_basis(lam, 1.0, k) for k in range(4))
+def _boundary_matrix(lam: FloatArray | float, mu: float, j: float) -> FloatArray:
+    """The clamped-mass boundary matrices at lambda (m,) -> (m, 4, 4), or (4, 4) for a scalar."""
+    la = np.asarray(lam, dtype=float)
+    lv = np.atleast_1d(la)[:, None]  # (m, 1)
+    one, zero = np.ones_like(lv), np.zeros_like(lv)
+    b0, b1, b2, b3 = (_basis(lv, one, k)[:, 0, :] for k in range(4))  # each (m, 4)
     # rows scaled so that each stays O(1) as mu or j grow without bound
-    row3 = (b2 - lam**3 * j * b1) / (1.0 + lam**3 * j)
-    row4 = (b3 + lam * mu * b0) / (1.0 + lam * mu)
-    return np.array([_basis(lam, 0.0, 0), _basis(lam, 0.0, 1), row3, row4])
+    row3 = (b2 - lv**3 * j * b1) / (1.0 + lv**3 * j)
+    row4 = (b3 + lv * mu * b0) / (1.0 + lv * mu)
+    z0, z1 = (_basis(lv, zero, k)[:, 0, :] for k in range(2))
+    out = np.stack([z0, z1, row3, row4], axis=1)
+    return out if la.ndim else out[0]
 
 
 def frequency_determinant(lam: float, mu: float = 0.0, j: float = 0.0) -> float:
@@ -103,16 +109,18 @@ def frequency_roots(n: int, mu: float = 0.0, j: float = 0.0) -> FloatArray:
     # start the scan below it, then step well under the root spacing (> 2).
     start = 0.5 * min(1.0, (1.0 / (3.0 * mu + j + 1e-300)) ** 0.25) if (mu or j) else 0.5
     grid = np.concatenate([np.geomspace(start * 1e-2, 1.0, 200), np.arange(1.02, 1e4, 0.02)])
-    f_prev = frequency_determinant(grid[0], mu, j)
-    for a, b in zip(grid[:-1], grid[1:]):
-        f_b = frequency_determinant(b, mu, j)
-        if f_prev == 0.0:
-            roots.append(a)
-        elif f_prev * f_b < 0:
-            roots.append(brentq(frequency_determinant, a, b, args=(mu, j), xtol=1e-15, rtol=1e-15))
-        if len(roots) == n:
-            break
-        f_prev = f_b
+    # the scan evaluated in blocks of grid points at once (batched determinants), roots refined by brentq
+    block = 256
+    for s0 in range(0, grid.size - 1, block):
+        g = grid[s0 : s0 + block + 1]
+        f = np.linalg.det(_boundary_matrix(g, mu, j))
+        for i in range(g.size - 1):
+            if f[i] == 0.0:
+                roots.append(float(g[i]))
+            elif f[i] * f[i + 1] < 0:
+                roots.append(brentq(frequency_determinant, g[i], g[i + 1], args=(mu, j), xtol=1e-15, rtol=1e-15))
+            if len(roots) == n:
+                return np.array(roots)
     return np.array(roots)
 
 
