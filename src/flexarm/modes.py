@@ -52,7 +52,7 @@ _XQ = 0.5 * (_XQ + 1.0)
 _WQ = 0.5 * _WQ
 
 
-def _basis(lam: float, xi: FloatArray | float, k: int) -> FloatArray:
+def _basis(lam: FloatArray | float, xi: FloatArray | float, k: int) -> FloatArray:
     """k-th xi-derivative of the four basis functions, divided by lam^k; shape (..., 4)."""
     xi = np.asarray(xi, dtype=float)
     c, s = np.cos(lam * xi), np.sin(lam * xi)
@@ -118,7 +118,9 @@ def frequency_roots(n: int, mu: float = 0.0, j: float = 0.0) -> FloatArray:
             if f[i] == 0.0:
                 roots.append(float(g[i]))
             elif f[i] * f[i + 1] < 0:
-                roots.append(brentq(frequency_determinant, g[i], g[i + 1], args=(mu, j), xtol=1e-15, rtol=1e-15))
+                roots.append(
+                    brentq(frequency_determinant, g[i], g[i + 1], args=(mu, j), xtol=1e-15, rtol=1e-15)
+                )
             if len(roots) == n:
                 return np.array(roots)
     return np.array(roots)

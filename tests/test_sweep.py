@@ -1,0 +1,274 @@
+"""Sweeps: deterministic cases, local and Dask runs alike, nothing lost or duplicated, clear errors."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from flexarm import ConfigError
+from flexarm.sweep import ResultsStore, case_values, parse_sweep, run_sweep
+
+SWEEP = """
+[sweep]
+name = "test"
+scenario = "paper"
+cases = {cases}
+seed = 7
+columns = ["SFC", "SFC+SMO"]
+
+[override.scenario]
+periods = 1
+
+[vary.payload_mass]
+distribution = "uniform"
+low = 0.5
+high = 2.0
+
+[vary.coulomb_friction]
+distribution = "grid"
+low = 0.5
+high = 1.5
+points = 2
+
+[vary.disturbance]
+distribution = "list"
+values = [0.5, 1.0]
+"""
+
+
+def _write(tmp_path: Path, cases: int = 8, text: str | None = None) -> Path:
+    p = tmp_path / "sweep.toml"
+    p.write_text(text or SWEEP.format(cases=cases))
+    return p
+
+
+def _rows(path: Path) -> list[tuple]:
+    with sqlite3.connect(path) as db:
+        return db.execute(
+            "SELECT case_id, column, status, params, metrics, duration_s FROM results"
+        ).fetchall()
+
+
+def _metrics_by_key(rows: list[tuple]) -> dict[tuple[int, str], tuple]:
+    return {(r[0], r[1]): (r[2], r[3], r[4]) for r in rows}
+
+
+def test_case_values_are_deterministic_and_the_grid_is_a_full_factorial(tmp_path):
+    spec = parse_sweep(SWEEP.format(cases=8))
+    assert case_values(spec, 5) == case_values(parse_sweep(SWEEP.format(cases=8)), 5)
+    vals = [case_values(spec, k) for k in range(8)]
+    assert len({v["payload_mass"] for v in vals}) == 8  # drawn per case
+    assert len({v["noise_seed"] for v in vals}) == 8
+    pairs = {(v["coulomb_friction"], v["disturbance"]) for v in vals[:4]}
+    assert pairs == {(0.5, 0.5), (0.5, 1.0), (1.5, 0.5), (1.5, 1.0)}  # 2 x 2 grid, then repeated
+    assert all(0.5 <= v["payload_mass"] <= 2.0 for v in vals)
+
+
+def test_local_processes_and_a_dask_local_cluster_give_the_same_results(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    spec = parse_sweep(SWEEP.format(cases=4), str(tmp_path / "sweep.toml"))
+    a = ResultsStore(tmp_path / "local.sqlite", spec)
+    run_sweep(spec, a, workers=2, progress=False)
+    a.close()
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        b = ResultsStore(tmp_path / "dask.sqlite", spec)
+        run_sweep(spec, b, scheduler=cluster.scheduler_address, progress=False)
+        b.close()
+    ra, rb = _rows(tmp_path / "local.sqlite"), _rows(tmp_path / "dask.sqlite")
+    assert len(ra) == len(rb) == 4 * 2
+    assert _metrics_by_key(ra) == _metrics_by_key(rb)  # bit-identical metrics, case by case
+    assert all(r[2] == "ok" for r in ra)
+
+
+def test_dask_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    spec = parse_sweep(SWEEP.format(cases=12), str(tmp_path / "sweep.toml"))
+    store = ResultsStore(tmp_path / "r.sqlite", spec)
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        pids = list(client.run(os.getpid).values())
+        killed = []
+
+        def kill_one(case_id):
+            if not killed:
+                os.kill(pids[0], signal.SIGKILL)  # a lost worker; its nanny starts another
+                killed.append(case_id)
+
+        run_sweep(spec, store, scheduler=cluster.scheduler_address, progress=False, on_case=kill_one)
+    rows = _rows(tmp_path / "r.sqlite")
+    keys = [(r[0], r[1]) for r in rows]
+    assert killed and len(keys) == len(set(keys)) == 12 * 2
+    assert all(r[2] == "ok" for r in rows)
+
+
+def _stored_cases(db: Path) -> int:
+    if not db.exists():
+        return 0
+    try:
+        with sqlite3.connect(db, timeout=5) as con:
+            return con.execute("SELECT COUNT(DISTINCT case_id) FROM results").fetchone()[0]
+    except sqlite3.OperationalError:
+        return 0
+
+
+def _cli(sweep: Path, db: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "flexarm.cli", "sweep", str(sweep), "--out", str(db), "--quiet", *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _wait_for(db: Path, n: int, proc: subprocess.Popen, timeout: float = 120) -> None:
+    t0 = time.time()
+    while _stored_cases(db) < n:
+        assert proc.poll() is None, proc.communicate()
+        assert time.time() - t0 < timeout
+        time.sleep(0.05)
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(
+        ["ps", "-o", "pid=,args=", "--ppid", str(pid)], capture_output=True, text=True
+    ).stdout
+    return [int(line.split()[0]) for line in out.splitlines() if "spawn_main" in line]
+
+
+def test_local_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path):
+    sweep, db = _write(tmp_path, cases=40), tmp_path / "r.sqlite"
+    proc = _cli(sweep, db, "--workers", "2")
+    _wait_for(db, 3, proc)
+    workers = _children(proc.pid)
+    assert workers
+    os.kill(workers[0], signal.SIGKILL)
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    keys = [(r[0], r[1]) for r in _rows(db)]
+    assert len(keys) == len(set(keys)) == 40 * 2
+
+
+def test_interrupted_sweep_resumes_with_no_loss_and_no_duplicates(tmp_path):
+    sweep, db = _write(tmp_path, cases=40), tmp_path / "r.sqlite"
+    proc = _cli(sweep, db, "--workers", "2")
+    _wait_for(db, 3, proc)
+    proc.send_signal(signal.SIGINT)  # Ctrl-C
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "run the same command again to resume" in err
+    before = {(r[0], r[1]): r for r in _rows(db)}
+    assert 3 * 2 <= len(before) < 40 * 2
+    proc = _cli(sweep, db, "--workers", "2")
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    after = _rows(db)
+    keys = [(r[0], r[1]) for r in after]
+    assert len(keys) == len(set(keys)) == 40 * 2
+    for r in after:  # what was stored before the interrupt was kept as it was, not re-run
+        if (r[0], r[1]) in before:
+            assert r == before[(r[0], r[1])]
+    assert f"{len(before) // 2} already stored" in err
+
+
+def test_changed_sweep_file_under_existing_results_is_refused(tmp_path):
+    spec = parse_sweep(SWEEP.format(cases=4), "a.toml")
+    ResultsStore(tmp_path / "r.sqlite", spec).close()
+    other = parse_sweep(SWEEP.format(cases=8), "a.toml")
+    with pytest.raises(ConfigError, match="made from a different sweep file") as exc:
+        ResultsStore(tmp_path / "r.sqlite", other)
+    assert "\n" not in str(exc.value)
+
+
+def test_diverging_case_is_recorded_and_the_sweep_goes_on(tmp_path):
+    text = SWEEP.format(cases=4).replace(
+        '[vary.disturbance]\ndistribution = "list"\nvalues = [0.5, 1.0]',
+        '[vary.stiffness]\ndistribution = "list"\nvalues = [1.0, 1e-4]',
+    )
+    spec = parse_sweep(text, str(tmp_path / "s.toml"))
+    store = ResultsStore(tmp_path / "r.sqlite", spec)
+    run_sweep(spec, store, workers=1, progress=False)
+    rows = store.rows()
+    store.close()
+    assert len({(r["case_id"], r["column"]) for r in rows}) == 4 * 2
+    soft = [r for r in rows if json.loads(r["params"])["stiffness"] == 1e-4]
+    stiff = [r for r in rows if json.loads(r["params"])["stiffness"] == 1.0]
+    assert len(soft) == len(stiff) == 4
+    assert all(r["status"] == "ok" for r in stiff)
+    assert all(r["status"] in ("diverged", "error") and r["error"] for r in soft), soft
+
+
+BAD = [
+    ("[sweep]\ncases = 4\nsed = 1\n", r"unknown key in \[sweep\].*'sed' \(did you mean 'seed'\?\)"),
+    ("[sweep]\ncases = 0\n", r"sweep.cases = 0: must be an integer >= 1"),
+    (
+        '[sweep]\ncases = 4\n[vary.payload_mass]\ndistribution = "uniform"\nlow = 2.0\nhigh = 1.0\n',
+        r"vary.payload_mass: low = 2.0 must be below high = 1.0",
+    ),
+    (
+        '[sweep]\ncases = 4\n[vary.payload_mass]\ndistribution = "log-uniform"\nlow = 0.0\nhigh = 1.0\n',
+        r"log-uniform distribution needs low > 0",
+    ),
+    (
+        '[sweep]\ncases = 4\n[vary.payload]\ndistribution = "uniform"\nlow = 1\nhigh = 2\n',
+        r"did you mean 'payload_mass'",
+    ),
+    ('[sweep]\ncases = 4\ncolumns = ["SFC+SMOO"]\n', r"did you mean 'SFC\+SMO'"),
+    (
+        '[sweep]\ncases = 3\n[vary.damping]\ndistribution = "grid"\nlow = 0.5\nhigh = 1.0\npoints = 2\n',
+        r"must be a multiple of the grid's 2 points",
+    ),
+    ("[sweep\n", r"invalid TOML"),
+]
+
+
+@pytest.mark.parametrize("text, message", BAD)
+def test_malformed_sweep_files_get_one_line_errors(text, message):
+    with pytest.raises(ConfigError, match=message) as exc:
+        parse_sweep(text, "s.toml")
+    assert "\n" not in str(exc.value)
+
+
+def test_sweep_report_summarises_and_lists_reruns(tmp_path, capsys):
+    from flexarm.cli import main
+
+    sweep = _write(tmp_path, cases=4)
+    db = tmp_path / "r.sqlite"
+    assert main(["sweep", str(sweep), "--out", str(db), "--workers", "1", "--quiet"]) == 0
+    assert main(["sweep-report", str(db), "--out", str(tmp_path / "rep")]) == 0
+    printed = capsys.readouterr().out
+    names = {p.name for p in (tmp_path / "rep").iterdir()}
+    assert {"summary.csv", "summary.md", "worst_cases.csv", "hub_rmse_distribution.png"} <= names
+    assert "rmse_vs_payload_mass.png" in names
+    with sqlite3.connect(db) as con:
+        worst = max(r[0] for r in con.execute("SELECT hub_rmse_max_deg FROM results"))
+    assert f"{worst:.3f}" in printed
+    assert f"flexarm sweep {sweep} --case" in printed
+    # and the listed case re-runs alone to the same numbers
+    case = json.loads(
+        subprocess.run(
+            [sys.executable, "-m", "flexarm.cli", "sweep", str(sweep), "--case", "0"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+    )
+    with sqlite3.connect(db) as con:
+        stored = json.loads(
+            con.execute("SELECT metrics FROM results WHERE case_id = 0 AND column = 'SFC'").fetchone()[0]
+        )
+    sfc = next(r for r in case["rows"] if r["column"] == "SFC")
+    assert sfc["metrics"]["hub_angle_rmse_deg"] == stored["hub_angle_rmse_deg"]
