@@ -8,7 +8,7 @@ import pytest
 from flexarm import Arm, ConfigError, Hub, Link, simulate
 from flexarm.control import state_feedback
 from flexarm.hardware import Drive, Sensors
-from flexarm.observers import ESO, REGISTRY, SMO, CompositeController
+from flexarm.observers import ESO, REGISTRY, SMO, CompositeController, SuperTwistingObserver
 from flexarm.signals import Step
 
 
@@ -70,7 +70,7 @@ def test_paper_eso_betas_stability_verdict():
     assert stable.all()
 
 
-@pytest.mark.parametrize("observer", [None, "eso", "smo"])
+@pytest.mark.parametrize("observer", [None, "eso", "smo", "super-twisting"])
 def test_composite_controller_removes_step_disturbance_offset(observer):
     J = 0.05
     arm = Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=1.0, modes=0),), hubs=(Hub(inertia=J),))
@@ -82,6 +82,9 @@ def test_composite_controller_removes_step_disturbance_offset(observer):
         ctrl = state_feedback(gains)
     elif observer == "eso":
         ctrl = CompositeController(gains, ESO(P0=[P0], dt=dt, bandwidth=40.0), ktg=[1.0], current_limit=[5.0])
+    elif observer == "super-twisting":
+        sto = SuperTwistingObserver(P0=[P0], dt=dt, L=20.0)
+        ctrl = CompositeController(gains, sto, ktg=[1.0], current_limit=[5.0])
     else:
         ctrl = CompositeController(
             gains,
@@ -114,8 +117,6 @@ def test_observer_gains_violating_conditions_are_refused():
 
 
 def _sto_error(dt):
-    from flexarm.observers import SuperTwistingObserver
-
     P0 = 0.1
     t = np.arange(0, 3, dt)
     d = 0.3 * np.sin(2 * t) + 0.1  # |d'| / P0 <= 6 < L
