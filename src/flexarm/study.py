@@ -514,7 +514,92 @@ def reproduce(
         "wall_time_s": time.perf_counter() - t0,
     }
     _write_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False, default=_json_default))
+    _report(study, out, summary)
     return study
+
+
+_CAPTIONS = {
+    "fig3_validation.png": "the identified model against the measured rig, held-out half of the record",
+    "fig4_hub_tracking.png": "link-2 hub tracking; observer estimates against the true lumped disturbance",
+    "fig5_tip_acceleration.png": "link-2 tip angular acceleration, one panel per column",
+    "fig6_deflection_error.png": "link-2 tip deflection (its reference is 0)",
+    "fig7_acceleration_error.png": "link-2 tip acceleration error",
+}
+
+
+def column_table(study: StudyResult) -> list[dict[str, Any]]:
+    """Per column: effort, chattering, deflection and estimation metrics, one row per column and link."""
+    rows = []
+    for c, run in study.runs.items():
+        m = run.metrics
+        for j in range(study.setup.plant.n_links):
+            row: dict[str, Any] = {
+                "column": c,
+                "link": j + 1,
+                "hub RMSE (deg)": m["hub_angle_rmse_deg"][j],
+                "peak tip deflection (mm)": m["peak_tip_deflection_mm"][j],
+                "after 1 s (mm)": m["peak_tip_deflection_after_1s_mm"][j],
+                "current RMS (A)": m["current_rms_A"][j],
+                "current peak (A)": m["current_peak_A"][j],
+                "chattering (A/s)": m["chattering_A_per_s"][j],
+                "estimate RMSE (N m)": m.get("estimate_rmse_Nm", [None] * (j + 1))[j],
+            }
+            if "smo" in m:
+                row["a1 > |d| held (share of time)"] = m["smo"]["sliding_condition_held_fraction"][j]
+            rows.append(row)
+    return rows
+
+
+def _report(study: StudyResult, out: Path, summary: dict[str, Any]) -> None:
+    from .report import Section, write_report
+
+    sf = summary["state_feedback"]
+    v = summary["fig3_validation"]
+    sections = [
+        Section(
+            "Table III: ours beside the paper's",
+            text="RMSE of the hub angle error (deg) and of the tip acceleration error y'' - theta_d'' "
+            "(rad/s^2), per link; the columns 'paper ...' are the paper's Table III. The SFC column "
+            "was calibrated to the paper's (the disturbance amplitudes); the others are predictions.",
+            table=study.table(),
+        ),
+        Section("Effort, chattering, deflection and estimation, per column", table=column_table(study)),
+        Section(
+            "Model against the rig (Fig. 3)",
+            text=f"Held-out window {v['window_s'][0]:.1f}-{v['window_s'][1]:.1f} s of {v['record']}: hub angle "
+            f"RMSE {v['hub_angle_rmse_deg'][0]:.3f} / {v['hub_angle_rmse_deg'][1]:.3f} deg, gauge deflection "
+            f"angle RMSE {v['deflection_angle_rmse_deg'][0]:.3f} / {v['deflection_angle_rmse_deg'][1]:.3f} deg, "
+            f"current RMSE {v['current_rmse_A'][0]:.4f} / {v['current_rmse_A'][1]:.4f} A (links 1 / 2).",
+        ),
+        Section("Figures", figures=[(out / f, _CAPTIONS.get(f, "")) for f in summary["figures"]]),
+        Section(
+            "State feedback: sampled-loop stability",
+            text="Spectral radius of the exact 500 Hz sampled loop (below 1: stable), on the design model and on "
+            "the truth plant, for the scenario's gains and two LQR designs (closed-loop eigenvalues in "
+            "summary.json).",
+            table=[
+                {
+                    "gains": k,
+                    "spectral radius, design": d["sampled_spectral_radius_design"],
+                    "spectral radius, truth": d["sampled_spectral_radius_truth"],
+                    "slowest closed-loop eigenvalue (1/s)": max(e[0] for e in d["closed_loop_eigenvalues_per_s"]),
+                }
+                for k, d in sf.items()
+            ],
+        ),
+        Section(
+            f"Scenario {study.scenario.name!r}",
+            text=f"{study.scenario.source}, SHA-256 {study.scenario.sha256}",
+            pre=study.scenario.text,
+        ),
+        Section("Versions", items=summary["versions"]),
+    ]
+    write_report(
+        out / "report.html",
+        "flexarm: the paper's simulation study reproduced",
+        sections,
+        subtitle="Sahu, Patra, Subudhi: SMO-based tip-tracking control of a 2-DOF serial flexible link manipulator.",
+    )
 
 
 def _json_default(o: Any) -> Any:
