@@ -31,9 +31,10 @@ from numpy.typing import NDArray
 
 from .control import LinearController, lqr, paper_sfc_gains, state_feedback
 from .errors import ConfigError, unknown_choice
-from .hardware import Drive, Sensors, quanser_sensors
+from .hardware import Drive, Sensors, quanser_drives, quanser_sensors
 from .model import ArmModel
 from .observers import REGISTRY, CompositeController, build_observer
+from .params import Arm, load_arm
 from .presets import PRESETS, preset, preset_drives
 from .signals import Sinusoid
 
@@ -64,6 +65,12 @@ def _per_joint(pred: Callable[[float], bool]) -> Callable[[Any], bool]:
 _positive = _per_joint(lambda x: x > 0)
 _finite = _per_joint(math.isfinite)
 _positive_finite = _per_joint(lambda x: x > 0 and math.isfinite(x))
+_nonneg = _per_joint(lambda x: x >= 0 and math.isfinite(x))
+
+
+def _is_str(v: Any) -> bool:
+    return isinstance(v, str)
+
 
 #: Every key of a scenario file: section -> key -> (check, allowed values in words, meaning with units).
 SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
@@ -77,6 +84,11 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
     },
     "plant": {
         "preset": (lambda v: v in PRESETS, f"one of {', '.join(sorted(PRESETS))}", "the truth arm"),
+        "arm": (
+            _is_str,
+            "a path, relative to the scenario file",
+            "the truth arm as an arm TOML file, instead of preset",
+        ),
         "modes": (
             lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
             "an integer >= 0",
@@ -96,11 +108,25 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
             f"one of {', '.join(sorted(PRESETS))}",
             "the nominal model the controllers know",
         ),
+        "arm": (
+            _is_str,
+            "a path, relative to the scenario file",
+            "the nominal arm as an arm TOML file, instead of preset",
+        ),
         "modes": (
             lambda v: v == 1,
             "1",
             "modes per link of the design model (the measured state is its state)",
         ),
+    },
+    "drives": {
+        "ktg_nm_per_a": (
+            _positive_finite,
+            "numbers > 0, one per joint",
+            "torque per ampere at the load shaft, N m/A",
+        ),
+        "viscous_friction": (_nonneg, "numbers >= 0, one per joint", "hub viscous friction, N m s/rad"),
+        "coulomb_friction": (_nonneg, "numbers >= 0, one per joint", "hub Coulomb friction, N m"),
     },
     "reference": {
         "amplitude_deg": (_finite, "a number or one per joint", "hub-angle reference amplitude, deg"),
@@ -140,8 +166,8 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
 }
 _REQUIRED = {
     "scenario": ("periods", "sample_rate_hz"),
-    "plant": ("preset",),
-    "design": ("preset",),
+    "plant": (),
+    "design": (),
     "reference": ("amplitude_deg", "frequency_hz"),
     "controller": ("gains",),
 }
@@ -187,6 +213,7 @@ class Scenario:
     source: str
     sha256: str
     text: str = field(repr=False, default="")
+    base_dir: str | None = None  # where relative arm paths are found
 
     @property
     def name(self) -> str:
@@ -196,13 +223,13 @@ class Scenario:
         """A copy with keys of one section replaced (validated; the hash is of the new content)."""
         data = {k: dict(v) if isinstance(v, dict) else v for k, v in self.data.items()}
         data.setdefault(section, {}).update(values)
-        return _validated(data, f"{self.source} (modified)", text=repr(sorted(data.items())))
+        return _validated(data, f"{self.source} (modified)", repr(sorted(data.items())), self.base_dir)
 
     def build(self) -> StudySetup:
         """The plant, design model, drives, signals and controllers this scenario describes."""
         d = self.data
-        sc, pl, de = d["scenario"], d["plant"], d["design"]
-        arm = preset(pl["preset"])
+        sc, pl = d["scenario"], d["plant"]
+        arm = self._arm("plant")
         if "modes" in pl:
             arm = arm.with_modes(pl["modes"])
         pay = arm.payload
@@ -216,13 +243,10 @@ class Scenario:
         )
         plant = ArmModel(arm)
         N = plant.n_links
-        design = ArmModel(preset(de["preset"]).with_modes(1))
+        design = ArmModel(self._arm("design").with_modes(1))
         if design.n_links != N:
-            raise ConfigError(f"design.preset {de['preset']!r}: {design.n_links} links, the plant has {N}")
-        drives = tuple(preset_drives(pl["preset"]))
-        if "current_limit_a" in pl:
-            lim = self._joint("plant", "current_limit_a", N)
-            drives = tuple(replace(dr, current_limit=float(v)) for dr, v in zip(drives, lim))
+            raise ConfigError(f"[design]: {design.n_links} links, the plant has {N}")
+        drives = self._drives(N)
         fs = float(sc["sample_rate_hz"])
         ref_a = np.radians(self._joint("reference", "amplitude_deg", N))
         ref_f = self._joint("reference", "frequency_hz", N)
@@ -275,6 +299,41 @@ class Scenario:
             seed=int(sc.get("seed", 0)),
         )
 
+    def _arm(self, section: str) -> Arm:
+        sec = self.data[section]
+        if "preset" in sec:
+            return preset(sec["preset"])
+        path = Path(sec["arm"])
+        if not path.is_absolute() and self.base_dir:
+            path = Path(self.base_dir) / path
+        return load_arm(path)
+
+    def _drives(self, N: int) -> tuple[Drive, ...]:
+        """The preset's drives (Quanser's for a 2-joint arm file), with [drives] and the current limit."""
+        pl, dv = self.data["plant"], self.data.get("drives", {})
+        if "preset" in pl:
+            drives = tuple(preset_drives(pl["preset"]))
+        elif N == 2:
+            drives = quanser_drives()
+        elif "ktg_nm_per_a" in dv:
+            drives = tuple(Drive(ktg=1.0) for _ in range(N))
+        else:
+            raise ConfigError(f"[drives]: give ktg_nm_per_a for the {N} joints of plant.arm (N m/A)")
+        if len(drives) != N:
+            raise ConfigError(f"plant: {N} joints, but its preset has {len(drives)} drives")
+        for key, attr in (
+            ("ktg_nm_per_a", "ktg"),
+            ("viscous_friction", "viscous_friction"),
+            ("coulomb_friction", "coulomb_friction"),
+        ):
+            if key in dv:
+                vals = self._joint("drives", key, N)
+                drives = tuple(replace(dr, **{attr: float(v)}) for dr, v in zip(drives, vals))
+        if "current_limit_a" in pl:
+            lim = self._joint("plant", "current_limit_a", N)
+            drives = tuple(replace(dr, current_limit=float(v)) for dr, v in zip(drives, lim))
+        return drives
+
     def _joint(self, section: str, key: str, N: int, default: float | None = None) -> FloatArray:
         v = self.data.get(section, {}).get(key, default)
         a = np.atleast_1d(np.asarray(v, dtype=float))
@@ -285,7 +344,7 @@ class Scenario:
         return a
 
 
-def _validated(data: dict[str, Any], source: str, text: str) -> Scenario:
+def _validated(data: dict[str, Any], source: str, text: str, base_dir: str | None = None) -> Scenario:
     for sec in data:
         if sec not in _SECTIONS:
             raise unknown_choice(f"section in {source}:", sec, _SECTIONS)
@@ -302,6 +361,10 @@ def _validated(data: dict[str, Any], source: str, text: str) -> Scenario:
         for key in required:
             if key not in data.get(sec, {}):
                 raise ConfigError(f"{source}: missing {sec}.{key} ({SCHEMA[sec][key][2]})")
+    for sec in ("plant", "design"):
+        given = [k for k in ("preset", "arm") if k in data.get(sec, {})]
+        if len(given) != 1:
+            raise ConfigError(f"{source}: [{sec}] needs exactly one of preset = NAME or arm = FILE.toml")
     for label, spec in data.get("observers", {}).items():
         if not isinstance(spec, dict) or "kind" not in spec:
             raise ConfigError(
@@ -310,7 +373,7 @@ def _validated(data: dict[str, Any], source: str, text: str) -> Scenario:
         if spec["kind"] not in REGISTRY:
             raise unknown_choice(f"observers.{label}.kind in {source}:", spec["kind"], REGISTRY)
     sha = hashlib.sha256(text.encode()).hexdigest()
-    return Scenario(data=data, source=source, sha256=sha, text=text)
+    return Scenario(data=data, source=source, sha256=sha, text=text, base_dir=base_dir)
 
 
 def load_scenario(name_or_path: str | Path = "paper") -> Scenario:
@@ -326,6 +389,7 @@ def load_scenario(name_or_path: str | Path = "paper") -> Scenario:
     if s in SCENARIOS:
         text = resources.files("flexarm").joinpath("data", "scenarios", f"{s}.toml").read_text()
         source = f"scenario {s!r}"
+        base_dir = None
     else:
         path = Path(s)
         if path.suffix != ".toml" and not path.exists():
@@ -337,20 +401,47 @@ def load_scenario(name_or_path: str | Path = "paper") -> Scenario:
         except OSError as exc:
             raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
         source = str(path)
+        base_dir = str(path.parent)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: invalid TOML: {exc}") from None
-    return _validated(data, source, text)
+    return _validated(data, source, text, base_dir)
 
 
 def schema_reference() -> str:
-    """Every key of a scenario file with its meaning, units and allowed values, as plain text."""
-    lines = []
+    """Every key of a scenario file with its meaning, units and allowed values, as Markdown."""
+    from .observers import OPTION_DOCS
+
+    lines = [
+        "# Scenario file reference",
+        "",
+        "Every key a scenario file (`flexarm init`, `flexarm simulate`, `flexarm reproduce --scenario`)",
+        "takes, with its unit and allowed values. Generated by `python -m flexarm.scenario` from",
+        "`flexarm.scenario.SCHEMA` and `flexarm.observers.OPTION_DOCS`; `tests/test_runs.py` checks",
+        "that this page matches them. Per-joint values take one number (all joints) or a list.",
+        "",
+    ]
     for sec, keys in SCHEMA.items():
-        lines.append(f"[{sec}]")
+        req = _REQUIRED.get(sec, ())
+        lines += [f"## [{sec}]", "", "| key | meaning, unit | allowed | required |", "|---|---|---|---|"]
         for key, (_, allowed, meaning) in keys.items():
-            lines.append(f"  {key}: {meaning} ({allowed})")
-    lines.append("[observers.LABEL]  one table per observer column 'SFC+LABEL'")
-    lines.append(f"  kind: one of {', '.join(sorted(REGISTRY))}; the other keys are that observer's options")
-    return "\n".join(lines)
+            lines.append(f"| `{key}` | {meaning} | {allowed} | {'yes' if key in req else ''} |")
+        lines.append("")
+    lines += [
+        "## [observers.LABEL]",
+        "",
+        "One table per observer; the column is named `SFC+LABEL` and runs the SFC with that observer",
+        "(paper eq. 22). `kind` picks the observer; the other keys are its options:",
+        "",
+        "| kind | option | meaning, unit (default) |",
+        "|---|---|---|",
+    ]
+    for kind, opts in OPTION_DOCS.items():
+        for opt, doc in opts.items():
+            lines.append(f"| `{kind}` | `{opt}` | {doc} |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":  # python -m flexarm.scenario > docs/scenario-reference.md
+    print(schema_reference(), end="")

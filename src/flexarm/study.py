@@ -566,15 +566,21 @@ def _report(study: StudyResult, out: Path, summary: dict[str, Any]) -> None:
         Section("Effort, chattering, deflection and estimation, per column", table=column_table(study)),
         Section(
             "Model against the rig (Fig. 3)",
-            text=f"Held-out window {v['window_s'][0]:.1f}-{v['window_s'][1]:.1f} s of {v['record']}: hub angle "
-            f"RMSE {v['hub_angle_rmse_deg'][0]:.3f} / {v['hub_angle_rmse_deg'][1]:.3f} deg, gauge deflection "
-            f"angle RMSE {v['deflection_angle_rmse_deg'][0]:.3f} / {v['deflection_angle_rmse_deg'][1]:.3f} deg, "
-            f"current RMSE {v['current_rmse_A'][0]:.4f} / {v['current_rmse_A'][1]:.4f} A (links 1 / 2).",
+            text=f"Held-out window {v['window_s'][0]:.1f}-{v['window_s'][1]:.1f} s of {v['record']}, "
+            "links 1 / 2: hub angle RMSE "
+            + " / ".join(f"{x:.3f}" for x in v["hub_angle_rmse_deg"])
+            + " deg, "
+            "gauge deflection angle RMSE "
+            + " / ".join(f"{x:.3f}" for x in v["deflection_angle_rmse_deg"])
+            + " deg, current RMSE "
+            + " / ".join(f"{x:.4f}" for x in v["current_rmse_A"])
+            + " A.",
         ),
         Section("Figures", figures=[(out / f, _CAPTIONS.get(f, "")) for f in summary["figures"]]),
         Section(
             "State feedback: sampled-loop stability",
-            text="Spectral radius of the exact 500 Hz sampled loop (below 1: stable), on the design model and on "
+            text="Spectral radius of the exact 500 Hz sampled loop (below 1: stable), on the design "
+            "model and on "
             "the truth plant, for the scenario's gains and two LQR designs (closed-loop eigenvalues in "
             "summary.json).",
             table=[
@@ -582,7 +588,9 @@ def _report(study: StudyResult, out: Path, summary: dict[str, Any]) -> None:
                     "gains": k,
                     "spectral radius, design": d["sampled_spectral_radius_design"],
                     "spectral radius, truth": d["sampled_spectral_radius_truth"],
-                    "slowest closed-loop eigenvalue (1/s)": max(e[0] for e in d["closed_loop_eigenvalues_per_s"]),
+                    "slowest closed-loop eigenvalue (1/s)": max(
+                        e[0] for e in d["closed_loop_eigenvalues_per_s"]
+                    ),
                 }
                 for k, d in sf.items()
             ],
@@ -598,7 +606,8 @@ def _report(study: StudyResult, out: Path, summary: dict[str, Any]) -> None:
         out / "report.html",
         "flexarm: the paper's simulation study reproduced",
         sections,
-        subtitle="Sahu, Patra, Subudhi: SMO-based tip-tracking control of a 2-DOF serial flexible link manipulator.",
+        subtitle="Sahu, Patra, Subudhi: SMO-based tip-tracking control of a 2-DOF serial flexible link "
+        "manipulator.",
     )
 
 

@@ -43,6 +43,30 @@ REGISTRY: dict[str, Callable[..., Any]] = {
 }
 _CLASSES: dict[str, type] = {"eso": ESO, "smo": SMO, "super-twisting": SuperTwistingObserver}
 
+#: Every option of every observer: meaning, unit and default (the scenario reference page is made
+#: from this; a test checks that it names every option the classes take).
+OPTION_DOCS: dict[str, dict[str, str]] = {
+    "eso": {
+        "bandwidth": "w0, rad/s: beta = (3 w0, 3 w0^2, w0^3), all poles at -w0 (default 30)",
+        "betas": "gains [[beta1...], [beta2...], [beta3...]], 1/s, 1/s^2, 1/s^3 (instead of bandwidth)",
+    },
+    "smo": {
+        "a1": "switching gain per joint, N m; sliding needs a1 > sup|d| (default: the paper's 0.72, 0.24)",
+        "a2": "power-rate gain per joint, N m (default: the paper's 0.8, 0.42)",
+        "K": "linear gain per joint, N m s/rad (default P0 * bandwidth)",
+        "bandwidth": "w0 of the linear part, rad/s, used when K is not given (default 30)",
+        "p": "exponent d1/d2 in (0, 1) (default 0.5)",
+        "filter_time": "time constant of the low-pass on the equivalent injection, s (0: none; default 0.01)",
+        "boundary_layer": "phi of sat(S/phi) in place of sgn(S), rad/s (0: sgn; default 0)",
+        "substeps": "Euler steps per sample for the observer state (default 10)",
+    },
+    "super-twisting": {
+        "L": "bound on |d'|/P0 per joint, rad/s^3 (default 200)",
+        "substeps": "Euler steps per sample (default 1; more makes it chase the sample staircase)",
+        "gains": "Levant's differentiator gains (l0, l1, l2) (default 1.1, 1.5, 2)",
+    },
+}
+
 
 def option_names(kind: str) -> list[str]:
     """The options an observer ``kind`` takes (besides P0 and dt)."""
@@ -70,6 +94,7 @@ def build_observer(
 
 __all__ = [
     "ESO",
+    "OPTION_DOCS",
     "REGISTRY",
     "SMO",
     "CompositeController",
