@@ -76,7 +76,7 @@ def test_reproduce_writes_the_study_consistently(tmp_path, capsys):
             (7, "acceleration_error"),
         ]
     }
-    assert names == {"table3.csv", "table3.md", "summary.json", *figs}  # nothing half-written left over
+    assert names == {"table3.csv", "table3.md", "summary.json", "report.html", *figs}  # nothing half-written
     for f in figs:
         assert (out / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     summary = json.loads((out / "summary.json").read_text())

@@ -88,7 +88,7 @@ def test_the_browser_check_catches_a_console_error_and_a_broken_image(tmp_path):
     # the harness itself: a page with a script error and an undecodable image must be caught
     page = tmp_path / "bad.html"
     page.write_text(
-        '<!DOCTYPE html><html><head><title>bad</title></head><body>'
+        "<!DOCTYPE html><html><head><title>bad</title></head><body>"
         '<img src="data:image/png;base64,AAAA"><script>console.error("boom")</script></body></html>'
     )
     driver = _driver(tmp_path)
@@ -100,3 +100,28 @@ def test_the_browser_check_catches_a_console_error_and_a_broken_image(tmp_path):
         driver.quit()
     assert any("boom" in e["message"] for e in errors)
     assert images == [0]
+
+
+def test_simulate_report_in_headless_chromium(tmp_path):
+    assert main(["init", str(tmp_path)]) == 0
+    out = tmp_path / "run"
+    assert main(["simulate", str(tmp_path / "scenario.toml"), "--out", str(out), "--column", "SFC+SMO"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    driver = _driver(tmp_path)
+    try:
+        driver.get((out / "report.html").as_uri())
+        errors = [e for e in driver.get_log("browser") if e["level"] in ("SEVERE", "WARNING")]
+        images = driver.execute_script(
+            "return Array.from(document.images).map(i => i.complete && i.naturalWidth > 0)"
+        )
+        first = driver.execute_script(
+            "const tds = document.querySelector('tbody tr').querySelectorAll('td');"
+            "return Array.from(tds).map(td => td.textContent)"
+        )
+    finally:
+        driver.quit()
+    assert errors == []
+    assert len(images) == 4 and all(images)
+    assert first[0] == "SFC+SMO" and float(first[2]) == pytest.approx(
+        metrics["columns"]["SFC+SMO"]["hub_angle_rmse_deg"][0], rel=5e-4
+    )

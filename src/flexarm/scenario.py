@@ -424,7 +424,10 @@ def schema_reference() -> str:
     ]
     for sec, keys in SCHEMA.items():
         req = _REQUIRED.get(sec, ())
-        lines += [f"## [{sec}]", "", "| key | meaning, unit | allowed | required |", "|---|---|---|---|"]
+        lines += [f"## [{sec}]", ""]
+        if sec in ("plant", "design"):
+            lines += ["Exactly one of `preset` and `arm`.", ""]
+        lines += ["| key | meaning, unit | allowed | required |", "|---|---|---|---|"]
         for key, (_, allowed, meaning) in keys.items():
             lines.append(f"| `{key}` | {meaning} | {allowed} | {'yes' if key in req else ''} |")
         lines.append("")
