@@ -13,3 +13,12 @@ def test_observers_example_runs_and_observers_help():
     rmse = ns["main"]()
     for name in ("SFC+ESO", "SFC+SMO", "SFC+super-twisting"):
         assert all(rmse[name] < rmse["SFC"]), name
+
+
+def test_example_sweep_file_is_valid_and_its_first_case_runs():
+    from flexarm.sweep import load_sweep, run_case
+
+    spec = load_sweep(EXAMPLES / "sweep-payload-friction.toml")
+    assert spec.cases == 1000 and spec.columns == ("SFC", "SFC+ESO", "SFC+SMO")
+    rows = run_case(spec.text, spec.source, str(EXAMPLES), 0)
+    assert [r["status"] for r in rows] == ["ok"] * 3
