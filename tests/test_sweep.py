@@ -126,11 +126,14 @@ def _stored_cases(db: Path) -> int:
 
 
 def _cli(sweep: Path, db: Path, *extra: str) -> subprocess.Popen:
+    # SIGINT back to its default in the child: a shell that starts a job in the background
+    # (CI may) makes it ignored, and Python then installs no KeyboardInterrupt handler
     return subprocess.Popen(
         [sys.executable, "-m", "flexarm.cli", "sweep", str(sweep), "--out", str(db), "--quiet", *extra],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
 
 
@@ -143,10 +146,19 @@ def _wait_for(db: Path, n: int, proc: subprocess.Popen, timeout: float = 120) ->
 
 
 def _children(pid: int) -> list[int]:
-    out = subprocess.run(
-        ["ps", "-o", "pid=,args=", "--ppid", str(pid)], capture_output=True, text=True
-    ).stdout
-    return [int(line.split()[0]) for line in out.splitlines() if "spawn_main" in line]
+    """The pool's worker processes of ``pid`` (from /proc: full command lines, no ps formatting)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == pid and "spawn_main" in cmd:
+            out.append(int(d.name))
+    return out
 
 
 def test_local_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path):
