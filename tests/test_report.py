@@ -46,6 +46,20 @@ def _driver(tmp_path):
     return webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
 
 
+def _console(driver, *, wait: float = 1.0, until=None) -> list[dict]:
+    """Browser console entries, gathered for ``wait`` s (or until ``until(entries)`` holds, at most 10 s)."""
+    import time
+
+    entries: list[dict] = []
+    t0 = time.time()
+    while True:
+        entries += driver.get_log("browser")
+        done = until(entries) if until else time.time() - t0 >= wait
+        if done or time.time() - t0 > 10:
+            return entries
+        time.sleep(0.1)
+
+
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
@@ -59,7 +73,7 @@ def test_reproduce_report_in_headless_chromium(reproduced, tmp_path):
     try:
         driver.get((reproduced / "report.html").as_uri())
         assert "paper's simulation study" in driver.title
-        errors = [e for e in driver.get_log("browser") if e["level"] in ("SEVERE", "WARNING")]
+        errors = [e for e in _console(driver) if e["level"] in ("SEVERE", "WARNING")]
         assert errors == []
         images = driver.execute_script(
             "return Array.from(document.images).map(i => [i.complete, i.naturalWidth, i.naturalHeight])"
@@ -94,7 +108,8 @@ def test_the_browser_check_catches_a_console_error_and_a_broken_image(tmp_path):
     driver = _driver(tmp_path)
     try:
         driver.get(page.as_uri())
-        errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+        entries = _console(driver, until=lambda es: any("boom" in e["message"] for e in es))
+        errors = [e for e in entries if e["level"] == "SEVERE"]
         images = driver.execute_script("return Array.from(document.images).map(i => i.naturalWidth)")
     finally:
         driver.quit()

@@ -161,9 +161,21 @@ def _children(pid: int) -> list[int]:
     return out
 
 
-def test_local_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path):
+@pytest.fixture
+def procs():
+    """Started CLI processes, killed and reaped at the end whatever happened."""
+    started: list[subprocess.Popen] = []
+    yield started
+    for p in started:
+        if p.poll() is None:
+            p.kill()
+        p.communicate()
+
+
+def test_local_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path, procs):
     sweep, db = _write(tmp_path, cases=40), tmp_path / "r.sqlite"
     proc = _cli(sweep, db, "--workers", "2")
+    procs.append(proc)
     _wait_for(db, 3, proc)
     workers = _children(proc.pid)
     assert workers
@@ -174,9 +186,10 @@ def test_local_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path):
     assert len(keys) == len(set(keys)) == 40 * 2
 
 
-def test_interrupted_sweep_resumes_with_no_loss_and_no_duplicates(tmp_path):
+def test_interrupted_sweep_resumes_with_no_loss_and_no_duplicates(tmp_path, procs):
     sweep, db = _write(tmp_path, cases=40), tmp_path / "r.sqlite"
     proc = _cli(sweep, db, "--workers", "2")
+    procs.append(proc)
     _wait_for(db, 3, proc)
     proc.send_signal(signal.SIGINT)  # Ctrl-C
     _, err = proc.communicate(timeout=120)
@@ -185,6 +198,7 @@ def test_interrupted_sweep_resumes_with_no_loss_and_no_duplicates(tmp_path):
     before = {(r[0], r[1]): r for r in _rows(db)}
     assert 3 * 2 <= len(before) < 40 * 2
     proc = _cli(sweep, db, "--workers", "2")
+    procs.append(proc)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     after = _rows(db)

@@ -224,15 +224,17 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     study = reproduce(args.out, args.scenario, progress=lambda m: print(f"  {m}", file=sys.stderr))
     rows = study.table()
     cols = list(rows[0])
-    width = {c: max(len(c), 8) for c in cols}
+
+    def txt(v: object) -> str:
+        return "" if v is None else (f"{v:.4f}" if isinstance(v, float) else str(v))
+
+    width = {c: max([len(c), 8] + [len(txt(r[c])) for r in rows]) for c in cols}
     print("Table III, ours beside the paper's:")
     print("  ".join(c.ljust(width[c]) if i == 0 else c.rjust(width[c]) for i, c in enumerate(cols)))
     for r in rows:
         cells = []
         for i, c in enumerate(cols):
-            v = r[c]
-            txt = "" if v is None else (f"{v:.4f}" if isinstance(v, float) else str(v))
-            cells.append(txt.ljust(width[c]) if i == 0 else txt.rjust(width[c]))
+            cells.append(txt(r[c]).ljust(width[c]) if i == 0 else txt(r[c]).rjust(width[c]))
         print("  ".join(cells))
     print(
         f"wrote table3.csv, table3.md, summary.json and Figs. 3-7 to {args.out} "

@@ -186,7 +186,9 @@ def smo_diagnostics(smo: SMO, res: SimulationResult, d: FloatArray) -> dict[str,
     out["fraction_in_band"] = [
         None if k is None else float(inband[k:, j].mean()) for j, k in enumerate(first)
     ]
-    out["finite_time_bound_s"] = smo.finite_time_bound(S[0])
+    out["finite_time_bound_s"] = smo.finite_time_bound(S[0])  # from the run's S(0)
+    # and from the largest |S| of the run: how long a fresh reaching phase could take
+    out["finite_time_bound_from_max_S_s"] = smo.finite_time_bound(np.abs(S).max(axis=0))
     return out
 
 
