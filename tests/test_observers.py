@@ -112,7 +112,7 @@ def test_observer_gains_violating_conditions_are_refused():
         SMO(P0=[0.1], dt=0.002, p=1.2)
     with pytest.raises(ConfigError, match=r"SMO.a1 = \[-0.1\]: must be finite and > 0"):
         SMO(P0=[0.1], dt=0.002, a1=-0.1)
-    with pytest.raises(ConfigError, match=r"ESO.bandwidth = \[0.0\]: must be > 0"):
+    with pytest.raises(ConfigError, match=r"ESO.bandwidth = \[0.0\]: must be finite and > 0"):
         ESO(P0=[0.1], dt=0.002, bandwidth=0.0)
 
 

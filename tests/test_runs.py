@@ -162,3 +162,32 @@ def test_simulate_bad_input_as_a_new_user_would_one_line_exit_2(tmp_path, capsys
     err = capsys.readouterr().err.strip()
     assert re.search(match, err), err
     assert "\n" not in err and "Traceback" not in err
+
+
+def test_a_diverging_scenario_fails_in_one_line_and_short_runs_work(tmp_path, capsys):
+    unstable = _paper_with(
+        tmp_path, 'gains = "paper"', "gains = [[-14.21, 9.18, -0.68, 0.05], [12.15, -8.67, 0.36, -0.11]]"
+    )
+    assert main(["simulate", str(unstable), "--out", str(tmp_path / "u"), "--column", "SFC"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("flexarm simulate: failed: every column diverged (SFC: diverged at t = ")
+    text = (ROOT / "src" / "flexarm" / "data" / "scenarios" / "paper.toml").read_text()
+    short = tmp_path / "short.toml"
+    short.write_text(
+        text.replace("frequency_hz = 0.1 ", "frequency_hz = 2.0 ").replace("periods = 2 ", "periods = 1 ")
+    )
+    # 0.5 s at 2 Hz: the SFC completes; the SMO column diverges there (t = 0.3 s), and is reported
+    # while the rest is written
+    args = ["simulate", str(short), "--out", str(tmp_path / "s"), "--column", "SFC", "--column", "SFC+SMO"]
+    assert main(args) == 0
+    m = json.loads((tmp_path / "s" / "metrics.json").read_text())
+    assert list(m["columns"]) == ["SFC"] and m["failed_columns"]["SFC+SMO"].startswith("diverged at t = ")
+    assert (tmp_path / "s" / "SFC.npz").exists() and not (tmp_path / "s" / "SFC+SMO.npz").exists()
+
+
+def test_an_observer_column_may_not_replace_the_sfc_baseline(tmp_path):
+    from flexarm import ConfigError
+
+    p = _paper_with(tmp_path, 'kind = "eso"\n', 'kind = "eso"\ncolumn = "SFC"\n')
+    with pytest.raises(ConfigError, match=r"column 'SFC' is already taken"):
+        load_scenario(p)

@@ -150,6 +150,10 @@ BAD = [
         r"plant.preset = 'nope': must be one of",
     ),
     ("[scenario\n", r"invalid TOML: .*line 1, column"),
+    (
+        "[scenario]\nperiods = 1\nsample_rate_hz = 500.0\nseed = -1\n",
+        r"scenario.seed = -1: must be an integer >= 0",
+    ),
 ]
 
 
@@ -187,3 +191,44 @@ def test_bad_values_in_the_paper_scenario_are_refused(tmp_path, old, new, messag
     with pytest.raises(ConfigError, match=message) as exc:
         load_scenario(p).build()
     assert "\n" not in str(exc.value)
+
+
+def test_compiled_loop_uses_the_controllers_own_ktg_and_limit():
+    # the controller may believe other drives than the plant has: both paths must use its beliefs
+    setup = load_scenario("paper").build()
+    obs = build_observer("smo", setup.P0, 1 / setup.sample_rate)
+    ktg = [1.2 * d.ktg for d in setup.drives]
+    kw = {**setup.simulate_kwargs(), "duration": 2.0}
+    fast = simulate(setup.plant, controller=CompositeController(setup.gains, obs, ktg, [0.5, 0.5]), **kw)
+    slow = simulate(
+        setup.plant, controller=CompositeController(setup.gains, _PythonOnly(obs), ktg, [0.5, 0.5]), **kw
+    )
+    np.testing.assert_allclose(fast.q, slow.q, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(fast.estimates["d_hat"], slow.estimates["d_hat"], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "kind, options, message",
+    [
+        ("super-twisting", {"gains": [1.0, 2.0]}, r"gains = \[1.0, 2.0\]: give 3 numbers"),
+        ("super-twisting", {"substeps": 2.5}, r"substeps = 2.5: must be an integer >= 1"),
+        ("super-twisting", {"L": float("nan")}, r"L = \[nan, nan\]: must be finite and > 0"),
+        ("smo", {"filter_time": float("nan")}, r"SMO.filter_time = nan: must be finite and >= 0"),
+        ("smo", {"a1": [0.72, 0.24, 0.1]}, r"SMO.a1 = \[0.72, 0.24, 0.1\]: give one value or 2"),
+        ("eso", {"bandwidth": "fast"}, r"ESO.bandwidth = 'fast': must be a number or 2 numbers"),
+        ("eso", {"betas": [[1.0, 2.0], [3.0, 4.0]]}, r"ESO.betas: shape \(2, 2\); need 3 rows"),
+        ("eso", {"bandwidth": float("inf")}, r"ESO.bandwidth = \[inf, inf\]: must be finite"),
+    ],
+)
+def test_observer_options_of_the_wrong_type_or_shape_are_refused(kind, options, message):
+    with pytest.raises(ConfigError, match=message) as exc:
+        build_observer(kind, [0.28, 0.012], 0.002, options, where="observers.X")
+    assert str(exc.value).startswith("observers.X") and "\n" not in str(exc.value)
+
+
+def test_observer_built_for_another_sample_rate_is_refused():
+    setup = load_scenario("paper").build()
+    obs = build_observer("eso", setup.P0, 0.02)
+    ctrl = CompositeController(setup.gains, obs, [d.ktg for d in setup.drives], [1.0, 1.0])
+    with pytest.raises(ConfigError, match=r"dt = 0.02 s, but sample_rate = 500.0 Hz"):
+        simulate(setup.plant, controller=ctrl, **setup.simulate_kwargs())

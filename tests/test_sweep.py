@@ -298,3 +298,29 @@ def test_sweep_report_summarises_and_lists_reruns(tmp_path, capsys):
         )
     sfc = next(r for r in case["rows"] if r["column"] == "SFC")
     assert sfc["metrics"]["hub_angle_rmse_deg"] == stored["hub_angle_rmse_deg"]
+
+
+def test_error_rows_are_retried_on_resume_but_diverged_ones_are_kept(tmp_path):
+    spec = parse_sweep(SWEEP.format(cases=4), "a.toml")
+    store = ResultsStore(tmp_path / "r.sqlite", spec)
+
+    def row(case, col, status):
+        return {
+            "case_id": case,
+            "column": col,
+            "status": status,
+            "error": "",
+            "duration_s": 0.0,
+            "params": "{}",
+            "metrics": "{}",
+            "hub_rmse_max_deg": None,
+        }
+
+    store.write_case([row(0, "SFC", "ok"), row(0, "SFC+SMO", "ok")])
+    store.write_case([row(1, "SFC", "ok"), row(1, "SFC+SMO", "diverged")])
+    store.write_case([row(2, "SFC", "ok"), row(2, "SFC+SMO", "error")])
+    assert store.done_cases(spec.columns) == {0, 1}
+    store.write_case([row(2, "SFC", "ok"), row(2, "SFC+SMO", "ok")])  # the re-run replaces, not adds
+    assert store.done_cases(spec.columns) == {0, 1, 2}
+    assert len(store.rows()) == 6
+    store.close()

@@ -17,7 +17,7 @@ from typing import NoReturn
 import numpy as np
 
 from . import __version__
-from .errors import ConfigError
+from .errors import ConfigError, SimulationError
 from .model import ArmModel
 from .params import Arm, load_arm
 from .presets import PRESETS, preset, preset_comments, preset_drives
@@ -337,6 +337,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     print(f"{'column':<22}" + "".join(f"  hub RMSE {j + 1} (deg)" for j in range(study.setup.plant.n_links)))
     for c, run in study.runs.items():
         print(f"{c:<22}" + "".join(f"  {x:>17.4f}" for x in run.metrics["hub_angle_rmse_deg"]))
+    for c, why in study.failed.items():
+        print(f"{c:<22}  {why}")
     print(
         f"wrote each column's .csv/.mat/.npz, metrics.json, plots and report.html to {args.out} "
         f"in {time.perf_counter() - t0:.1f} s"
@@ -521,6 +523,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"flexarm {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except SimulationError as exc:  # set up right, but the computation failed (a divergence, ...)
+        print(f"flexarm {args.command}: failed: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

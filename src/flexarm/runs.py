@@ -148,6 +148,7 @@ def simulate_scenario(
     metrics = {
         "scenario": {"name": sc.name, "source": sc.source, "sha256": sc.sha256},
         "columns": {c: {**r.metrics, "run_seconds": r.seconds} for c, r in study.runs.items()},
+        "failed_columns": study.failed,
         "versions": _versions(),
         "wall_time_s": time.perf_counter() - t0,
     }
@@ -162,6 +163,16 @@ def simulate_scenario(
         f"flexarm: scenario {sc.name!r}",
         [
             Section("Metrics per column and link", table=column_table(study)),
+            *(
+                [
+                    Section(
+                        "Columns that did not complete",
+                        table=[{"column": c, "why": m} for c, m in study.failed.items()],
+                    )
+                ]
+                if study.failed
+                else []
+            ),
             Section("Figures", figures=[(out / f, f.removesuffix(".png").replace("_", " ")) for f in figs]),
             Section(
                 "Files",

@@ -80,7 +80,11 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
         "description": (lambda v: isinstance(v, str), "a string", "what the scenario is"),
         "periods": (_pos_int, "an integer >= 1", "duration in whole periods of the reference"),
         "sample_rate_hz": (_positive_finite, "a number > 0", "controller sample rate, Hz"),
-        "seed": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer", "sensor-noise seed"),
+        "seed": (
+            lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
+            "an integer >= 0",
+            "sensor-noise seed",
+        ),
     },
     "plant": {
         "preset": (lambda v: v in PRESETS, f"one of {', '.join(sorted(PRESETS))}", "the truth arm"),
@@ -372,6 +376,24 @@ def _validated(data: dict[str, Any], source: str, text: str, base_dir: str | Non
             )
         if spec["kind"] not in REGISTRY:
             raise unknown_choice(f"observers.{label}.kind in {source}:", spec["kind"], REGISTRY)
+    columns = ["SFC"]
+    for label, spec in data.get("observers", {}).items():
+        col = spec.get("column", f"SFC+{label}")
+        bad = (
+            not isinstance(col, str)
+            or not col
+            or any(ch in col for ch in '/\\:*?"<>|')
+            or col.startswith(".")
+        )
+        if bad:
+            raise ConfigError(
+                f"{source}: observers.{label}: column {col!r} must be a name usable as a file name "
+                '(no / \\ : * ? " < > |)'
+            )
+        if col in columns:
+            taken = ", ".join(columns)
+            raise ConfigError(f"{source}: observers.{label}: column {col!r} is already taken ({taken})")
+        columns.append(col)
     sha = hashlib.sha256(text.encode()).hexdigest()
     return Scenario(data=data, source=source, sha256=sha, text=text, base_dir=base_dir)
 
@@ -435,7 +457,8 @@ def schema_reference() -> str:
         "## [observers.LABEL]",
         "",
         "One table per observer; the column is named `SFC+LABEL` and runs the SFC with that observer",
-        "(paper eq. 22). `kind` picks the observer; the other keys are its options:",
+        "(paper eq. 22). `kind` picks the observer; `column` renames the column (unique, usable as a",
+        "file name, not `SFC`); the other keys are the observer's options:",
         "",
         "| kind | option | meaning, unit (default) |",
         "|---|---|---|",

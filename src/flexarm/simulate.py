@@ -414,6 +414,13 @@ def simulate(plant: ArmModel | Arm, **kwargs: Any) -> SimulationResult:
     if K < 1:
         raise ConfigError(f"duration = {duration}: shorter than one sample (1/{fs} s)")
     Ts = 1.0 / fs
+    for obs in (kwargs.get("observer"), getattr(controller, "observer", None)):
+        odt = getattr(obs, "dt", None)
+        if isinstance(odt, (int, float)) and abs(odt * fs - 1.0) > 1e-9:
+            raise ConfigError(
+                f"observer {getattr(obs, 'name', '')!r}: dt = {odt} s, but sample_rate = {fs} Hz; "
+                "build the observer with dt = 1 / sample_rate"
+            )
     drives = tuple(kwargs.get("drives") or (quanser_drives() if N == 2 else ()))
     if len(drives) != N or not all(isinstance(d, Drive) for d in drives):
         raise ConfigError(f"drives: give {N} Drive objects (one per joint); got {len(drives)}")
@@ -499,9 +506,11 @@ def simulate(plant: ArmModel | Arm, **kwargs: Any) -> SimulationResult:
     elif kdata is not None:
         from .observers import _compiled
 
-        Dc, kind, par, st0 = kdata
+        Dc, cktg, clim, kind, par, st0 = kdata
         E = np.zeros((K + 1, 2 * N))
-        status, k_end, nfev = _compiled.run_composite(model.data, inp, Dc, kind, par, st0, ws, out, E)
+        status, k_end, nfev = _compiled.run_composite(
+            model.data, inp, Dc, cktg, clim, kind, par, st0, ws, out, E
+        )
         estimates["d_hat"] = E[:, :N]
         estimates[_compiled.AUX_NAMES[kind]] = E[:, N:]
     else:
@@ -553,15 +562,19 @@ def simulate(plant: ArmModel | Arm, **kwargs: Any) -> SimulationResult:
     return res
 
 
-def _compiled_observer(controller: Any) -> tuple[FloatArray, int, FloatArray, FloatArray] | None:
-    """(SFC matrix Dc, observer kind, parameters, state) of a composite controller the compiled loop runs."""
+def _compiled_observer(
+    controller: Any,
+) -> tuple[FloatArray, FloatArray, FloatArray, int, FloatArray, FloatArray] | None:
+    """(SFC Dc, its Ktg, its current limit, observer kind, parameters, state), if it runs compiled."""
     from .observers import CompositeController
     from .observers._compiled import kernel_data_or_none
 
     if not isinstance(controller, CompositeController):
         return None
     kd = kernel_data_or_none(controller.observer)
-    return None if kd is None else (controller.sfc.Dc, *kd)
+    if kd is None:
+        return None
+    return (controller.sfc.Dc, controller.ktg, controller.limit, *kd)
 
 
 def _vec(name: str, v: ArrayLike | None, n: int) -> FloatArray:

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import ConfigError
+from .errors import ConfigError, SimulationError
 from .model import ArmModel
 from .observers import SMO
 from .scenario import Scenario, StudySetup, load_scenario
@@ -72,11 +72,17 @@ class Run:
 
 @dataclass
 class StudyResult:
-    """Every column's run, the setup, and the scenario they came from."""
+    """Every column's run, the setup, and the scenario they came from.
+
+    ``runs`` holds the columns that completed; ``failed`` the others, column ->
+    why (a diverged simulation), so that one unstable column costs nothing
+    of the rest.
+    """
 
     scenario: Scenario
     setup: StudySetup
     runs: dict[str, Run] = field(default_factory=dict)
+    failed: dict[str, str] = field(default_factory=dict)
 
     def table(self) -> list[dict[str, Any]]:
         """Table III rows: quantity, link, then one value per column (ours) and the paper's."""
@@ -89,6 +95,8 @@ class StudyResult:
                 row: dict[str, Any] = {"quantity": label, "link": j + 1}
                 for col, run in self.runs.items():
                     row[col] = run.metrics[key][j]
+                for col in self.failed:
+                    row[col] = "diverged"
                 for col, vals in PAPER_TABLE3[key].items():
                     row[f"paper {col}"] = vals[j] if j < len(vals) else None
                 rows.append(row)
@@ -140,7 +148,8 @@ def metrics(
         "peak_tip_deflection_mm": [1e3 * float(x) for x in np.abs(sig["tip_deflection"]).max(axis=0)],
         # the start-up transient (the reference starts at full slope) left out
         "peak_tip_deflection_after_1s_mm": [
-            1e3 * float(x) for x in np.abs(sig["tip_deflection"][res.t >= 1.0]).max(axis=0)
+            1e3 * float(x)
+            for x in np.abs(sig["tip_deflection"][res.t >= min(1.0, 0.5 * res.t[-1])]).max(axis=0)
         ],
         "current_rms_A": rms(res.current),
         "current_peak_A": [float(x) for x in np.abs(res.current).max(axis=0)],
@@ -151,7 +160,7 @@ def metrics(
     }
     if "d_hat" in res.estimates:
         err = res.estimates["d_hat"] - d
-        settle = res.t >= 1.0  # after the observers' start-up transient
+        settle = res.t >= min(1.0, 0.5 * res.t[-1])  # after the observers' start-up transient
         out["estimate_rmse_Nm"] = rms(err[settle])
     if isinstance(observer, SMO):
         out["smo"] = smo_diagnostics(observer, res, d)
@@ -163,8 +172,12 @@ def smo_diagnostics(smo: SMO, res: SimulationResult, d: FloatArray) -> dict[str,
 
     The band is the discrete ("real") sliding band of a sampled SMO: between
     samples, S moves by up to (a1 + |d|) dt / P0, so |S| within that of 0
-    counts as sliding. ``time_to_band_s`` is the first sample in the band,
-    ``fraction_in_band`` the share of samples in it from then on.
+    counts as sliding. ``time_to_band_s`` is the first sample in the band
+    (0 when S starts there, as it does from rest), ``stays_in_band_after_s``
+    the time after which S never leaves it again (None if it leaves at the
+    end), ``fraction_in_band`` the share of samples in it. The finite-time
+    bound t_f (corrected eq. 19) is reported from the largest |S| of the run,
+    and only where its premise, a1 > |d| throughout, held (None otherwise).
     """
     a1 = np.asarray(smo.a1)
     dt = smo.dt
@@ -183,12 +196,25 @@ def smo_diagnostics(smo: SMO, res: SimulationResult, d: FloatArray) -> dict[str,
     first = [int(np.argmax(inband[:, j])) if inband[:, j].any() else None for j in range(S.shape[1])]
     out["band_rad_per_s"] = band.tolist()
     out["time_to_band_s"] = [None if k is None else float(res.t[k]) for k in first]
-    out["fraction_in_band"] = [
-        None if k is None else float(inband[k:, j].mean()) for j, k in enumerate(first)
+    stays: list[float | None] = []
+    for j in range(S.shape[1]):
+        outside = np.flatnonzero(~inband[:, j])
+        if outside.size == 0:
+            stays.append(float(res.t[0]))
+        elif outside[-1] + 1 < res.t.size:
+            stays.append(float(res.t[outside[-1] + 1]))
+        else:
+            stays.append(None)
+    out["stays_in_band_after_s"] = stays
+    out["fraction_in_band"] = [float(x) for x in inband.mean(axis=0)]
+    Smax = np.abs(S).max(axis=0)
+    # per joint, the bound of a fresh reaching phase from the largest |S| seen, where a1 > |d| held
+    out["finite_time_bound_s"] = [
+        smo.finite_time_bound(np.where(np.arange(S.shape[1]) == j, Smax, 0.0))
+        if out["sliding_condition_held"][j]
+        else None
+        for j in range(S.shape[1])
     ]
-    out["finite_time_bound_s"] = smo.finite_time_bound(S[0])  # from the run's S(0)
-    # and from the largest |S| of the run: how long a fresh reaching phase could take
-    out["finite_time_bound_from_max_S_s"] = smo.finite_time_bound(np.abs(S).max(axis=0))
     return out
 
 
@@ -244,12 +270,21 @@ def run_study(
     kw = setup.simulate_kwargs()
     for c in cols:
         t0 = time.perf_counter()
-        res = simulate(setup.plant, controller=setup.controllers[c], **kw)
+        res = simulate(setup.plant, controller=setup.controllers[c], raise_on_divergence=False, **kw)
+        if not res.success:
+            study.failed[c] = res.message
+            if progress:
+                progress(f"{c}: {res.message} (left out of the tables and figures)")
+            continue
         sig = _signals(setup, res)
         m = metrics(setup, res, sig, setup.observers.get(c))
         study.runs[c] = Run(res, sig, m, time.perf_counter() - t0)
         if progress:
             progress(f"{c}: hub RMSE {', '.join(f'{x:.3f}' for x in m['hub_angle_rmse_deg'])} deg")
+    if not study.runs:
+        raise SimulationError(
+            "every column diverged (" + "; ".join(f"{c}: {m}" for c, m in study.failed.items()) + ")"
+        )
     return study
 
 
@@ -475,7 +510,12 @@ def reproduce(
     except OSError as exc:
         raise ConfigError(f"--out {out}: cannot write there ({exc.strerror})") from None
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    sc.build()  # every error in the file before any work
+    n_links = sc.build().plant.n_links  # every error in the file before any work
+    if n_links != 2:
+        raise ConfigError(
+            f"{sc.source}: {n_links} links; the paper's study (Table III, Figs. 3-7) is for 2 links; "
+            "run it with flexarm simulate instead"
+        )
     if progress:
         progress(f"scenario {sc.name!r} ({sc.source}, sha256 {sc.sha256[:12]}) -> {out}")
     t0 = time.perf_counter()
@@ -508,6 +548,7 @@ def reproduce(
             c: {**r.metrics, "run_seconds": r.seconds, "substeps": r.result.substeps}
             for c, r in study.runs.items()
         },
+        "failed_columns": study.failed,
         "state_feedback": sfc_analysis(setup),
         "paper": {"table3": PAPER_TABLE3, "peak_link2_deflection_error_mm": PAPER_PEAK_DEFLECTION_MM},
         "fig3_validation": validation,
@@ -548,6 +589,9 @@ def column_table(study: StudyResult) -> list[dict[str, Any]]:
             }
             if "smo" in m:
                 row["a1 > |d| held (share of time)"] = m["smo"]["sliding_condition_held_fraction"][j]
+                row["S in its band for good after (s)"] = m["smo"].get(
+                    "stays_in_band_after_s", [None] * (j + 1)
+                )[j]
             rows.append(row)
     return rows
 
@@ -566,6 +610,16 @@ def _report(study: StudyResult, out: Path, summary: dict[str, Any]) -> None:
             table=study.table(),
         ),
         Section("Effort, chattering, deflection and estimation, per column", table=column_table(study)),
+        *(
+            [
+                Section(
+                    "Columns that did not complete",
+                    table=[{"column": c, "why": m} for c, m in study.failed.items()],
+                )
+            ]
+            if study.failed
+            else []
+        ),
         Section(
             "Model against the rig (Fig. 3)",
             text=f"Held-out window {v['window_s'][0]:.1f}-{v['window_s'][1]:.1f} s of {v['record']}, "

@@ -16,7 +16,7 @@ of cases and a seed::
 
     [vary.payload_mass]                 # one table per varied parameter (see PARAMETERS)
     distribution = "uniform"            # uniform, normal, log-uniform, grid or list
-    low = 0.5                           # relative = true (default): factors of the nominal value
+    low = 0.5                           # relative = true (default): factors of the scenario's value
     high = 2.0
 
 Case ``k`` draws its values from a generator seeded by (sweep seed, k) alone,
@@ -55,7 +55,8 @@ from .signals import Sinusoid
 __all__ = ["PARAMETERS", "ResultsStore", "SweepSpec", "case_values", "load_sweep", "run_case", "run_sweep"]
 
 #: The parameters a sweep can vary: name -> (what, unit of an absolute value).
-#: With ``relative = true`` (the default) a drawn value is a factor of the nominal.
+#: With ``relative = true`` (the default) a drawn value multiplies the scenario's own value
+#: (its truth plant's: the paper scenario's payload is already 1.5 x nominal).
 PARAMETERS: dict[str, tuple[str, str]] = {
     "payload_mass": ("mass of the truth payload", "kg"),
     "payload_inertia": ("inertia of the truth payload", "kg m^2"),
@@ -305,7 +306,9 @@ def _spec_from_text(text: str, source: str, base_dir: str | None) -> tuple[Sweep
     return spec, spec.scenario.build()
 
 
-def run_case(text: str, source: str, base_dir: str | None, case_id: int) -> list[dict[str, Any]]:
+def run_case(
+    text: str, source: str, base_dir: str | None, case_id: int, scenario_sha256: str | None = None
+) -> list[dict[str, Any]]:
     """Every column of one case: rows of (case_id, column, status, error, duration_s, params, metrics).
 
     Pure: the same arguments give the same rows (but ``duration_s``), in any process.
@@ -316,6 +319,14 @@ def run_case(text: str, source: str, base_dir: str | None, case_id: int) -> list
     from .study import _signals, metrics
 
     spec, base = _spec_from_text(text, source, base_dir)
+    if scenario_sha256 and spec.scenario.sha256 != scenario_sha256:
+        # a worker that reads another scenario file than the sweep began with (edited meanwhile,
+        # or another machine's copy) would store other physics under this sweep's name
+        raise ConfigError(
+            f"{spec.scenario.source} differs from the scenario the sweep began with "
+            f"(sha256 {spec.scenario.sha256[:12]} != {scenario_sha256[:12]}); "
+            "restore it, or start a new sweep"
+        )
     values = case_values(spec, case_id)
     rows = []
     try:
@@ -370,8 +381,9 @@ class ResultsStore:
     """The SQLite file of a sweep: its file and hash in ``meta``, one row per (case, column) in ``results``.
 
     Each case's rows are written in one transaction (all its columns or
-    none), with INSERT OR IGNORE on the (case_id, column) key: nothing is
-    ever duplicated, and a case either is stored whole or not at all.
+    none), keyed on (case_id, column): nothing is ever duplicated, a case is
+    stored whole or not at all, and a case re-run after an error replaces
+    its error rows.
     """
 
     def __init__(self, path: str | Path, spec: SweepSpec | None = None) -> None:
@@ -412,15 +424,22 @@ class ResultsStore:
                     self.db.executemany("INSERT INTO meta VALUES (?, ?)", list(self.meta.items()))
 
     def done_cases(self, columns: Sequence[str]) -> set[int]:
-        """Case ids with a row for every one of ``columns``."""
-        q = "SELECT case_id FROM results GROUP BY case_id HAVING COUNT(DISTINCT column) >= ?"
+        """Case ids with a row for every one of ``columns`` and no ``error`` row (those are re-run).
+
+        A diverged column is a result and counts as done; an error (an exception, a
+        worker killed again and again) may be the machine's fault and is tried again.
+        """
+        q = (
+            "SELECT case_id FROM results GROUP BY case_id "
+            "HAVING COUNT(DISTINCT column) >= ? AND SUM(status = 'error') = 0"
+        )
         return {int(r[0]) for r in self.db.execute(q, (len(columns),))}
 
     def write_case(self, rows: Iterable[dict[str, Any]]) -> None:
         keys = ["case_id", "column", "status", "error", "duration_s", "params", "metrics", "hub_rmse_max_deg"]
         with self.db:  # one transaction per case
             self.db.executemany(
-                f"INSERT OR IGNORE INTO results ({', '.join(keys)}) VALUES ({', '.join('?' * len(keys))})",
+                f"INSERT OR REPLACE INTO results ({', '.join(keys)}) VALUES ({', '.join('?' * len(keys))})",
                 [tuple(r[k] for k in keys) for r in rows],
             )
 
@@ -461,6 +480,7 @@ def run_sweep(
     bar = _progress(spec.cases, len(done), progress)
     base_dir = str(Path(spec.source).parent) if spec.source else None
     args = (spec.text, spec.source, base_dir)
+    sha = spec.scenario.sha256
     ran = 0
 
     def finished(rows: list[dict[str, Any]]) -> None:
@@ -473,9 +493,9 @@ def run_sweep(
 
     try:
         if scheduler:
-            _run_dask(scheduler, args, todo, finished)
+            _run_dask(scheduler, args, sha, todo, finished)
         else:
-            _run_local(workers, args, todo, finished, store, spec)
+            _run_local(workers, args, sha, todo, finished, store, spec)
     finally:
         bar.close()
     return {"cases": spec.cases, "skipped": len(done), "ran": ran}
@@ -484,6 +504,7 @@ def run_sweep(
 def _run_local(
     workers: int | None,
     args: tuple[str, str, str | None],
+    sha: str,
     todo: list[int],
     finished: Callable[[list[dict[str, Any]]], None],
     store: ResultsStore,
@@ -494,15 +515,15 @@ def _run_local(
     from concurrent.futures.process import BrokenProcessPool
     from multiprocessing import get_context
 
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers {workers}: must be >= 1")
     n = workers or os.cpu_count() or 1
-    if n < 1:
-        raise ConfigError(f"--workers {n}: must be >= 1")
     remaining = list(todo)
     restarts = 0
     while remaining:
         ex = ProcessPoolExecutor(n, mp_context=get_context("spawn"), initializer=_ignore_sigint)
         try:
-            futs = {ex.submit(run_case, *args, c): c for c in remaining}
+            futs = {ex.submit(run_case, *args, c, sha): c for c in remaining}
             for f in as_completed(futs):
                 finished(f.result())
             remaining = []
@@ -537,6 +558,7 @@ def _ignore_sigint() -> None:
 def _run_dask(
     scheduler: str,
     args: tuple[str, str, str | None],
+    sha: str,
     todo: list[int],
     finished: Callable[[list[dict[str, Any]]], None],
 ) -> None:
@@ -551,7 +573,9 @@ def _run_dask(
         raise ConfigError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
     try:
         tag = hashlib.sha256(args[0].encode()).hexdigest()[:12]
-        futs = [client.submit(run_case, *args, c, key=f"flexarm-case-{tag}-{c}", pure=False) for c in todo]
+        futs = [
+            client.submit(run_case, *args, c, sha, key=f"flexarm-case-{tag}-{c}", pure=False) for c in todo
+        ]
         case_of = {f.key: c for f, c in zip(futs, todo)}
         for f in as_completed(futs):
             try:
@@ -589,10 +613,12 @@ def report(store: ResultsStore, out_dir: str | Path, worst: int = 10) -> dict[st
         raise ConfigError(f"{store.path}: no results yet")
     columns = json.loads(store.meta.get("columns", "[]")) or sorted({r["column"] for r in rows})
     by_col: dict[str, list[dict[str, Any]]] = {c: [r for r in rows if r["column"] == c] for c in columns}
+    ok_rows = [r for r in rows if r["status"] == "ok"]
+    n_links = len(json.loads(ok_rows[0]["metrics"])["hub_angle_rmse_deg"]) if ok_rows else 1
     table = []
     for c, rs in by_col.items():
         ok = [json.loads(r["metrics"])["hub_angle_rmse_deg"] for r in rs if r["status"] == "ok"]
-        a = np.array(ok) if ok else np.zeros((0, 2))
+        a = np.array(ok) if ok else np.zeros((0, n_links))
         entry: dict[str, Any] = {
             "column": c,
             "cases": len(rs),
@@ -648,8 +674,8 @@ def report(store: ResultsStore, out_dir: str | Path, worst: int = 10) -> dict[st
         ["case_id", "column", "status", "hub_rmse_max_deg", "error", "params", "rerun"],
     )
     figs = []
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5), sharey=True)
-    for j, ax in enumerate(axes):
+    fig, axes = plt.subplots(1, n_links, figsize=(5.5 * n_links, 4.5), sharey=True, squeeze=False)
+    for j, ax in enumerate(axes[0]):
         data = [
             [json.loads(r["metrics"])["hub_angle_rmse_deg"][j] for r in by_col[c] if r["status"] == "ok"]
             for c in columns

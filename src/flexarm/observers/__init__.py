@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import unknown_choice
+from ..errors import ConfigError, unknown_choice
 from .composite import CompositeController
 from .eso import ESO
 from .smo import SMO, paper_gains
@@ -89,7 +89,12 @@ def build_observer(
     for key in opts:
         if key not in valid:
             raise unknown_choice(f"{where} option of {kind!r}:", key, valid)
-    return REGISTRY[kind](P0, dt, **opts)
+    try:
+        return REGISTRY[kind](P0, dt, **opts)
+    except ConfigError as exc:  # name the table the option came from
+        raise ConfigError(f"{where}: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where} ({kind}): {exc}") from None
 
 
 __all__ = [

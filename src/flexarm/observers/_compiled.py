@@ -106,13 +106,15 @@ def observer_step(kind, par, st, theta, theta_dot, tau, dh, aux):
 
 
 @njit(cache=True, error_model="numpy")
-def run_composite(d, inp, Dc, kind, par, st0, ws, out, E):
+def run_composite(d, inp, Dc, ctrl_ktg, ctrl_lim, kind, par, st0, ws, out, E):
     """The closed loop under u = Dc [y; r] - d_hat / Ktg (paper eq. 22), observer compiled.
 
     Sample k: measure y_k; the observer steps on the hub angles, their
     filtered rates and the torque the controller applied over the previous
     sample (its own saturated command times Ktg); u_k = Dc [y_k; r_k] -
-    d_hat_k / Ktg. Otherwise as :func:`flexarm._simkernel.run_lti`.
+    d_hat_k / Ktg, with the controller's own Ktg and limit (``ctrl_ktg``, ``ctrl_lim``,
+    what it believes of the drives; the plant's are in ``inp``). Otherwise as
+    :func:`flexarm._simkernel.run_lti`.
     Returns (status, sample index reached, rhs evaluations).
     """
     x0, n_samples, substeps, Ts, ktg, ilim, fric = (
@@ -156,8 +158,8 @@ def run_composite(d, inp, Dc, kind, par, st0, ws, out, E):
             s = 0.0
             for j in range(ny + N):
                 s += Dc[i, j] * yr[j]
-            U[k, i] = s - dh[i] / ktg[i]
-            tau_c[i] = ktg[i] * min(max(U[k, i], -ilim[i]), ilim[i])
+            U[k, i] = s - dh[i] / ctrl_ktg[i]
+            tau_c[i] = ctrl_ktg[i] * min(max(U[k, i], -ctrl_lim[i]), ctrl_lim[i])
             E[k, i] = dh[i]
             E[k, N + i] = aux[i]
         for i in range(N):

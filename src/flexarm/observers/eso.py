@@ -20,6 +20,7 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConfigError
+from ._checks import per_joint, scalar
 
 FloatArray = NDArray[np.float64]
 
@@ -52,18 +53,25 @@ class ESO:
         P0 = np.atleast_1d(np.asarray(self.P0, dtype=float))
         if np.any(P0 <= 0) or not np.all(np.isfinite(P0)):
             raise ConfigError(f"ESO.P0 = {P0.tolist()}: must be finite and > 0 (kg m^2)")
-        if not self.dt > 0:
-            raise ConfigError(f"ESO.dt = {self.dt}: must be > 0 (s)")
+        scalar("ESO.dt", self.dt)
         N = P0.size
         if self.betas is None:
-            w0 = np.broadcast_to(np.asarray(self.bandwidth, dtype=float), (N,))
-            if np.any(w0 <= 0):
-                raise ConfigError(f"ESO.bandwidth = {w0.tolist()}: must be > 0 (rad/s)")
+            w0 = per_joint("ESO.bandwidth", self.bandwidth, N)
             b = np.array([3 * w0, 3 * w0**2, w0**3])
         else:
-            b = np.asarray(self.betas, dtype=float).reshape(3, -1) * np.ones((1, N))
-            if b.shape != (3, N) or np.any(b <= 0):
-                raise ConfigError(f"ESO.betas: shape {b.shape}, need (3, {N}) positive gains")
+            try:
+                b = np.asarray(self.betas, dtype=float)
+            except (TypeError, ValueError):
+                raise ConfigError(f"ESO.betas = {self.betas!r}: must be numbers, 3 rows of {N}") from None
+            if b.ndim == 1 and b.size == 3:
+                b = b[:, None]
+            if b.ndim != 2 or b.shape[0] != 3 or b.shape[1] not in (1, N):
+                raise ConfigError(
+                    f"ESO.betas: shape {b.shape}; need 3 rows (beta1, beta2, beta3) of 1 or {N}"
+                )
+            b = b * np.ones((1, N))
+            if np.any(b <= 0) or not np.all(np.isfinite(b)):
+                raise ConfigError(f"ESO.betas = {b.tolist()}: must be finite and > 0")
         object.__setattr__(self, "P0", P0)
         object.__setattr__(self, "betas", b)
         # exact discretisation of each joint's observer: state z (3), inputs [theta, tau]

@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConfigError
+from ._checks import count, per_joint, scalar
 
 FloatArray = NDArray[np.float64]
 
@@ -88,23 +89,18 @@ class SMO:
         N = P0.size
         if np.any(P0 <= 0):
             raise ConfigError(f"SMO.P0 = {P0.tolist()}: must be > 0 (kg m^2)")
-        if not 0 < self.p < 1:
+        p = scalar("SMO.p", self.p)
+        if not 0 < p < 1:
             raise ConfigError(f"SMO.p = {self.p}: must be in (0, 1) (the paper's d1/d2 with d1 < d2)")
-        if not self.dt > 0 or self.substeps < 1:
-            raise ConfigError(
-                f"SMO.dt = {self.dt}, substeps = {self.substeps}: need dt > 0 and substeps >= 1"
-            )
-        if not self.bandwidth > 0:
-            raise ConfigError(f"SMO.bandwidth = {self.bandwidth}: must be > 0 (rad/s)")
+        scalar("SMO.dt", self.dt)
+        count("SMO.substeps", self.substeps)
+        scalar("SMO.bandwidth", self.bandwidth)
+        scalar("SMO.filter_time", self.filter_time, allow_zero=True)
+        scalar("SMO.boundary_layer", self.boundary_layer, allow_zero=True)
         if self.K is None:
             object.__setattr__(self, "K", P0 * self.bandwidth)
         for nm in ("a1", "a2", "K"):
-            v = np.broadcast_to(np.asarray(getattr(self, nm), dtype=float), (N,)).copy()
-            if np.any(v <= 0) or not np.all(np.isfinite(v)):
-                raise ConfigError(f"SMO.{nm} = {v.tolist()}: must be finite and > 0")
-            object.__setattr__(self, nm, v)
-        if self.filter_time < 0 or self.boundary_layer < 0:
-            raise ConfigError("SMO.filter_time and SMO.boundary_layer must be >= 0")
+            object.__setattr__(self, nm, per_joint(f"SMO.{nm}", getattr(self, nm), N))
         object.__setattr__(self, "P0", P0)
 
     def finite_time_bound(self, S0: ArrayLike) -> float:

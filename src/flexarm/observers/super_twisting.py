@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConfigError
+from ._checks import count, per_joint, scalar
 
 FloatArray = NDArray[np.float64]
 
@@ -55,11 +56,15 @@ class SuperTwistingObserver:
         P0 = np.atleast_1d(np.asarray(self.P0, dtype=float))
         if np.any(P0 <= 0):
             raise ConfigError(f"SuperTwistingObserver.P0 = {P0.tolist()}: must be > 0 (kg m^2)")
-        L = np.broadcast_to(np.asarray(self.L, dtype=float), P0.shape).copy()
-        if np.any(L <= 0):
-            raise ConfigError(f"SuperTwistingObserver.L = {L.tolist()}: must be > 0 (rad/s^3)")
-        if not self.dt > 0 or self.substeps < 1:
-            raise ConfigError("SuperTwistingObserver: need dt > 0 and substeps >= 1")
+        L = per_joint("SuperTwistingObserver.L", self.L, P0.size)
+        scalar("SuperTwistingObserver.dt", self.dt)
+        count("SuperTwistingObserver.substeps", self.substeps)
+        g = self.gains
+        if not isinstance(g, (list, tuple)) or len(g) != 3:
+            raise ConfigError(f"SuperTwistingObserver.gains = {g!r}: give 3 numbers (l0, l1, l2)")
+        object.__setattr__(
+            self, "gains", tuple(scalar(f"SuperTwistingObserver.gains[{i}]", x) for i, x in enumerate(g))
+        )
         object.__setattr__(self, "P0", P0)
         object.__setattr__(self, "L", L)
 
