@@ -324,3 +324,37 @@ def test_error_rows_are_retried_on_resume_but_diverged_ones_are_kept(tmp_path):
     assert store.done_cases(spec.columns) == {0, 1, 2}
     assert len(store.rows()) == 6
     store.close()
+
+
+def test_sweep_killed_outright_leaves_no_orphans_and_resumes(tmp_path, procs):
+    # kill -9 of the sweep itself (a crash): its workers exit, and a re-run completes every case once
+    sweep, db = _write(tmp_path, cases=40), tmp_path / "r.sqlite"
+    proc = _cli(sweep, db, "--workers", "2")
+    procs.append(proc)
+    _wait_for(db, 3, proc)
+    workers = _children(proc.pid)
+    assert workers
+    proc.kill()
+    proc.wait()
+    deadline = time.time() + 10
+    while (
+        any(Path(f"/proc/{w}").exists() and "Z" not in _state(w) for w in workers) and time.time() < deadline
+    ):
+        time.sleep(0.1)
+    assert not [w for w in workers if Path(f"/proc/{w}").exists() and "Z" not in _state(w)], (
+        "orphaned workers"
+    )
+    before = {(r[0], r[1]) for r in _rows(db)}
+    proc = _cli(sweep, db, "--workers", "2")
+    procs.append(proc)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    keys = [(r[0], r[1]) for r in _rows(db)]
+    assert len(keys) == len(set(keys)) == 40 * 2 and before <= set(keys)
+
+
+def _state(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return "Z"

@@ -521,7 +521,7 @@ def _run_local(
     remaining = list(todo)
     restarts = 0
     while remaining:
-        ex = ProcessPoolExecutor(n, mp_context=get_context("spawn"), initializer=_ignore_sigint)
+        ex = ProcessPoolExecutor(n, mp_context=get_context("spawn"), initializer=_worker_init)
         try:
             futs = {ex.submit(run_case, *args, c, sha): c for c in remaining}
             for f in as_completed(futs):
@@ -548,11 +548,23 @@ def _run_local(
             remaining = left
 
 
-def _ignore_sigint() -> None:
-    """Worker initializer: Ctrl-C is the parent's to handle (it stores what finished and stops)."""
+def _worker_init() -> None:
+    """Worker initializer: Ctrl-C is the parent's to handle (it stores what finished and stops),
+    and a worker whose parent died (killed with SIGKILL, so that nothing could stop its pool)
+    exits instead of lingering as an orphan."""
+    import os
     import signal
+    import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="flexarm-parent-watch").start()
 
 
 def _run_dask(
