@@ -94,13 +94,13 @@ def test_dask_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path):
     distributed = pytest.importorskip("distributed")
     spec = parse_sweep(SWEEP.format(cases=12), str(tmp_path / "sweep.toml"))
     store = ResultsStore(tmp_path / "r.sqlite", spec)
-    with (
-        distributed.LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-        ) as cluster,
-        distributed.Client(cluster) as client,
-    ):
-        pids = list(client.run(os.getpid).values())
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        # the worker processes' pids from their nannies (a second Client in this process would
+        # share the event loop with the sweep's own and trip over it)
+        pids = [nanny.pid for nanny in cluster.workers.values()]
+        assert all(pids)
         killed = []
 
         def kill_one(case_id):
