@@ -2,8 +2,9 @@
 
 One call runs a whole simulation with no Python in between. The controller
 here is any discrete LTI system on [measurement; reference] (state feedback,
-filters, ...); other controllers run through :func:`advance`, one sample at a
-time, from Python.
+filters, ...), optionally composed with a compiled disturbance observer (the
+paper's eq. 22, :mod:`flexarm.observers._compiled`); other controllers run
+through :func:`advance`, one sample at a time, from Python.
 
 State passed to the plant right-hand side is x = [q; q'] (2n,), extended in
 the integrator by two energy accumulators (J): the work done on the joints by
@@ -22,6 +23,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from ._kernels import accelerations
+from .observers._compiled import observer_step
 
 OK = 0
 DIVERGED = 1
@@ -177,12 +179,20 @@ def diverged(x, n, N, limits):
 
 
 @njit(cache=True, error_model="numpy")
-def run_lti(d, inp, Ac, Bc, Cc, Dc, xc0, ws, out):
-    """The whole closed loop under a discrete LTI controller.
+def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, kind, par, st0, ctrl_ktg, ctrl_lim, ws, out, E):
+    """The whole closed loop under a discrete LTI controller, with or without a compiled observer.
 
     Sample k at t_k = k Ts: measure y_k, u_k = Cc xc + Dc [y_k; r_k],
-    xc <- Ac xc + Bc [y_k; r_k]; the applied current is u_k (or u_{k-1} with
-    ``delay``), saturated at ``ilim``, held over [t_k, t_{k+1}).
+    xc <- Ac xc + Bc [y_k; r_k]. With an observer (``kind`` > 0, see
+    :mod:`flexarm.observers._compiled`; its parameters ``par`` and initial
+    state ``st0``), the composite law of the paper's eq. 22: the observer
+    steps on the hub angles, their filtered rates and the torque the
+    controller applied over the previous sample (its own saturated command
+    times its own Ktg, ``ctrl_ktg`` and ``ctrl_lim``: what it believes of the
+    drives), and u_k -= d_hat_k / Ktg; ``E`` (K+1, 2N) records d_hat and the
+    observer's auxiliary signal. ``kind`` = 0: no observer, ``E`` unused.
+    The applied current is u_k (or u_{k-1} with ``delay``), saturated at the
+    plant's ``ilim``, held over [t_k, t_{k+1}).
 
     Returns (status, sample index reached, rhs evaluations).
     """
@@ -209,6 +219,12 @@ def run_lti(d, inp, Ac, Bc, Cc, Dc, xc0, ws, out):
     xc = xc0.copy()
     xcn = np.zeros_like(xc)
     yr = np.zeros(ny + N)
+    st = st0.copy()
+    th = np.zeros(N)
+    thd = np.zeros(N)
+    tau_c = np.zeros(N)  # the torque the controller believes it applied (N m)
+    dh = np.zeros(N)
+    aux = np.zeros(N)
     u_prev = np.zeros(N)
     tau_m = np.zeros(N)
     nfev = 0
@@ -217,12 +233,22 @@ def run_lti(d, inp, Ac, Bc, Cc, Dc, xc0, ws, out):
         measure(x, n, N, gauge_rows, enc_res, noise[k], vb, va, ws.zf, k == 0, yr[:ny])
         for i in range(N):
             yr[ny + i] = ref[k, i]
+        if kind > 0:
+            for i in range(N):
+                th[i] = yr[4 * i]
+                thd[i] = yr[4 * i + 2]
+            observer_step(kind, par, st, th, thd, tau_c, dh, aux)
         for i in range(N):
             s = 0.0
             for j in range(xc.shape[0]):
                 s += Cc[i, j] * xc[j]
             for j in range(ny + N):
                 s += Dc[i, j] * yr[j]
+            if kind > 0:
+                s -= dh[i] / ctrl_ktg[i]
+                tau_c[i] = ctrl_ktg[i] * min(max(s, -ctrl_lim[i]), ctrl_lim[i])
+                E[k, i] = dh[i]
+                E[k, N + i] = aux[i]
             U[k, i] = s
         for j in range(xc.shape[0]):
             s = 0.0

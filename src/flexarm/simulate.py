@@ -500,16 +500,45 @@ def simulate(plant: ArmModel | Arm, **kwargs: Any) -> SimulationResult:
     kdata = _compiled_observer(controller) if observer is None else None
     if isinstance(controller, LinearController) and observer is None:
         c = controller
-        status, k_end, nfev = _simkernel.run_lti(
-            model.data, inp, c.Ac, c.Bc, c.Cc, c.Dc, c.initial_state(), ws, out
+        none = np.zeros((1, N))
+        status, k_end, nfev = _simkernel.run_loop(
+            model.data,
+            inp,
+            c.Ac,
+            c.Bc,
+            c.Cc,
+            c.Dc,
+            c.initial_state(),
+            0,
+            none,
+            none,
+            ktg,
+            ilim,
+            ws,
+            out,
+            np.zeros((0, 0)),
         )
     elif kdata is not None:
         from .observers import _compiled
 
-        Dc, cktg, clim, kind, par, st0 = kdata
+        sfc, cktg, clim, kind, par, st0 = kdata
         E = np.zeros((K + 1, 2 * N))
-        status, k_end, nfev = _compiled.run_composite(
-            model.data, inp, Dc, cktg, clim, kind, par, st0, ws, out, E
+        status, k_end, nfev = _simkernel.run_loop(
+            model.data,
+            inp,
+            sfc.Ac,
+            sfc.Bc,
+            sfc.Cc,
+            sfc.Dc,
+            sfc.initial_state(),
+            kind,
+            par,
+            st0,
+            cktg,
+            clim,
+            ws,
+            out,
+            E,
         )
         estimates["d_hat"] = E[:, :N]
         estimates[_compiled.AUX_NAMES[kind]] = E[:, N:]
@@ -564,8 +593,8 @@ def simulate(plant: ArmModel | Arm, **kwargs: Any) -> SimulationResult:
 
 def _compiled_observer(
     controller: Any,
-) -> tuple[FloatArray, FloatArray, FloatArray, int, FloatArray, FloatArray] | None:
-    """(SFC Dc, its Ktg, its current limit, observer kind, parameters, state), if it runs compiled."""
+) -> tuple[LinearController, FloatArray, FloatArray, int, FloatArray, FloatArray] | None:
+    """(its SFC, its Ktg, its current limit, observer kind, parameters, state), if it runs compiled."""
     from .observers import CompositeController
     from .observers._compiled import kernel_data_or_none
 
@@ -574,7 +603,7 @@ def _compiled_observer(
     kd = kernel_data_or_none(controller.observer)
     if kd is None:
         return None
-    return (controller.sfc.Dc, controller.ktg, controller.limit, *kd)
+    return (controller.sfc, controller.ktg, controller.limit, *kd)
 
 
 def _vec(name: str, v: ArrayLike | None, n: int) -> FloatArray:
@@ -597,7 +626,7 @@ def _run_python(
     out: _simkernel.LoopOutputs,
     estimates: dict[str, FloatArray],
 ) -> tuple[int, int, int]:
-    """The same loop as ``_simkernel.run_lti`` with the controller (and observer) in Python."""
+    """The same loop as ``_simkernel.run_loop`` with the controller (and observer) in Python."""
     N, n = model.n_links, model.n_coordinates
     K, substeps, Ts, delay, ilim, ktg = inp.n_samples, inp.substeps, inp.Ts, inp.delay, inp.ilim, inp.ktg
     X, Y, U, I_app, TAU, W = out

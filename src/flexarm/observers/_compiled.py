@@ -1,4 +1,4 @@
-"""The composite loop (SFC + observer, paper eq. 22) compiled: the observers' steps in numba.
+"""The observers' steps in numba, for the compiled closed loop (:func:`flexarm._simkernel.run_loop`).
 
 Each observer's ``step`` in Python (:mod:`.eso`, :mod:`.smo`,
 :mod:`.super_twisting`) is the reference; the compiled steps here compute
@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-
-from .._simkernel import DIVERGED, OK, advance, diverged, measure
 
 ESO_KIND = 1
 SMO_KIND = 2
@@ -105,83 +103,6 @@ def observer_step(kind, par, st, theta, theta_dot, tau, dh, aux):
         aux[i] = b
 
 
-@njit(cache=True, error_model="numpy")
-def run_composite(d, inp, Dc, ctrl_ktg, ctrl_lim, kind, par, st0, ws, out, E):
-    """The closed loop under u = Dc [y; r] - d_hat / Ktg (paper eq. 22), observer compiled.
-
-    Sample k: measure y_k; the observer steps on the hub angles, their
-    filtered rates and the torque the controller applied over the previous
-    sample (its own saturated command times Ktg); u_k = Dc [y_k; r_k] -
-    d_hat_k / Ktg, with the controller's own Ktg and limit (``ctrl_ktg``, ``ctrl_lim``,
-    what it believes of the drives; the plant's are in ``inp``). Otherwise as
-    :func:`flexarm._simkernel.run_lti`.
-    Returns (status, sample index reached, rhs evaluations).
-    """
-    x0, n_samples, substeps, Ts, ktg, ilim, fric = (
-        inp.x0,
-        inp.n_samples,
-        inp.substeps,
-        inp.Ts,
-        inp.ktg,
-        inp.ilim,
-        inp.fric,
-    )
-    gauge_rows, enc_res, noise, vb, va = inp.gauge_rows, inp.enc_res, inp.noise, inp.vb, inp.va
-    ref, dist, delay, limits = inp.ref, inp.dist, inp.delay, inp.limits
-    X, Y, U, I_app, TAU, W = out.X, out.Y, out.U, out.I_app, out.TAU, out.W
-    N = ktg.shape[0]
-    n = (x0.shape[0]) // 2
-    ny = 4 * N
-    x = ws.x
-    x[: 2 * n] = x0
-    x[2 * n] = 0.0
-    x[2 * n + 1] = 0.0
-    st = st0.copy()
-    yr = np.zeros(ny + N)
-    th = np.zeros(N)
-    thd = np.zeros(N)
-    tau_c = np.zeros(N)  # the torque the controller believes it applied (N m)
-    dh = np.zeros(N)
-    aux = np.zeros(N)
-    u_prev = np.zeros(N)
-    tau_m = np.zeros(N)
-    nfev = 0
-    h = Ts / substeps
-    for k in range(n_samples + 1):
-        measure(x, n, N, gauge_rows, enc_res, noise[k], vb, va, ws.zf, k == 0, yr[:ny])
-        for i in range(N):
-            yr[ny + i] = ref[k, i]
-            th[i] = yr[4 * i]
-            thd[i] = yr[4 * i + 2]
-        observer_step(kind, par, st, th, thd, tau_c, dh, aux)
-        for i in range(N):
-            s = 0.0
-            for j in range(ny + N):
-                s += Dc[i, j] * yr[j]
-            U[k, i] = s - dh[i] / ctrl_ktg[i]
-            tau_c[i] = ctrl_ktg[i] * min(max(U[k, i], -ctrl_lim[i]), ctrl_lim[i])
-            E[k, i] = dh[i]
-            E[k, N + i] = aux[i]
-        for i in range(N):
-            u = u_prev[i] if (delay and k > 0) else (0.0 if delay else U[k, i])
-            if delay:
-                u_prev[i] = U[k, i]
-            u = min(max(u, -ilim[i]), ilim[i])
-            I_app[k, i] = u
-            tau_m[i] = ktg[i] * u
-            TAU[k, i] = tau_m[i]
-        X[k] = x[: 2 * n]
-        Y[k] = yr[:ny]
-        W[k, 0] = x[2 * n]
-        W[k, 1] = x[2 * n + 1]
-        if k == n_samples:
-            break
-        nfev += advance(d, x, tau_m, dist[k], h, substeps, fric, ws)
-        if diverged(x, n, N, limits):
-            return DIVERGED, k + 1, nfev
-    return OK, n_samples, nfev
-
-
 def kernel_data_or_none(observer: object) -> tuple[int, np.ndarray, np.ndarray] | None:
     """(kind, par, state) of an observer the compiled loop knows, or None."""
     fn = getattr(observer, "kernel_data", None)
@@ -198,5 +119,4 @@ __all__ = [
     "STO_KIND",
     "kernel_data_or_none",
     "observer_step",
-    "run_composite",
 ]
