@@ -145,6 +145,11 @@ def _wait_for(db: Path, n: int, proc: subprocess.Popen, timeout: float = 120) ->
         time.sleep(0.05)
 
 
+def _stat(pid: int) -> list[str]:
+    """The fields of /proc/PID/stat after the command name (state first, then the parent pid)."""
+    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+
+
 def _children(pid: int) -> list[int]:
     """The pool's worker processes of ``pid`` (from /proc: full command lines, no ps formatting)."""
     out = []
@@ -152,7 +157,7 @@ def _children(pid: int) -> list[int]:
         if not d.name.isdigit():
             continue
         try:
-            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            ppid = int(_stat(int(d.name))[1])
             cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
         except (OSError, IndexError, ValueError):
             continue
@@ -355,6 +360,6 @@ def test_sweep_killed_outright_leaves_no_orphans_and_resumes(tmp_path, procs):
 
 def _state(pid: int) -> str:
     try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        return _stat(pid)[0]
     except OSError:
         return "Z"

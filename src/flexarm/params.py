@@ -31,7 +31,6 @@ the value and what is allowed.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
@@ -423,15 +422,7 @@ def load_arm(path: str | Path) -> Arm:
         If the file is missing, is not valid TOML (with line and column), or
         holds an unknown key or a bad value.
     """
+    from ._io import parse_toml, read_text
+
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
-    return arm_from_dict(data, source=str(path))
+    return arm_from_dict(parse_toml(read_text(path), str(path)), source=str(path))

@@ -98,8 +98,6 @@ def html_report(title: str, sections: Sequence[Section], subtitle: str = "") -> 
 
 def write_report(path: str | Path, title: str, sections: Sequence[Section], subtitle: str = "") -> Path:
     """Write :func:`html_report` to ``path`` atomically."""
-    p = Path(path)
-    tmp = p.with_name(p.name + ".part")
-    tmp.write_text(html_report(title, sections, subtitle), encoding="utf-8")
-    tmp.replace(p)
-    return p
+    from ._io import write_text
+
+    return write_text(path, html_report(title, sections, subtitle))

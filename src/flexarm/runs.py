@@ -21,29 +21,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._io import save_figure, writable_dir, write_text
 from .errors import ConfigError
 from .model import ArmModel
 from .params import arm_from_dict
 from .scenario import load_scenario
 from .simulate import SimulationResult
-from .study import StudyResult, _json_default, _save_fig, _versions, column_table, run_study
+from .study import StudyResult, _json_default, _versions, column_table, failed_sections, run_study
 
 __all__ = ["animate", "arm_points", "init", "simulate_scenario"]
 
 FloatArray = NDArray[np.float64]
-
-
-def writable_dir(out: str | Path, flag: str = "--out") -> Path:
-    """``out`` created if needed and checked writable, or a one-line ConfigError."""
-    p = Path(out)
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-        probe = p / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise ConfigError(f"{flag} {p}: cannot write there ({exc.strerror})") from None
-    return p
 
 
 def init(out_dir: str | Path, *, force: bool = False) -> Path:
@@ -58,10 +46,7 @@ def init(out_dir: str | Path, *, force: bool = False) -> Path:
         "# Run it: flexarm simulate scenario.toml --out run/   (every key: docs/scenario-reference.md,\n"
         "# or python -m flexarm.scenario). Observer kinds: eso, smo, super-twisting.\n#\n"
     )
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(head + text)
-    tmp.replace(path)
-    return path
+    return write_text(path, head + text)
 
 
 def _plots(study: StudyResult, out: Path) -> list[str]:
@@ -114,7 +99,7 @@ def _plots(study: StudyResult, out: Path) -> list[str]:
         axes[0, 0].set_title(title)
         axes[0, 0].legend(fontsize=8, ncol=3)
         axes[-1, 0].set_xlabel("time (s)")
-        _save_fig(fig, out / fname)
+        save_figure(fig, out / fname)
         names.append(fname)
     return names
 
@@ -139,7 +124,7 @@ def simulate_scenario(
                 raise unknown_choice("controller column", c, setup.controllers)
     out = writable_dir(out_dir)
     t0 = time.perf_counter()
-    study = run_study(sc, columns=columns, progress=progress)
+    study = run_study(sc, columns=columns, progress=progress, setup=setup)
     files = []
     for c, run in study.runs.items():
         for ext in (".npz", ".mat", ".csv"):
@@ -152,9 +137,7 @@ def simulate_scenario(
         "versions": _versions(),
         "wall_time_s": time.perf_counter() - t0,
     }
-    tmp = out / "metrics.json.part"
-    tmp.write_text(json.dumps(metrics, indent=2, default=_json_default))
-    tmp.replace(out / "metrics.json")
+    write_text(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False, default=_json_default))
     figs = _plots(study, out)
     from .report import Section, write_report
 
@@ -163,16 +146,7 @@ def simulate_scenario(
         f"flexarm: scenario {sc.name!r}",
         [
             Section("Metrics per column and link", table=column_table(study)),
-            *(
-                [
-                    Section(
-                        "Columns that did not complete",
-                        table=[{"column": c, "why": m} for c, m in study.failed.items()],
-                    )
-                ]
-                if study.failed
-                else []
-            ),
+            *failed_sections(study),
             Section("Figures", figures=[(out / f, f.removesuffix(".png").replace("_", " ")) for f in figs]),
             Section(
                 "Files",

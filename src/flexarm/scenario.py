@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from importlib import resources
@@ -29,6 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._io import parse_toml, read_text
 from .control import LinearController, lqr, paper_sfc_gains, state_feedback
 from .errors import ConfigError, unknown_choice
 from .hardware import Drive, Sensors, quanser_drives, quanser_sensors
@@ -416,19 +416,10 @@ def load_scenario(name_or_path: str | Path = "paper") -> Scenario:
         path = Path(s)
         if path.suffix != ".toml" and not path.exists():
             raise unknown_choice("scenario", s, [*SCENARIOS, "<file>.toml"])
-        try:
-            text = path.read_text()
-        except FileNotFoundError:
-            raise ConfigError(f"{path}: no such file") from None
-        except OSError as exc:
-            raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+        text = read_text(path)
         source = str(path)
         base_dir = str(path.parent)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: invalid TOML: {exc}") from None
-    return _validated(data, source, text, base_dir)
+    return _validated(parse_toml(text, source), source, text, base_dir)
 
 
 def schema_reference() -> str:

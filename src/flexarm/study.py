@@ -25,7 +25,6 @@ measured rather than assumed.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import platform
@@ -38,6 +37,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._io import save_figure, writable_dir, write_csv, write_text
 from .errors import ConfigError, SimulationError
 from .model import ArmModel
 from .observers import SMO
@@ -256,10 +256,14 @@ def run_study(
     scenario: Scenario | str | Path = "paper",
     columns: Sequence[str] | None = None,
     progress: Callable[[str], None] | None = None,
+    setup: StudySetup | None = None,
 ) -> StudyResult:
-    """Simulate the chosen ``columns`` (default all) of a scenario and measure each run."""
+    """Simulate the chosen ``columns`` (default all) of a scenario and measure each run.
+
+    ``setup``: the scenario already built (:meth:`Scenario.build`), not to build it twice.
+    """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    setup = sc.build()
+    setup = setup or sc.build()
     cols = list(setup.controllers) if columns is None else list(columns)
     for c in cols:
         if c not in setup.controllers:
@@ -328,12 +332,6 @@ def calibrate_disturbance(
 # --- output ----------------------------------------------------------------------------------
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(text)
-    tmp.replace(path)
-
-
 def _fmt(v: Any) -> str:
     return "" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v))
 
@@ -346,16 +344,6 @@ def table_markdown(study: StudyResult) -> str:
     for r in rows:
         lines.append("| " + " | ".join(_fmt(r[c]) for c in cols) + " |")
     return "\n".join(lines) + "\n"
-
-
-def _save_fig(fig: Any, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    tmp = path.with_name(path.stem + ".part.png")
-    fig.tight_layout()
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
 
 
 def _fig3(path: Path) -> dict[str, Any]:
@@ -392,7 +380,7 @@ def _fig3(path: Path) -> dict[str, Any]:
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     fig.suptitle("Fig. 3: model against the measured Quanser rig (held-out 10-20 s, Quanser LQR)")
-    _save_fig(fig, path)
+    save_figure(fig, path)
     return {
         "record": Path(rec.source).name,
         "window_s": [float(rec.t[sl.start]), float(rec.t[sl.stop - 1])],
@@ -430,7 +418,7 @@ def _figures(study: StudyResult, out: Path) -> list[str]:
             ax.legend(fontsize=8, loc="upper right")
         np.atleast_1d(axes)[0].set_title(title)
         np.atleast_1d(axes)[-1].set_xlabel("time (s)")
-        _save_fig(fig, out / fname)
+        save_figure(fig, out / fname)
         names.append(fname)
 
     # Fig. 4: hub tracking, with the observers' estimates beside the true lumped disturbance
@@ -451,7 +439,7 @@ def _figures(study: StudyResult, out: Path) -> list[str]:
     for ax in (a1, a2):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, ncol=2)
-    _save_fig(fig, out / "fig4_hub_tracking.png")
+    save_figure(fig, out / "fig4_hub_tracking.png")
     names.append("fig4_hub_tracking.png")
     each(
         lambda ax, c, r: ax.plot(t, r.signals["tip_angle_acceleration"][:, j], lw=0.8, label=c),
@@ -501,16 +489,10 @@ def reproduce(
     import matplotlib
 
     matplotlib.use("Agg")
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise ConfigError(f"--out {out}: cannot write there ({exc.strerror})") from None
+    out = writable_dir(out_dir)
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    n_links = sc.build().plant.n_links  # every error in the file before any work
+    setup = sc.build()  # every error in the file before any work
+    n_links = setup.plant.n_links
     if n_links != 2:
         raise ConfigError(
             f"{sc.source}: {n_links} links; the paper's study (Table III, Figs. 3-7) is for 2 links; "
@@ -519,16 +501,10 @@ def reproduce(
     if progress:
         progress(f"scenario {sc.name!r} ({sc.source}, sha256 {sc.sha256[:12]}) -> {out}")
     t0 = time.perf_counter()
-    study = run_study(sc, progress=progress)
+    study = run_study(sc, progress=progress, setup=setup)
     rows = study.table()
-    tmp = out / "table3.csv.part"
-    with tmp.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: ("" if v is None else v) for k, v in r.items()})
-    tmp.replace(out / "table3.csv")
-    _write_atomic(out / "table3.md", table_markdown(study))
+    write_csv(out / "table3.csv", rows, list(rows[0]))
+    write_text(out / "table3.md", table_markdown(study))
     figs = _figures(study, out)
     validation = _fig3(out / "fig3_validation.png")
     setup = study.setup
@@ -556,7 +532,7 @@ def reproduce(
         "versions": _versions(),
         "wall_time_s": time.perf_counter() - t0,
     }
-    _write_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False, default=_json_default))
+    write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False, default=_json_default))
     _report(study, out, summary)
     return study
 
@@ -568,6 +544,19 @@ _CAPTIONS = {
     "fig6_deflection_error.png": "link-2 tip deflection (its reference is 0)",
     "fig7_acceleration_error.png": "link-2 tip acceleration error",
 }
+
+
+def failed_sections(study: StudyResult) -> list[Any]:
+    """A report section listing the columns that did not complete, if any."""
+    from .report import Section
+
+    if not study.failed:
+        return []
+    return [
+        Section(
+            "Columns that did not complete", table=[{"column": c, "why": m} for c, m in study.failed.items()]
+        )
+    ]
 
 
 def column_table(study: StudyResult) -> list[dict[str, Any]]:
@@ -610,16 +599,7 @@ def _report(study: StudyResult, out: Path, summary: dict[str, Any]) -> None:
             table=study.table(),
         ),
         Section("Effort, chattering, deflection and estimation, per column", table=column_table(study)),
-        *(
-            [
-                Section(
-                    "Columns that did not complete",
-                    table=[{"column": c, "why": m} for c, m in study.failed.items()],
-                )
-            ]
-            if study.failed
-            else []
-        ),
+        *failed_sections(study),
         Section(
             "Model against the rig (Fig. 3)",
             text=f"Held-out window {v['window_s'][0]:.1f}-{v['window_s'][1]:.1f} s of {v['record']}, "

@@ -38,7 +38,6 @@ import json
 import math
 import sqlite3
 import time
-import tomllib
 import traceback
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
@@ -47,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from ._io import parse_toml, read_text, save_figure, write_csv, write_text
 from .errors import ConfigError, SimulationError, unknown_choice
 from .model import ArmModel
 from .scenario import SCENARIOS, Scenario, StudySetup, load_scenario
@@ -160,10 +160,7 @@ def _check_vary(source: str, name: str, v: Any) -> dict[str, Any]:
 
 def parse_sweep(text: str, source: str = "sweep", base_dir: Path | None = None) -> SweepSpec:
     """Validate a sweep file's text (one-line :class:`ConfigError` for anything wrong)."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: invalid TOML: {exc}") from None
+    data = parse_toml(text, source)
     for sec in data:
         if sec not in ("sweep", "override", "vary"):
             raise unknown_choice(f"section in {source}:", sec, ["sweep", "override", "vary"])
@@ -217,13 +214,7 @@ def parse_sweep(text: str, source: str = "sweep", base_dir: Path | None = None) 
 def load_sweep(path: str | Path) -> SweepSpec:
     """Read and validate a sweep file."""
     p = Path(path)
-    try:
-        text = p.read_text()
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: no such file") from None
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read ({exc.strerror})") from None
-    return parse_sweep(text, str(p), p.parent)
+    return parse_sweep(read_text(p), str(p), p.parent)
 
 
 def case_values(spec: SweepSpec, case_id: int) -> dict[str, float]:
@@ -535,7 +526,8 @@ def _run_local(
             ex.shutdown(wait=False, cancel_futures=True)
             # a worker process died (killed, out of memory): what finished is stored;
             # start new workers for the cases not yet stored
-            left = [c for c in remaining if c not in store.done_cases(spec.columns)]
+            stored = store.done_cases(spec.columns)  # one query, not one per case
+            left = [c for c in remaining if c not in stored]
             if len(left) == len(remaining):
                 restarts += 1
             else:
@@ -611,8 +603,6 @@ def report(store: ResultsStore, out_dir: str | Path, worst: int = 10) -> dict[st
     Writes ``summary.csv``, ``summary.md``, ``worst_cases.csv``,
     ``hub_rmse_distribution.png`` and ``rmse_vs_<parameter>.png`` to ``out_dir``.
     """
-    import csv
-
     import matplotlib
 
     matplotlib.use("Agg")
@@ -643,14 +633,6 @@ def report(store: ResultsStore, out_dir: str | Path, worst: int = 10) -> dict[st
         table.append(entry)
     keys = list(dict.fromkeys(k for e in table for k in e))
 
-    def write_csv(path: Path, recs: list[dict[str, Any]], fields: list[str]) -> None:
-        tmp = path.with_name(path.name + ".part")
-        with tmp.open("w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=fields)
-            w.writeheader()
-            w.writerows(recs)
-        tmp.replace(path)
-
     write_csv(out / "summary.csv", table, keys)
     md = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     md += [
@@ -659,9 +641,7 @@ def report(store: ResultsStore, out_dir: str | Path, worst: int = 10) -> dict[st
         + " |"
         for e in table
     ]
-    tmp = out / "summary.md.part"
-    tmp.write_text("\n".join(md) + "\n")
-    tmp.replace(out / "summary.md")
+    write_text(out / "summary.md", "\n".join(md) + "\n")
     # the worst cases, with the command that re-runs each alone
     src = store.meta.get("source", "SWEEP.toml")
     ranked = sorted(
@@ -697,11 +677,7 @@ def report(store: ResultsStore, out_dir: str | Path, worst: int = 10) -> dict[st
         ax.set_ylabel("deg")
         ax.grid(alpha=0.3)
         ax.tick_params(axis="x", rotation=20)
-    fig.tight_layout()
-    tmpf = out / "hub_rmse_distribution.part.png"
-    fig.savefig(tmpf, dpi=110)
-    plt.close(fig)
-    tmpf.replace(out / "hub_rmse_distribution.png")
+    save_figure(fig, out / "hub_rmse_distribution.png")
     figs.append("hub_rmse_distribution.png")
     params = sorted({k for r in rows for k in json.loads(r["params"]) if k != "noise_seed"})
     for p in params:
@@ -720,10 +696,6 @@ def report(store: ResultsStore, out_dir: str | Path, worst: int = 10) -> dict[st
         ax.set_ylabel("hub RMSE, worse link (deg)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        tmpf = out / f"rmse_vs_{p}.part.png"
-        fig.savefig(tmpf, dpi=110)
-        plt.close(fig)
-        tmpf.replace(out / f"rmse_vs_{p}.png")
+        save_figure(fig, out / f"rmse_vs_{p}.png")
         figs.append(f"rmse_vs_{p}.png")
     return {"table": table, "worst": worst_rows, "figures": figs, "markdown": "\n".join(md)}
