@@ -121,3 +121,20 @@ def test_reproduce_unwritable_out_exit_2(tmp_path, capsys):
     assert main(["reproduce", "--out", str(blocker / "sub")]) == 2
     err = capsys.readouterr().err.strip()
     assert "cannot write there" in err and "\n" not in err
+
+
+@pytest.mark.parametrize("command", ["validate", "identify"])
+def test_rig_commands_refuse_an_unwritable_out_before_any_work(tmp_path, capsys, monkeypatch, command):
+    import flexarm.identify
+    import flexarm.validate
+
+    def never(*args, **kwargs):
+        raise AssertionError("the work started before --out was checked")
+
+    monkeypatch.setattr(flexarm.identify, "identify", never)
+    monkeypatch.setattr(flexarm.validate, "replay", never)
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main([command, "--out", str(blocker / "sub")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot write there" in err and err.count("\n") == 1

@@ -168,11 +168,11 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
+    from ._io import writable_dir, write_text
     from .identify import held_out, identify
     from .rig import load_record
 
+    out = writable_dir(args.out)  # before the fit: a typo in --out must not cost it
     record = load_record(args.data)
     arm, source = _arm_from_args(args)
     fit = (0.0, record.duration / 2)
@@ -201,16 +201,12 @@ def _cmd_identify(args: argparse.Namespace) -> int:
                 f"  link {j} ringing: rig {np.median(m):.3g} Hz, model {np.median(s):.3g} Hz "
                 f"({100 * (np.median(s) / np.median(m) - 1):+.1f} %)"
             )
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     doc = {
         **res.to_dict(),
         "arm": source,
         "held_out": {"window_s": list(judge), "before": before, "after": after},
     }
-    tmp = out / "identified.json.part"
-    tmp.write_text(json.dumps(doc, indent=2))
-    tmp.replace(out / "identified.json")
+    write_text(out / "identified.json", json.dumps(doc, indent=2))
     print(f"written: {out}/identified.json")
     return 0
 

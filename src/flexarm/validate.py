@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._io import save_figure, writable_dir, write_text
 from .hardware import Drive, Sensors, quanser_sensors
 from .model import ArmModel
 from .params import Arm
@@ -219,11 +220,7 @@ def _figure(record: RigRecord, result: SimulationResult, window: slice, path: Pa
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     fig.suptitle(title)
-    fig.tight_layout()
-    tmp = path.with_name(path.name + ".part.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
+    save_figure(fig, path)
 
 
 def validate(
@@ -235,14 +232,11 @@ def validate(
     drives: Sequence[Drive] | None = None,
 ) -> dict[str, Any]:
     """Replay, compare, and write ``summary.json`` and ``validation.png`` to ``out_dir``."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = writable_dir(out_dir)
     model = plant if isinstance(plant, ArmModel) else ArmModel(plant)
     sl = slice(0, record.t.size)
     res = replay(record, model, drives=drives, window=sl)
     summary = {"record": record.source, "arm": label, **compare(record, res, sl)}
     _figure(record, res, sl, out / "validation.png", f"{label} against {Path(record.source).name}")
-    tmp = out / "summary.json.part"
-    tmp.write_text(json.dumps(summary, indent=2))
-    tmp.replace(out / "summary.json")
+    write_text(out / "summary.json", json.dumps(summary, indent=2))
     return summary
