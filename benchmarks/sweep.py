@@ -11,9 +11,13 @@ Rows (same process, same cases):
   first ``--bare`` cases, no storage: the cost of a case itself;
 * local processes: ``flexarm sweep`` without a scheduler (``--workers``
   spawned processes, results committed to SQLite case by case);
-* Dask LocalCluster: the same, submitted to a ``dask.distributed``
-  LocalCluster of ``--workers`` single-threaded worker processes on
-  loopback (its start-up time reported apart).
+* Dask LocalCluster, Dask's defaults: the same, submitted to a
+  ``dask.distributed`` LocalCluster of ``--workers`` single-threaded worker
+  processes on loopback (its start-up time reported apart);
+* Dask LocalCluster, flexarm's settings: the same again, the cluster started
+  under :func:`flexarm.sweep.dask_worker_config` (``flexarm dask-config``:
+  no glibc malloc threshold in the workers, no worker profiler, slower
+  monitors). Both Dask runs store the same numbers; only the time differs.
 
 Overhead = (wall time x workers / cases) / (bare time per case) - 1: what the
 parallel path costs per case beyond the work itself, start-up included.
@@ -24,9 +28,11 @@ from __future__ import annotations
 import argparse
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
-from flexarm.sweep import ResultsStore, parse_sweep, run_case, run_sweep
+from flexarm.errors import PerformanceWarning
+from flexarm.sweep import ResultsStore, dask_worker_config, parse_sweep, run_case, run_sweep
 
 SWEEP = """
 [sweep]
@@ -85,27 +91,36 @@ def main() -> None:
         t0 = time.perf_counter()
         run_sweep(spec, store, workers=args.workers, progress=False)
         local = time.perf_counter() - t0
-        n_local = len(store.rows())
+        local_rows = store.rows()
+        n_local = len(local_rows)
         store.close()
 
+        import dask
         from distributed import LocalCluster
 
-        t0 = time.perf_counter()
-        cluster = LocalCluster(
-            n_workers=args.workers,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-        )
-        startup = time.perf_counter() - t0
-        store = ResultsStore(Path(tmp) / "dask.sqlite", spec)
-        t0 = time.perf_counter()
-        run_sweep(spec, store, scheduler=cluster.scheduler_address, progress=False)
-        dask = time.perf_counter() - t0
-        n_dask = len(store.rows())
-        store.close()
-        cluster.close()
+        dask_rows = []
+        for label, config in (("Dask's defaults", {}), ("flexarm's settings", dask_worker_config())):
+            with dask.config.set(config):
+                t0 = time.perf_counter()
+                cluster = LocalCluster(
+                    n_workers=args.workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                )
+                startup = time.perf_counter() - t0
+                store = ResultsStore(Path(tmp) / f"dask-{len(dask_rows)}.sqlite", spec)
+                t0 = time.perf_counter()
+                with warnings.catch_warnings():  # the defaults' PerformanceWarning: that is the point
+                    warnings.simplefilter("ignore", PerformanceWarning)
+                    run_sweep(spec, store, scheduler=cluster.scheduler_address, progress=False)
+                wall = time.perf_counter() - t0
+                rows = store.rows()
+                store.close()
+                cluster.close()
+            dask_rows.append((f"Dask LocalCluster, {label}", wall, len(rows), startup, rows))
+        same = _metrics(local_rows) == _metrics(dask_rows[0][4]) == _metrics(dask_rows[1][4])
 
     N, W = args.cases, args.workers
     print(f"sweep: {N} cases x {ncol} columns = {N * ncol} runs of 20 s, {W} workers\n")
@@ -113,11 +128,20 @@ def main() -> None:
     print("|---|---|---|---|---|")
     label = f"bare loop, 1 process ({args.bare} cases)"
     print(f"| {label} | {bare * args.bare:.1f} | {ncol / bare:.1f} | {bare:.3f} | (baseline) |")
-    for name, wall, n in (("local processes", local, n_local), ("Dask LocalCluster", dask, n_dask)):
+    paths = [("local processes", local, n_local)] + [r[:3] for r in dask_rows]
+    for name, wall, n in paths:
         per = wall * W / N
         print(f"| {name} | {wall:.1f} | {n / wall:.1f} | {per:.3f} | {100 * (per / bare - 1):+.1f} % |")
-    print(f"\nDask LocalCluster start-up (not in its wall time): {startup:.1f} s")
-    print(f"rows stored: local {n_local}, Dask {n_dask} (expected {N * ncol} each)")
+    print()
+    for name, _, _, startup, _ in dask_rows:
+        print(f"{name}: start-up {startup:.1f} s (not in its wall time)")
+    counts = ", ".join(f"{name} {n}" for name, _, n in paths)
+    print(f"rows stored: {counts} (expected {N * ncol} each)")
+    print(f"all three paths stored the same metrics, case by case: {same}")
+
+
+def _metrics(rows: list[dict]) -> dict:
+    return {(r["case_id"], r["column"]): (r["status"], r["metrics"]) for r in rows}
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ The layers, from the bottom up:
 
 from importlib.metadata import PackageNotFoundError, version
 
-from .errors import ConfigError, SimulationError
+from .errors import ConfigError, PerformanceWarning, SimulationError
 from .model import OUTPUTS, ArmModel, ModalAnalysis
 from .modes import LinkModes, frequency_roots, link_modes
 from .params import Arm, Hub, Link, Payload, arm_from_dict, load_arm
@@ -43,6 +43,7 @@ __all__ = [
     "LinkModes",
     "ModalAnalysis",
     "Payload",
+    "PerformanceWarning",
     "SimulationError",
     "__version__",
     "arm_from_dict",

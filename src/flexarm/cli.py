@@ -7,12 +7,14 @@ one-line message on standard error (no traceback).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -291,6 +293,13 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_dask_config(args: argparse.Namespace) -> int:
+    from .sweep import DASK_WORKER_CONFIG_FILE
+
+    sys.stdout.write(DASK_WORKER_CONFIG_FILE.read_text(encoding="utf-8"))
+    return 0
+
+
 def _cmd_sweep_report(args: argparse.Namespace) -> int:
     from .sweep import ResultsStore, report
 
@@ -504,7 +513,22 @@ def _parser() -> argparse.ArgumentParser:
     pq.add_argument("--out", required=True, metavar="DIR")
     pq.add_argument("--worst", type=int, default=10, metavar="N", help="worst cases listed (default 10)")
     pq.set_defaults(func=_cmd_sweep_report)
+
+    pk = sub.add_parser(
+        "dask-config",
+        help="print the Dask settings for a cluster that runs sweeps (YAML)",
+        description="Print the Dask settings that keep Dask's own bookkeeping out of a sweep's way "
+        "(each explained in the file). Results are the same without them, only slower. Install on "
+        "every scheduler and worker machine before they start: "
+        "flexarm dask-config > ~/.config/dask/flexarm.yaml",
+    )
+    pk.set_defaults(func=_cmd_dask_config)
     return p
+
+
+def _show_warning(command: str, message: Warning | str, *args: Any, **kw: Any) -> None:
+    """A warning as one line on stderr, like the errors (no source line, no file name)."""
+    print(f"flexarm {command}: warning: {message}", file=sys.stderr)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -515,7 +539,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.func(args))
+        with warnings.catch_warnings():
+            warnings.showwarning = functools.partial(_show_warning, args.command)
+            return int(args.func(args))
     except ConfigError as exc:
         print(f"flexarm {args.command}: error: {exc}", file=sys.stderr)
         return 2

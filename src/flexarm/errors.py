@@ -7,6 +7,9 @@ Two kinds only, so that callers can catch them without knowing the internals:
   and what is allowed.
 * :class:`SimulationError` (a ``RuntimeError``): a computation that was set up
   correctly could not be carried out (for example a simulation diverged).
+
+One warning: :class:`PerformanceWarning`, for a computation that gives the
+right results but is set up to run slower than it could.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from __future__ import annotations
 import difflib
 from collections.abc import Iterable
 
-__all__ = ["ConfigError", "SimulationError", "unknown_choice"]
+__all__ = ["ConfigError", "PerformanceWarning", "SimulationError", "unknown_choice"]
 
 
 class ConfigError(ValueError):
@@ -23,6 +26,10 @@ class ConfigError(ValueError):
 
 class SimulationError(RuntimeError):
     """A simulation or computation failed at run time."""
+
+
+class PerformanceWarning(UserWarning):
+    """Right results, but set up to run slower than it could (the message says how to fix it)."""
 
 
 def unknown_choice(what: str, value: object, valid: Iterable[str]) -> ConfigError:

@@ -47,12 +47,26 @@ from typing import Any
 import numpy as np
 
 from ._io import parse_toml, read_text, save_figure, write_csv, write_text
-from .errors import ConfigError, SimulationError, unknown_choice
+from .errors import ConfigError, PerformanceWarning, SimulationError, unknown_choice
 from .model import ArmModel
 from .scenario import SCENARIOS, Scenario, StudySetup, load_scenario
 from .signals import Sinusoid
 
-__all__ = ["PARAMETERS", "ResultsStore", "SweepSpec", "case_values", "load_sweep", "run_case", "run_sweep"]
+__all__ = [
+    "DASK_WORKER_CONFIG_FILE",
+    "PARAMETERS",
+    "ResultsStore",
+    "SweepSpec",
+    "case_values",
+    "dask_worker_config",
+    "load_sweep",
+    "run_case",
+    "run_sweep",
+]
+
+#: Dask settings for a cluster that runs sweeps (``flexarm dask-config`` prints the file):
+#: what each setting does and why is written in it.
+DASK_WORKER_CONFIG_FILE = Path(__file__).parent / "data" / "dask-workers.yaml"
 
 #: The parameters a sweep can vary: name -> (what, unit of an absolute value).
 #: With ``relative = true`` (the default) a drawn value multiplies the scenario's own value
@@ -559,6 +573,86 @@ def _worker_init() -> None:
     threading.Thread(target=watch, daemon=True, name="flexarm-parent-watch").start()
 
 
+def dask_worker_config() -> dict[str, Any]:
+    """Dask settings for a cluster that runs sweeps, as dotted keys for ``dask.config.set``.
+
+    Read from :data:`DASK_WORKER_CONFIG_FILE`. They make Dask's own
+    bookkeeping lighter (no glibc malloc threshold in the workers, no
+    statistical profiler, slower memory and system monitors); the results
+    are the same with or without them. Set them before the cluster starts::
+
+        with dask.config.set(dask_worker_config()):
+            cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1)
+
+    Needs PyYAML, which ``flexarm[cluster]`` brings with Dask.
+    """
+    try:
+        import yaml
+    except ImportError:
+        raise ConfigError("dask_worker_config needs PyYAML: pip install 'flexarm[cluster]'") from None
+
+    # dotted keys: dask.config.set({"distributed": {...}}) would replace the whole subtree
+    def flat(prefix: str, d: dict[str, Any]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for k, v in d.items():
+            out.update(flat(f"{prefix}{k}.", v) if isinstance(v, dict) else {f"{prefix}{k}": v})
+        return out
+
+    return flat("", yaml.safe_load(DASK_WORKER_CONFIG_FILE.read_text(encoding="utf-8")))
+
+
+def _worker_facts() -> dict[str, Any]:
+    """What :func:`_check_workers` needs from a Dask worker (run there by ``client.run``)."""
+    import os
+
+    import dask
+
+    from . import __version__
+
+    return {
+        "flexarm": __version__,
+        "malloc_trim_threshold": os.environ.get("MALLOC_TRIM_THRESHOLD_"),
+        "profiler": bool(dask.config.get("distributed.worker.profile.enabled", True)),
+    }
+
+
+def _check_workers(client: Any, scheduler: str) -> None:
+    """Refuse workers without flexarm or with another version; warn on slow Dask settings."""
+    from . import __version__
+
+    try:
+        client.wait_for_workers(1, timeout=30)
+    except TimeoutError:
+        raise ConfigError(f"--scheduler {scheduler}: no worker joined in 30 s; start some") from None
+    try:
+        facts = client.run(_worker_facts)
+    except (ImportError, AttributeError) as exc:  # the function is pickled by reference to flexarm.sweep
+        raise ConfigError(
+            f"--scheduler {scheduler}: a worker cannot run flexarm ({type(exc).__name__}: {exc}); "
+            "install this flexarm on every worker"
+        ) from None
+    versions = sorted({f["flexarm"] for f in facts.values()})
+    if versions != [__version__]:
+        raise ConfigError(
+            f"--scheduler {scheduler}: workers run flexarm {', '.join(versions)}, this client "
+            f"{__version__}; install the same version everywhere, or results would mix two"
+        )
+    slow = []
+    if any(f["malloc_trim_threshold"] is not None for f in facts.values()):
+        slow.append("MALLOC_TRIM_THRESHOLD_ set in the workers")
+    if any(f["profiler"] for f in facts.values()):
+        slow.append("the worker profiler on")
+    if slow:
+        import warnings
+
+        warnings.warn(
+            f"the cluster runs with {' and '.join(slow)} (Dask's defaults): the same results, "
+            "about 10 % slower; `flexarm dask-config` prints the settings that avoid this",
+            PerformanceWarning,
+            stacklevel=3,
+        )
+
+
 def _run_dask(
     scheduler: str,
     args: tuple[str, str, str | None],
@@ -576,6 +670,7 @@ def _run_dask(
     except OSError as exc:
         raise ConfigError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
     try:
+        _check_workers(client, scheduler)
         tag = hashlib.sha256(args[0].encode()).hexdigest()[:12]
         futs = [
             client.submit(run_case, *args, c, sha, key=f"flexarm-case-{tag}-{c}", pure=False) for c in todo
