@@ -26,6 +26,7 @@ parallel path costs per case beyond the work itself, start-up included.
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 import warnings
@@ -99,7 +100,16 @@ def main() -> None:
         from distributed import LocalCluster
 
         dask_rows = []
-        for label, config in (("Dask's defaults", {}), ("flexarm's settings", dask_worker_config())):
+        flexarm_settings = dask_worker_config()
+        dask_defaults = {  # the same keys at Dask's defaults, whatever this machine's config files say
+            "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": 65536,
+            "distributed.worker.profile.enabled": True,
+            "distributed.worker.memory.monitor-interval": "100ms",
+            "distributed.admin.system-monitor.interval": "500ms",
+        }
+        assert dask_defaults.keys() == flexarm_settings.keys()
+        for label, config in (("Dask's defaults", dask_defaults), ("flexarm's settings", flexarm_settings)):
+            environ = dict(os.environ)  # a nanny leaks its pre-spawn variables into our environment
             with dask.config.set(config):
                 t0 = time.perf_counter()
                 cluster = LocalCluster(
@@ -112,13 +122,17 @@ def main() -> None:
                 startup = time.perf_counter() - t0
                 store = ResultsStore(Path(tmp) / f"dask-{len(dask_rows)}.sqlite", spec)
                 t0 = time.perf_counter()
-                with warnings.catch_warnings():  # the defaults' PerformanceWarning: that is the point
-                    warnings.simplefilter("ignore", PerformanceWarning)
+                with warnings.catch_warnings():
+                    # Dask's defaults warn (that is the point); flexarm's settings must not
+                    action = "ignore" if config is dask_defaults else "error"
+                    warnings.simplefilter(action, PerformanceWarning)
                     run_sweep(spec, store, scheduler=cluster.scheduler_address, progress=False)
                 wall = time.perf_counter() - t0
                 rows = store.rows()
                 store.close()
                 cluster.close()
+            os.environ.clear()  # else the next cluster's workers inherit MALLOC_TRIM_THRESHOLD_
+            os.environ.update(environ)
             dask_rows.append((f"Dask LocalCluster, {label}", wall, len(rows), startup, rows))
         same = _metrics(local_rows) == _metrics(dask_rows[0][4]) == _metrics(dask_rows[1][4])
 

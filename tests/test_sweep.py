@@ -13,8 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from flexarm import ConfigError
-from flexarm.sweep import ResultsStore, case_values, parse_sweep, run_sweep
+import flexarm
+from flexarm import ConfigError, PerformanceWarning
+from flexarm.sweep import ResultsStore, _worker_facts, case_values, dask_worker_config, parse_sweep, run_sweep
 
 SWEEP = """
 [sweep]
@@ -61,6 +62,17 @@ def _metrics_by_key(rows: list[tuple]) -> dict[tuple[int, str], tuple]:
     return {(r[0], r[1]): (r[2], r[3], r[4]) for r in rows}
 
 
+@pytest.fixture
+def environ():
+    """os.environ restored afterwards: a Dask nanny leaks its pre-spawn variables into it
+    (MALLOC_TRIM_THRESHOLD_), which later clusters' workers would inherit."""
+    saved = dict(os.environ)
+    os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    yield
+    os.environ.clear()
+    os.environ.update(saved)
+
+
 def test_case_values_are_deterministic_and_the_grid_is_a_full_factorial(tmp_path):
     spec = parse_sweep(SWEEP.format(cases=8))
     assert case_values(spec, 5) == case_values(parse_sweep(SWEEP.format(cases=8)), 5)
@@ -72,31 +84,55 @@ def test_case_values_are_deterministic_and_the_grid_is_a_full_factorial(tmp_path
     assert all(0.5 <= v["payload_mass"] <= 2.0 for v in vals)
 
 
-def test_local_processes_and_a_dask_local_cluster_give_the_same_results(tmp_path):
+def test_local_processes_and_a_dask_local_cluster_give_the_same_results(tmp_path, monkeypatch, environ):
     distributed = pytest.importorskip("distributed")
     spec = parse_sweep(SWEEP.format(cases=4), str(tmp_path / "sweep.toml"))
     a = ResultsStore(tmp_path / "local.sqlite", spec)
     run_sweep(spec, a, workers=2, progress=False)
     a.close()
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-    ) as cluster:
+    dask = pytest.importorskip("dask")
+    with (
+        dask.config.set(dask_worker_config()),  # flexarm dask-config: no PerformanceWarning (they are errors)
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+    ):
         b = ResultsStore(tmp_path / "dask.sqlite", spec)
         run_sweep(spec, b, scheduler=cluster.scheduler_address, progress=False)
         b.close()
+        with distributed.Client(cluster) as client:  # after the sweep's own client has closed
+            facts = list(client.run(_worker_facts).values())
+        # the settings reached the worker processes
+        expected = {"flexarm": flexarm.__version__, "malloc_trim_threshold": None, "profiler": False}
+        assert facts == [expected] * 2
+        # a client of another flexarm version than its workers is refused before anything runs
+        monkeypatch.setattr(flexarm, "__version__", "0.0.0-other")
+        c = ResultsStore(tmp_path / "other.sqlite", spec)
+        with pytest.raises(ConfigError, match=r"workers run flexarm .*, this client 0\.0\.0-other"):
+            run_sweep(spec, c, scheduler=cluster.scheduler_address, progress=False)
+        assert c.rows() == []
+        c.close()
     ra, rb = _rows(tmp_path / "local.sqlite"), _rows(tmp_path / "dask.sqlite")
     assert len(ra) == len(rb) == 4 * 2
     assert _metrics_by_key(ra) == _metrics_by_key(rb)  # bit-identical metrics, case by case
     assert all(r[2] == "ok" for r in ra)
 
 
-def test_dask_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path):
+def test_dask_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path, environ):
     distributed = pytest.importorskip("distributed")
     spec = parse_sweep(SWEEP.format(cases=12), str(tmp_path / "sweep.toml"))
     store = ResultsStore(tmp_path / "r.sqlite", spec)
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-    ) as cluster:
+    dask = pytest.importorskip("dask")
+    defaults = {  # Dask's own, whatever the machine's Dask config files say
+        "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": 65536,
+        "distributed.worker.profile.enabled": True,
+    }
+    with (
+        dask.config.set(defaults),
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+    ):
         # the worker processes' pids from their nannies (a second Client in this process would
         # share the event loop with the sweep's own and trip over it)
         pids = [nanny.pid for nanny in cluster.workers.values()]
@@ -108,11 +144,48 @@ def test_dask_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path):
                 os.kill(pids[0], signal.SIGKILL)  # a lost worker; its nanny starts another
                 killed.append(case_id)
 
-        run_sweep(spec, store, scheduler=cluster.scheduler_address, progress=False, on_case=kill_one)
+        # Dask's default settings: the same results, and a warning that says how to go faster
+        slow = "MALLOC_TRIM_THRESHOLD_ set in the workers and the worker profiler on"
+        with pytest.warns(PerformanceWarning, match=slow):
+            run_sweep(spec, store, scheduler=cluster.scheduler_address, progress=False, on_case=kill_one)
     rows = _rows(tmp_path / "r.sqlite")
     keys = [(r[0], r[1]) for r in rows]
     assert killed and len(keys) == len(set(keys)) == 12 * 2
     assert all(r[2] == "ok" for r in rows)
+
+
+def test_dask_config_file_merges_into_dask_defaults(tmp_path):
+    pytest.importorskip("distributed")
+    # the file form, as the README installs it: `flexarm dask-config > ~/.config/dask/flexarm.yaml`
+    text = subprocess.run(
+        [sys.executable, "-m", "flexarm.cli", "dask-config"], capture_output=True, text=True, check=True
+    ).stdout
+    (tmp_path / "flexarm.yaml").write_text(text)
+    probe = (
+        "import json, dask, distributed; g = dask.config.get; print(json.dumps(["
+        "g('distributed.nanny.pre-spawn-environ'), g('distributed.worker.profile.enabled'), "
+        "g('distributed.worker.memory.monitor-interval'), g('distributed.scheduler.work-stealing')]))"
+    )
+    env = {**os.environ, "DASK_CONFIG": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True, env=env)
+    environ, profiler, monitor, stealing = json.loads(out.stdout)
+    assert environ["MALLOC_TRIM_THRESHOLD_"] is None
+    assert environ["OMP_NUM_THREADS"] == 1  # merged into Dask's defaults, not in place of them
+    assert (profiler, monitor, stealing) == (False, "1s", True)
+    # and the Python form gives the same keys as dotted paths
+    assert dask_worker_config() == {
+        "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+        "distributed.worker.profile.enabled": False,
+        "distributed.worker.memory.monitor-interval": "1s",
+        "distributed.admin.system-monitor.interval": "2s",
+    }
+
+
+def test_cli_prints_a_warning_as_one_line(capsys):
+    from flexarm.cli import _show_warning
+
+    _show_warning("sweep", PerformanceWarning("slow settings"), PerformanceWarning, "x.py", 3)
+    assert capsys.readouterr().err == "flexarm sweep: warning: slow settings\n"
 
 
 def _stored_cases(db: Path) -> int:

@@ -478,7 +478,10 @@ def run_sweep(
 
     Without ``scheduler``: on ``workers`` local processes (default: the
     number of cores). With ``scheduler = "tcp://host:port"``: on that
-    ``dask.distributed`` cluster (flexarm installed on its workers).
+    ``dask.distributed`` cluster. Its workers must run this version of
+    flexarm (else :class:`ConfigError` before anything is submitted); a
+    cluster on Dask's default settings gets a :class:`PerformanceWarning`
+    (see :func:`dask_worker_config`).
     """
     done = store.done_cases(spec.columns)
     todo = [c for c in range(spec.cases) if c not in done]
@@ -649,7 +652,7 @@ def _check_workers(client: Any, scheduler: str) -> None:
             f"the cluster runs with {' and '.join(slow)} (Dask's defaults): the same results, "
             "about 10 % slower; `flexarm dask-config` prints the settings that avoid this",
             PerformanceWarning,
-            stacklevel=3,
+            stacklevel=4,  # the caller of run_sweep
         )
 
 

@@ -4,7 +4,7 @@
 # configuration on every machine that runs a scheduler or a worker, before
 # they start:
 #
-#     flexarm dask-config > ~/.config/dask/flexarm.yaml
+#     mkdir -p ~/.config/dask && flexarm dask-config > ~/.config/dask/flexarm.yaml
 #
 # or, for a cluster started from Python:
 #
