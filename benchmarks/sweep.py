@@ -7,8 +7,9 @@ and disturbance amplitude drawn per case.
 
 Rows (same process, same cases):
 
-* bare loop: :func:`flexarm.sweep.run_case` called in this process on the
-  first ``--bare`` cases, no storage: the cost of a case itself;
+* bare loop: :func:`flexarm.sweep.run_case` called in this process on
+  ``--bare`` of the cases, evenly spread over them, no storage: the cost of a
+  case itself;
 * local processes: ``flexarm sweep`` without a scheduler (``--workers``
   spawned processes, results committed to SQLite case by case);
 * Dask LocalCluster, Dask's defaults: the same, submitted to a
@@ -83,10 +84,11 @@ def main() -> None:
         spec = parse_sweep(text, src, Path(tmp))
         ncol = len(spec.columns)
         run_case(text, src, tmp, 0)  # compile / load caches before timing
+        sample = range(0, args.cases, max(1, args.cases // args.bare))[: args.bare]  # spread over all
         t0 = time.perf_counter()
-        for c in range(args.bare):
+        for c in sample:
             run_case(text, src, tmp, c)
-        bare = (time.perf_counter() - t0) / args.bare
+        bare = (time.perf_counter() - t0) / len(sample)
 
         store = ResultsStore(Path(tmp) / "local.sqlite", spec)
         t0 = time.perf_counter()
@@ -140,8 +142,8 @@ def main() -> None:
     print(f"sweep: {N} cases x {ncol} columns = {N * ncol} runs of 20 s, {W} workers\n")
     print("| path | wall (s) | runs/s | s per case per worker | overhead vs bare |")
     print("|---|---|---|---|---|")
-    label = f"bare loop, 1 process ({args.bare} cases)"
-    print(f"| {label} | {bare * args.bare:.1f} | {ncol / bare:.1f} | {bare:.3f} | (baseline) |")
+    label = f"bare loop, 1 process ({len(sample)} cases)"
+    print(f"| {label} | {bare * len(sample):.1f} | {ncol / bare:.1f} | {bare:.3f} | (baseline) |")
     paths = [("local processes", local, n_local)] + [r[:3] for r in dask_rows]
     for name, wall, n in paths:
         per = wall * W / N

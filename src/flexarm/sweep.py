@@ -675,9 +675,17 @@ def _run_dask(
     try:
         _check_workers(client, scheduler)
         tag = hashlib.sha256(args[0].encode()).hexdigest()[:12]
-        futs = [
-            client.submit(run_case, *args, c, sha, key=f"flexarm-case-{tag}-{c}", pure=False) for c in todo
-        ]
+        n = len(todo)
+        futs = client.map(  # one graph for the scheduler, not one per case
+            run_case,
+            [args[0]] * n,
+            [args[1]] * n,
+            [args[2]] * n,
+            todo,
+            [sha] * n,
+            key=[f"flexarm-case-{tag}-{c}" for c in todo],
+            pure=False,
+        )
         case_of = {f.key: c for f, c in zip(futs, todo)}
         for f in as_completed(futs):
             try:
