@@ -181,6 +181,22 @@ def test_dask_config_file_merges_into_dask_defaults(tmp_path):
     }
 
 
+def test_workers_without_flexarm_are_refused_in_one_line():
+    from flexarm.sweep import _check_workers
+
+    class ClusterWithoutFlexarm:  # what distributed's Client.run does when a worker lacks the module
+        def wait_for_workers(self, n, timeout):
+            pass
+
+        def run(self, function):
+            raise Exception("ModuleNotFoundError(\"No module named 'flexarm'\")")
+
+    with pytest.raises(ConfigError) as err:
+        _check_workers(ClusterWithoutFlexarm(), "tcp://h:8786")
+    msg = str(err.value)
+    assert "\n" not in msg and "No module named 'flexarm'" in msg and "install this flexarm" in msg
+
+
 def test_cli_prints_a_warning_as_one_line(capsys):
     from flexarm.cli import _show_warning
 

@@ -629,9 +629,10 @@ def _check_workers(client: Any, scheduler: str) -> None:
         raise ConfigError(f"--scheduler {scheduler}: no worker joined in 30 s; start some") from None
     try:
         facts = client.run(_worker_facts)
-    except (ImportError, AttributeError) as exc:  # the function is pickled by reference to flexarm.sweep
+    except Exception as exc:  # _worker_facts goes by reference to flexarm.sweep: a worker without
+        # flexarm fails to unpickle it, and Dask re-raises that as a bare Exception with its text
         raise ConfigError(
-            f"--scheduler {scheduler}: a worker cannot run flexarm ({type(exc).__name__}: {exc}); "
+            f"--scheduler {scheduler}: a worker cannot run flexarm ({exc}); "
             "install this flexarm on every worker"
         ) from None
     versions = sorted({f["flexarm"] for f in facts.values()})
