@@ -138,3 +138,17 @@ def test_rig_commands_refuse_an_unwritable_out_before_any_work(tmp_path, capsys,
     assert main([command, "--out", str(blocker / "sub")]) == 2
     err = capsys.readouterr().err
     assert "cannot write there" in err and err.count("\n") == 1
+
+
+def test_a_failed_write_keeps_the_old_file_and_leaves_no_part(tmp_path):
+    from flexarm._io import write_csv, write_text
+
+    out = write_csv(tmp_path / "t.csv", [{"a": 1, "b": None}], ["a", "b"])
+    assert out.read_text().splitlines() == ["a,b", "1,"]
+    with pytest.raises(ValueError):  # a row with a field the header lacks, half-way through the file
+        write_csv(out, [{"a": 2, "b": 3}, {"a": 4, "zz": 5}], ["a", "b"])
+    assert out.read_text().splitlines() == ["a,b", "1,"]  # the earlier file, whole
+    with pytest.raises(TypeError):
+        write_text(out, None)  # type: ignore[arg-type]
+    assert out.read_text().splitlines() == ["a,b", "1,"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv"]  # no t.csv.part

@@ -1,14 +1,16 @@
 """File input and output shared by the commands: one-line errors on reading, atomic writes.
 
 Every file a command writes goes to ``NAME.part`` first and is renamed into
-place, so a crash never leaves a half-written file that looks whole.
+place, so a crash never leaves a half-written file that looks whole; a write
+that fails removes its ``.part`` file.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -49,25 +51,33 @@ def writable_dir(out: str | Path, flag: str = "--out") -> Path:
     return p
 
 
+@contextlib.contextmanager
+def _atomic(p: Path, tmp: Path) -> Iterator[Path]:
+    """Yield ``tmp`` to write; rename it to ``p`` on success, remove it on any failure."""
+    try:
+        yield tmp
+        tmp.replace(p)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def write_text(path: str | Path, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     p = Path(path)
-    tmp = p.with_name(p.name + ".part")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(p)
+    with _atomic(p, p.with_name(p.name + ".part")) as tmp:
+        tmp.write_text(text, encoding="utf-8")
     return p
 
 
 def write_csv(path: str | Path, rows: Sequence[Mapping[str, Any]], fields: Sequence[str]) -> Path:
     """Rows (dicts) as CSV with a header, atomically; None is written as an empty cell."""
     p = Path(path)
-    tmp = p.with_name(p.name + ".part")
-    with tmp.open("w", newline="") as fh:
+    with _atomic(p, p.with_name(p.name + ".part")) as tmp, tmp.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(fields))
         w.writeheader()
         for r in rows:
             w.writerow({k: ("" if v is None else v) for k, v in r.items()})
-    tmp.replace(p)
     return p
 
 
@@ -76,9 +86,10 @@ def save_figure(fig: Any, path: str | Path, dpi: int = 110) -> Path:
     import matplotlib.pyplot as plt
 
     p = Path(path)
-    tmp = p.with_name(p.stem + ".part.png")
-    fig.tight_layout()
-    fig.savefig(tmp, dpi=dpi)
-    plt.close(fig)
-    tmp.replace(p)
+    try:
+        with _atomic(p, p.with_name(p.stem + ".part.png")) as tmp:
+            fig.tight_layout()
+            fig.savefig(tmp, dpi=dpi)
+    finally:
+        plt.close(fig)
     return p

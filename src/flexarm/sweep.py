@@ -650,8 +650,8 @@ def _check_workers(client: Any, scheduler: str) -> None:
         import warnings
 
         warnings.warn(
-            f"the cluster runs with {' and '.join(slow)} (Dask's defaults): the same results, "
-            "about 10 % slower; `flexarm dask-config` prints the settings that avoid this",
+            f"the cluster runs with {' and '.join(slow)} (Dask's defaults): the same results, but "
+            "each case runs slower; `flexarm dask-config` prints the settings that avoid this",
             PerformanceWarning,
             stacklevel=4,  # the caller of run_sweep
         )
