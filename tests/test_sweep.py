@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import sqlite3
 import subprocess
@@ -360,6 +361,23 @@ def test_malformed_sweep_files_get_one_line_errors(text, message):
     with pytest.raises(ConfigError, match=message) as exc:
         parse_sweep(text, "s.toml")
     assert "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--workers", "0"], r"--workers 0: must be >= 1"),
+        (["--workers", "2", "--scheduler", "tcp://127.0.0.1:9"], r"--workers 2 with --scheduler: the"),
+    ],
+)
+def test_sweep_worker_options_get_one_line_errors(tmp_path, capsys, extra, message):
+    from flexarm.cli import main
+
+    db = tmp_path / "r.sqlite"
+    assert main(["sweep", str(_write(tmp_path, cases=4)), "--out", str(db), "--quiet", *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.search(message, err[0])
+    assert not db.exists()  # refused before a results file is made
 
 
 def test_sweep_report_summarises_and_lists_reruns(tmp_path, capsys):

@@ -242,7 +242,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from .sweep import ResultsStore, case_values, load_sweep, run_case, run_sweep
+    from .sweep import ResultsStore, case_values, check_execution, load_sweep, run_case, run_sweep
 
     spec = load_sweep(args.sweep)
     if args.case is not None:  # one case alone, printed, not stored
@@ -264,6 +264,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         return 0
     if not args.out:
         raise ConfigError("--out RESULTS.sqlite is required (or --case ID to run one case alone)")
+    check_execution(args.scheduler, args.workers)  # before the results file is made
     store = ResultsStore(args.out, spec)
     where = args.scheduler or f"{args.workers or os.cpu_count()} local processes"
     print(

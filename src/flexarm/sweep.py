@@ -58,6 +58,7 @@ __all__ = [
     "ResultsStore",
     "SweepSpec",
     "case_values",
+    "check_execution",
     "dask_worker_config",
     "load_sweep",
     "run_case",
@@ -465,6 +466,17 @@ def _progress(total: int, initial: int, enabled: bool) -> Any:
     )
 
 
+def check_execution(scheduler: str | None, workers: int | None) -> None:
+    """Refuse, in one line, ``workers`` below 1 or given with a ``scheduler``."""
+    if scheduler and workers is not None:
+        raise ConfigError(
+            f"--workers {workers} with --scheduler: the cluster's own workers run the cases; "
+            "--workers is for local processes"
+        )
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers {workers}: must be >= 1")
+
+
 def run_sweep(
     spec: SweepSpec,
     store: ResultsStore,
@@ -483,6 +495,7 @@ def run_sweep(
     cluster on Dask's default settings gets a :class:`PerformanceWarning`
     (see :func:`dask_worker_config`).
     """
+    check_execution(scheduler, workers)
     done = store.done_cases(spec.columns)
     todo = [c for c in range(spec.cases) if c not in done]
     bar = _progress(spec.cases, len(done), progress)
@@ -523,8 +536,6 @@ def _run_local(
     from concurrent.futures.process import BrokenProcessPool
     from multiprocessing import get_context
 
-    if workers is not None and workers < 1:
-        raise ConfigError(f"--workers {workers}: must be >= 1")
     n = workers or os.cpu_count() or 1
     remaining = list(todo)
     restarts = 0
