@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -140,7 +141,7 @@ def test_rig_commands_refuse_an_unwritable_out_before_any_work(tmp_path, capsys,
     assert "cannot write there" in err and err.count("\n") == 1
 
 
-def test_a_failed_write_keeps_the_old_file_and_leaves_no_part(tmp_path):
+def test_a_failed_write_keeps_the_old_file_and_leaves_no_part(tmp_path, monkeypatch):
     from flexarm._io import write_csv, write_text
 
     out = write_csv(tmp_path / "t.csv", [{"a": 1, "b": None}], ["a", "b"])
@@ -148,7 +149,13 @@ def test_a_failed_write_keeps_the_old_file_and_leaves_no_part(tmp_path):
     with pytest.raises(ValueError):  # a row with a field the header lacks, half-way through the file
         write_csv(out, [{"a": 2, "b": 3}, {"a": 4, "zz": 5}], ["a", "b"])
     assert out.read_text().splitlines() == ["a,b", "1,"]  # the earlier file, whole
-    with pytest.raises(TypeError):
-        write_text(out, None)  # type: ignore[arg-type]
+
+    def disk_full(self, target):  # the .part is written whole; moving it into place fails
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(Path, "replace", disk_full)
+    with pytest.raises(OSError, match="No space left"):
+        write_text(out, "new text")
+    monkeypatch.undo()
     assert out.read_text().splitlines() == ["a,b", "1,"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv"]  # no t.csv.part

@@ -15,8 +15,17 @@ from pathlib import Path
 import pytest
 
 import flexarm
+import flexarm.sweep
 from flexarm import ConfigError, PerformanceWarning
-from flexarm.sweep import ResultsStore, _worker_facts, case_values, dask_worker_config, parse_sweep, run_sweep
+from flexarm.sweep import (
+    ResultsStore,
+    _worker_facts,
+    case_values,
+    code_fingerprint,
+    dask_worker_config,
+    parse_sweep,
+    run_sweep,
+)
 
 SWEEP = """
 [sweep]
@@ -104,12 +113,23 @@ def test_local_processes_and_a_dask_local_cluster_give_the_same_results(tmp_path
         with distributed.Client(cluster) as client:  # after the sweep's own client has closed
             facts = list(client.run(_worker_facts).values())
         # the settings reached the worker processes
-        expected = {"flexarm": flexarm.__version__, "malloc_trim_threshold": None, "profiler": False}
+        expected = {
+            "flexarm": flexarm.__version__,
+            "code": code_fingerprint(),
+            "malloc_trim_threshold": None,
+            "profiler": False,
+        }
         assert facts == [expected] * 2
-        # a client of another flexarm version than its workers is refused before anything runs
-        monkeypatch.setattr(flexarm, "__version__", "0.0.0-other")
+        # a client with other flexarm code than its workers is refused before anything runs...
+        monkeypatch.setattr(flexarm.sweep, "code_fingerprint", lambda: "0123456789abcdef")
         c = ResultsStore(tmp_path / "other.sqlite", spec)
-        with pytest.raises(ConfigError, match=r"workers run flexarm .*, this client 0\.0\.0-other"):
+        with pytest.raises(ConfigError, match=r"2 of 2 workers run other flexarm code than this client"):
+            run_sweep(spec, c, scheduler=cluster.scheduler_address, progress=False)
+        # ...and by each case on its worker, for workers that join after that check
+        monkeypatch.setattr(flexarm.sweep, "_check_workers", lambda client, scheduler: None)
+        with pytest.raises(
+            ConfigError, match=r"a worker on .* runs other flexarm code .* != 0123456789abcdef"
+        ):
             run_sweep(spec, c, scheduler=cluster.scheduler_address, progress=False)
         assert c.rows() == []
         c.close()
@@ -167,7 +187,10 @@ def test_dask_config_file_merges_into_dask_defaults(tmp_path):
         "g('distributed.nanny.pre-spawn-environ'), g('distributed.worker.profile.enabled'), "
         "g('distributed.worker.memory.monitor-interval'), g('distributed.scheduler.work-stealing')]))"
     )
-    env = {**os.environ, "DASK_CONFIG": str(tmp_path)}
+    # only this file: no ~/.config/dask, /etc/dask or DASK_* variables of the machine's
+    (tmp_path / "root").mkdir()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DASK_")}
+    env.update(DASK_CONFIG=str(tmp_path), DASK_ROOT_CONFIG=str(tmp_path / "root"), HOME=str(tmp_path))
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True, env=env)
     environ, profiler, monitor, stealing = json.loads(out.stdout)
     assert environ["MALLOC_TRIM_THRESHOLD_"] is None
@@ -182,27 +205,64 @@ def test_dask_config_file_merges_into_dask_defaults(tmp_path):
     }
 
 
-def test_workers_without_flexarm_are_refused_in_one_line():
-    from flexarm.sweep import _check_workers
+BLOCK_FLEXARM = """
+import sys
 
-    class ClusterWithoutFlexarm:  # what distributed's Client.run does when a worker lacks the module
-        def wait_for_workers(self, n, timeout):
-            pass
+class NoFlexarm:  # this worker has no flexarm installed
+    def find_spec(self, name, path=None, target=None):
+        if name == "flexarm" or name.startswith("flexarm."):
+            raise ModuleNotFoundError(f"No module named {name!r}")
 
-        def run(self, function):
-            raise Exception("ModuleNotFoundError(\"No module named 'flexarm'\")")
+for name in [m for m in sys.modules if m == "flexarm" or m.startswith("flexarm.")]:
+    del sys.modules[name]
+sys.meta_path.insert(0, NoFlexarm())
+"""
 
-    with pytest.raises(ConfigError) as err:
-        _check_workers(ClusterWithoutFlexarm(), "tcp://h:8786")
+
+def test_a_worker_without_flexarm_is_refused_in_one_line(tmp_path, environ, monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    dask = pytest.importorskip("dask")
+    (tmp_path / "block_flexarm.py").write_text(BLOCK_FLEXARM)
+    spec = parse_sweep(SWEEP.format(cases=4), str(tmp_path / "sweep.toml"))
+    store = ResultsStore(tmp_path / "r.sqlite", spec)
+    with (
+        dask.config.set(
+            {**dask_worker_config(), "distributed.worker.preload": [str(tmp_path / "block_flexarm.py")]}
+        ),
+        distributed.LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+    ):
+        with pytest.raises(ConfigError) as err:
+            run_sweep(spec, store, scheduler=cluster.scheduler_address, progress=False)
+        # a worker that joins after the check: its first case fails to load, in one line too
+        monkeypatch.setattr(flexarm.sweep, "_check_workers", lambda client, scheduler: None)
+        with pytest.raises(ConfigError) as late:
+            run_sweep(spec, store, scheduler=cluster.scheduler_address, progress=False)
+    assert "\n" not in str(late.value)
+    assert re.search(r"case \d could not run on a worker .*is this flexarm installed", str(late.value))
     msg = str(err.value)
-    assert "\n" not in msg and "No module named 'flexarm'" in msg and "install this flexarm" in msg
+    assert "\n" not in msg
+    assert (
+        "cannot import flexarm" in msg and "No module named 'flexarm" in msg and "install this flexarm" in msg
+    )
+    assert store.rows() == []
 
 
-def test_cli_prints_a_warning_as_one_line(capsys):
-    from flexarm.cli import _show_warning
+def test_cli_prints_a_warning_as_one_line(capsys, monkeypatch):
+    import warnings
 
-    _show_warning("sweep", PerformanceWarning("slow settings"), PerformanceWarning, "x.py", 3)
-    assert capsys.readouterr().err == "flexarm sweep: warning: slow settings\n"
+    from flexarm import cli
+
+    def warns(args):
+        warnings.warn("slow settings", PerformanceWarning, stacklevel=1)
+        return 0
+
+    monkeypatch.setattr(cli, "_cmd_dask_config", warns)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")  # not an error, as the test suite makes it elsewhere
+        assert cli.main(["dask-config"]) == 0
+    assert capsys.readouterr().err == "flexarm dask-config: warning: slow settings\n"
 
 
 def _stored_cases(db: Path) -> int:

@@ -59,6 +59,7 @@ __all__ = [
     "SweepSpec",
     "case_values",
     "check_execution",
+    "code_fingerprint",
     "dask_worker_config",
     "load_sweep",
     "run_case",
@@ -313,16 +314,35 @@ def _spec_from_text(text: str, source: str, base_dir: str | None) -> tuple[Sweep
 
 
 def run_case(
-    text: str, source: str, base_dir: str | None, case_id: int, scenario_sha256: str | None = None
+    text: str,
+    source: str,
+    base_dir: str | None,
+    case_id: int,
+    scenario_sha256: str | None = None,
+    flexarm_code: str | None = None,
 ) -> list[dict[str, Any]]:
     """Every column of one case: rows of (case_id, column, status, error, duration_s, params, metrics).
 
     Pure: the same arguments give the same rows (but ``duration_s``), in any process.
     A diverging column is a row with status ``diverged``; any other failure
     of a column, status ``error`` with the error text; the other columns go on.
+    ``scenario_sha256`` and ``flexarm_code`` (:func:`code_fingerprint`), when
+    given, are the sweep's: a process that reads another scenario file or
+    runs other flexarm code raises :class:`ConfigError` instead of computing.
     """
     from .simulate import simulate
     from .study import _signals, metrics
+
+    if flexarm_code and flexarm_code != code_fingerprint():
+        import socket
+
+        from . import __version__
+
+        raise ConfigError(
+            f"a worker on {socket.gethostname()} runs other flexarm code than the sweep's client "
+            f"(version {__version__}, code {code_fingerprint()} != {flexarm_code}); "
+            "install the same flexarm on every worker"
+        )
 
     spec, base = _spec_from_text(text, source, base_dir)
     if scenario_sha256 and spec.scenario.sha256 != scenario_sha256:
@@ -513,7 +533,9 @@ def run_sweep(
             on_case(rows[0]["case_id"])
 
     try:
-        if scheduler:
+        if not todo:
+            pass  # a finished sweep: nothing to submit, no cluster needed
+        elif scheduler:
             _run_dask(scheduler, args, sha, todo, finished)
         else:
             _run_local(workers, args, sha, todo, finished, store, spec)
@@ -615,6 +637,22 @@ def dask_worker_config() -> dict[str, Any]:
     return flat("", yaml.safe_load(DASK_WORKER_CONFIG_FILE.read_text(encoding="utf-8")))
 
 
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """The first 16 hex digits of a SHA-256 over this flexarm's installed source and data files.
+
+    Equal fingerprints mean the same code and packaged data, whatever the
+    version string says (two editable installs at different commits share
+    one). A sweep's Dask workers must match the client's.
+    """
+    root = Path(__file__).parent
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*")):
+        if p.is_file() and "__pycache__" not in p.relative_to(root).parts:
+            h.update(p.relative_to(root).as_posix().encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
 def _worker_facts() -> dict[str, Any]:
     """What :func:`_check_workers` needs from a Dask worker (run there by ``client.run``)."""
     import os
@@ -625,37 +663,48 @@ def _worker_facts() -> dict[str, Any]:
 
     return {
         "flexarm": __version__,
+        "code": code_fingerprint(),
         "malloc_trim_threshold": os.environ.get("MALLOC_TRIM_THRESHOLD_"),
         "profiler": bool(dask.config.get("distributed.worker.profile.enabled", True)),
     }
 
 
 def _check_workers(client: Any, scheduler: str) -> None:
-    """Refuse workers without flexarm or with another version; warn on slow Dask settings."""
+    """Refuse the workers that have joined if they lack flexarm or run other flexarm code; warn
+    on Dask's slow defaults.
+
+    Best effort, before anything is submitted: workers that join later (an
+    adaptive cluster, a batch queue) are checked by each case itself
+    (``run_case(flexarm_code=...)``).
+    """
     from . import __version__
 
-    try:
-        client.wait_for_workers(1, timeout=30)
-    except TimeoutError:
-        raise ConfigError(f"--scheduler {scheduler}: no worker joined in 30 s; start some") from None
-    try:
-        facts = client.run(_worker_facts)
-    except Exception as exc:  # _worker_facts goes by reference to flexarm.sweep: a worker without
-        # flexarm fails to unpickle it, and Dask re-raises that as a bare Exception with its text
+    facts = client.run(_worker_facts, on_error="return")
+    seen = {}
+    for address, f in facts.items():
+        if isinstance(f, BaseException):
+            # _worker_facts goes by reference to flexarm.sweep: a worker without flexarm fails to
+            # unpickle it (Dask re-raises that as a bare Exception with its text)
+            if isinstance(f, ImportError) or "No module named" in str(f):
+                raise ConfigError(
+                    f"--scheduler {scheduler}: the worker {address} cannot import flexarm ({f}); "
+                    "install this flexarm on every worker"
+                )
+            continue  # a worker that left or restarted meanwhile
+        seen[address] = f
+    other = {a: f for a, f in seen.items() if f["code"] != code_fingerprint()}
+    if other:
+        a, f = next(iter(other.items()))
         raise ConfigError(
-            f"--scheduler {scheduler}: a worker cannot run flexarm ({exc}); "
-            "install this flexarm on every worker"
-        ) from None
-    versions = sorted({f["flexarm"] for f in facts.values()})
-    if versions != [__version__]:
-        raise ConfigError(
-            f"--scheduler {scheduler}: workers run flexarm {', '.join(versions)}, this client "
-            f"{__version__}; install the same version everywhere, or results would mix two"
+            f"--scheduler {scheduler}: {len(other)} of {len(seen)} workers run other flexarm code "
+            f"than this client (the worker {a}: version {f['flexarm']}, code {f['code']}; here: "
+            f"{__version__}, {code_fingerprint()}); install the same flexarm everywhere, "
+            "or results would mix two"
         )
     slow = []
-    if any(f["malloc_trim_threshold"] is not None for f in facts.values()):
+    if any(f["malloc_trim_threshold"] is not None for f in seen.values()):
         slow.append("MALLOC_TRIM_THRESHOLD_ set in the workers")
-    if any(f["profiler"] for f in facts.values()):
+    if any(f["profiler"] for f in seen.values()):
         slow.append("the worker profiler on")
     if slow:
         import warnings
@@ -666,6 +715,23 @@ def _check_workers(client: Any, scheduler: str) -> None:
             PerformanceWarning,
             stacklevel=4,  # the caller of run_sweep
         )
+
+
+def _case_by_value() -> Callable[..., list[dict[str, Any]]]:
+    """:func:`run_case` behind a local function, which cloudpickle sends by value.
+
+    A worker without flexarm then fails when the task runs (an error Dask
+    reports to the client) rather than when it unpickles the task message,
+    which (distributed 2026.11) breaks the worker's link to the scheduler and
+    leaves the sweep waiting for ever.
+    """
+
+    def case(*args: Any) -> list[dict[str, Any]]:
+        from flexarm.sweep import run_case
+
+        return run_case(*args)
+
+    return case
 
 
 def _run_dask(
@@ -689,12 +755,13 @@ def _run_dask(
         tag = hashlib.sha256(args[0].encode()).hexdigest()[:12]
         n = len(todo)
         futs = client.map(  # one graph for the scheduler, not one per case
-            run_case,
+            _case_by_value(),
             [args[0]] * n,
             [args[1]] * n,
             [args[2]] * n,
             todo,
             [sha] * n,
+            [code_fingerprint()] * n,
             key=[f"flexarm-case-{tag}-{c}" for c in todo],
             pure=False,
         )
@@ -709,6 +776,13 @@ def _run_dask(
                 rows = [
                     _row(c, col, "error", f"KilledWorker: {exc}", 0.0, values, {}) for col in spec.columns
                 ]
+            except ConfigError:  # run_case's own refusal (other code or scenario on that worker)
+                raise
+            except Exception as exc:  # run_case keeps column errors in its rows: this is the worker
+                raise ConfigError(
+                    f"--scheduler {scheduler}: case {case_of[f.key]} could not run on a worker "
+                    f"({type(exc).__name__}: {exc}); is this flexarm installed on every worker?"
+                ) from None
             finished(rows)
             f.release()
     finally:
