@@ -158,4 +158,4 @@ def test_a_failed_write_keeps_the_old_file_and_leaves_no_part(tmp_path, monkeypa
         write_text(out, "new text")
     monkeypatch.undo()
     assert out.read_text().splitlines() == ["a,b", "1,"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv"]  # no t.csv.part
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv"]  # no .part file left

@@ -72,6 +72,14 @@ def _metrics_by_key(rows: list[tuple]) -> dict[tuple[int, str], tuple]:
     return {(r[0], r[1]): (r[2], r[3], r[4]) for r in rows}
 
 
+def _local_cluster(n_workers: int):
+    """A dask.distributed LocalCluster on loopback: single-threaded worker processes, no dashboard."""
+    distributed = pytest.importorskip("distributed")
+    return distributed.LocalCluster(
+        n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    )
+
+
 @pytest.fixture
 def environ():
     """os.environ restored afterwards: a Dask nanny leaks its pre-spawn variables into it
@@ -103,9 +111,7 @@ def test_local_processes_and_a_dask_local_cluster_give_the_same_results(tmp_path
     dask = pytest.importorskip("dask")
     with (
         dask.config.set(dask_worker_config()),  # flexarm dask-config: no PerformanceWarning (they are errors)
-        distributed.LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-        ) as cluster,
+        _local_cluster(2) as cluster,
     ):
         b = ResultsStore(tmp_path / "dask.sqlite", spec)
         run_sweep(spec, b, scheduler=cluster.scheduler_address, progress=False)
@@ -140,7 +146,7 @@ def test_local_processes_and_a_dask_local_cluster_give_the_same_results(tmp_path
 
 
 def test_dask_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path, environ):
-    distributed = pytest.importorskip("distributed")
+    pytest.importorskip("distributed")
     spec = parse_sweep(SWEEP.format(cases=12), str(tmp_path / "sweep.toml"))
     store = ResultsStore(tmp_path / "r.sqlite", spec)
     dask = pytest.importorskip("dask")
@@ -150,9 +156,7 @@ def test_dask_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path, env
     }
     with (
         dask.config.set(defaults),
-        distributed.LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-        ) as cluster,
+        _local_cluster(2) as cluster,
     ):
         # the worker processes' pids from their nannies (a second Client in this process would
         # share the event loop with the sweep's own and trip over it)
@@ -220,7 +224,7 @@ sys.meta_path.insert(0, NoFlexarm())
 
 
 def test_a_worker_without_flexarm_is_refused_in_one_line(tmp_path, environ, monkeypatch):
-    distributed = pytest.importorskip("distributed")
+    pytest.importorskip("distributed")
     dask = pytest.importorskip("dask")
     (tmp_path / "block_flexarm.py").write_text(BLOCK_FLEXARM)
     spec = parse_sweep(SWEEP.format(cases=4), str(tmp_path / "sweep.toml"))
@@ -229,9 +233,7 @@ def test_a_worker_without_flexarm_is_refused_in_one_line(tmp_path, environ, monk
         dask.config.set(
             {**dask_worker_config(), "distributed.worker.preload": [str(tmp_path / "block_flexarm.py")]}
         ),
-        distributed.LocalCluster(
-            n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-        ) as cluster,
+        _local_cluster(1) as cluster,
     ):
         with pytest.raises(ConfigError) as err:
             run_sweep(spec, store, scheduler=cluster.scheduler_address, progress=False)
@@ -327,39 +329,51 @@ def procs():
         p.communicate()
 
 
-def test_local_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path, procs):
-    sweep, db = _write(tmp_path, cases=40), tmp_path / "r.sqlite"
+def _start(procs: list[subprocess.Popen], sweep: Path, db: Path) -> subprocess.Popen:
+    """``flexarm sweep`` on 2 local workers, reaped by the ``procs`` fixture."""
     proc = _cli(sweep, db, "--workers", "2")
     procs.append(proc)
+    return proc
+
+
+def _under_way(tmp_path: Path, procs: list[subprocess.Popen]) -> tuple[Path, Path, subprocess.Popen]:
+    """A 40-case sweep started, with 3 cases stored: (sweep file, results file, its process)."""
+    sweep, db = _write(tmp_path, cases=40), tmp_path / "r.sqlite"
+    proc = _start(procs, sweep, db)
     _wait_for(db, 3, proc)
+    return sweep, db, proc
+
+
+def _every_case_once(db: Path) -> set[tuple[int, str]]:
+    """The (case, column) keys of a finished 40-case sweep, checked present exactly once each."""
+    keys = [(r[0], r[1]) for r in _rows(db)]
+    assert len(keys) == len(set(keys)) == 40 * 2
+    return set(keys)
+
+
+def test_local_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path, procs):
+    sweep, db, proc = _under_way(tmp_path, procs)
     workers = _children(proc.pid)
     assert workers
     os.kill(workers[0], signal.SIGKILL)
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
-    keys = [(r[0], r[1]) for r in _rows(db)]
-    assert len(keys) == len(set(keys)) == 40 * 2
+    _every_case_once(db)
 
 
 def test_interrupted_sweep_resumes_with_no_loss_and_no_duplicates(tmp_path, procs):
-    sweep, db = _write(tmp_path, cases=40), tmp_path / "r.sqlite"
-    proc = _cli(sweep, db, "--workers", "2")
-    procs.append(proc)
-    _wait_for(db, 3, proc)
+    sweep, db, proc = _under_way(tmp_path, procs)
     proc.send_signal(signal.SIGINT)  # Ctrl-C
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "run the same command again to resume" in err
     before = {(r[0], r[1]): r for r in _rows(db)}
     assert 3 * 2 <= len(before) < 40 * 2
-    proc = _cli(sweep, db, "--workers", "2")
-    procs.append(proc)
+    proc = _start(procs, sweep, db)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
-    after = _rows(db)
-    keys = [(r[0], r[1]) for r in after]
-    assert len(keys) == len(set(keys)) == 40 * 2
-    for r in after:  # what was stored before the interrupt was kept as it was, not re-run
+    _every_case_once(db)
+    for r in _rows(db):  # what was stored before the interrupt was kept as it was, not re-run
         if (r[0], r[1]) in before:
             assert r == before[(r[0], r[1])]
     assert f"{len(before) // 2} already stored" in err
@@ -500,10 +514,7 @@ def test_error_rows_are_retried_on_resume_but_diverged_ones_are_kept(tmp_path):
 
 def test_sweep_killed_outright_leaves_no_orphans_and_resumes(tmp_path, procs):
     # kill -9 of the sweep itself (a crash): its workers exit, and a re-run completes every case once
-    sweep, db = _write(tmp_path, cases=40), tmp_path / "r.sqlite"
-    proc = _cli(sweep, db, "--workers", "2")
-    procs.append(proc)
-    _wait_for(db, 3, proc)
+    sweep, db, proc = _under_way(tmp_path, procs)
     workers = _children(proc.pid)
     assert workers
     proc.kill()
@@ -517,12 +528,10 @@ def test_sweep_killed_outright_leaves_no_orphans_and_resumes(tmp_path, procs):
         "orphaned workers"
     )
     before = {(r[0], r[1]) for r in _rows(db)}
-    proc = _cli(sweep, db, "--workers", "2")
-    procs.append(proc)
+    proc = _start(procs, sweep, db)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
-    keys = [(r[0], r[1]) for r in _rows(db)]
-    assert len(keys) == len(set(keys)) == 40 * 2 and before <= set(keys)
+    assert before <= _every_case_once(db)
 
 
 def _state(pid: int) -> str:

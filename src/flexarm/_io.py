@@ -16,7 +16,7 @@ from typing import Any
 
 from .errors import ConfigError
 
-__all__ = ["parse_toml", "read_text", "save_figure", "write_csv", "write_text", "writable_dir"]
+__all__ = ["atomic", "parse_toml", "read_text", "save_figure", "write_csv", "write_text", "writable_dir"]
 
 
 def read_text(path: str | Path) -> str:
@@ -52,8 +52,10 @@ def writable_dir(out: str | Path, flag: str = "--out") -> Path:
 
 
 @contextlib.contextmanager
-def _atomic(p: Path, tmp: Path) -> Iterator[Path]:
-    """Yield ``tmp`` to write; rename it to ``p`` on success, remove it on any failure."""
+def atomic(p: Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``p`` (``NAME.part.EXT``) to write; renamed to ``p`` on
+    success, removed on any failure."""
+    tmp = p.with_name(p.stem + ".part" + p.suffix)
     try:
         yield tmp
         tmp.replace(p)
@@ -65,7 +67,7 @@ def _atomic(p: Path, tmp: Path) -> Iterator[Path]:
 def write_text(path: str | Path, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     p = Path(path)
-    with _atomic(p, p.with_name(p.name + ".part")) as tmp:
+    with atomic(p) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return p
 
@@ -73,7 +75,7 @@ def write_text(path: str | Path, text: str) -> Path:
 def write_csv(path: str | Path, rows: Sequence[Mapping[str, Any]], fields: Sequence[str]) -> Path:
     """Rows (dicts) as CSV with a header, atomically; None is written as an empty cell."""
     p = Path(path)
-    with _atomic(p, p.with_name(p.name + ".part")) as tmp, tmp.open("w", newline="") as fh:
+    with atomic(p) as tmp, tmp.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(fields))
         w.writeheader()
         for r in rows:
@@ -87,7 +89,7 @@ def save_figure(fig: Any, path: str | Path, dpi: int = 110) -> Path:
 
     p = Path(path)
     try:
-        with _atomic(p, p.with_name(p.stem + ".part.png")) as tmp:
+        with atomic(p) as tmp:
             fig.tight_layout()
             fig.savefig(tmp, dpi=dpi)
     finally:

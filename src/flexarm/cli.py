@@ -242,12 +242,12 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from .sweep import ResultsStore, case_values, check_execution, load_sweep, run_case, run_sweep
+    from .sweep import ResultsStore, case_rows, case_values, check_execution, load_sweep, run_sweep
 
     spec = load_sweep(args.sweep)
     if args.case is not None:  # one case alone, printed, not stored
         values = case_values(spec, args.case)
-        rows = run_case(spec.text, spec.source, str(Path(spec.source).parent), args.case)
+        rows = case_rows(spec, args.case)
         print(
             json.dumps(
                 {
@@ -314,7 +314,7 @@ def _cmd_sweep_report(args: argparse.Namespace) -> int:
         "\nworst cases (re-run one alone with the command in worst_cases.csv); "
         f"figures and tables in {args.out}"
     )
-    for w in rep["worst"][: min(5, len(rep["worst"]))]:
+    for w in rep["worst"][:5]:
         print(
             f"  case {w['case_id']:>5} {w['column']:<22} {w['status']:<9} "
             f"hub RMSE {w['hub_rmse_max_deg'] or float('nan'):.3f} deg   {w['rerun']}"

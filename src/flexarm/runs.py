@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._io import save_figure, writable_dir, write_text
+from ._io import atomic, save_figure, writable_dir, write_text
 from .errors import ConfigError
 from .model import ArmModel
 from .params import arm_from_dict
@@ -126,6 +126,7 @@ def simulate_scenario(
     t0 = time.perf_counter()
     study = run_study(sc, columns=columns, progress=progress, setup=setup)
     files = []
+    versions = _versions()
     for c, run in study.runs.items():
         for ext in (".npz", ".mat", ".csv"):
             run.result.save(out / f"{c}{ext}")
@@ -134,7 +135,7 @@ def simulate_scenario(
         "scenario": {"name": sc.name, "source": sc.source, "sha256": sc.sha256},
         "columns": {c: {**r.metrics, "run_seconds": r.seconds} for c, r in study.runs.items()},
         "failed_columns": study.failed,
-        "versions": _versions(),
+        "versions": versions,
         "wall_time_s": time.perf_counter() - t0,
     }
     write_text(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False, default=_json_default))
@@ -155,7 +156,7 @@ def simulate_scenario(
                 + "; every metric in metrics.json.",
             ),
             Section(f"Scenario {sc.name!r}", text=f"{sc.source}, SHA-256 {sc.sha256}", pre=sc.text),
-            Section("Versions", items=_versions()),
+            Section("Versions", items=versions),
         ],
         subtitle=f"{len(study.runs)} columns, {setup.duration:g} s at {setup.sample_rate:g} Hz.",
     )
@@ -258,7 +259,7 @@ def animate(
         raise ConfigError(f"--out {out}: give a .gif or .mp4 file")
     if ext == ".mp4" and not animation.FFMpegWriter.isAvailable():
         raise ConfigError(f"--out {out}: no ffmpeg found for .mp4; give a .gif instead")
-    writable_dir(out.parent if str(out.parent) else ".", "--out")
+    writable_dir(out.parent, "--out")
     res = SimulationResult.load(result_path)
     arm_cfg = res.config.get("arm")
     if not arm_cfg:
@@ -284,6 +285,7 @@ def animate(
     title = fig.text(0.5, 0.95, "", ha="center", va="top", fontsize=10)
     ax.legend(loc="upper right", fontsize=8)
     qref = np.zeros(model.n_coordinates)
+    number = {k: i + 1 for i, k in enumerate(frames)}  # for the progress report
 
     def draw(k: int) -> list[Any]:
         pts = arm_points(model, res.q[k], magnify)
@@ -300,16 +302,17 @@ def animate(
             f"t = {res.t[k]:5.2f} s   deflection x{magnify:g}   {res.config.get('controller', '')}"
         )
         if progress:
-            progress(frames.index(k) + 1, len(frames))
+            progress(number[k], len(frames))
         return [*ref_lines, *lines, joints, title]  # the reference drawn first: behind
 
-    tmp = out.with_name(out.stem + ".part" + ext)
     ifps = max(1, int(round(fps)))
-    if ext == ".mp4":
-        anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)
-        anim.save(str(tmp), writer=animation.FFMpegWriter(fps=ifps))
-    else:
-        _save_gif(fig, draw, frames, tmp, ifps)
-    plt.close(fig)
-    tmp.replace(out)
+    try:
+        with atomic(out) as tmp:
+            if ext == ".mp4":
+                anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)
+                anim.save(str(tmp), writer=animation.FFMpegWriter(fps=ifps))
+            else:
+                _save_gif(fig, draw, frames, tmp, ifps)
+    finally:
+        plt.close(fig)
     return out

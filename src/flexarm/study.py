@@ -137,6 +137,7 @@ def metrics(
     def rms(a: FloatArray) -> list[float]:
         return [float(x) for x in np.sqrt(np.mean(a**2, axis=0))]
 
+    settle = res.t >= min(1.0, 0.5 * res.t[-1])  # after the start-up transient (observers, reference)
     e = res.q[:, :N] - res.reference
     acc_err = sig["tip_angle_acceleration"] - sig["reference_acceleration"]
     d = sig["lumped_disturbance"]
@@ -148,8 +149,7 @@ def metrics(
         "peak_tip_deflection_mm": [1e3 * float(x) for x in np.abs(sig["tip_deflection"]).max(axis=0)],
         # the start-up transient (the reference starts at full slope) left out
         "peak_tip_deflection_after_1s_mm": [
-            1e3 * float(x)
-            for x in np.abs(sig["tip_deflection"][res.t >= min(1.0, 0.5 * res.t[-1])]).max(axis=0)
+            1e3 * float(x) for x in np.abs(sig["tip_deflection"][settle]).max(axis=0)
         ],
         "current_rms_A": rms(res.current),
         "current_peak_A": [float(x) for x in np.abs(res.current).max(axis=0)],
@@ -160,7 +160,6 @@ def metrics(
     }
     if "d_hat" in res.estimates:
         err = res.estimates["d_hat"] - d
-        settle = res.t >= min(1.0, 0.5 * res.t[-1])  # after the observers' start-up transient
         out["estimate_rmse_Nm"] = rms(err[settle])
     if isinstance(observer, SMO):
         out["smo"] = smo_diagnostics(observer, res, d)
@@ -507,7 +506,6 @@ def reproduce(
     write_text(out / "table3.md", table_markdown(study))
     figs = _figures(study, out)
     validation = _fig3(out / "fig3_validation.png")
-    setup = study.setup
     summary = {
         "scenario": {
             "name": study.scenario.name,

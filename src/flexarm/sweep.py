@@ -40,7 +40,7 @@ import sqlite3
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +57,7 @@ __all__ = [
     "PARAMETERS",
     "ResultsStore",
     "SweepSpec",
+    "case_rows",
     "case_values",
     "check_execution",
     "code_fingerprint",
@@ -105,6 +106,8 @@ class SweepSpec:
     text: str
     source: str
     sha256: str
+    #: the base scenario built (parse_sweep builds it to check the columns): what cases start from
+    setup: StudySetup = field(compare=False, repr=False)
 
     @property
     def grid(self) -> list[tuple[str, list[float]]]:
@@ -220,6 +223,7 @@ def parse_sweep(text: str, source: str = "sweep", base_dir: Path | None = None) 
         text=text,
         source=source,
         sha256=hashlib.sha256((text + scenario.sha256).encode()).hexdigest(),
+        setup=setup,
     )
     g = math.prod(len(vals) for _, vals in spec.grid)
     if cases % g:
@@ -257,8 +261,10 @@ def case_values(spec: SweepSpec, case_id: int) -> dict[str, float]:
     return out
 
 
-def apply_values(spec: SweepSpec, setup: StudySetup, values: dict[str, float]) -> StudySetup:
-    """The setup with a case's values applied to the truth plant, drives, disturbance and noise seed."""
+def apply_values(spec: SweepSpec, values: dict[str, float]) -> StudySetup:
+    """The sweep's setup with a case's values applied to the truth plant, drives, disturbance and
+    noise seed."""
+    setup = spec.setup
 
     def val(name: str, nominal: float) -> float:
         x = values[name]
@@ -308,9 +314,9 @@ def apply_values(spec: SweepSpec, setup: StudySetup, values: dict[str, float]) -
 
 
 @functools.lru_cache(maxsize=4)
-def _spec_from_text(text: str, source: str, base_dir: str | None) -> tuple[SweepSpec, StudySetup]:
-    spec = parse_sweep(text, source, Path(base_dir) if base_dir else None)
-    return spec, spec.scenario.build()
+def _spec_from_text(text: str, source: str, base_dir: str | None) -> SweepSpec:
+    """The sweep a worker process runs, parsed (and its scenario built) once per process."""
+    return parse_sweep(text, source, Path(base_dir) if base_dir else None)
 
 
 def run_case(
@@ -330,9 +336,6 @@ def run_case(
     given, are the sweep's: a process that reads another scenario file or
     runs other flexarm code raises :class:`ConfigError` instead of computing.
     """
-    from .simulate import simulate
-    from .study import _signals, metrics
-
     if flexarm_code and flexarm_code != code_fingerprint():
         import socket
 
@@ -344,7 +347,7 @@ def run_case(
             "install the same flexarm on every worker"
         )
 
-    spec, base = _spec_from_text(text, source, base_dir)
+    spec = _spec_from_text(text, source, base_dir)
     if scenario_sha256 and spec.scenario.sha256 != scenario_sha256:
         # a worker that reads another scenario file than the sweep began with (edited meanwhile,
         # or another machine's copy) would store other physics under this sweep's name
@@ -353,14 +356,20 @@ def run_case(
             f"(sha256 {spec.scenario.sha256[:12]} != {scenario_sha256[:12]}); "
             "restore it, or start a new sweep"
         )
+    return case_rows(spec, case_id)
+
+
+def case_rows(spec: SweepSpec, case_id: int) -> list[dict[str, Any]]:
+    """Every column of case ``case_id`` of a loaded sweep: the rows :func:`run_case` returns."""
+    from .simulate import simulate
+    from .study import _signals, metrics
+
     values = case_values(spec, case_id)
     rows = []
     try:
-        setup = apply_values(spec, base, values)
+        setup = apply_values(spec, values)
     except Exception as exc:  # a drawn value the model refuses: every column of the case fails alike
-        return [
-            _row(case_id, c, "error", f"{type(exc).__name__}: {exc}", 0.0, values, {}) for c in spec.columns
-        ]
+        return _error_rows(spec, case_id, f"{type(exc).__name__}: {exc}")
     for c in spec.columns:
         t0 = time.perf_counter()
         try:
@@ -379,6 +388,12 @@ def run_case(
             err = f"{type(exc).__name__}: {exc} ({traceback.extract_tb(exc.__traceback__)[-1].name})"
             rows.append(_row(case_id, c, "error", err, time.perf_counter() - t0, values, {}))
     return rows
+
+
+def _error_rows(spec: SweepSpec, case_id: int, error: str) -> list[dict[str, Any]]:
+    """A case none of whose columns could run: one ``error`` row per column."""
+    values = case_values(spec, case_id)
+    return [_row(case_id, c, "error", error, 0.0, values, {}) for c in spec.columns]
 
 
 def _row(
@@ -510,8 +525,8 @@ def run_sweep(
 
     Without ``scheduler``: on ``workers`` local processes (default: the
     number of cores). With ``scheduler = "tcp://host:port"``: on that
-    ``dask.distributed`` cluster. Its workers must run this version of
-    flexarm (else :class:`ConfigError` before anything is submitted); a
+    ``dask.distributed`` cluster. Its workers must run this flexarm's code
+    (:func:`code_fingerprint`; else :class:`ConfigError`); a
     cluster on Dask's default settings gets a :class:`PerformanceWarning`
     (see :func:`dask_worker_config`).
     """
@@ -536,7 +551,7 @@ def run_sweep(
         if not todo:
             pass  # a finished sweep: nothing to submit, no cluster needed
         elif scheduler:
-            _run_dask(scheduler, args, sha, todo, finished)
+            _run_dask(scheduler, args, sha, todo, finished, spec)
         else:
             _run_local(workers, args, sha, todo, finished, store, spec)
     finally:
@@ -740,6 +755,7 @@ def _run_dask(
     sha: str,
     todo: list[int],
     finished: Callable[[list[dict[str, Any]]], None],
+    spec: SweepSpec,
 ) -> None:
     try:
         from distributed import Client, as_completed
@@ -770,12 +786,7 @@ def _run_dask(
             try:
                 rows = f.result()
             except KilledWorker as exc:  # the case itself kills workers, again and again
-                spec, _ = _spec_from_text(*args)
-                c = case_of[f.key]
-                values = case_values(spec, c)
-                rows = [
-                    _row(c, col, "error", f"KilledWorker: {exc}", 0.0, values, {}) for col in spec.columns
-                ]
+                rows = _error_rows(spec, case_of[f.key], f"KilledWorker: {exc}")
             except ConfigError:  # run_case's own refusal (other code or scenario on that worker)
                 raise
             except Exception as exc:  # run_case keeps column errors in its rows: this is the worker
