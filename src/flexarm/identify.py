@@ -64,6 +64,10 @@ PARAMETERS: tuple[Parameter, ...] = (
 _SCALES = (math.radians(0.5), math.radians(0.2), 0.05)
 
 
+#: The half of the packaged 20 s record the identification never fits on, s (judged there).
+HELD_OUT_WINDOW_S = (10.0, 19.998)
+
+
 def apply(arm: Arm, record: RigRecord, values: dict[str, float]) -> tuple[Arm, tuple[Drive, ...]]:
     """The arm and drives with identified ``values`` (names of :data:`PARAMETERS`) applied."""
     h1, h2 = arm.hubs
@@ -205,7 +209,7 @@ def identify(
 
 
 def held_out(
-    arm: Arm, record: RigRecord, values: dict[str, float], window: tuple[float, float] = (10.0, 19.998)
+    arm: Arm, record: RigRecord, values: dict[str, float], window: tuple[float, float] = HELD_OUT_WINDOW_S
 ) -> dict[str, Any]:
     """Validation metrics on a window the parameters were not fitted on."""
     a, drives = apply(arm, record, values)

@@ -46,6 +46,11 @@ FloatArray = NDArray[np.float64]
 SCENARIOS = ("paper",)
 
 
+def _column(label: str, spec: dict[str, Any]) -> Any:
+    """The column name of observer table ``[observers.LABEL]``: its ``column`` key, else SFC+LABEL."""
+    return spec.get("column", f"SFC+{label}")
+
+
 def _num(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
@@ -284,7 +289,7 @@ class Scenario:
         for label, spec in d.get("observers", {}).items():
             opts = {k: v for k, v in spec.items() if k not in ("kind", "column")}
             obs = build_observer(spec["kind"], P0, 1.0 / fs, opts, where=f"observers.{label}")
-            column = spec.get("column", f"SFC+{label}")
+            column = _column(label, spec)
             observers[column] = obs
             controllers[column] = CompositeController(G, obs, ktg, limit, name=column)
         return StudySetup(
@@ -378,7 +383,7 @@ def _validated(data: dict[str, Any], source: str, text: str, base_dir: str | Non
             raise unknown_choice(f"observers.{label}.kind in {source}:", spec["kind"], REGISTRY)
     columns = ["SFC"]
     for label, spec in data.get("observers", {}).items():
-        col = spec.get("column", f"SFC+{label}")
+        col = _column(label, spec)
         bad = (
             not isinstance(col, str)
             or not col

@@ -349,12 +349,13 @@ def _fig3(path: Path) -> dict[str, Any]:
     """Fig. 3: the identified model against the measured rig on the held-out half of the record."""
     import matplotlib.pyplot as plt
 
+    from .identify import HELD_OUT_WINDOW_S
     from .presets import identified_drives, preset
     from .rig import load_record
     from .validate import compare, replay
 
     rec = load_record()
-    sl = rec.window(10.0, 19.998)  # the half the identification did not see (flexarm.identify)
+    sl = rec.window(*HELD_OUT_WINDOW_S)  # the half the identification did not see
     res = replay(rec, preset("quanser-2dsfl-identified"), drives=identified_drives(), window=sl)
     cmp = compare(rec, res, sl)
     t = res.t + rec.t[sl.start]
