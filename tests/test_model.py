@@ -152,7 +152,7 @@ def test_reduced_hub_dynamics_reproduce_the_joint_accelerations(model):
 def test_linearisation_equals_finite_differences(model):
     rng = np.random.default_rng(8)
     theta = rng.uniform(-np.pi, np.pi, model.n_links)
-    A, B, _, _ = model.linearize(theta)
+    A, B, _, _ = model.linear_matrices(theta)
     n = model.n_coordinates
     x0 = np.concatenate([model.configuration(theta), np.zeros(n)])
     u0 = np.zeros(model.n_links)
@@ -173,7 +173,7 @@ def test_linearisation_equals_finite_differences(model):
 
 def test_python_control_poles_equal_modal_analysis(model):
     theta = np.linspace(0.2, -0.7, model.n_links)
-    sys = model.state_space(theta)
+    sys = model.linearize(theta)
     ma = model.modal_analysis(theta)
     poles = sys.poles()
     ev = ma.eigenvalues
@@ -187,13 +187,28 @@ def test_python_control_poles_equal_modal_analysis(model):
     assert sys.ninputs == model.n_links and sys.nstates == 2 * model.n_coordinates
 
 
+def test_linearize_is_the_named_statespace_of_linear_matrices():
+    model = ArmModel(preset("quanser-2dsfl"))
+    theta = [0.3, -0.4]
+    sys = model.linearize(theta, outputs=("hub_angle", "tip_deflection"))
+    A, B, C, D = model.linear_matrices(theta, outputs=("hub_angle", "tip_deflection"))
+    for got, want in zip((sys.A, sys.B, sys.C, sys.D), (A, B, C, D), strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert sys.dt == 0
+    names = model.coordinate_names
+    assert sys.state_labels == names + [f"{s}_dot" for s in names]
+    assert sys.input_labels == ["tau1", "tau2"]
+    assert sys.output_labels == ["hub_angle1", "hub_angle2", "tip_deflection1", "tip_deflection2"]
+    assert model.state_space == model.linearize  # the alias is the same method
+
+
 def test_free_joint_frequencies_are_undamped_poles():
     from dataclasses import replace
 
     arm = preset("quanser-2dsfl")
     arm = replace(arm, links=tuple(replace(ln, damping_ratio=0.0) for ln in arm.links))
     model = ArmModel(arm)
-    sys = model.state_space([0.0, 0.5])
+    sys = model.linearize([0.0, 0.5])
     poles = sys.poles()
     f = np.sort(np.abs(poles[poles.imag > 1e-3])) / (2 * np.pi)
     np.testing.assert_allclose(f, model.modal_analysis([0.0, 0.5]).free_joints_hz, rtol=1e-9)

@@ -74,7 +74,7 @@ def sampled_loop(
     """
     N, n = model.n_links, model.n_coordinates
     G = -state_feedback(gains).Dc[:, : 4 * N]
-    A, B, _, _ = model.linearize(theta)
+    A, B, _, _ = model.linear_matrices(theta)
     A = A.copy()
     A[:, n : n + N] -= B @ np.diag([d.viscous_friction for d in drives])  # hub viscous friction
     Bi = B @ np.diag([d.ktg for d in drives])  # current input

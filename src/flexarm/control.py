@@ -177,7 +177,7 @@ def measured_state_model(
     N = design.n_links
     if len(drives) != N:
         raise ConfigError(f"drives: {len(drives)} given for {N} joints")
-    A, B, _, _ = design.linearize(theta)
+    A, B, _, _ = design.linear_matrices(theta)
     T = measurement_transform(design)
     Ti = np.linalg.inv(T)
     return T @ A @ Ti, T @ B @ np.diag([dr.ktg for dr in drives])

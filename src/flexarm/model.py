@@ -1,7 +1,7 @@
 """The assumed-mode Lagrangian model of a planar serial flexible arm.
 
 :class:`ArmModel` turns an :class:`~flexarm.params.Arm` into the equations of
-motion (DESIGN section 2, paper eq. 2)::
+motion (docs/design.md, section 2; paper eq. 2)::
 
     M(q) q'' + c(q, q') + K q + D q' = [tau; 0],   q = [theta; delta]
 
@@ -335,7 +335,7 @@ class ArmModel:
     def outputs(
         self, q: ArrayLike | None, qd: ArrayLike | None = None, qdd: ArrayLike | None = None
     ) -> dict[str, FloatArray]:
-        """Physical outputs of DESIGN section 2 at one state.
+        """Physical outputs of docs/design.md, section 2, at one state.
 
         Parameters
         ----------
@@ -431,7 +431,7 @@ class ArmModel:
         q[: self.n_links] = _as_vector("theta", theta, self.n_links)
         return q
 
-    def linearize(
+    def linear_matrices(
         self, theta: ArrayLike | None = None, outputs: Sequence[str] = ("hub_angle", "tip_deflection_angle")
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """(A, B, C, D) about the equilibrium at joint angles ``theta`` (paper eq. 3).
@@ -442,8 +442,27 @@ class ArmModel:
 
             A = [[0, I], [-M^-1 K, -M^-1 D]],  B = [[0], [M^-1 [I; 0]]]
 
-        State x = [q; q'] (2n,), input tau (N,) in N m, outputs as
-        :meth:`output_matrix` (C = [C_q, 0], D = 0).
+        Parameters
+        ----------
+        theta : (N,), optional
+            Joint angles of the equilibrium, rad (default 0).
+        outputs : sequence of str
+            Names from :data:`OUTPUTS`, each giving N rows of C.
+
+        Returns
+        -------
+        A : (2n, 2n), 1/s and 1/s^2
+            On the state x = [q; q'] (q = [theta (rad); delta (m)]).
+        B : (2n, N)
+            Per N m of joint torque tau.
+        C : (N * len(outputs), 2n)
+            ``[C_q, 0]`` with C_q from :meth:`output_matrix`.
+        D : (N * len(outputs), N)
+            Zero.
+
+        See Also
+        --------
+        linearize : the same system as a named ``control.StateSpace``.
         """
         q0 = self.configuration(theta)
         n, N = self.n_coordinates, self.n_links
@@ -461,13 +480,36 @@ class ArmModel:
         C = np.hstack([Cq, np.zeros_like(Cq)])
         return A, B, C, np.zeros((C.shape[0], N))
 
-    def state_space(
+    def linearize(
         self, theta: ArrayLike | None = None, outputs: Sequence[str] = ("hub_angle", "tip_deflection_angle")
     ) -> Any:
-        """The linearisation as a named ``control.StateSpace`` (input: joint torques, N m)."""
+        """The linearisation about joint angles ``theta`` as a named continuous ``control.StateSpace``.
+
+        The matrices are those of :meth:`linear_matrices`, with python-control
+        labels (``sys.state_labels`` etc.):
+
+        * states ``theta1 .. thetaN`` (rad), the modal coordinates (m, named
+          as :attr:`coordinate_names`), then each with ``_dot`` (rad/s, m/s);
+        * inputs ``tau1 .. tauN``, the joint torques, N m;
+        * outputs as :meth:`output_matrix` names them (``hub_angle1`` rad,
+          ``tip_deflection_angle1`` rad, ``tip_deflection1`` m, ...; units in
+          :data:`OUTPUTS`).
+
+        Parameters
+        ----------
+        theta : (N,), optional
+            Joint angles of the equilibrium, rad (default 0).
+        outputs : sequence of str
+            Names from :data:`OUTPUTS`.
+
+        Returns
+        -------
+        control.StateSpace
+            Continuous (dt = 0), named after the arm.
+        """
         import control
 
-        A, B, C, D = self.linearize(theta, outputs)
+        A, B, C, D = self.linear_matrices(theta, outputs)
         names = self.coordinate_names
         _, out_names = self.output_matrix(outputs)
         return control.ss(
@@ -481,13 +523,16 @@ class ArmModel:
             name=self.arm.name,
         )
 
+    #: Alias of :meth:`linearize` (the name used before python-control's naming was adopted).
+    state_space = linearize
+
     def modal_analysis(self, theta: ArrayLike | None = None) -> ModalAnalysis:
         """Natural frequencies about joint angles ``theta`` (rad), joints locked and free.
 
         Solved as symmetric generalised eigenproblems on (K, M) (undamped) and
         as the quadratic pencil (lambda^2 M + lambda D + K) for the damped
         eigenvalues: no inverse of M is formed, so this is a check on
-        :meth:`linearize` as well as a result.
+        :meth:`linear_matrices` as well as a result.
         """
         q0 = self.configuration(theta)
         M = self.mass_matrix(q0)

@@ -318,7 +318,7 @@ def default_substeps(model: ArmModel, sample_rate: float, theta: ArrayLike | Non
     (rad/s). At h |lambda| = 1, RK4's phase error on that mode is about
     (h w)^5 / 120 < 1e-2 rad per step and its stability limit (2.78) is far.
     """
-    A, _, _, _ = model.linearize(theta)
+    A, _, _, _ = model.linear_matrices(theta)
     lam = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
     return max(1, math.ceil(lam / sample_rate / 1.0))
 
