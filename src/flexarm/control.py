@@ -100,6 +100,53 @@ class LinearController:
         v = np.concatenate([measurement, reference])
         return self.Cc @ state + self.Dc @ v, self.Ac @ state + self.Bc @ v
 
+    @classmethod
+    def from_statespace(cls, sys: Any, sample_rate: float, *, name: str = "statespace") -> LinearController:
+        """A LinearController from a discrete python-control ``StateSpace``.
+
+        Parameters
+        ----------
+        sys : control.StateSpace
+            Discrete, with ``sys.dt`` = 1 / ``sample_rate`` s; inputs either
+            [measurement (4N); reference (N)] (5N) or the measurement only
+            (4N, the reference then unused), in the units of the module
+            docstring (rad, rad/s); outputs the N commanded currents, A.
+            Its m states become the controller state.
+        sample_rate : float
+            The rate the controller will run at (``simulate(sample_rate=...)``), Hz.
+        name : str
+            Name of the controller.
+
+        Returns
+        -------
+        LinearController
+            Ac, Bc, Cc, Dc = sys.A, sys.B, sys.C, sys.D (zero columns added
+            for a reference it does not read); runs compiled in ``simulate``.
+        """
+        mats = [getattr(sys, k, None) for k in ("A", "B", "C", "D")]
+        dt = getattr(sys, "dt", None)
+        if any(m is None for m in mats) or dt is None:
+            raise ConfigError(f"sys: {type(sys).__name__} is not a control.StateSpace (needs A, B, C, D, dt)")
+        if isinstance(sample_rate, bool) or not isinstance(sample_rate, (int, float)) or not sample_rate > 0:
+            raise ConfigError(f"sample_rate = {sample_rate!r}: must be a positive number (Hz)")
+        if dt is True or not isinstance(dt, (int, float)) or dt <= 0 or abs(dt * sample_rate - 1.0) > 1e-9:
+            raise ConfigError(
+                f"sys.dt = {dt!r}: must be the sample time 1 / sample_rate = {1.0 / sample_rate:.6g} s "
+                "(discretise with control.c2d(sys, 1 / sample_rate))"
+            )
+        A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in mats)
+        N = D.shape[0]
+        if B.shape[1] not in (4 * N, 5 * N) or D.shape[1] != B.shape[1]:
+            raise ConfigError(
+                f"sys: {D.shape[1]} inputs and {N} outputs; expected 4N = {4 * N} (measurement) "
+                f"or 5N = {5 * N} (measurement and reference) inputs for N = {N} currents"
+            )
+        if B.shape[1] == 4 * N:
+            B = np.hstack([B, np.zeros((B.shape[0], N))])
+            D = np.hstack([D, np.zeros((N, N))])
+        m = A.shape[0] if A.size else 0
+        return cls(A.reshape(m, m), B.reshape(m, 5 * N), C.reshape(N, m), D, name=name)
+
 
 def state_feedback(
     gains: ArrayLike, reference_gains: ArrayLike | None = None, name: str = "state-feedback"
@@ -214,7 +261,11 @@ def lqr(
     -------
     controller : LinearController
     info : dict
-        ``gains`` (N, 4N), ``closed_loop_poles`` of the linearised design model (1/s).
+        ``gains`` (N, 4N), ``closed_loop_poles`` of the linearised design model (1/s),
+        and python-control's ``S`` (4N, 4N), the Riccati solution, and ``E``
+        (4N,), the closed-loop eigenvalues of the design (1/s). Decentralised:
+        ``S`` is block diagonal (one 4 x 4 block per link) and ``E`` lists each
+        link's block in turn, coupling ignored; ``closed_loop_poles`` has it.
     """
     import control
 
@@ -227,17 +278,21 @@ def lqr(
             f"Q: shape {Qm.shape} (expected {(4 * N, 4 * N)}); R: shape {Rm.shape} (expected {(N, N)})"
         )
     if decentralised:
-        G = np.zeros((N, 4 * N))
+        G, S = np.zeros((N, 4 * N)), np.zeros((4 * N, 4 * N))
+        E_blocks = []
         for i in range(N):
             s = slice(4 * i, 4 * i + 4)
-            Ki, _, _ = control.lqr(Az[s, s], Bz[s, i : i + 1], Qm[s, s], Rm[i : i + 1, i : i + 1])
-            G[i, s] = Ki
+            Ki, Si, Ei = control.lqr(Az[s, s], Bz[s, i : i + 1], Qm[s, s], Rm[i : i + 1, i : i + 1])
+            G[i, s], S[s, s] = Ki, Si
+            E_blocks.append(np.asarray(Ei))
+        E = np.concatenate(E_blocks)
     else:
-        G, _, _ = control.lqr(Az, Bz, Qm, Rm)
+        G, S, E = control.lqr(Az, Bz, Qm, Rm)
     G = np.asarray(G)
     poles = np.linalg.eigvals(Az - Bz @ G)
     name = "lqr-decentralised" if decentralised else "lqr"
-    return state_feedback(G, name=name), {"gains": G, "closed_loop_poles": poles}
+    info = {"gains": G, "closed_loop_poles": poles, "S": np.asarray(S), "E": np.asarray(E)}
+    return state_feedback(G, name=name), info
 
 
 def paper_sfc_gains() -> list[list[float]]:
