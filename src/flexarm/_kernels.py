@@ -8,7 +8,7 @@ Generalised coordinates ``q = [theta_1..theta_N, delta_1 (n_1 modes), ...,
 delta_N (n_N modes)]``: joint angles first, then each link's modal
 coordinates.
 
-Derivation (DESIGN section 2). A point at distance x along link i is at
+Derivation (docs/design.md, section 2). A point at distance x along link i is at
 ``r = p_i + x e_r + w_i(x) e_n``, with ``p_i`` the tip of link i-1, ``e_r``,
 ``e_n`` the link's root-frame axes at absolute angle ``phi_i = a_i . q``
 (``a_i`` holds 1 for theta_1..theta_i and phi_k'(l_k) for the modes of

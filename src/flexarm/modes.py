@@ -2,7 +2,7 @@
 
 A link of length l, mass per length rho and rigidity EI is clamped in its hub
 (phi(0) = phi'(0) = 0) and carries at its tip a mass M_L and an inertia J_L
-(everything outboard, rigid and straight, DESIGN section 2). With
+(everything outboard, rigid and straight, docs/design.md, section 2). With
 omega^2 = EI beta^4 / rho the tip conditions are::
 
     EI phi''(l)  =  omega^2 J_L phi'(l)      (moment of the tip inertia)

@@ -153,7 +153,7 @@ class Hub:
         Reflected rotor inertia Kg^2 Jm that turns with the joint's *relative*
         angle theta_i (the rotor spins relative to its housing through the
         gear), kg m^2; kinetic energy (1/2) J_r theta_i'^2. Default 0 (then,
-        as in DESIGN section 2, the rotor is counted in ``inertia``). The
+        as in docs/design.md, section 2, the rotor is counted in ``inertia``). The
         gyroscopic cross term Kg Jm w_housing theta_i' (a fraction 1/Kg of
         this) is neglected; with the joint locked the rotor adds only Jm, so
         it is not part of the previous link's tip load.
@@ -258,8 +258,8 @@ class Arm:
     def tip_loads(self) -> list[tuple[float, float]]:
         """Mass (kg) and inertia about the next joint (kg m^2) each link carries at its tip.
 
-        Everything outboard of link ``i``, taken rigid and straight (DESIGN
-        section 2): for link i, M_L = sum of the outboard hub, link and payload
+        Everything outboard of link ``i``, taken rigid and straight
+        (docs/design.md, section 2): for link i, M_L = sum of the outboard hub, link and payload
         masses; J_L = the outboard hub and housing inertias, the outboard beams
         (m l^2/3 about their root plus parallel-axis terms), the outboard hub
         masses and the payload, all about link i's tip.
