@@ -60,6 +60,7 @@ def test_bad_usage_exit_2(capsys):
     assert exc.value.code == 2
 
 
+@pytest.mark.slow
 def test_reproduce_writes_the_study_consistently(tmp_path, capsys):
     import csv
 

@@ -12,6 +12,7 @@ from flexarm.rig import RigRecord, load_record
 from flexarm.validate import replay
 
 
+@pytest.mark.slow
 def test_identification_recovers_known_parameters_within_uncertainty():
     # a synthetic record: the identified arm with known friction and damping, replayed under the
     # rig's controller and references, plus white measurement noise of known size

@@ -34,6 +34,7 @@ def test_mass_matrix_symmetric_positive_definite(model):
         assert np.linalg.eigvalsh(M).min() > 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["quanser-2dsfl", "three-link", "one-link"])
 def test_matches_symbolic_lagrangian(symbolic, name):
     # A second derivation (sympy, quadrature of the kinetic energy of every point)
@@ -62,6 +63,7 @@ def test_mdot_minus_2c_is_skew(model):
     assert np.abs(S).max() > 1e-3 * np.abs(Mdot).max()  # not trivially zero
 
 
+@pytest.mark.slow
 def test_energy_conserved_without_damping_or_torque():
     arm = preset("quanser-2dsfl")
     from dataclasses import replace

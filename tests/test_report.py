@@ -67,6 +67,7 @@ def reproduced(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_reproduce_report_in_headless_chromium(reproduced, tmp_path):
     summary = json.loads((reproduced / "summary.json").read_text())
     driver = _driver(tmp_path)
@@ -117,6 +118,7 @@ def test_the_browser_check_catches_a_console_error_and_a_broken_image(tmp_path):
     assert images == [0]
 
 
+@pytest.mark.slow
 def test_simulate_report_in_headless_chromium(tmp_path):
     assert main(["init", str(tmp_path)]) == 0
     out = tmp_path / "run"

@@ -86,6 +86,7 @@ def test_record_too_short_for_the_window():
         load_record().window(0, 30)
 
 
+@pytest.mark.slow
 def test_validate_command_writes_summary(tmp_path, capsys):
     assert main(["validate", "--preset", "quanser-2dsfl", "--out", str(tmp_path)]) == 0
     s = json.loads((tmp_path / "summary.json").read_text())
@@ -95,6 +96,7 @@ def test_validate_command_writes_summary(tmp_path, capsys):
     assert preset("quanser-2dsfl").n_links == 2
 
 
+@pytest.mark.slow
 def test_validate_identified_preset_uses_its_drives(tmp_path):
     from flexarm.presets import identified_drives, preset_drives
 

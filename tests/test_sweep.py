@@ -102,6 +102,7 @@ def test_case_values_are_deterministic_and_the_grid_is_a_full_factorial(tmp_path
     assert all(0.5 <= v["payload_mass"] <= 2.0 for v in vals)
 
 
+@pytest.mark.slow
 def test_local_processes_and_a_dask_local_cluster_give_the_same_results(tmp_path, monkeypatch, environ):
     distributed = pytest.importorskip("distributed")
     spec = parse_sweep(SWEEP.format(cases=4), str(tmp_path / "sweep.toml"))
@@ -145,6 +146,7 @@ def test_local_processes_and_a_dask_local_cluster_give_the_same_results(tmp_path
     assert all(r[2] == "ok" for r in ra)
 
 
+@pytest.mark.slow
 def test_dask_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path, environ):
     pytest.importorskip("distributed")
     spec = parse_sweep(SWEEP.format(cases=12), str(tmp_path / "sweep.toml"))
@@ -179,6 +181,7 @@ def test_dask_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path, env
     assert all(r[2] == "ok" for r in rows)
 
 
+@pytest.mark.slow
 def test_dask_config_file_merges_into_dask_defaults(tmp_path):
     pytest.importorskip("distributed")
     # the file form, as the README installs it: `flexarm dask-config > ~/.config/dask/flexarm.yaml`
@@ -351,6 +354,7 @@ def _every_case_once(db: Path) -> set[tuple[int, str]]:
     return set(keys)
 
 
+@pytest.mark.slow
 def test_local_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path, procs):
     sweep, db, proc = _under_way(tmp_path, procs)
     workers = _children(proc.pid)
@@ -361,6 +365,7 @@ def test_local_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path, pr
     _every_case_once(db)
 
 
+@pytest.mark.slow
 def test_interrupted_sweep_resumes_with_no_loss_and_no_duplicates(tmp_path, procs):
     sweep, db, proc = _under_way(tmp_path, procs)
     proc.send_signal(signal.SIGINT)  # Ctrl-C
@@ -388,6 +393,7 @@ def test_changed_sweep_file_under_existing_results_is_refused(tmp_path):
     assert "\n" not in str(exc.value)
 
 
+@pytest.mark.slow
 def test_diverging_case_is_recorded_and_the_sweep_goes_on(tmp_path):
     text = SWEEP.format(cases=4).replace(
         '[vary.disturbance]\ndistribution = "list"\nvalues = [0.5, 1.0]',
@@ -454,6 +460,7 @@ def test_sweep_worker_options_get_one_line_errors(tmp_path, capsys, extra, messa
     assert not db.exists()  # refused before a results file is made
 
 
+@pytest.mark.slow
 def test_sweep_report_summarises_and_lists_reruns(tmp_path, capsys):
     from flexarm.cli import main
 
@@ -512,6 +519,7 @@ def test_error_rows_are_retried_on_resume_but_diverged_ones_are_kept(tmp_path):
     store.close()
 
 
+@pytest.mark.slow
 def test_sweep_killed_outright_leaves_no_orphans_and_resumes(tmp_path, procs):
     # kill -9 of the sweep itself (a crash): its workers exit, and a re-run completes every case once
     sweep, db, proc = _under_way(tmp_path, procs)
