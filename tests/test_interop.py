@@ -40,11 +40,12 @@ def lqg_design():
     R = np.diag(np.full(N, 1 / 0.5**2))
     K, _, E_reg = control.dlqr(Ad, Bd, Q, R)
     # filter: process noise a 0.05 A (1 sigma per sample) current disturbance at each drive.
-    # Measurement "noise" is mostly model error, not the sensors' (1.5e-5 rad quantisation,
-    # 6e-7 rad gauge noise): the truth's second modes, absent from the design, move the hub
-    # angle by ~1e-3 rad and ring in the root-curvature gauge at ~1e-2 rad. Trusting the
-    # sensors' own figures makes a near-deadbeat filter that destabilises those modes
-    # (spillover: |z| = 1.5 on the 2-mode model), so the filter is told 1e-3 and 1e-2 rad.
+    # Measurement covariance: a design choice for model error, not the sensors' own figures.
+    # With those (quantisation resolution^2 / 12, gauge noise 6e-7 rad) the filter is near
+    # deadbeat and destabilises the truth's second modes, which the design does not have
+    # (spillover: spectral radius 1.6 of the 2-mode linear loop, measured when this test was
+    # written). 1e-3 rad on the hub angles and 1e-2 rad on the gauges (the root-curvature
+    # gauge sees the higher modes most) keep the 2-mode loop stable (test below).
     C = np.eye(4 * N)[ANGLES]
     RN = np.diag(np.tile([1e-3**2, 1e-2**2], N))
     L, _, E_est = control.dlqe(Ad, Bd, C, np.diag(np.full(N, 0.05**2)), RN)
@@ -133,10 +134,11 @@ def test_lqg_tracks_on_the_nonlinear_sampled_plant_compiled_equals_python(lqg):
     np.testing.assert_allclose(res.q, res_py.q, rtol=0, atol=1e-9)
     np.testing.assert_allclose(res.current, res_py.current, rtol=0, atol=1e-9)
     assert np.abs(res.current).max() < 0.94  # never saturated: the linear design applies
-    # second period (the slowest closed-loop pole, ~5 1/s, has settled): the hub error's peak is
-    # the linear loop's steady-state error |H(e^{j w Ts}) r - r| at the reference frequency, to 1 %
-    # (what is left: the arm's nonlinear terms, encoder quantisation, gauge noise)
+    # second period: the hub error's peak is the linear loop's steady-state error
+    # |H(e^{j w Ts}) r - r| at the reference frequency, to 1 % (what is left: the arm's nonlinear
+    # terms, encoder quantisation, gauge noise)
     Acl, Bcl, Ccl = truth_loop(ctrl, plant)
+    assert np.abs(np.linalg.eigvals(Acl)).max() ** (FS / f) < 1e-3  # transients gone after a period
     z = np.exp(2j * np.pi * f * TS)
     H = Ccl @ np.linalg.solve(z * np.eye(Acl.shape[0]) - Acl, Bcl)
     r = np.array([amp, -amp])
