@@ -7,6 +7,10 @@ each link is written from the kinematics alone, T = (1/2) |r'|^2 is
 differentiated symbolically (Lagrange's equations), and the link's
 contribution is integrated over its length by Gauss quadrature of the
 *mode-shape values* (no modal integrals, no Jacobian recursion).
+
+:func:`rayleigh_ritz_frequencies` computes a loaded link's natural
+frequencies by Rayleigh-Ritz on polynomial trial functions, a route that
+shares nothing with :mod:`flexarm.modes`.
 """
 
 from __future__ import annotations
@@ -137,3 +141,55 @@ def rigid_two_link(arm, theta2: float, qd: np.ndarray) -> tuple[np.ndarray, np.n
     H = (m2 * L1 * lc2 + mp * L1 * L2) * np.sin(theta2)
     c = np.array([-H * (2 * qd[0] * qd[1] + qd[1] ** 2), H * qd[0] ** 2])
     return np.array([[M11, M12], [M12, M22]]), c
+
+
+def rayleigh_ritz_frequencies(
+    length: float, mass: float, EI: float, tip_mass: float, tip_inertia: float, n_functions: int
+) -> np.ndarray:
+    """Natural frequencies (rad/s), shape (n_functions,), of a clamped beam with a tip mass and inertia,
+    by Rayleigh-Ritz.
+
+    Shares nothing with :mod:`flexarm.modes` (no frequency equation, no
+    root finding). The trial functions are polynomials in xi = x / l whose
+    second derivatives are the orthonormal shifted Legendre polynomials,
+    psi_k''(xi) = sqrt(2k + 1) P_k(2 xi - 1), integrated twice from the
+    root so that psi_k(0) = psi_k'(0) = 0 (the clamp). They span the same
+    space as the monomials xi^2 .. xi^(n+1), but the stiffness matrix is
+    exactly (EI / l^3) times the identity and the mass matrix is well
+    conditioned (~6e6 for 10 functions against ~3e17 for the monomials,
+    whose Cholesky factorisation fails on some OpenBLAS kernels). The
+    problem K a = omega^2 M a is then the symmetric eigenproblem of M alone,
+    omega_i^2 = (EI / l^3) / mu_i, with no factorisation of an
+    ill-conditioned matrix.
+
+    The mass matrix is m int_0^1 psi_j psi_k dxi (Gauss-Legendre with
+    n + 2 points: exact for these degree-2(n+1) polynomials) plus the tip
+    load, M_L psi_j(1) psi_k(1) + (J_L / l^2) psi_j'(1) psi_k'(1).
+
+    Parameters
+    ----------
+    length, mass, EI : float
+        The beam's l (m), mass m = rho l (kg) and rigidity EI (N m^2).
+    tip_mass, tip_inertia : float
+        M_L (kg) and J_L (kg m^2) at the tip.
+    n_functions : int
+        Number of trial functions; the spaces are nested, so each Ritz
+        frequency decreases towards the exact one as it grows.
+    """
+    leg = np.polynomial.legendre
+    xg, wg = leg.leggauss(n_functions + 2)
+    xi, w = 0.5 * (xg + 1.0), 0.5 * wg
+    psi = np.empty((n_functions, xi.size))
+    tip, tip_slope = np.empty(n_functions), np.empty(n_functions)
+    for k in range(n_functions):
+        # Legendre series in t = 2 xi - 1 (d/dxi = 2 d/dt), integrated from t = -1 (xi = 0)
+        second = np.zeros(k + 1)
+        second[k] = np.sqrt(2 * k + 1)
+        first = leg.legint(second, m=1, lbnd=-1) / 2
+        value = leg.legint(second, m=2, lbnd=-1) / 4
+        psi[k] = leg.legval(2 * xi - 1, value)
+        tip[k], tip_slope[k] = leg.legval(1.0, value), leg.legval(1.0, first)
+    M = mass * (psi * w) @ psi.T + tip_mass * np.outer(tip, tip)
+    M += tip_inertia / length**2 * np.outer(tip_slope, tip_slope)
+    mu = np.linalg.eigvalsh(M)[::-1]  # largest mu: lowest frequency
+    return np.sqrt(EI / length**3 / mu)

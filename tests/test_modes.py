@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.linalg import eigh
 from scipy.optimize import brentq
 
 from flexarm import frequency_roots, link_modes
+from oracles import rayleigh_ritz_frequencies
 
 # Roots of 1 + cos(x) cosh(x) = 0 (clamped-free), to 10 digits (Blevins, Table 8-1).
 CLAMPED_FREE = [1.8751040687, 4.6940911330, 7.8547574382]
@@ -93,18 +93,16 @@ def test_boundary_conditions_hold(loaded):
 
 
 def test_frequencies_agree_with_rayleigh_ritz(loaded):
-    # A second derivation: Rayleigh-Ritz with the polynomial admissible functions
-    # xi^2 .. xi^11 (clamped root), exact integrals, tip mass and inertia included.
-    # Ritz frequencies converge from above; the first two are converged to ~1e-9.
-    l, m, EI = loaded.length, loaded.mass, loaded.EI
-    p = np.arange(2, 12)
-    Mr = m * 1.0 / (p[:, None] + p[None, :] + 1) + loaded.tip_mass
-    Mr = Mr + loaded.tip_inertia / l**2 * np.outer(p, p)
-    dd = p * (p - 1)
-    Kr = EI / l**3 * np.outer(dd, dd) / (p[:, None] + p[None, :] - 3)
-    ritz = np.sqrt(eigh(Kr, Mr, eigvals_only=True))
-    assert np.all(ritz[:3] >= loaded.omega[:3] * (1 - 1e-12))
-    np.testing.assert_allclose(loaded.omega[:2], ritz[:2], rtol=1e-7)
+    # A second derivation: Rayleigh-Ritz on polynomial trial functions (tests/oracles.py), tip mass and
+    # inertia included. Ritz frequencies bound the exact ones from above, and the trial spaces are nested:
+    # with 8 functions modes 3-5 are still 7e-9, 9e-7 and 2e-3 high (a real bound to check); with 20 the
+    # fifth mode's truncation error is below round-off (2e-13 at 16 functions, 1e-10 at 14), so all five
+    # modes agree to 1e-10, which leaves room for the eigenvalue round-off, eps (omega_5 / omega_1)^2 < 1e-11.
+    args = (loaded.length, loaded.mass, loaded.EI, loaded.tip_mass, loaded.tip_inertia)
+    coarse = rayleigh_ritz_frequencies(*args, 8)[: loaded.n]
+    fine = rayleigh_ritz_frequencies(*args, 20)[: loaded.n]
+    assert np.all(coarse >= loaded.omega * (1 - 1e-12))
+    np.testing.assert_allclose(loaded.omega, fine, rtol=1e-10)
 
 
 def test_rigid_link_has_no_modes():
