@@ -1,14 +1,21 @@
 """File input and output shared by the commands: one-line errors on reading, atomic writes.
 
-Every file a command writes goes to ``NAME.part`` first and is renamed into
-place, so a crash never leaves a half-written file that looks whole; a write
-that fails removes its ``.part`` file.
+Every file a command writes goes first to a temporary file of its own in the
+same directory (``.NAME.<random>.part.EXT``: unique per write, so two runs
+writing into one ``--out`` never share it), is flushed to disk, and is then
+renamed over ``NAME`` in one step (``os.replace``). A reader, or a crash,
+sees the earlier file or the new one whole, never a mixture; a write that
+fails, or is interrupted (Ctrl-C, ``SystemExit``), removes its temporary
+file and leaves the earlier file as it was.
 """
 
 from __future__ import annotations
 
 import contextlib
 import csv
+import os
+import secrets
+import tempfile
 import tomllib
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
@@ -43,25 +50,75 @@ def writable_dir(out: str | Path, flag: str = "--out") -> Path:
     p = Path(out)
     try:
         p.mkdir(parents=True, exist_ok=True)
-        probe = p / ".write-test"
-        probe.write_text("")
-        probe.unlink()
+        # a probe of its own (a fixed name would race with a second run checking the same directory)
+        with tempfile.NamedTemporaryFile(dir=p, prefix=".write-test."):
+            pass
     except OSError as exc:
         raise ConfigError(f"{flag} {p}: cannot write there ({exc.strerror})") from None
     return p
 
 
+def _new_temporary(p: Path) -> Path:
+    """Create an empty file beside ``p`` with a name no other write uses; return its path.
+
+    ``O_EXCL`` makes the name ours alone; the mode is the default one
+    (0o666 less the umask), as a plain ``open`` would give the final file
+    (``tempfile.mkstemp`` would make it 0o600). The extension stays last
+    because writers infer the format from it (matplotlib, ``scipy.io.savemat``).
+    """
+    for _ in range(100):
+        tmp = p.with_name(f".{p.name}.{secrets.token_hex(6)}.part{p.suffix}")
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+        except FileExistsError:
+            continue
+        return tmp
+    raise FileExistsError(f"{p}: no free temporary name beside it")  # 100 collisions of 48 random bits
+
+
+def _fsync(path: Path) -> None:
+    """Flush a written file's data to disk; an error (EIO, or ENOSPC on NFS) is raised."""
+    fd = os.open(path, os.O_RDWR if os.name == "nt" else os.O_RDONLY)  # Windows syncs writable handles only
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_dir(path: Path) -> None:
+    """Flush a directory's entries (a rename) to disk, where the platform and file system allow it."""
+    try:
+        fd = os.open(path, os.O_RDONLY)  # fails on Windows, which needs no directory sync
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # EINVAL: a file system that cannot sync a directory
+        pass
+    finally:
+        os.close(fd)
+
+
 @contextlib.contextmanager
 def atomic(p: Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``p`` (``NAME.part.EXT``) to write; renamed to ``p`` on
-    success, removed on any failure."""
-    tmp = p.with_name(p.stem + ".part" + p.suffix)
+    """Yield a new temporary path beside ``p`` to write; moved onto ``p`` on success, removed on any
+    failure or interruption.
+
+    The temporary name (``.NAME.<random>.part.EXT``) is unique to this
+    write, so concurrent writes to ``p`` each replace it whole (the last one
+    wins). Its data are flushed to disk before the rename, and the directory
+    after it, so a power cut leaves the old file or the new one, not an empty
+    one.
+    """
+    tmp = _new_temporary(p)
     try:
         yield tmp
-        tmp.replace(p)
-    except BaseException:
+        _fsync(tmp)
+        tmp.replace(p)  # os.replace: atomic on POSIX, overwrites on Windows too
+    except BaseException:  # KeyboardInterrupt and SystemExit too: no temporary file is left behind
         tmp.unlink(missing_ok=True)
         raise
+    _fsync_dir(p.parent)
 
 
 def write_text(path: str | Path, text: str) -> Path:
