@@ -18,6 +18,7 @@ The layers, from the bottom up:
 
 from importlib.metadata import PackageNotFoundError, version
 
+from . import _numba_cache  # noqa: F401  (first: numba's cache location, before any kernel is decorated)
 from .errors import ConfigError, PerformanceWarning, SimulationError
 from .model import OUTPUTS, ArmModel, ModalAnalysis
 from .modes import LinkModes, frequency_roots, link_modes

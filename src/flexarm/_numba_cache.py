@@ -1,0 +1,119 @@
+"""Where numba keeps flexarm's compiled kernels: a writable place, or none.
+
+The kernels are compiled with ``@njit(cache=True)``. At decoration (when
+the module is imported) numba picks the first cache location it can write
+(``numba/core/caching.py``, ``_CacheImpl._locator_classes``): the directory
+``numba.config.CACHE_DIR`` (``NUMBA_CACHE_DIR``), else the ``__pycache__``
+beside the source file, else the user-wide cache
+(``$XDG_CACHE_HOME/numba``, by default ``~/.cache/numba``); with none
+writable it raises ``RuntimeError: cannot cache function ...: no locator
+available``, and the import fails. That is the case of a read-only install
+with a read-only ``HOME`` (a container image, a shared lab machine).
+
+Imported first by :mod:`flexarm`, before any kernel is decorated, this module
+probes those locations the way numba does (create the directory, create a
+temporary file in it). If numba would find one, nothing changes. Otherwise it
+points ``numba.config.CACHE_DIR`` (and ``NUMBA_CACHE_DIR``, which numba
+re-reads before each compilation and child processes inherit) at a private
+per-user directory under the temporary directory, or, when even that is
+not writable, lets the kernels compile without a cache (each process then
+compiles them again, ~30-60 s). Either way one line on stderr says so.
+numba has one cache setting per process, so other numba code in the same
+process caches in that directory too.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+import sys
+import tempfile
+from pathlib import Path
+
+from numba.core import config
+from numba.misc.appdirs import AppDirs
+
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def _writable(directory: str | os.PathLike[str]) -> bool:
+    """Whether numba could cache in ``directory``: its own test (``_CacheLocator.ensure_cache_path``)."""
+    try:
+        os.makedirs(directory, exist_ok=True)
+        tempfile.TemporaryFile(dir=directory).close()
+    except OSError:
+        return False
+    return True
+
+
+def _default_is_writable() -> bool:
+    """Whether numba's own locators can cache every flexarm module (each package directory's
+    ``__pycache__``, or else the user-wide cache)."""
+    user_dir: str = getattr(config, "CACHE_DIR", "")  # set from the environment by numba (no stub)
+    if user_dir and _writable(user_dir):
+        return True
+    if _writable(AppDirs(appname="numba", appauthor=False).user_cache_dir):
+        return True
+    packages = [_PACKAGE, *(d for d in _PACKAGE.iterdir() if (d / "__init__.py").is_file())]
+    return all(_writable(d / "__pycache__") for d in packages)
+
+
+def _private_temporary() -> str | None:
+    """A per-user cache directory under the temporary directory, or None if there is none we can trust.
+
+    Cached kernels are loaded (unpickled) and run, so the directory must be
+    ours and closed to others: on a shared machine another user could
+    create it first.
+    """
+    user = os.getuid() if hasattr(os, "getuid") else os.environ.get("USERNAME", "user")
+    try:
+        directory = os.path.join(tempfile.gettempdir(), f"flexarm-numba-cache-{user}")
+        os.makedirs(directory, mode=0o700, exist_ok=True)
+        st = os.lstat(directory)
+    except OSError:  # gettempdir raises FileNotFoundError when no temporary directory is usable
+        return None
+    if not stat.S_ISDIR(st.st_mode) or (hasattr(os, "getuid") and st.st_uid != os.getuid()):
+        return None
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return None
+    return directory if _writable(directory) else None
+
+
+def _compile_without_cache() -> None:
+    """Let ``cache=True`` kernels that find no cache location compile uncached instead of failing.
+
+    numba raises from ``Dispatcher.enable_caching`` at decoration; the
+    dispatcher already holds a ``NullCache`` then, which is what is wanted.
+    Only that error is absorbed, so every other numba behaviour is unchanged.
+    """
+    from numba.core.dispatcher import Dispatcher
+
+    enable = Dispatcher.enable_caching
+
+    def enable_or_skip(self: Dispatcher) -> None:
+        try:
+            enable(self)
+        except RuntimeError as exc:
+            if "no locator available" not in str(exc):
+                raise
+
+    Dispatcher.enable_caching = enable_or_skip  # type: ignore[method-assign]
+
+
+def configure() -> str | None:
+    """Make sure the kernels can be decorated; return the stderr note when falling back, else None."""
+    if _default_is_writable():
+        return None
+    where = f"{_PACKAGE / '__pycache__'} and {AppDirs(appname='numba', appauthor=False).user_cache_dir}"
+    directory = _private_temporary()
+    if directory is None:
+        _compile_without_cache()
+        return f"flexarm: cannot write {where}, nor a temporary directory: compiling without a cache"
+    config.CACHE_DIR = directory  # type: ignore[attr-defined]
+    os.environ["NUMBA_CACHE_DIR"] = directory
+    return f"flexarm: cannot write {where}: caching compiled code in {directory}"
+
+
+_note = configure()
+if _note:
+    print(_note, file=sys.stderr)

@@ -1,0 +1,137 @@
+"""A read-only install with a read-only HOME runs (flexarm._numba_cache).
+
+numba's ``cache=True`` needs a writable cache location at import. The tests
+run a copy of the package in a subprocess where no default location can be
+written. They usually run as root, which ignores permission bits, so
+unwritability is made another way that holds for any user: each package
+directory's ``__pycache__`` is a regular file, and ``HOME`` and
+``XDG_CACHE_HOME`` lie under a regular file, so creating a directory there
+fails (NotADirectoryError), the same OSError path numba's locators take
+for a read-only file system.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+
+import flexarm
+from flexarm import _numba_cache
+
+RUN = (
+    "import sys, tempfile\n"
+    "site, blocked_tmp, *argv = sys.argv[1:]\n"
+    "if blocked_tmp:\n"
+    "    tempfile.tempdir = blocked_tmp  # no usable temporary directory either\n"
+    "import flexarm\n"
+    "assert flexarm.__file__.startswith(site), flexarm.__file__  # the read-only copy, not the install\n"
+    "from flexarm.cli import main\n"
+    "sys.exit(main(argv))\n"
+)
+
+
+@pytest.fixture(scope="module")
+def readonly(tmp_path_factory):
+    root = tmp_path_factory.mktemp("readonly")
+    site = root / "site"
+    shutil.copytree(
+        Path(flexarm.__file__).parent, site / "flexarm", ignore=shutil.ignore_patterns("__pycache__")
+    )
+    packages = [d for d in (site / "flexarm").rglob("*") if d.is_dir()] + [site / "flexarm"]
+    for d in packages:
+        if (d / "__init__.py").is_file():
+            (d / "__pycache__").write_text("")  # a file: numba (and Python) cannot make the directory
+    blocker = root / "blocker"
+    blocker.write_text("")
+    return site, blocker
+
+
+def _run(site: Path, blocker: Path, tmp: Path, *argv: str, no_temporary: bool = False):
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "PYTHONPATH")}
+    env.update(
+        HOME=str(blocker / "home"),
+        XDG_CACHE_HOME=str(blocker / "cache"),
+        TMPDIR=str(tmp),
+        PYTHONPATH=str(site),
+    )
+    blocked_tmp = str(blocker / "tmp") if no_temporary else ""
+    return subprocess.run(
+        [sys.executable, "-c", RUN, str(site), blocked_tmp, *argv],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+
+
+def _cache_dir(tmp: Path) -> Path:
+    return tmp / f"flexarm-numba-cache-{os.getuid()}"
+
+
+@pytest.fixture
+def tmp(tmp_path):
+    d = tmp_path / "tmp"
+    d.mkdir()
+    return d
+
+
+def test_version_runs_and_says_where_it_caches(readonly, tmp):
+    site, blocker = readonly
+    r = _run(site, blocker, tmp, "--version")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout == f"flexarm {flexarm.__version__}\n"
+    assert r.stderr.count("\n") == 1  # one line, nothing else (no traceback, no warning)
+    assert r.stderr.startswith("flexarm: cannot write ")
+    assert r.stderr.endswith(f"caching compiled code in {_cache_dir(tmp)}\n")
+    assert _cache_dir(tmp).stat().st_mode & 0o777 == 0o700  # private: cached kernels are code
+
+
+def test_modes_compiles_into_the_fallback_cache_and_writes_nothing_in_the_package(readonly, tmp):
+    site, blocker = readonly
+    r = _run(site, blocker, tmp, "modes")
+    assert r.returncode == 0, r.stderr
+    assert "joints locked" in r.stdout
+    assert r.stderr.count("\n") == 1 and "caching compiled code in" in r.stderr
+    assert list(_cache_dir(tmp).rglob("*.nbi"))  # numba's cache index files: the kernels were cached there
+    assert all(p.is_file() for p in site.rglob("__pycache__"))  # nothing written into the install
+
+
+def test_with_no_writable_place_at_all_modes_runs_uncached(readonly, tmp):
+    site, blocker = readonly
+    r = _run(site, blocker, tmp, "modes", no_temporary=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stderr.count("\n") == 1 and r.stderr.endswith("compiling without a cache\n")
+    assert r.stdout == _installed("modes").stdout  # the same numbers as the ordinary install's
+    assert list(tmp.iterdir()) == []
+
+
+def _installed(*argv: str) -> subprocess.CompletedProcess:
+    code = "import sys\nfrom flexarm.cli import main\nsys.exit(main(sys.argv[1:]))\n"
+    return subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=600)
+
+
+def test_a_writable_install_is_left_to_numba_and_prints_nothing():
+    r = _installed("--version")
+    assert r.returncode == 0 and r.stderr == ""
+
+
+@pytest.mark.skipif(not hasattr(os, "getuid"), reason="POSIX ownership and modes")
+@pytest.mark.parametrize("make", ["world-writable", "symlink"])
+def test_a_temporary_cache_directory_others_could_write_is_refused(tmp_path, monkeypatch, make):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    target = tmp_path / f"flexarm-numba-cache-{os.getuid()}"
+    if make == "world-writable":
+        target.mkdir()
+        target.chmod(0o777)
+    else:
+        (tmp_path / "elsewhere").mkdir(mode=0o700)
+        target.symlink_to(tmp_path / "elsewhere")
+    assert _numba_cache._private_temporary() is None
+    target.unlink() if target.is_symlink() else target.rmdir()
+    assert _numba_cache._private_temporary() == str(target)  # made afresh: ours, 0o700
