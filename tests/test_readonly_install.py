@@ -52,13 +52,14 @@ def readonly(tmp_path_factory):
     return site, blocker
 
 
-def _run(site: Path, blocker: Path, tmp: Path, *argv: str, no_temporary: bool = False):
+def _run(site: Path, blocker: Path, tmp: Path, *argv: str, no_temporary: bool = False, **extra: str):
     env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "PYTHONPATH")}
     env.update(
         HOME=str(blocker / "home"),
         XDG_CACHE_HOME=str(blocker / "cache"),
         TMPDIR=str(tmp),
         PYTHONPATH=str(site),
+        **extra,
     )
     blocked_tmp = str(blocker / "tmp") if no_temporary else ""
     return subprocess.run(
@@ -109,6 +110,22 @@ def test_with_no_writable_place_at_all_modes_runs_uncached(readonly, tmp):
     assert r.stderr.count("\n") == 1 and r.stderr.endswith("compiling without a cache\n")
     assert r.stdout == _installed("modes").stdout  # the same numbers as the ordinary install's
     assert list(tmp.iterdir()) == []
+
+
+def test_a_writable_numba_cache_dir_of_the_users_is_used_silently(readonly, tmp):
+    site, blocker = readonly
+    r = _run(site, blocker, tmp, "--version", NUMBA_CACHE_DIR=str(tmp / "mine"))
+    assert r.returncode == 0 and r.stderr == ""
+    assert list((tmp / "mine").iterdir())  # numba's own locator made its directories there
+    assert not _cache_dir(tmp).exists()
+
+
+def test_an_unwritable_numba_cache_dir_of_the_users_is_named_in_the_note(readonly, tmp):
+    site, blocker = readonly
+    r = _run(site, blocker, tmp, "--version", NUMBA_CACHE_DIR=str(blocker / "numba"))
+    assert r.returncode == 0, r.stderr
+    assert r.stderr.startswith(f"flexarm: cannot write NUMBA_CACHE_DIR={blocker / 'numba'}, ")
+    assert r.stderr.endswith(f"caching compiled code in {_cache_dir(tmp)}\n") and r.stderr.count("\n") == 1
 
 
 def _installed(*argv: str) -> subprocess.CompletedProcess:

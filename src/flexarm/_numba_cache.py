@@ -46,16 +46,20 @@ def _writable(directory: str | os.PathLike[str]) -> bool:
     return True
 
 
+def _user_wide() -> str:
+    """numba's user-wide cache directory (``UserWideCacheLocator``)."""
+    return str(AppDirs(appname="numba", appauthor=False).user_cache_dir)
+
+
 def _default_is_writable() -> bool:
-    """Whether numba's own locators can cache every flexarm module (each package directory's
-    ``__pycache__``, or else the user-wide cache)."""
+    """Whether numba's own locators can cache every flexarm module: in the order numba tries them,
+    ``NUMBA_CACHE_DIR``, each package directory's ``__pycache__``, else the user-wide cache (probed only
+    when needed, so that it is not created where numba would not use it)."""
     user_dir: str = getattr(config, "CACHE_DIR", "")  # set from the environment by numba (no stub)
     if user_dir and _writable(user_dir):
         return True
-    if _writable(AppDirs(appname="numba", appauthor=False).user_cache_dir):
-        return True
     packages = [_PACKAGE, *(d for d in _PACKAGE.iterdir() if (d / "__init__.py").is_file())]
-    return all(_writable(d / "__pycache__") for d in packages)
+    return all(_writable(d / "__pycache__") for d in packages) or _writable(_user_wide())
 
 
 def _private_temporary() -> str | None:
@@ -104,7 +108,11 @@ def configure() -> str | None:
     """Make sure the kernels can be decorated; return the stderr note when falling back, else None."""
     if _default_is_writable():
         return None
-    where = f"{_PACKAGE / '__pycache__'} and {AppDirs(appname='numba', appauthor=False).user_cache_dir}"
+    places = [str(_PACKAGE / "__pycache__"), _user_wide()]
+    user_dir: str = getattr(config, "CACHE_DIR", "")
+    if user_dir:
+        places.insert(0, f"NUMBA_CACHE_DIR={user_dir}")
+    where = ", ".join(places[:-1]) + " and " + places[-1]
     directory = _private_temporary()
     if directory is None:
         _compile_without_cache()
