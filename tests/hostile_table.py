@@ -59,7 +59,7 @@ high = 2.0
 
 
 def short_scenario(**edits: str) -> str:
-    """The paper scenario cut to one 0.2 s period (a 5 Hz reference), with key = value lines substituted (TOML text)."""
+    """The paper scenario cut to one 0.2 s period (5 Hz reference), ``key = value`` lines replaced."""
     text = PAPER.replace("periods = 2 ", "periods = 1 ").replace("frequency_hz = 0.1 ", "frequency_hz = 5.0 ")
     for key, value in edits.items():
         lines = text.splitlines()
