@@ -41,7 +41,7 @@ extensions = [
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "myst-nb"}
-exclude_patterns = ["_build", "Thumbs.db", ".DS_Store", "**.ipynb_checkpoints", "jupyter_execute"]
+exclude_patterns = ["_build", "_out", "**/_out", "Thumbs.db", ".DS_Store", "**.ipynb_checkpoints", "jupyter_execute"]
 root_doc = "index"
 
 # -- cross-references: every Python reference must resolve (a renamed or removed name fails the
