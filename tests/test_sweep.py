@@ -15,17 +15,17 @@ from pathlib import Path
 import pytest
 
 import flexarm
-import flexarm.sweep
+import flexarm.sweep.cluster
 from flexarm import ConfigError, PerformanceWarning
 from flexarm.sweep import (
     ResultsStore,
-    _worker_facts,
     case_values,
     code_fingerprint,
     dask_worker_config,
     parse_sweep,
     run_sweep,
 )
+from flexarm.sweep.cluster import _worker_facts
 
 SWEEP = """
 [sweep]
@@ -127,12 +127,12 @@ def test_local_processes_and_a_dask_local_cluster_give_the_same_results(tmp_path
         }
         assert facts == [expected] * 2
         # a client with other flexarm code than its workers is refused before anything runs...
-        monkeypatch.setattr(flexarm.sweep, "code_fingerprint", lambda: "0123456789abcdef")
+        monkeypatch.setattr(flexarm.sweep.cluster, "code_fingerprint", lambda: "0123456789abcdef")
         c = ResultsStore(tmp_path / "other.sqlite", spec)
         with pytest.raises(ConfigError, match=r"2 of 2 workers run other flexarm code than this client"):
             run_sweep(spec, c, scheduler=cluster.scheduler_address, progress=False)
         # ...and by each case on its worker, for workers that join after that check
-        monkeypatch.setattr(flexarm.sweep, "_check_workers", lambda client, scheduler: None)
+        monkeypatch.setattr(flexarm.sweep.cluster, "_check_workers", lambda client, scheduler: None)
         with pytest.raises(
             ConfigError, match=r"a worker on .* runs other flexarm code .* != 0123456789abcdef"
         ):
@@ -238,7 +238,7 @@ def test_a_worker_without_flexarm_is_refused_in_one_line(tmp_path, environ, monk
         with pytest.raises(ConfigError) as err:
             run_sweep(spec, store, scheduler=cluster.scheduler_address, progress=False)
         # a worker that joins after the check: its first case fails to load, in one line too
-        monkeypatch.setattr(flexarm.sweep, "_check_workers", lambda client, scheduler: None)
+        monkeypatch.setattr(flexarm.sweep.cluster, "_check_workers", lambda client, scheduler: None)
         with pytest.raises(ConfigError) as late:
             run_sweep(spec, store, scheduler=cluster.scheduler_address, progress=False)
     assert "\n" not in str(late.value)
