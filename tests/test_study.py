@@ -80,9 +80,9 @@ def test_compiled_composite_loop_equals_the_python_reference(kind):
 def _rigid_joint_study(amplitude):
     # one rigid joint with no friction: P0 theta'' = tau + d holds exactly, so the lumped
     # disturbance the study computes must equal the applied one
+    from flexarm.metrics import metrics, run_signals
     from flexarm.model import ArmModel
     from flexarm.scenario import StudySetup
-    from flexarm.study import _signals, metrics
 
     J = 0.05
     arm = Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=1.0, modes=0),), hubs=(Hub(inertia=J),))
@@ -107,7 +107,7 @@ def _rigid_joint_study(amplitude):
     res = simulate(
         model, controller=CompositeController(gains, smo, [1.0], [50.0]), **setup.simulate_kwargs()
     )
-    sig = _signals(setup, res)
+    sig = run_signals(setup, res)
     return res, sig, metrics(setup, res, sig, smo)
 
 

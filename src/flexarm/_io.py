@@ -95,3 +95,26 @@ def save_figure(fig: Any, path: str | Path, dpi: int = 110) -> Path:
     finally:
         plt.close(fig)
     return p
+
+
+def json_default(o: Any) -> Any:
+    """``json.dumps(default=...)`` for numpy scalars (as Python numbers); anything else a TypeError."""
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
+
+
+def versions() -> dict[str, str]:
+    """The versions of Python, flexarm and the libraries its numbers depend on (for a run's record)."""
+    import importlib.metadata as md
+    import platform
+
+    out = {"python": platform.python_version()}
+    for pkg in ("flexarm", "numpy", "scipy", "numba", "control", "matplotlib"):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out

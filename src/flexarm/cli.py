@@ -216,11 +216,11 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     import time
 
-    from .study import reproduce
+    from .paper import reproduce, table3
 
     t0 = time.perf_counter()
     study = reproduce(args.out, args.scenario, progress=lambda m: print(f"  {m}", file=sys.stderr))
-    rows = study.table()
+    rows = table3(study)
     cols = list(rows[0])
 
     def txt(v: object) -> str:

@@ -21,13 +21,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._io import atomic, save_figure, writable_dir, write_text
+from ._io import atomic, json_default, save_figure, versions, writable_dir, write_text
 from .errors import ConfigError
 from .model import ArmModel
 from .params import arm_from_dict
 from .scenario import load_scenario
 from .simulate import SimulationResult
-from .study import StudyResult, _json_default, _versions, column_table, failed_sections, run_study
+from .study import StudyResult, column_table, failed_sections, run_study
 
 __all__ = ["animate", "arm_points", "init", "simulate_scenario"]
 
@@ -126,7 +126,7 @@ def simulate_scenario(
     t0 = time.perf_counter()
     study = run_study(sc, columns=columns, progress=progress, setup=setup)
     files = []
-    versions = _versions()
+    lib_versions = versions()
     for c, run in study.runs.items():
         for ext in (".npz", ".mat", ".csv"):
             run.result.save(out / f"{c}{ext}")
@@ -135,10 +135,10 @@ def simulate_scenario(
         "scenario": {"name": sc.name, "source": sc.source, "sha256": sc.sha256},
         "columns": {c: {**r.metrics, "run_seconds": r.seconds} for c, r in study.runs.items()},
         "failed_columns": study.failed,
-        "versions": versions,
+        "versions": lib_versions,
         "wall_time_s": time.perf_counter() - t0,
     }
-    write_text(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False, default=_json_default))
+    write_text(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False, default=json_default))
     figs = _plots(study, out)
     from .report import Section, write_report
 
@@ -156,7 +156,7 @@ def simulate_scenario(
                 + "; every metric in metrics.json.",
             ),
             Section(f"Scenario {sc.name!r}", text=f"{sc.source}, SHA-256 {sc.sha256}", pre=sc.text),
-            Section("Versions", items=versions),
+            Section("Versions", items=lib_versions),
         ],
         subtitle=f"{len(study.runs)} columns, {setup.duration:g} s at {setup.sample_rate:g} Hz.",
     )

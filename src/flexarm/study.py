@@ -1,33 +1,15 @@
-"""The paper's simulation study (its Sec. VI): Table III and Figs. 3-7, set beside the paper's numbers.
+"""Running a scenario's columns: the SFC alone and composed with each observer, each run measured.
 
-:func:`run_study` simulates every column of a scenario (the SFC alone and
-composed with each observer, see :mod:`flexarm.scenario`) and measures each
-run (:func:`metrics`); :func:`reproduce` writes the whole study to a folder:
-``table3.csv``, ``table3.md``, ``summary.json`` and the figures
-``fig3_validation.png`` ... ``fig7_acceleration_error.png``.
-
-Our reading of the paper's metrics (the paper defines only RMSE, eq. 24):
-
-* hub angle error: theta_i - theta_d,i (deg);
-* tip acceleration error: y_i'' - theta_d,i'' with y_i = theta_i + alpha_i
-  the tip angle of eq. 1 (rad/s^2): the tip's angular acceleration against
-  the reference's;
-* deflection error: the tip deflection w_i(l_i) (mm), whose reference is 0;
-* control effort: RMS and peak motor current (A); chattering: the total
-  variation of the commanded current per second, sum |u_k+1 - u_k| / T (A/s).
-
-The lumped disturbance an observer should estimate is computed exactly from
-the run: d_i = P0_i theta_i'' - tau_i (N m), with theta'' from the truth
-plant's equations of motion and tau the motor torque, so each observer's
-estimation error, and whether the SMO's sliding condition a1 > |d| held, are
-measured rather than assumed.
+:func:`run_study` simulates every column of a scenario (see
+:mod:`flexarm.scenario`) and measures each run
+(:func:`flexarm.metrics.metrics`); :func:`calibrate_disturbance` solves the
+disturbance amplitudes that give a scenario's calibration targets. The
+paper's study built on it (Table III, Figs. 3-7, ``flexarm reproduce``) is
+:mod:`flexarm.paper`.
 """
 
 from __future__ import annotations
 
-import json
-import math
-import platform
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -35,29 +17,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-from ._io import save_figure, writable_dir, write_csv, write_text
 from .errors import ConfigError, SimulationError
-from .model import ArmModel
-from .observers import SMO
+from .metrics import FloatArray, metrics, run_signals
 from .scenario import Scenario, StudySetup, load_scenario
 from .simulate import SimulationResult, simulate
 
-__all__ = ["PAPER_TABLE3", "StudyResult", "calibrate_disturbance", "metrics", "reproduce", "run_study"]
-
-FloatArray = NDArray[np.float64]
-
-#: The paper's Table III (simulation RMSE) and Fig. 6 peak link-2 deflection errors.
-PAPER_TABLE3: dict[str, dict[str, list[float]]] = {
-    "hub_angle_rmse_deg": {"SFC": [3.1132, 3.2648], "SFC+ESO": [2.6471, 2.7158], "SFC+SMO": [1.0218, 1.1251]},
-    "tip_acceleration_rmse": {
-        "SFC": [1.3672, 0.1097],
-        "SFC+ESO": [0.1117, 0.0999],
-        "SFC+SMO": [0.0654, 0.0287],
-    },
-}
-PAPER_PEAK_DEFLECTION_MM = {"SFC": 20.0, "SFC+ESO": 7.1, "SFC+SMO": 4.0}  # link 2, Fig. 6
+__all__ = ["StudyResult", "calibrate_disturbance", "metrics", "run_study"]
 
 
 @dataclass
@@ -83,172 +49,6 @@ class StudyResult:
     setup: StudySetup
     runs: dict[str, Run] = field(default_factory=dict)
     failed: dict[str, str] = field(default_factory=dict)
-
-    def table(self) -> list[dict[str, Any]]:
-        """Table III rows: quantity, link, then one value per column (ours) and the paper's."""
-        rows = []
-        for key, label in (
-            ("hub_angle_rmse_deg", "hub angle error RMSE (deg)"),
-            ("tip_acceleration_rmse", "tip acceleration error RMSE (rad/s^2)"),
-        ):
-            for j in range(self.setup.plant.n_links):
-                row: dict[str, Any] = {"quantity": label, "link": j + 1}
-                for col, run in self.runs.items():
-                    row[col] = run.metrics[key][j]
-                for col in self.failed:
-                    row[col] = "diverged"
-                for col, vals in PAPER_TABLE3[key].items():
-                    row[f"paper {col}"] = vals[j] if j < len(vals) else None
-                rows.append(row)
-        return rows
-
-
-def _signals(setup: StudySetup, res: SimulationResult) -> dict[str, FloatArray]:
-    """Accelerations, tip angle and deflection, and the lumped disturbance of one run (module docstring)."""
-    model: ArmModel = setup.plant
-    N = model.n_links
-    drives = setup.drives
-    w = res.qd[:, :N]
-    fric = np.array([dr.viscous_friction for dr in drives]) * w
-    fric += np.array([dr.coulomb_friction for dr in drives]) * np.tanh(
-        w / np.array([dr.coulomb_velocity for dr in drives])
-    )
-    tau_total = res.torque + res.disturbance - fric
-    qdd = model.accelerations_series(res.q, res.qd, tau_total)
-    C_tip, _ = model.output_matrix(("tip_angle",))
-    C_def, _ = model.output_matrix(("tip_deflection",))
-    ref_dd = np.column_stack([-((2 * np.pi * s.frequency_hz) ** 2) * s(res.t) for s in setup.reference])
-    return {
-        "qdd": qdd,
-        "tip_angle_acceleration": qdd @ C_tip.T,
-        "reference_acceleration": ref_dd,
-        "tip_deflection": res.q @ C_def.T,
-        "lumped_disturbance": setup.P0 * qdd[:, :N] - res.torque,
-    }
-
-
-def metrics(
-    setup: StudySetup, res: SimulationResult, sig: dict[str, FloatArray], observer: Any = None
-) -> dict[str, Any]:
-    """Every metric of one run (units in the keys; one value per link unless noted)."""
-    N = setup.plant.n_links
-    T = res.t[-1] - res.t[0]
-
-    def rms(a: FloatArray) -> list[float]:
-        return [float(x) for x in np.sqrt(np.mean(a**2, axis=0))]
-
-    settle = res.t >= min(1.0, 0.5 * res.t[-1])  # after the start-up transient (observers, reference)
-    e = res.q[:, :N] - res.reference
-    acc_err = sig["tip_angle_acceleration"] - sig["reference_acceleration"]
-    d = sig["lumped_disturbance"]
-    out: dict[str, Any] = {
-        "hub_angle_rmse_deg": [math.degrees(x) for x in rms(e)],
-        "hub_angle_max_error_deg": [math.degrees(float(x)) for x in np.abs(e).max(axis=0)],
-        "tip_acceleration_rmse": rms(acc_err),
-        "tip_deflection_rmse_mm": [1e3 * x for x in rms(sig["tip_deflection"])],
-        "peak_tip_deflection_mm": [1e3 * float(x) for x in np.abs(sig["tip_deflection"]).max(axis=0)],
-        # the start-up transient (the reference starts at full slope) left out
-        "peak_tip_deflection_after_1s_mm": [
-            1e3 * float(x) for x in np.abs(sig["tip_deflection"][settle]).max(axis=0)
-        ],
-        "current_rms_A": rms(res.current),
-        "current_peak_A": [float(x) for x in np.abs(res.current).max(axis=0)],
-        "chattering_A_per_s": [
-            float(x) for x in np.abs(np.diff(res.current_command, axis=0)).sum(axis=0) / T
-        ],
-        "lumped_disturbance_peak_Nm": [float(x) for x in np.abs(d).max(axis=0)],
-    }
-    if "d_hat" in res.estimates:
-        err = res.estimates["d_hat"] - d
-        out["estimate_rmse_Nm"] = rms(err[settle])
-    if isinstance(observer, SMO):
-        out["smo"] = smo_diagnostics(observer, res, d)
-    return out
-
-
-def smo_diagnostics(smo: SMO, res: SimulationResult, d: FloatArray) -> dict[str, Any]:
-    """Whether the sliding condition a1 > |d| held, and when S reached its band.
-
-    The band is the discrete ("real") sliding band of a sampled SMO: between
-    samples, S moves by up to (a1 + |d|) dt / P0, so |S| within that of 0
-    counts as sliding. ``time_to_band_s`` is the first sample in the band
-    (0 when S starts there, as it does from rest), ``stays_in_band_after_s``
-    the time after which S never leaves it again (None if it leaves at the
-    end), ``fraction_in_band`` the share of samples in it. The finite-time
-    bound t_f (corrected eq. 19) is reported from the largest |S| of the run,
-    and only where its premise, a1 > |d| throughout, held (None otherwise).
-    """
-    a1 = np.asarray(smo.a1)
-    dt = smo.dt
-    held = np.abs(d) < a1
-    out: dict[str, Any] = {
-        "a1_Nm": a1.tolist(),
-        "sliding_condition_held_fraction": [float(x) for x in held.mean(axis=0)],
-        "sliding_condition_held": [bool(x) for x in np.atleast_1d(held.all(axis=0))],
-        "finite_time_bound_s": None,
-    }
-    S = res.estimates.get("sliding_variable")
-    if S is None:
-        return out
-    band = (a1 + np.abs(d).max(axis=0)) * dt / smo.P0
-    inband = np.abs(S) <= band
-    first = [int(np.argmax(inband[:, j])) if inband[:, j].any() else None for j in range(S.shape[1])]
-    out["band_rad_per_s"] = band.tolist()
-    out["time_to_band_s"] = [None if k is None else float(res.t[k]) for k in first]
-    stays: list[float | None] = []
-    for j in range(S.shape[1]):
-        outside = np.flatnonzero(~inband[:, j])
-        if outside.size == 0:
-            stays.append(float(res.t[0]))
-        elif outside[-1] + 1 < res.t.size:
-            stays.append(float(res.t[outside[-1] + 1]))
-        else:
-            stays.append(None)
-    out["stays_in_band_after_s"] = stays
-    out["fraction_in_band"] = [float(x) for x in inband.mean(axis=0)]
-    Smax = np.abs(S).max(axis=0)
-    # per joint, the bound of a fresh reaching phase from the largest |S| seen, where a1 > |d| held
-    out["finite_time_bound_s"] = [
-        smo.finite_time_bound(np.where(np.arange(S.shape[1]) == j, Smax, 0.0))
-        if out["sliding_condition_held"][j]
-        else None
-        for j in range(S.shape[1])
-    ]
-    return out
-
-
-def sfc_analysis(setup: StudySetup) -> dict[str, Any]:
-    """The scenario's SFC and two LQR designs: gains, closed-loop eigenvalues, sampled-loop stability.
-
-    For each gain set: the continuous closed-loop eigenvalues (1/s) of the
-    linearised design model on the measured state, and the spectral radius
-    of the exact sampled loop (:func:`flexarm.analysis.sampled_loop`, 500 Hz,
-    velocity filter, viscous friction) on the design model and on the truth
-    plant (< 1: stable).
-    """
-    from .analysis import sampled_loop
-    from .control import lqr, measured_state_model
-
-    Az, Bz = measured_state_model(setup.design, setup.drives)
-    designs: dict[str, FloatArray] = {"scenario SFC": setup.gains}
-    for dec in (True, False):
-        _, info = lqr(setup.design, setup.drives, decentralised=dec)
-        designs["LQR, decentralised" if dec else "LQR, centralised"] = np.asarray(info["gains"])
-    out: dict[str, Any] = {}
-    for name, G in designs.items():
-        ev = np.linalg.eigvals(Az - Bz @ G)
-        ev = ev[np.argsort(ev.real)]
-        out[name] = {
-            "gains": G.tolist(),
-            "closed_loop_eigenvalues_per_s": [[float(e.real), float(e.imag)] for e in ev],
-            "sampled_spectral_radius_design": sampled_loop(
-                setup.design, G, setup.drives, setup.sensors, setup.sample_rate
-            ).spectral_radius,
-            "sampled_spectral_radius_truth": sampled_loop(
-                setup.plant, G, setup.drives, setup.sensors, setup.sample_rate
-            ).spectral_radius,
-        }
-    return out
 
 
 def run_study(
@@ -279,7 +79,7 @@ def run_study(
             if progress:
                 progress(f"{c}: {res.message} (left out of the tables and figures)")
             continue
-        sig = _signals(setup, res)
+        sig = run_signals(setup, res)
         m = metrics(setup, res, sig, setup.observers.get(c))
         study.runs[c] = Run(res, sig, m, time.perf_counter() - t0)
         if progress:
@@ -328,223 +128,6 @@ def calibrate_disturbance(
     return amp
 
 
-# --- output ----------------------------------------------------------------------------------
-
-
-def _fmt(v: Any) -> str:
-    return "" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v))
-
-
-def table_markdown(study: StudyResult) -> str:
-    """Table III as Markdown, ours beside the paper's."""
-    rows = study.table()
-    cols = list(rows[0])
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for r in rows:
-        lines.append("| " + " | ".join(_fmt(r[c]) for c in cols) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def _fig3(path: Path) -> dict[str, Any]:
-    """Fig. 3: the identified model against the measured rig on the held-out half of the record."""
-    import matplotlib.pyplot as plt
-
-    from .identify import HELD_OUT_WINDOW_S
-    from .presets import identified_drives, preset
-    from .rig import load_record
-    from .validate import compare, replay
-
-    rec = load_record()
-    sl = rec.window(*HELD_OUT_WINDOW_S)  # the half the identification did not see
-    res = replay(rec, preset("quanser-2dsfl-identified"), drives=identified_drives(), window=sl)
-    cmp = compare(rec, res, sl)
-    t = res.t + rec.t[sl.start]
-    n = res.t.size
-    fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
-    for j in range(2):
-        ax = axes[0, j]
-        ax.plot(t, np.degrees(rec.hub_angle[sl][:n, j]), "k", lw=1.0, label="measured (rig)")
-        ax.plot(t, np.degrees(res.measurement[:, 4 * j]), "C1", lw=0.9, label="identified model")
-        ax.plot(t, np.degrees(rec.reference[sl][:n, j]), color="0.6", ls="--", lw=0.8, label="reference")
-        ax.set_title(f"link {j + 1} hub angle (RMSE {cmp['hub_angle_rmse_deg'][j]:.2f} deg)")
-        ax.set_ylabel("deg")
-        ax = axes[1, j]
-        ax.plot(t, np.degrees(rec.deflection_angle[sl][:n, j]), "k", lw=1.0, label="measured")
-        ax.plot(t, np.degrees(res.measurement[:, 4 * j + 1]), "C1", lw=0.9, label="identified model")
-        ax.set_title(
-            f"link {j + 1} gauge deflection angle (RMSE {cmp['deflection_angle_rmse_deg'][j]:.2f} deg)"
-        )
-        ax.set_ylabel("deg")
-        ax.set_xlabel("time (s)")
-    for ax in axes.flat:
-        ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=8)
-    fig.suptitle("Fig. 3: model against the measured Quanser rig (held-out 10-20 s, Quanser LQR)")
-    save_figure(fig, path)
-    return {
-        "record": Path(rec.source).name,
-        "window_s": [float(rec.t[sl.start]), float(rec.t[sl.stop - 1])],
-        "hub_angle_rmse_deg": cmp["hub_angle_rmse_deg"],
-        "deflection_angle_rmse_deg": cmp["deflection_angle_rmse_deg"],
-        "current_rmse_A": cmp["current_rmse_A"],
-    }
-
-
-def _figures(study: StudyResult, out: Path) -> list[str]:
-    import matplotlib.pyplot as plt
-
-    j = 1  # link 2, as in the paper's figures
-    names = []
-    first = next(iter(study.runs.values()))
-    t = first.result.t
-
-    def each(
-        fn: Callable[[Any, str, Run], None],
-        title: str,
-        ylabel: str,
-        fname: str,
-        ref: FloatArray | None = None,
-    ) -> None:
-        # one panel per column, on shared axes: overlaid, the chattering ones hide the rest
-        cols = list(study.runs)
-        fig, axes = plt.subplots(len(cols), 1, figsize=(9, 1.6 + 1.5 * len(cols)), sharex=True, sharey=True)
-        for i, (c, ax) in enumerate(zip(cols, np.atleast_1d(axes))):
-            if ref is not None:
-                ax.plot(t, ref, color="k", ls="--", lw=0.9, label="reference")
-            fn(ax, c, study.runs[c])
-            ax.lines[-1].set_color(f"C{i}")
-            ax.set_ylabel(ylabel)
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=8, loc="upper right")
-        np.atleast_1d(axes)[0].set_title(title)
-        np.atleast_1d(axes)[-1].set_xlabel("time (s)")
-        save_figure(fig, out / fname)
-        names.append(fname)
-
-    # Fig. 4: hub tracking, with the observers' estimates beside the true lumped disturbance
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
-    a1.plot(t, np.degrees(first.result.reference[:, j]), "k--", lw=1.0, label="reference")
-    for i, (c, run) in enumerate(study.runs.items()):
-        a1.plot(t, np.degrees(run.result.q[:, j]), color=f"C{i}", lw=0.9, label=c)
-        if "d_hat" in run.result.estimates:
-            a2.plot(t, run.result.estimates["d_hat"][:, j], color=f"C{i}", lw=0.8, label=f"{c} estimate")
-    truth = "SFC+SMO" if "SFC+SMO" in study.runs else next(iter(study.runs))
-    d_true = study.runs[truth].signals["lumped_disturbance"][:, j]
-    a2.plot(t, d_true, "k", lw=1.0, alpha=0.7, label=f"true lumped d ({truth} run)")
-    a1.set_ylabel("hub angle (deg)")
-    a1.set_title("Fig. 4: link-2 hub tracking and disturbance estimation")
-    a2.set_ylabel("d, d_hat (N m)")
-    a2.set_xlabel("time (s)")
-    a2.set_ylim(*np.percentile(d_true, [0.5, 99.5]) * 1.6)
-    for ax in (a1, a2):
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, ncol=2)
-    save_figure(fig, out / "fig4_hub_tracking.png")
-    names.append("fig4_hub_tracking.png")
-    each(
-        lambda ax, c, r: ax.plot(t, r.signals["tip_angle_acceleration"][:, j], lw=0.8, label=c),
-        "Fig. 5: link-2 tip angular acceleration y2''",
-        "rad/s^2",
-        "fig5_tip_acceleration.png",
-        ref=first.signals["reference_acceleration"][:, j],
-    )
-    each(
-        lambda ax, c, r: ax.plot(t, 1e3 * r.signals["tip_deflection"][:, j], lw=0.8, label=c),
-        "Fig. 6: link-2 tip deflection error w2(l2) (reference 0)",
-        "mm",
-        "fig6_deflection_error.png",
-    )
-    each(
-        lambda ax, c, r: ax.plot(
-            t,
-            r.signals["tip_angle_acceleration"][:, j] - r.signals["reference_acceleration"][:, j],
-            lw=0.8,
-            label=c,
-        ),
-        "Fig. 7: link-2 tip acceleration error y2'' - theta_d2''",
-        "rad/s^2",
-        "fig7_acceleration_error.png",
-    )
-    return names
-
-
-def _versions() -> dict[str, str]:
-    import importlib.metadata as md
-
-    out = {"python": platform.python_version()}
-    for pkg in ("flexarm", "numpy", "scipy", "numba", "control", "matplotlib"):
-        try:
-            out[pkg] = md.version(pkg)
-        except md.PackageNotFoundError:
-            out[pkg] = "not installed"
-    return out
-
-
-def reproduce(
-    out_dir: str | Path,
-    scenario: Scenario | str | Path = "paper",
-    progress: Callable[[str], None] | None = None,
-) -> StudyResult:
-    """Run the study and write table3.csv/.md, summary.json and Figs. 3-7 to ``out_dir``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    out = writable_dir(out_dir)
-    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    setup = sc.build()  # every error in the file before any work
-    n_links = setup.plant.n_links
-    if n_links != 2:
-        raise ConfigError(
-            f"{sc.source}: {n_links} links; the paper's study (Table III, Figs. 3-7) is for 2 links; "
-            "run it with flexarm simulate instead"
-        )
-    if progress:
-        progress(f"scenario {sc.name!r} ({sc.source}, sha256 {sc.sha256[:12]}) -> {out}")
-    t0 = time.perf_counter()
-    study = run_study(sc, progress=progress, setup=setup)
-    rows = study.table()
-    write_csv(out / "table3.csv", rows, list(rows[0]))
-    write_text(out / "table3.md", table_markdown(study))
-    figs = _figures(study, out)
-    validation = _fig3(out / "fig3_validation.png")
-    summary = {
-        "scenario": {
-            "name": study.scenario.name,
-            "version": study.scenario.data["scenario"].get("version"),
-            "source": study.scenario.source,
-            "sha256": study.scenario.sha256,
-            "plant_modes": list(setup.plant.arm.n_modes),
-            "design_modes": list(setup.design.arm.n_modes),
-            "P0_kg_m2": setup.P0.tolist(),
-            "duration_s": setup.duration,
-            "sample_rate_hz": setup.sample_rate,
-        },
-        "columns": {
-            c: {**r.metrics, "run_seconds": r.seconds, "substeps": r.result.substeps}
-            for c, r in study.runs.items()
-        },
-        "failed_columns": study.failed,
-        "state_feedback": sfc_analysis(setup),
-        "paper": {"table3": PAPER_TABLE3, "peak_link2_deflection_error_mm": PAPER_PEAK_DEFLECTION_MM},
-        "fig3_validation": validation,
-        "figures": ["fig3_validation.png", *figs],
-        "versions": _versions(),
-        "wall_time_s": time.perf_counter() - t0,
-    }
-    write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False, default=_json_default))
-    _report(study, out, summary)
-    return study
-
-
-_CAPTIONS = {
-    "fig3_validation.png": "the identified model against the measured rig, held-out half of the record",
-    "fig4_hub_tracking.png": "link-2 hub tracking; observer estimates against the true lumped disturbance",
-    "fig5_tip_acceleration.png": "link-2 tip angular acceleration, one panel per column",
-    "fig6_deflection_error.png": "link-2 tip deflection (its reference is 0)",
-    "fig7_acceleration_error.png": "link-2 tip acceleration error",
-}
-
-
 def failed_sections(study: StudyResult) -> list[Any]:
     """A report section listing the columns that did not complete, if any."""
     from .report import Section
@@ -582,71 +165,3 @@ def column_table(study: StudyResult) -> list[dict[str, Any]]:
                 )[j]
             rows.append(row)
     return rows
-
-
-def _report(study: StudyResult, out: Path, summary: dict[str, Any]) -> None:
-    from .report import Section, write_report
-
-    sf = summary["state_feedback"]
-    v = summary["fig3_validation"]
-    sections = [
-        Section(
-            "Table III: ours beside the paper's",
-            text="RMSE of the hub angle error (deg) and of the tip acceleration error y'' - theta_d'' "
-            "(rad/s^2), per link; the columns 'paper ...' are the paper's Table III. The SFC column "
-            "was calibrated to the paper's (the disturbance amplitudes); the others are predictions.",
-            table=study.table(),
-        ),
-        Section("Effort, chattering, deflection and estimation, per column", table=column_table(study)),
-        *failed_sections(study),
-        Section(
-            "Model against the rig (Fig. 3)",
-            text=f"Held-out window {v['window_s'][0]:.1f}-{v['window_s'][1]:.1f} s of {v['record']}, "
-            "links 1 / 2: hub angle RMSE "
-            + " / ".join(f"{x:.3f}" for x in v["hub_angle_rmse_deg"])
-            + " deg, "
-            "gauge deflection angle RMSE "
-            + " / ".join(f"{x:.3f}" for x in v["deflection_angle_rmse_deg"])
-            + " deg, current RMSE "
-            + " / ".join(f"{x:.4f}" for x in v["current_rmse_A"])
-            + " A.",
-        ),
-        Section("Figures", figures=[(out / f, _CAPTIONS.get(f, "")) for f in summary["figures"]]),
-        Section(
-            "State feedback: sampled-loop stability",
-            text="Spectral radius of the exact 500 Hz sampled loop (below 1: stable), on the design "
-            "model and on "
-            "the truth plant, for the scenario's gains and two LQR designs (closed-loop eigenvalues in "
-            "summary.json).",
-            table=[
-                {
-                    "gains": k,
-                    "spectral radius, design": d["sampled_spectral_radius_design"],
-                    "spectral radius, truth": d["sampled_spectral_radius_truth"],
-                    "slowest closed-loop eigenvalue (1/s)": max(
-                        e[0] for e in d["closed_loop_eigenvalues_per_s"]
-                    ),
-                }
-                for k, d in sf.items()
-            ],
-        ),
-        Section(
-            f"Scenario {study.scenario.name!r}",
-            text=f"{study.scenario.source}, SHA-256 {study.scenario.sha256}",
-            pre=study.scenario.text,
-        ),
-        Section("Versions", items=summary["versions"]),
-    ]
-    write_report(
-        out / "report.html",
-        "flexarm: the paper's simulation study reproduced",
-        sections,
-        subtitle="Sahu, Patra, Subudhi: SMO-based tip-tracking control of a 2-DOF serial flexible link "
-        "manipulator.",
-    )
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")

@@ -62,8 +62,8 @@ def run_case(
 
 def case_rows(spec: SweepSpec, case_id: int) -> list[dict[str, Any]]:
     """Every column of case ``case_id`` of a loaded sweep: the rows :func:`run_case` returns."""
+    from ..metrics import metrics, run_signals
     from ..simulate import simulate
-    from ..study import _signals, metrics
 
     values = case_values(spec, case_id)
     rows = []
@@ -83,7 +83,7 @@ def case_rows(spec: SweepSpec, case_id: int) -> list[dict[str, Any]]:
             if not res.success:
                 rows.append(_row(case_id, c, "diverged", res.message, time.perf_counter() - t0, values, {}))
                 continue
-            m = metrics(setup, res, _signals(setup, res), setup.observers.get(c))
+            m = metrics(setup, res, run_signals(setup, res), setup.observers.get(c))
             rows.append(_row(case_id, c, "ok", "", time.perf_counter() - t0, values, m))
         except Exception as exc:
             err = f"{type(exc).__name__}: {exc} ({traceback.extract_tb(exc.__traceback__)[-1].name})"
