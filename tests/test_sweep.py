@@ -255,12 +255,13 @@ def test_cli_prints_a_warning_as_one_line(capsys, monkeypatch):
     import warnings
 
     from flexarm import cli
+    from flexarm.cli import sweep as sweep_commands
 
     def warns(args):
         warnings.warn("slow settings", PerformanceWarning, stacklevel=1)
         return 0
 
-    monkeypatch.setattr(cli, "_cmd_dask_config", warns)
+    monkeypatch.setattr(sweep_commands, "_cmd_dask_config", warns)
     with warnings.catch_warnings():
         warnings.simplefilter("always")  # not an error, as the test suite makes it elsewhere
         assert cli.main(["dask-config"]) == 0

@@ -1,0 +1,44 @@
+"""Arguments several commands share: where an arm comes from, where a rig record comes from."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..errors import ConfigError
+from ..params import Arm, load_arm
+from ..presets import PRESETS, preset
+
+DEFAULT_PRESET = "quanser-2dsfl"
+
+
+def add_arm_source(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "config", nargs="?", metavar="CONFIG.toml", help="an arm as a TOML file (see `flexarm params`)"
+    )
+    p.add_argument(
+        "--preset",
+        metavar="NAME",
+        help=f"a named arm instead of a file: {', '.join(PRESETS)} (default {DEFAULT_PRESET})",
+    )
+
+
+def add_rig_source(p: argparse.ArgumentParser, out_help: str) -> None:
+    p.add_argument(
+        "--data",
+        metavar="FILE.csv",
+        help="a rig record with its .json sidecar (default: the packaged Quanser run)",
+    )
+    p.add_argument("--arm", dest="config", metavar="CONFIG.toml", help="an arm as a TOML file")
+    p.add_argument(
+        "--preset", metavar="NAME", help=f"a named arm: {', '.join(PRESETS)} (default {DEFAULT_PRESET})"
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help=out_help)
+
+
+def arm_from_args(args: argparse.Namespace) -> tuple[Arm, str]:
+    if args.config and args.preset:
+        raise ConfigError("give either CONFIG.toml or --preset, not both")
+    if args.config:
+        return load_arm(args.config), args.config
+    name = args.preset or DEFAULT_PRESET
+    return preset(name), name
