@@ -14,8 +14,6 @@ This is not yet the paper's calibrated study (issue 5), only its parts at work.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from flexarm import ArmModel, preset, simulate
@@ -23,11 +21,12 @@ from flexarm.control import paper_sfc_gains, state_feedback
 from flexarm.observers import ESO, SMO, CompositeController, SuperTwistingObserver
 from flexarm.presets import identified_drives
 from flexarm.signals import Sinusoid
+from flexarm.variants import vary
 
 
 def main() -> dict[str, np.ndarray]:
     arm = preset("quanser-2dsfl-identified")
-    plant = ArmModel(replace(arm, payload=replace(arm.payload, mass=1.5 * arm.payload.mass)))
+    plant = ArmModel(vary(arm, payload_mass=1.5)[0])  # a 1.5 x heavier payload than the design's
     design = ArmModel(arm.with_modes(1))
     P0 = np.diag(design.reduced_hub_dynamics(design.configuration([0.0, 0.0]))[0]).copy()  # kg m^2
     drives = identified_drives()

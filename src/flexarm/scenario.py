@@ -37,6 +37,7 @@ from .observers import REGISTRY, CompositeController, build_observer
 from .params import Arm, load_arm
 from .presets import PRESETS, preset, preset_drives
 from .signals import Sinusoid
+from .variants import vary
 
 __all__ = ["SCHEMA", "SCENARIOS", "Scenario", "StudySetup", "load_scenario"]
 
@@ -241,14 +242,10 @@ class Scenario:
         arm = self._arm("plant")
         if "modes" in pl:
             arm = arm.with_modes(pl["modes"])
-        pay = arm.payload
-        arm = replace(
+        arm, _ = vary(
             arm,
-            payload=replace(
-                pay,
-                mass=pay.mass * pl.get("payload_mass_factor", 1.0),
-                inertia=pay.inertia * pl.get("payload_inertia_factor", 1.0),
-            ),
+            payload_mass=pl.get("payload_mass_factor", 1.0),
+            payload_inertia=pl.get("payload_inertia_factor", 1.0),
         )
         plant = ArmModel(arm)
         N = plant.n_links

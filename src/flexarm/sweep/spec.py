@@ -15,6 +15,7 @@ from ..errors import ConfigError, unknown_choice
 from ..model import ArmModel
 from ..scenario import SCENARIOS, Scenario, StudySetup, load_scenario
 from ..signals import Sinusoid
+from ..variants import VARIABLES, vary
 
 #: The parameters a sweep can vary: name -> (what, unit of an absolute value).
 #: With ``relative = true`` (the default) a drawn value multiplies the scenario's own value
@@ -215,43 +216,14 @@ def apply_values(spec: SweepSpec, values: dict[str, float]) -> StudySetup:
         x = values[name]
         return x * nominal if spec.vary[name]["relative"] else x
 
-    arm = setup.plant.arm
-    if "payload_mass" in values or "payload_inertia" in values:
-        pay = arm.payload
-        arm = replace(
-            arm,
-            payload=replace(
-                pay,
-                mass=val("payload_mass", pay.mass) if "payload_mass" in values else pay.mass,
-                inertia=val("payload_inertia", pay.inertia) if "payload_inertia" in values else pay.inertia,
-            ),
-        )
-    if "stiffness" in values or "damping" in values:
-        links = []
-        for ln in arm.links:
-            if "stiffness" in values:
-                if ln.flexural_rigidity is not None:
-                    ln = replace(ln, flexural_rigidity=val("stiffness", ln.flexural_rigidity))
-                else:
-                    assert ln.youngs_modulus is not None  # EI is given one way or the other
-                    ln = replace(ln, youngs_modulus=ln.youngs_modulus * val("stiffness", ln.EI) / ln.EI)
-            if "damping" in values:
-                ln = replace(ln, damping_ratio=val("damping", ln.damping_ratio))
-            links.append(ln)
-        arm = replace(arm, links=tuple(links))
-    plant = setup.plant if arm is setup.plant.arm else ArmModel(arm)
-    drives = tuple(
-        replace(
-            dr,
-            viscous_friction=val("viscous_friction", dr.viscous_friction)
-            if "viscous_friction" in values
-            else dr.viscous_friction,
-            coulomb_friction=val("coulomb_friction", dr.coulomb_friction)
-            if "coulomb_friction" in values
-            else dr.coulomb_friction,
-        )
-        for dr in setup.drives
+    arm_drive = {k: values[k] for k in VARIABLES if k in values}
+    arm, drives = vary(
+        setup.plant.arm,
+        setup.drives,
+        **arm_drive,
+        absolute=[k for k in arm_drive if not spec.vary[k]["relative"]],
     )
+    plant = setup.plant if arm is setup.plant.arm else ArmModel(arm)
     dist = setup.disturbance
     if "disturbance" in values:
         dist = [Sinusoid(val("disturbance", s.amplitude), s.frequency_hz, s.phase, s.offset) for s in dist]
