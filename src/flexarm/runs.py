@@ -166,7 +166,7 @@ def simulate_scenario(
 def arm_points(model: ArmModel, q: FloatArray, magnify: float = 1.0, n_points: int = 30) -> list[FloatArray]:
     """Centre-line points (n_points, 2) of each link at coordinates q, m, deflections times ``magnify``.
 
-    The kinematics of DESIGN section 2: link i's frame turns by theta_1 + ... +
+    The kinematics of docs/design.md, section 2: link i's frame turns by theta_1 + ... +
     theta_i plus the (magnified) tip slopes of the links before it and starts
     at the tip of link i-1.
     """
