@@ -216,6 +216,18 @@ def test_a_new_folder_is_written_whole_with_a_manifest(tmp_path):
     assert _leftovers(tmp_path) == []
 
 
+def test_a_folder_has_the_mode_a_new_folder_gets_and_keeps_a_mode_given_to_it(tmp_path):
+    out = tmp_path / "results"
+    (tmp_path / "probe").mkdir()
+    with output_dir(out) as d:
+        _write_run(d, ["SFC.csv"], "old")
+    assert out.stat().st_mode == (tmp_path / "probe").stat().st_mode  # not mkdtemp's 0700
+    out.chmod(0o2770)  # a folder shared with a group
+    with output_dir(out) as d:
+        _write_run(d, ["SFC.csv"], "new")
+    assert out.stat().st_mode & 0o7777 == 0o2770
+
+
 def test_a_rerun_replaces_the_folder_so_a_failed_columns_old_files_are_gone(tmp_path):
     out, _ = _first_run(tmp_path)
     with output_dir(out) as d:  # SFC+SMO diverged this time: no files for it
@@ -293,6 +305,19 @@ def test_a_users_file_added_to_a_results_folder_is_kept(tmp_path):
     assert snap["notes.txt"] == "mine" and snap["SFC.csv"] == "new"
     assert json.loads(snap[MANIFEST])["files"] == ["SFC.csv", "metrics.json"]
     assert _leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("name", ["..", ".", "../outside.txt", ""])
+def test_a_manifest_naming_anything_outside_its_folder_owns_nothing(tmp_path, name):
+    out, _ = _first_run(tmp_path)
+    (tmp_path / "outside.txt").write_text("mine")
+    doc = json.loads((out / MANIFEST).read_text())
+    (out / MANIFEST).write_text(json.dumps({**doc, "files": [*doc["files"], name]}))
+    with pytest.raises(ConfigError, match="holds files flexarm did not write"):
+        with output_dir(out):
+            pass
+    assert (tmp_path / "outside.txt").read_text() == "mine"
+    assert _snapshot(out).keys() == {"SFC.csv", "SFC+SMO.csv", "metrics.json", MANIFEST}
 
 
 def test_a_run_that_would_overwrite_a_users_file_is_refused_and_changes_nothing(tmp_path):

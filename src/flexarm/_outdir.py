@@ -47,6 +47,7 @@ import os
 import secrets
 import shutil
 import signal
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -67,9 +68,14 @@ def _read_manifest(folder: Path) -> list[str] | None:
         files = doc["files"]
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    if not (isinstance(files, list) and all(isinstance(f, str) and "/" not in f for f in files)):
+    # plain names in the folder only: a manifest is a file anyone can edit, and its names are removed
+    if not (isinstance(files, list) and all(isinstance(f, str) and _plain(f) for f in files)):
         return None
     return files
+
+
+def _plain(name: str) -> bool:
+    return name not in ("", ".", "..", MANIFEST) and not any(c in name for c in ("/", os.sep, "\0"))
 
 
 def _entries(folder: Path) -> list[str]:
@@ -135,6 +141,12 @@ def _signals_held() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def _in_use_as_cwd(folder: Path) -> bool:
     """Whether ``folder`` is the working directory or one of its parents (renaming it would strand us)."""
     cwd = Path.cwd().resolve()
@@ -168,6 +180,7 @@ def _commit(staging: Path, final: Path, beside: bool, command: str | None, run: 
             if kind == "absent":
                 os.rename(staging, final)
                 return
+            os.chmod(staging, stat.S_IMODE(os.stat(final).st_mode))  # a group folder stays one
             aside = final.with_name(f".{final.name}.old-{secrets.token_hex(4)}")
             os.rename(final, aside)
             try:
@@ -255,6 +268,7 @@ def output_dir(
         if beside:
             try:
                 staging = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=final.parent))
+                os.chmod(staging, 0o777 & ~_umask())  # mkdtemp's 0700 would become the folder's mode
             except PermissionError:  # a writable --out in a parent we may not write: stage inside
                 beside = False
         if staging is None:
