@@ -462,3 +462,165 @@ def test_a_closed_stdout_pipe_ends_quietly_with_141():
         err = p.stderr.read()
     assert p.wait(timeout=60) == 141
     assert err == ""
+
+
+# ---------------------------------------------------------------- the command line
+
+_FLEXARM = [sys.executable, "-c", "import sys; from flexarm.cli import main; sys.exit(main())"]
+_DONE = "interrupted; nothing half-written was left"
+
+
+@pytest.fixture(scope="module")
+def scenario_file(tmp_path_factory) -> Path:
+    """The paper's scenario, one period (10 s) long: a short run for the command-line tests."""
+    from importlib import resources
+
+    text = (resources.files("flexarm") / "data" / "scenarios" / "paper.toml").read_text()
+    assert "\nperiods = 2 " in text
+    p = tmp_path_factory.mktemp("cli") / "a.toml"
+    p.write_text(text.replace("\nperiods = 2 ", "\nperiods = 1 ", 1))
+    return p
+
+
+def _wait_for_stderr_line(p: subprocess.Popen, start: str) -> list[str]:
+    """Standard error's lines up to the first that starts with ``start`` (all of them, if none does)."""
+    lines = []
+    while line := p.stderr.readline():
+        lines.append(line)
+        if line.startswith(start):
+            break
+    return lines
+
+
+def _interrupt(argv: list[str], after: str) -> tuple[int, list[str]]:
+    """Run the command, send SIGINT (Ctrl-C) once stderr shows a line starting with ``after``."""
+    p = subprocess.Popen([*_FLEXARM, *argv], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    lines = _wait_for_stderr_line(p, after)
+    assert lines and lines[-1].startswith(after), lines
+    p.send_signal(signal.SIGINT)
+    with p.stderr:
+        rest = p.stderr.readlines()
+    return p.wait(timeout=120), lines + rest
+
+
+def test_ctrl_c_during_simulate_is_one_line_130_and_the_earlier_folder_stays(scenario_file, tmp_path):
+    from flexarm.cli import main
+
+    out = tmp_path / "run"
+    assert main(["simulate", str(scenario_file), "--out", str(out), "--column", "SFC"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    argv = ["simulate", str(scenario_file), "--out", str(out), "--column", "SFC", "--column", "SFC+SMO"]
+    status, err = _interrupt(argv, "  SFC: ")  # the first column done, the second running
+    assert status == 130
+    assert err[-1] == f"flexarm simulate: {_DONE}\n" and not any("Traceback" in e for e in err)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert _leftovers(tmp_path) == []
+
+
+def test_ctrl_c_during_reproduce_is_one_line_130_and_the_earlier_folder_stays(tmp_path):
+    out = tmp_path / "results"
+    with output_dir(out) as d:  # an earlier run's folder
+        _write_run(d, ["table3.csv", "summary.json"], "earlier")
+    before = _snapshot(out)
+    status, err = _interrupt(["reproduce", "--out", str(out)], "  scenario 'paper'")
+    assert status == 130
+    assert err[-1] == f"flexarm reproduce: {_DONE}\n" and not any("Traceback" in e for e in err)
+    assert _snapshot(out) == before
+    assert _leftovers(tmp_path) == []
+
+
+def test_two_simulate_runs_at_once_into_one_folder_leave_one_whole_run(scenario_file, tmp_path):
+    out = tmp_path / "x"
+    runs = {"SFC": None, "SFC+SMO": None}
+    for c in runs:
+        runs[c] = subprocess.Popen(
+            [*_FLEXARM, "simulate", str(scenario_file), "--out", str(out), "--column", c],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+    for p in runs.values():
+        _, err = p.communicate(timeout=300)
+        assert p.returncode == 0, err
+    names = {p.name for p in out.iterdir()}
+    (winner,) = json.loads((out / "metrics.json").read_text())["columns"]
+    (loser,) = set(runs) - {winner}
+    assert {f"{winner}.csv", f"{winner}.mat", f"{winner}.npz", "report.html", MANIFEST} <= names
+    assert not any(n.startswith(loser + ".") for n in names)  # never the other run's files beside
+    assert sorted(json.loads((out / MANIFEST).read_text())["files"]) == sorted(names - {MANIFEST})
+    assert _leftovers(tmp_path) == []
+
+
+def test_params_into_a_closed_pipe_ends_quietly():
+    p = subprocess.Popen([*_FLEXARM, "params"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p.stdout.close()  # the reader is gone before flexarm writes (as `| head -1` after its line)
+    with p.stderr:
+        err = p.stderr.read()
+    assert p.wait(timeout=120) == 141
+    assert err == ""
+
+
+def test_a_bug_in_a_command_is_one_line_and_a_log(tmp_path, monkeypatch, capsys):
+    from flexarm.cli import main
+    from flexarm.model import ArmModel
+
+    def broken(self, theta):
+        raise TypeError("unsupported operand type(s) for +: 'float' and 'str'")
+
+    monkeypatch.setattr(ArmModel, "modal_analysis", broken)
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path))
+    assert main(["modes"]) == 1
+    line = _one_line(capsys)
+    assert line.startswith("flexarm modes: internal error (TypeError: unsupported operand type(s) for +")
+    log = Path(line.rpartition("the traceback is in ")[2])
+    assert log.parent == tmp_path / "flexarm" and "in broken" in log.read_text()
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["identify", "--max-nfev", "0"], "--max-nfev 0: must be a whole number >= 1"),
+        (["identify", "--max-nfev", "-5"], "--max-nfev -5: must be a whole number >= 1"),
+        (["animate", "{tmp}/r.npz", "--out", "{tmp}/a.gif", "--fps", "inf"], "--fps inf: must be finite"),
+        (["animate", "{tmp}/r.npz", "--out", "{tmp}/a.gif", "--speed", "nan"], "--speed nan: must be"),
+        (["animate", "{tmp}/r.npz", "--out", "{tmp}/a.gif", "--magnify", "inf"], "--magnify inf: must be"),
+        (["animate", "{tmp}", "--out", "{tmp}/a.gif"], "{tmp}: a folder, not a saved result"),
+        (["validate", "--data", "{tmp}", "--out", "{tmp}/o"], "--data {tmp}: a folder, not a rig record"),
+        (["identify", "--data", "{tmp}", "--out", "{tmp}/o"], "--data {tmp}: a folder, not a rig record"),
+        (["sweep-report", "{tmp}/r.sqlite", "--out", "{tmp}/o", "--worst", "-1"], "--worst -1: must be >= 0"),
+    ],
+)
+def test_bad_command_line_values_are_refused_in_one_line_before_any_work(
+    tmp_path, monkeypatch, capsys, argv, match
+):
+    import flexarm.identify
+    import flexarm.validate
+
+    def never(*args, **kwargs):
+        raise AssertionError("the work started before the arguments were checked")
+
+    monkeypatch.setattr(flexarm.identify, "identify", never)
+    monkeypatch.setattr(flexarm.validate, "replay", never)
+    from flexarm.cli import main
+
+    argv = [a.format(tmp=tmp_path) for a in argv]
+    if "identify" in argv and "--out" not in argv:
+        argv += ["--out", str(tmp_path / "o")]
+    assert main(argv) == 2
+    assert match.format(tmp=tmp_path) in _one_line(capsys)
+    assert not (tmp_path / "o").exists() and _leftovers(tmp_path) == []
+
+
+def test_a_command_refuses_an_out_folder_of_other_files_before_any_work(tmp_path, monkeypatch, capsys):
+    import flexarm.validate
+
+    def never(*args, **kwargs):
+        raise AssertionError("the work started before --out was checked")
+
+    monkeypatch.setattr(flexarm.validate, "replay", never)
+    (tmp_path / "paper.tex").write_text("mine")
+    from flexarm.cli import main
+
+    assert main(["validate", "--out", str(tmp_path)]) == 2
+    assert "holds files flexarm did not write (paper.tex)" in _one_line(capsys)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["paper.tex"]

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from flexarm import ArmModel, load_arm, preset
+from flexarm._outdir import MANIFEST
 from flexarm.cli import main
 
 
@@ -77,7 +78,8 @@ def test_reproduce_writes_the_study_consistently(tmp_path, capsys):
             (7, "acceleration_error"),
         ]
     }
-    assert names == {"table3.csv", "table3.md", "summary.json", "report.html", *figs}  # nothing half-written
+    expect = {"table3.csv", "table3.md", "summary.json", "report.html", MANIFEST, *figs}
+    assert names == expect  # nothing half-written; the manifest names the run that owns the folder
     for f in figs:
         assert (out / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     summary = json.loads((out / "summary.json").read_text())

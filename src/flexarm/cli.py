@@ -1,7 +1,11 @@
 """The ``flexarm`` command line.
 
-Every command exits 0 on success and 2 on bad usage or bad input, with a
-one-line message on standard error (no traceback).
+Every command exits 0 on success, 2 on bad usage or bad input, 1 when a
+computation or the machine failed (a divergence, a full disk), 130 on Ctrl-C
+and 143 on SIGTERM, each with one line on standard error and no traceback
+(see :mod:`flexarm._boundary`). A command's output folder (``--out``) is
+replaced as a whole when it succeeds and left as it was when it does not
+(see :mod:`flexarm._outdir`).
 """
 
 from __future__ import annotations
@@ -9,7 +13,9 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import math
 import os
+import shlex
 import sys
 import warnings
 from collections.abc import Sequence
@@ -19,7 +25,9 @@ from typing import Any, NoReturn
 import numpy as np
 
 from . import __version__
-from .errors import ConfigError, SimulationError
+from ._boundary import DEFAULT_MEMORY_HINT, run_command
+from ._outdir import output_dir
+from .errors import ConfigError
 from .model import ArmModel
 from .params import Arm, load_arm
 from .presets import PRESETS, preset, preset_comments, preset_drives
@@ -56,6 +64,17 @@ def _add_rig_source(p: argparse.ArgumentParser, out_help: str) -> None:
         "--preset", metavar="NAME", help=f"a named arm: {', '.join(PRESETS)} (default {DEFAULT_PRESET})"
     )
     p.add_argument("--out", required=True, metavar="DIR", help=out_help)
+
+
+def _not_a_folder(path: str | None, flag: str, what: str) -> None:
+    """A one-line ConfigError when an input file named by ``flag`` is a folder."""
+    if path is not None and Path(path).is_dir():
+        raise ConfigError(f"{flag}{path}: a folder, not {what}")
+
+
+def _positive_finite(value: float, flag: str, what: str) -> None:
+    if not (math.isfinite(value) and value > 0):
+        raise ConfigError(f"{flag} {value:g}: must be finite and > 0 ({what})")
 
 
 def _arm_from_args(args: argparse.Namespace) -> tuple[Arm, str]:
@@ -126,16 +145,15 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     from .rig import load_record
     from .validate import validate
 
-    record = load_record(args.data)
-    arm, source = _arm_from_args(args)
-    if arm.n_links != 2:
-        raise ConfigError(f"{source}: the rig record has 2 joints, the arm has {arm.n_links} links")
-    # a preset carries its drives (the identified one: its hub friction); a file, the record's
-    drives = None if args.config else preset_drives(source)
-    try:
-        summary = validate(record, arm, args.out, label=source, drives=drives)
-    except PermissionError:
-        raise ConfigError(f"--out {args.out}: not writable") from None
+    _not_a_folder(args.data, "--data ", "a rig record (FILE.csv with its .json sidecar)")
+    with output_dir(args.out, command=args.command_line) as out:  # before any work: --out checked
+        record = load_record(args.data)
+        arm, source = _arm_from_args(args)
+        if arm.n_links != 2:
+            raise ConfigError(f"{source}: the rig record has 2 joints, the arm has {arm.n_links} links")
+        # a preset carries its drives (the identified one: its hub friction); a file, the record's
+        drives = None if args.config else preset_drives(source)
+        summary = validate(record, arm, out, label=source, drives=drives)
     print(
         f"validation of {source} against {record.source} "
         f"({record.duration:.1f} s, {summary['samples']} samples)"
@@ -170,47 +188,71 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
-    from ._io import writable_dir, write_text
+    from ._io import write_text
     from .identify import held_out, identify
     from .rig import load_record
 
-    out = writable_dir(args.out)  # before the fit: a typo in --out must not cost it
-    record = load_record(args.data)
-    arm, source = _arm_from_args(args)
-    fit = (0.0, record.duration / 2)
-    judge = (record.duration / 2, record.duration)
-    print(
-        f"identifying on {fit[0]:g}-{fit[1]:g} s of {record.source}, "
-        f"judging on {judge[0]:g}-{judge[1]:g} s ...",
-        flush=True,
-    )
-    res = identify(arm, record, fit_window=fit, max_nfev=args.max_nfev)
-    print(res.table())
-    before, after = held_out(arm, record, {}, judge), held_out(arm, record, res.values, judge)
-    print(f"\nheld-out window {judge[0]:g}-{judge[1]:g} s        before (link 1, 2)        after (link 1, 2)")
-    for key, label in (
-        ("hub_angle_rmse_deg", "hub angle RMSE (deg)"),
-        ("deflection_angle_rmse_deg", "deflection RMSE (deg)"),
-        ("current_rmse_A", "current RMSE (A)"),
-    ):
-        b, a = before[key], after[key]
-        print(f"  {label:<26}{b[0]:>10.4g}{b[1]:>10.4g}      {a[0]:>10.4g}{a[1]:>10.4g}")
-    for j in (1, 2):
-        m = [x["frequency_hz"] for x in after["ringing"][f"link{j}"]["measured"]]
-        s = [x["frequency_hz"] for x in after["ringing"][f"link{j}"]["simulated"]]
-        if m and s:
-            print(
-                f"  link {j} ringing: rig {np.median(m):.3g} Hz, model {np.median(s):.3g} Hz "
-                f"({100 * (np.median(s) / np.median(m) - 1):+.1f} %)"
-            )
-    doc = {
-        **res.to_dict(),
-        "arm": source,
-        "held_out": {"window_s": list(judge), "before": before, "after": after},
-    }
-    write_text(out / "identified.json", json.dumps(doc, indent=2))
-    print(f"written: {out}/identified.json")
+    if args.max_nfev < 1:
+        raise ConfigError(
+            f"--max-nfev {args.max_nfev}: must be a whole number >= 1 (least-squares evaluations)"
+        )
+    _not_a_folder(args.data, "--data ", "a rig record (FILE.csv with its .json sidecar)")
+    with output_dir(args.out, command=args.command_line) as out:  # before the fit: a typo must not cost it
+        record = load_record(args.data)
+        arm, source = _arm_from_args(args)
+        fit = (0.0, record.duration / 2)
+        judge = (record.duration / 2, record.duration)
+        print(
+            f"identifying on {fit[0]:g}-{fit[1]:g} s of {record.source}, "
+            f"judging on {judge[0]:g}-{judge[1]:g} s ...",
+            flush=True,
+        )
+        res = identify(arm, record, fit_window=fit, max_nfev=args.max_nfev)
+        print(res.table())
+        before, after = held_out(arm, record, {}, judge), held_out(arm, record, res.values, judge)
+        print(
+            f"\nheld-out window {judge[0]:g}-{judge[1]:g} s"
+            "        before (link 1, 2)        after (link 1, 2)"
+        )
+        for key, label in (
+            ("hub_angle_rmse_deg", "hub angle RMSE (deg)"),
+            ("deflection_angle_rmse_deg", "deflection RMSE (deg)"),
+            ("current_rmse_A", "current RMSE (A)"),
+        ):
+            b, a = before[key], after[key]
+            print(f"  {label:<26}{b[0]:>10.4g}{b[1]:>10.4g}      {a[0]:>10.4g}{a[1]:>10.4g}")
+        for j in (1, 2):
+            m = [x["frequency_hz"] for x in after["ringing"][f"link{j}"]["measured"]]
+            s = [x["frequency_hz"] for x in after["ringing"][f"link{j}"]["simulated"]]
+            if m and s:
+                print(
+                    f"  link {j} ringing: rig {np.median(m):.3g} Hz, model {np.median(s):.3g} Hz "
+                    f"({100 * (np.median(s) / np.median(m) - 1):+.1f} %)"
+                )
+        doc = {
+            **res.to_dict(),
+            "arm": source,
+            "held_out": {"window_s": list(judge), "before": before, "after": after},
+        }
+        write_text(out / "identified.json", json.dumps(doc, indent=2))
+    print(f"written: {args.out}/identified.json")
     return 0
+
+
+def _progress(staging: Path, out: str) -> Any:
+    """Progress lines on stderr, naming the --out folder the user gave rather than its staging folder."""
+    return lambda m: print(f"  {m}".replace(str(staging), out), file=sys.stderr)
+
+
+_MEMORY_HINTS = {
+    "simulate": "run fewer columns (--column), or a shorter scenario (periods) or a lower sample_rate_hz",
+    "reproduce": "run a scenario file (--scenario) with fewer periods or a lower sample_rate_hz",
+    "validate": "give a shorter rig record (--data)",
+    "identify": "give a shorter rig record (--data)",
+    "animate": "draw fewer frames: a lower --fps or a higher --speed",
+    "sweep": "run fewer local processes (--workers), or fewer periods per case in the sweep's scenario",
+    "sweep-report": "report a results file of fewer cases",
+}
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -219,7 +261,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from .study import reproduce
 
     t0 = time.perf_counter()
-    study = reproduce(args.out, args.scenario, progress=lambda m: print(f"  {m}", file=sys.stderr))
+    with output_dir(args.out, command=args.command_line) as out:
+        study = reproduce(out, args.scenario, progress=_progress(out, args.out))
     rows = study.table()
     cols = list(rows[0])
 
@@ -304,9 +347,13 @@ def _cmd_dask_config(args: argparse.Namespace) -> int:
 def _cmd_sweep_report(args: argparse.Namespace) -> int:
     from .sweep import ResultsStore, report
 
+    if args.worst < 0:
+        raise ConfigError(f"--worst {args.worst}: must be >= 0 (the number of worst cases listed)")
+    _not_a_folder(args.results, "", "a results file (RESULTS.sqlite of flexarm sweep)")
     store = ResultsStore(args.results)
     try:
-        rep = report(store, args.out, worst=args.worst)
+        with output_dir(args.out, command=args.command_line) as out:
+            rep = report(store, out, worst=args.worst)
     finally:
         store.close()
     print(rep["markdown"])
@@ -337,9 +384,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from .runs import simulate_scenario
 
     t0 = time.perf_counter()
-    study = simulate_scenario(
-        args.config, args.out, columns=args.column, progress=lambda m: print(f"  {m}", file=sys.stderr)
-    )
+    with output_dir(args.out, command=args.command_line) as out:
+        study = simulate_scenario(args.config, out, columns=args.column, progress=_progress(out, args.out))
     print(f"{'column':<22}" + "".join(f"  hub RMSE {j + 1} (deg)" for j in range(study.setup.plant.n_links)))
     for c, run in study.runs.items():
         print(f"{c:<22}" + "".join(f"  {x:>17.4f}" for x in run.metrics["hub_angle_rmse_deg"]))
@@ -354,6 +400,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 def _cmd_animate(args: argparse.Namespace) -> int:
     from .runs import animate
+
+    _not_a_folder(args.result, "", "a saved result (COLUMN.npz, .mat or .csv of flexarm simulate)")
+    _positive_finite(args.magnify, "--magnify", "the deflection magnification")
+    _positive_finite(args.fps, "--fps", "frames per second")
+    _positive_finite(args.speed, "--speed", "simulated seconds per second")
 
     def bar(k: int, n: int) -> None:
         if k == n or k % 25 == 0:
@@ -539,16 +590,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    try:
+    words = list(sys.argv[1:] if argv is None else argv)
+    args.command_line = shlex.join(["flexarm", *words])  # recorded in an output folder's manifest
+
+    def command() -> int:
         with warnings.catch_warnings():
             warnings.showwarning = functools.partial(_show_warning, args.command)
             return int(args.func(args))
-    except ConfigError as exc:
-        print(f"flexarm {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except SimulationError as exc:  # set up right, but the computation failed (a divergence, ...)
-        print(f"flexarm {args.command}: failed: {exc}", file=sys.stderr)
-        return 1
+
+    return run_command(
+        f"flexarm {args.command}",
+        command,
+        argv=words,
+        memory_hint=_MEMORY_HINTS.get(args.command, DEFAULT_MEMORY_HINT),
+    )
 
 
 if __name__ == "__main__":  # pragma: no cover
