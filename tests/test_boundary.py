@@ -523,6 +523,7 @@ def test_ctrl_c_during_reproduce_is_one_line_130_and_the_earlier_folder_stays(tm
         _write_run(d, ["table3.csv", "summary.json"], "earlier")
     before = _snapshot(out)
     status, err = _interrupt(["reproduce", "--out", str(out)], "  scenario 'paper'")
+    assert err[0].endswith(f"-> {out}\n")  # the folder the user gave, not its staging folder
     assert status == 130
     assert err[-1] == f"flexarm reproduce: {_DONE}\n" and not any("Traceback" in e for e in err)
     assert _snapshot(out) == before
@@ -558,6 +559,22 @@ def test_params_into_a_closed_pipe_ends_quietly():
         err = p.stderr.read()
     assert p.wait(timeout=120) == 141
     assert err == ""
+
+
+def test_out_of_memory_in_a_command_says_what_to_reduce(scenario_file, tmp_path, monkeypatch, capsys):
+    import flexarm.runs
+    from flexarm.cli import main
+
+    def too_big(*args, **kwargs):
+        raise MemoryError
+
+    monkeypatch.setattr(flexarm.runs, "simulate_scenario", too_big)
+    assert main(["simulate", str(scenario_file), "--out", str(tmp_path / "o")]) == 1
+    assert _one_line(capsys) == (
+        "flexarm simulate: failed: out of memory; run fewer columns (--column), "
+        "or a shorter scenario (periods) or a lower sample_rate_hz"
+    )
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_bug_in_a_command_is_one_line_and_a_log(tmp_path, monkeypatch, capsys):
