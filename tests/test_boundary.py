@@ -530,6 +530,27 @@ def test_ctrl_c_during_reproduce_is_one_line_130_and_the_earlier_folder_stays(tm
     assert _leftovers(tmp_path) == []
 
 
+def test_a_column_that_diverges_on_a_rerun_leaves_no_old_files_beside_the_new_metrics(
+    scenario_file, tmp_path, capsys
+):
+    from flexarm.cli import main
+
+    out = tmp_path / "run"
+    both = ["--column", "SFC", "--column", "SFC+SMO"]
+    assert main(["simulate", str(scenario_file), "--out", str(out), *both]) == 0
+    assert (out / "SFC+SMO.npz").exists()
+    # 2 Hz for 0.5 s: the SFC completes, the SMO column diverges (as in test_runs)
+    short = tmp_path / "short.toml"
+    text = scenario_file.read_text()
+    assert "frequency_hz = 0.1 " in text
+    short.write_text(text.replace("frequency_hz = 0.1 ", "frequency_hz = 2.0 "))
+    assert main(["simulate", str(short), "--out", str(out), *both]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert list(metrics["failed_columns"]) == ["SFC+SMO"]
+    assert not any(p.name.startswith("SFC+SMO.") for p in out.iterdir())
+    assert _leftovers(tmp_path) == []
+
+
 def test_two_simulate_runs_at_once_into_one_folder_leave_one_whole_run(scenario_file, tmp_path):
     out = tmp_path / "x"
     runs = {"SFC": None, "SFC+SMO": None}

@@ -113,15 +113,20 @@ def _remove(path: Path) -> None:
 
 @contextlib.contextmanager
 def _exclusive(folder: Path) -> Iterator[None]:
-    """An exclusive ``flock`` on ``folder`` for the block (none where the platform has no flock)."""
+    """An exclusive ``flock`` on ``folder`` for the block, where the platform and file system have one."""
     try:
         import fcntl
     except ImportError:  # pragma: no cover - not POSIX
         yield
         return
-    fd = os.open(folder, os.O_RDONLY)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # a parent we may not read: go on unlocked rather than lose the run
+        yield
+        return
+    try:
+        with contextlib.suppress(OSError):  # no locks on this file system (some NFS): likewise
+            fcntl.flock(fd, fcntl.LOCK_EX)
         yield
     finally:
         os.close(fd)  # closing releases the lock
