@@ -275,6 +275,24 @@ def test_a_run_that_fails_part_way_leaves_the_old_folder_whole_and_no_temp(tmp_p
     assert _leftovers(tmp_path) == []
 
 
+def test_staging_folders_left_by_killed_runs_are_removed_and_live_ones_kept(tmp_path):
+    import socket
+
+    out, before = _first_run(tmp_path)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True)
+    owners = {"dead": int(dead.stdout), "alive": os.getpid()}  # the first has exited
+    for who, pid in owners.items():
+        d = tmp_path / f".results.tmp-{who}"
+        d.mkdir()
+        (d / "SFC.npz").write_text("half")
+        (d / ".flexarm-staging-owner").write_text(json.dumps({"host": socket.gethostname(), "pid": pid}))
+    (tmp_path / ".results.old-dead").mkdir()  # set aside by a run killed before it removed it
+    with output_dir(out) as d:
+        _write_run(d, ["SFC.csv"], "new")
+    assert _leftovers(tmp_path) == [".results.tmp-alive"]
+    assert _snapshot(out).keys() == {"SFC.csv", MANIFEST}
+
+
 def test_a_folder_with_files_flexarm_did_not_write_is_refused_before_any_work(tmp_path, capsys):
     mine = tmp_path / "thesis"
     mine.mkdir()

@@ -34,7 +34,8 @@ looks at ``--out`` afresh under it. SIGINT, SIGTERM and SIGHUP are held off
 during that step, so an interrupt lands before it (the old folder stays) or
 after it (the new folder is whole). A process killed outright (SIGKILL, power
 loss) may leave its ``.NAME.tmp-XXXXXXXX`` folder beside ``--out``; ``--out``
-itself is still whole.
+itself is still whole, and the next run into it removes such a folder once its
+process (named in the folder, with its host) no longer runs.
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ import os
 import secrets
 import shutil
 import signal
+import socket
 import stat
 import tempfile
 from collections.abc import Iterator
@@ -58,6 +60,7 @@ __all__ = ["MANIFEST", "output_dir"]
 
 MANIFEST = ".flexarm-manifest.json"
 _STAGING_INSIDE = ".flexarm.tmp-"  # a staging folder made inside --out (when it cannot be beside)
+_OWNER = ".flexarm-staging-owner"  # in a staging folder: the host and process writing it
 _DISK_FULL = {errno.ENOSPC, errno.EFBIG, getattr(errno, "EDQUOT", errno.ENOSPC)}
 
 
@@ -79,10 +82,47 @@ def _plain(name: str) -> bool:
 
 
 def _entries(folder: Path) -> list[str]:
-    """The names in ``folder``, without the manifest and flexarm's own staging folders."""
+    """The names in ``folder``, without the manifest and flexarm's own staging folders and files."""
     return sorted(
-        e.name for e in os.scandir(folder) if e.name != MANIFEST and not e.name.startswith(_STAGING_INSIDE)
+        e.name
+        for e in os.scandir(folder)
+        if e.name not in (MANIFEST, _OWNER) and not e.name.startswith(_STAGING_INSIDE)
     )
+
+
+def _claim(staging: Path) -> None:
+    """Mark ``staging`` as this process's, so that a later run can tell it was left by a dead one."""
+    (staging / _OWNER).write_text(json.dumps({"host": socket.gethostname(), "pid": os.getpid()}))
+
+
+def _abandoned(staging: Path) -> bool:
+    """Whether ``staging`` was left by a process of this host that no longer runs (killed outright)."""
+    try:
+        doc = json.loads((staging / _OWNER).read_text())
+        host, pid = doc["host"], int(doc["pid"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return False  # not flexarm's, or being made right now: leave it
+    if host != socket.gethostname():
+        return False  # another machine's (a shared file system): it may be running
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:  # alive, another user's
+        return False
+    return False  # alive (or a new process with a reused pid: the safe side)
+
+
+def _remove_abandoned(final: Path) -> None:
+    """Remove staging folders beside and inside ``final`` that dead flexarm runs left behind."""
+    for place, prefix in ((final.parent, f".{final.name}.tmp-"), (final, _STAGING_INSIDE)):
+        try:
+            found = [Path(e.path) for e in os.scandir(place) if e.name.startswith(prefix) and e.is_dir()]
+        except OSError:
+            continue
+        for staging in found:
+            if _abandoned(staging):
+                _remove(staging)
 
 
 def _inspect(folder: Path) -> tuple[str, list[str], list[str]]:
@@ -112,22 +152,26 @@ def _remove(path: Path) -> None:
 
 
 @contextlib.contextmanager
-def _exclusive(folder: Path) -> Iterator[None]:
-    """An exclusive ``flock`` on ``folder`` for the block, where the platform and file system have one."""
+def _exclusive(folder: Path) -> Iterator[bool]:
+    """An exclusive ``flock`` on ``folder`` for the block, where the platform and file system have
+    one; yields whether the lock is held."""
     try:
         import fcntl
     except ImportError:  # pragma: no cover - not POSIX
-        yield
+        yield False
         return
     try:
         fd = os.open(folder, os.O_RDONLY)
     except OSError:  # a parent we may not read: go on unlocked rather than lose the run
-        yield
+        yield False
         return
     try:
-        with contextlib.suppress(OSError):  # no locks on this file system (some NFS): likewise
+        try:
             fcntl.flock(fd, fcntl.LOCK_EX)
-        yield
+            locked = True
+        except OSError:  # no locks on this file system (some NFS): likewise
+            locked = False
+        yield locked
     finally:
         os.close(fd)  # closing releases the lock
 
@@ -178,10 +222,15 @@ def _manifest(files: list[str], command: str | None, run: str) -> str:
 def _commit(staging: Path, final: Path, beside: bool, command: str | None, run: str, shown: str) -> None:
     """Put the staging folder's entries in place of ``final``'s (see the module's description)."""
     new = _entries(staging)
-    with _exclusive(final.parent), _signals_held():
+    with _exclusive(final.parent) as locked, _signals_held():
+        if locked:  # every swap finishes under the lock, so an old folder set aside is a dead run's
+            for e in os.scandir(final.parent):
+                if e.name.startswith(f".{final.name}.old-") and e.is_dir():
+                    _remove(Path(e.path))
         kind, listed, others = _inspect(final)  # afresh: another run may have finished meanwhile
         if beside and kind in ("absent", "empty", "owned"):
             (staging / MANIFEST).write_text(_manifest(new, command, run), encoding="utf-8")
+            (staging / _OWNER).unlink()
             if kind == "absent":
                 os.rename(staging, final)
                 return
@@ -266,10 +315,11 @@ def output_dir(
             f"{flag} {shown}: holds files flexarm did not write ({', '.join(others[:3])}{more}) and no "
             f"{MANIFEST}; give a new or empty folder (flexarm replaces a folder it wrote as a whole)"
         )
+    _remove_abandoned(final)
     beside = not _in_use_as_cwd(final) and not (final.exists() and os.path.ismount(final))
+    staging = None
     try:
         final.parent.mkdir(parents=True, exist_ok=True)
-        staging = None
         if beside:
             try:
                 staging = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=final.parent))
@@ -279,7 +329,10 @@ def output_dir(
         if staging is None:
             final.mkdir(exist_ok=True)
             staging = Path(tempfile.mkdtemp(prefix=_STAGING_INSIDE, dir=final))
+        _claim(staging)
     except OSError as exc:
+        if staging is not None:
+            _remove(staging)
         raise ConfigError(f"{flag} {shown}: cannot write there ({exc.strerror or exc})") from None
     run = secrets.token_hex(8)
     try:
