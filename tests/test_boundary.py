@@ -644,6 +644,7 @@ def test_a_bug_in_a_command_is_one_line_and_a_log(tmp_path, monkeypatch, capsys)
         (["validate", "--data", "{tmp}", "--out", "{tmp}/o"], "--data {tmp}: a folder, not a rig record"),
         (["identify", "--data", "{tmp}", "--out", "{tmp}/o"], "--data {tmp}: a folder, not a rig record"),
         (["sweep-report", "{tmp}/r.sqlite", "--out", "{tmp}/o", "--worst", "-1"], "--worst -1: must be >= 0"),
+        (["sweep-report", "{tmp}", "--out", "{tmp}/o"], "{tmp}: a folder, not a results file"),
     ],
 )
 def test_bad_command_line_values_are_refused_in_one_line_before_any_work(

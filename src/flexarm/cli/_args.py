@@ -39,10 +39,10 @@ def add_rig_source(p: argparse.ArgumentParser, out_help: str) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help=out_help)
 
 
-def not_a_folder(path: str | None, flag: str, what: str) -> None:
-    """A one-line ConfigError when the input file named by ``flag`` (``"--data "``, or ``""``) is a folder."""
+def not_a_folder(path: str | None, what: str, flag: str | None = None) -> None:
+    """A one-line ConfigError when the input file ``path`` (given with option ``flag``) is a folder."""
     if path is not None and Path(path).is_dir():
-        raise ConfigError(f"{flag}{path}: a folder, not {what}")
+        raise ConfigError(f"{flag + ' ' if flag else ''}{path}: a folder, not {what}")
 
 
 def positive_finite(value: float, flag: str, what: str) -> None:

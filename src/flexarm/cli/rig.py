@@ -20,7 +20,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     from ..rig import load_record
     from ..validate import validate
 
-    not_a_folder(args.data, "--data ", _RECORD)
+    not_a_folder(args.data, _RECORD, "--data")
     with output_dir(args.out, command=args.command_line) as out:  # before any work: --out checked
         record = load_record(args.data)
         arm, source = arm_from_args(args)
@@ -69,7 +69,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         raise ConfigError(
             f"--max-nfev {args.max_nfev}: must be a whole number >= 1 (least-squares evaluations)"
         )
-    not_a_folder(args.data, "--data ", _RECORD)
+    not_a_folder(args.data, _RECORD, "--data")
     with output_dir(args.out, command=args.command_line) as out:  # before the fit: a typo must not cost it
         doc = _identify(args)
         write_text(out / "identified.json", json.dumps(doc, indent=2))

@@ -45,7 +45,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def _cmd_animate(args: argparse.Namespace) -> int:
     from ..runs import animate
 
-    not_a_folder(args.result, "", "a saved result (COLUMN.npz, .mat or .csv of flexarm simulate)")
+    not_a_folder(args.result, "a saved result (COLUMN.npz, .mat or .csv of flexarm simulate)")
     positive_finite(args.magnify, "--magnify", "the deflection magnification")
     positive_finite(args.fps, "--fps", "frames per second")
     positive_finite(args.speed, "--speed", "simulated seconds per second")

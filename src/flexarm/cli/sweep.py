@@ -78,7 +78,7 @@ def _cmd_sweep_report(args: argparse.Namespace) -> int:
 
     if args.worst < 0:
         raise ConfigError(f"--worst {args.worst}: must be >= 0 (the number of worst cases listed)")
-    not_a_folder(args.results, "", "a results file (RESULTS.sqlite of flexarm sweep)")
+    not_a_folder(args.results, "a results file (RESULTS.sqlite of flexarm sweep)")
     store = ResultsStore(args.results)
     try:
         with output_dir(args.out, command=args.command_line) as out:
