@@ -1,7 +1,11 @@
 """The ``flexarm`` command line.
 
-Every command exits 0 on success and 2 on bad usage or bad input, with a
-one-line message on standard error (no traceback). One module per command
+Every command exits 0 on success, 2 on bad usage or bad input, 1 when a
+computation or the machine failed (a divergence, a full disk), 130 on Ctrl-C
+and 143 on SIGTERM, each with one line on standard error and no traceback
+(see :mod:`flexarm._boundary`). A command's output folder (``--out``) is
+replaced as a whole when it succeeds and left as it was when it does not
+(see :mod:`flexarm._outdir`). One module per command
 family adds its commands to the parser (``add_parsers``) and runs them:
 :mod:`~flexarm.cli.model` (params, modes), :mod:`~flexarm.cli.rig`
 (validate, identify), :mod:`~flexarm.cli.study` (reproduce),
@@ -13,13 +17,14 @@ from __future__ import annotations
 
 import argparse
 import functools
+import shlex
 import sys
 import warnings
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
 from .. import __version__
-from ..errors import ConfigError, SimulationError
+from .._boundary import DEFAULT_MEMORY_HINT, run_command
 from . import model, rig, runs, study, sweep
 
 __all__ = ["main"]
@@ -45,6 +50,17 @@ def _show_warning(command: str, message: Warning | str, *args: Any, **kw: Any) -
     print(f"flexarm {command}: warning: {message}", file=sys.stderr)
 
 
+_MEMORY_HINTS = {  # what to reduce, said after "out of memory; "
+    "simulate": "run fewer columns (--column), or a shorter scenario (periods) or a lower sample_rate_hz",
+    "reproduce": "run a scenario file (--scenario) with fewer periods or a lower sample_rate_hz",
+    "validate": "give a shorter rig record (--data)",
+    "identify": "give a shorter rig record (--data)",
+    "animate": "draw fewer frames: a lower --fps or a higher --speed",
+    "sweep": "run fewer local processes (--workers), or fewer periods per case in the sweep's scenario",
+    "sweep-report": "report a results file of fewer cases",
+}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     parser = _parser()
@@ -52,13 +68,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    try:
+    words = list(sys.argv[1:] if argv is None else argv)
+    args.command_line = shlex.join(["flexarm", *words])  # recorded in an output folder's manifest
+
+    def command() -> int:
         with warnings.catch_warnings():
             warnings.showwarning = functools.partial(_show_warning, args.command)
             return int(args.func(args))
-    except ConfigError as exc:
-        print(f"flexarm {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except SimulationError as exc:  # set up right, but the computation failed (a divergence, ...)
-        print(f"flexarm {args.command}: failed: {exc}", file=sys.stderr)
-        return 1
+
+    return run_command(
+        f"flexarm {args.command}",
+        command,
+        argv=words,
+        memory_hint=_MEMORY_HINTS.get(args.command, DEFAULT_MEMORY_HINT),
+    )

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import math
+import sys
+from pathlib import Path
+from typing import Any
 
 from ..errors import ConfigError
 from ..params import Arm, load_arm
@@ -33,6 +37,23 @@ def add_rig_source(p: argparse.ArgumentParser, out_help: str) -> None:
         "--preset", metavar="NAME", help=f"a named arm: {', '.join(PRESETS)} (default {DEFAULT_PRESET})"
     )
     p.add_argument("--out", required=True, metavar="DIR", help=out_help)
+
+
+def not_a_folder(path: str | None, what: str, flag: str | None = None) -> None:
+    """A one-line ConfigError when the input file ``path`` (given with option ``flag``) is a folder."""
+    if path is not None and Path(path).is_dir():
+        raise ConfigError(f"{flag + ' ' if flag else ''}{path}: a folder, not {what}")
+
+
+def positive_finite(value: float, flag: str, what: str) -> None:
+    """A one-line ConfigError unless ``value`` is finite and > 0."""
+    if not (math.isfinite(value) and value > 0):
+        raise ConfigError(f"{flag} {value:g}: must be finite and > 0 ({what})")
+
+
+def progress_naming(staging: Path, out: str) -> Any:
+    """Progress lines on stderr that name the --out folder the user gave, not its staging folder."""
+    return lambda m: print(f"  {m}".replace(str(staging), out), file=sys.stderr)
 
 
 def arm_from_args(args: argparse.Namespace) -> tuple[Arm, str]:

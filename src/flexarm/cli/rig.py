@@ -8,25 +8,27 @@ from typing import Any
 
 import numpy as np
 
+from .._outdir import output_dir
 from ..errors import ConfigError
 from ..presets import preset_drives
-from ._args import add_rig_source, arm_from_args
+from ._args import add_rig_source, arm_from_args, not_a_folder
+
+_RECORD = "a rig record (FILE.csv with its .json sidecar)"
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     from ..rig import load_record
     from ..validate import validate
 
-    record = load_record(args.data)
-    arm, source = arm_from_args(args)
-    if arm.n_links != 2:
-        raise ConfigError(f"{source}: the rig record has 2 joints, the arm has {arm.n_links} links")
-    # a preset carries its drives (the identified one: its hub friction); a file, the record's
-    drives = None if args.config else preset_drives(source)
-    try:
-        summary = validate(record, arm, args.out, label=source, drives=drives)
-    except PermissionError:
-        raise ConfigError(f"--out {args.out}: not writable") from None
+    not_a_folder(args.data, _RECORD, "--data")
+    with output_dir(args.out, command=args.command_line) as out:  # before any work: --out checked
+        record = load_record(args.data)
+        arm, source = arm_from_args(args)
+        if arm.n_links != 2:
+            raise ConfigError(f"{source}: the rig record has 2 joints, the arm has {arm.n_links} links")
+        # a preset carries its drives (the identified one: its hub friction); a file, the record's
+        drives = None if args.config else preset_drives(source)
+        summary = validate(record, arm, out, label=source, drives=drives)
     print(
         f"validation of {source} against {record.source} "
         f"({record.duration:.1f} s, {summary['samples']} samples)"
@@ -61,11 +63,25 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
-    from .._io import writable_dir, write_text
+    from .._io import write_text
+
+    if args.max_nfev < 1:
+        raise ConfigError(
+            f"--max-nfev {args.max_nfev}: must be a whole number >= 1 (least-squares evaluations)"
+        )
+    not_a_folder(args.data, _RECORD, "--data")
+    with output_dir(args.out, command=args.command_line) as out:  # before the fit: a typo must not cost it
+        doc = _identify(args)
+        write_text(out / "identified.json", json.dumps(doc, indent=2))
+    print(f"written: {args.out}/identified.json")
+    return 0
+
+
+def _identify(args: argparse.Namespace) -> dict[str, Any]:
+    """Fit on the record's first half, judge on its second, print both; the identified.json document."""
     from ..identify import held_out, identify
     from ..rig import load_record
 
-    out = writable_dir(args.out)  # before the fit: a typo in --out must not cost it
     record = load_record(args.data)
     arm, source = arm_from_args(args)
     fit = (0.0, record.duration / 2)
@@ -94,14 +110,11 @@ def _cmd_identify(args: argparse.Namespace) -> int:
                 f"  link {j} ringing: rig {np.median(m):.3g} Hz, model {np.median(s):.3g} Hz "
                 f"({100 * (np.median(s) / np.median(m) - 1):+.1f} %)"
             )
-    doc = {
+    return {
         **res.to_dict(),
         "arm": source,
         "held_out": {"window_s": list(judge), "before": before, "after": after},
     }
-    write_text(out / "identified.json", json.dumps(doc, indent=2))
-    print(f"written: {out}/identified.json")
-    return 0
 
 
 def add_parsers(sub: Any) -> None:

@@ -7,6 +7,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from .._outdir import output_dir
+from ._args import not_a_folder, positive_finite, progress_naming
+
 
 def _cmd_init(args: argparse.Namespace) -> int:
     from ..runs import init
@@ -23,9 +26,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from ..runs import simulate_scenario
 
     t0 = time.perf_counter()
-    study = simulate_scenario(
-        args.config, args.out, columns=args.column, progress=lambda m: print(f"  {m}", file=sys.stderr)
-    )
+    with output_dir(args.out, command=args.command_line) as out:
+        study = simulate_scenario(
+            args.config, out, columns=args.column, progress=progress_naming(out, args.out)
+        )
     print(f"{'column':<22}" + "".join(f"  hub RMSE {j + 1} (deg)" for j in range(study.setup.plant.n_links)))
     for c, run in study.runs.items():
         print(f"{c:<22}" + "".join(f"  {x:>17.4f}" for x in run.metrics["hub_angle_rmse_deg"]))
@@ -40,6 +44,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 def _cmd_animate(args: argparse.Namespace) -> int:
     from ..runs import animate
+
+    not_a_folder(args.result, "a saved result (COLUMN.npz, .mat or .csv of flexarm simulate)")
+    positive_finite(args.magnify, "--magnify", "the deflection magnification")
+    positive_finite(args.fps, "--fps", "frames per second")
+    positive_finite(args.speed, "--speed", "simulated seconds per second")
 
     def bar(k: int, n: int) -> None:
         if k == n or k % 25 == 0:

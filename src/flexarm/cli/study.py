@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from typing import Any
+
+from .._outdir import output_dir
+from ._args import progress_naming
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -13,7 +15,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from ..paper import reproduce, table3
 
     t0 = time.perf_counter()
-    study = reproduce(args.out, args.scenario, progress=lambda m: print(f"  {m}", file=sys.stderr))
+    with output_dir(args.out, command=args.command_line) as out:
+        study = reproduce(out, args.scenario, progress=progress_naming(out, args.out))
     rows = table3(study)
     cols = list(rows[0])
 

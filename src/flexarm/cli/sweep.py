@@ -8,7 +8,9 @@ import os
 import sys
 from typing import Any
 
+from .._outdir import output_dir
 from ..errors import ConfigError
+from ._args import not_a_folder
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -74,9 +76,13 @@ def _cmd_dask_config(args: argparse.Namespace) -> int:
 def _cmd_sweep_report(args: argparse.Namespace) -> int:
     from ..sweep import ResultsStore, report
 
+    if args.worst < 0:
+        raise ConfigError(f"--worst {args.worst}: must be >= 0 (the number of worst cases listed)")
+    not_a_folder(args.results, "a results file (RESULTS.sqlite of flexarm sweep)")
     store = ResultsStore(args.results)
     try:
-        rep = report(store, args.out, worst=args.worst)
+        with output_dir(args.out, command=args.command_line) as out:
+            rep = report(store, out, worst=args.worst)
     finally:
         store.close()
     print(rep["markdown"])
