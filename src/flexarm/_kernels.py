@@ -8,7 +8,7 @@ Generalised coordinates ``q = [theta_1..theta_N, delta_1 (n_1 modes), ...,
 delta_N (n_N modes)]``: joint angles first, then each link's modal
 coordinates.
 
-Derivation (DESIGN section 2). A point at distance x along link i is at
+Derivation (docs/design.md, section 2). A point at distance x along link i is at
 ``r = p_i + x e_r + w_i(x) e_n``, with ``p_i`` the tip of link i-1, ``e_r``,
 ``e_n`` the link's root-frame axes at absolute angle ``phi_i = a_i . q``
 (``a_i`` holds 1 for theta_1..theta_i and phi_k'(l_k) for the modes of
@@ -61,6 +61,9 @@ class ArmData(NamedTuple):
     v: FloatArray  # (N, P) int rho phi, kg
     w: FloatArray  # (N, P) int rho x phi, kg m
     mphi: FloatArray  # (N, P, P) int rho phi phi^T, kg
+    gspin: FloatArray  # (N, P, P) int P_spin phi' phi'^T (tension per omega_i^2), kg
+    gbase: FloatArray  # (N, P, P) int P_base phi' phi'^T (tension per unit root pull), kg/m
+    stiffening: bool  # geometric stiffening on (gspin, gbase used) or off (classical model)
     stiffness: FloatArray  # (n,) diagonal of K over q (0 for the joints), N/m
     damping: FloatArray  # (n,) diagonal of D over q (0 for the joints), N s/m
     active: IntArray  # (N, n) columns where link i's a and Jp can be nonzero, sorted, padded
@@ -106,7 +109,7 @@ def mass_and_bias(
         Tip positions in the base frame, m.
     tip_angle_vec : (N, n), out
         Each link's tip-frame angle as a row: angle = tip_angle_vec[i] . q.
-    scratch : (4, n)
+    scratch : (10, n)
         Workspace (overwritten).
     """
     # locals, not tuple fields, inside the loops: numba re-extracts a field on every access
@@ -129,6 +132,9 @@ def mass_and_bias(
     d_second_moment = d.second_moment
     d_v = d.v
     d_w = d.w
+    d_gspin = d.gspin
+    d_gbase = d.gbase
+    stiffen = d.stiffening
     n = q.shape[0]
     N = d_length.shape[0]
     M[:, :] = 0.0
@@ -136,8 +142,18 @@ def mass_and_bias(
     Jp = scratch[0:2]
     a = scratch[2]
     tmp = scratch[3]
+    # per link k (first N entries): root rate, root-frame cos/sin, and the geometric-stiffening
+    # sums of the links outboard of k on a_k a_k^T (F_k) and on a_k (Fd_k)
+    om_k = scratch[4]
+    cos_k = scratch[5]
+    sin_k = scratch[6]
+    F_k = scratch[7]
+    Fd_k = scratch[8]
     Jp[:, :] = 0.0
     a[:] = 0.0
+    if stiffen:
+        F_k[:] = 0.0
+        Fd_k[:] = 0.0
     gx = 0.0
     gy = 0.0
     px = 0.0
@@ -192,6 +208,38 @@ def mass_and_bias(
             for jj in range(k):
                 quad += q[o + j] * d_mphi[i, j, jj] * q[o + jj]
                 quadt += q[o + j] * d_mphi[i, j, jj] * qd[o + jj]
+        # geometric stiffening, spin part: -V_spin = -(1/2) om^2 delta^T G_spin delta is kinetic
+        # energy lost to foreshortening, with the same structure as the delta^T M_phi delta
+        # term: it enters through (M_phi - G_spin) wherever the link's rotation multiplies it
+        sb = 0.0  # delta^T G_base delta
+        sbt = 0.0  # delta^T G_base delta'
+        sa_b = 0.0  # the base part's d/d(phi_i) on a_i
+        pull = 0.0  # sum_{k<i} om_k^2 l_k cos(phi_i - phi_k): the root's centripetal pull, m/s^2
+        if stiffen:
+            om_k[i] = om
+            cos_k[i] = cs
+            sin_k[i] = sn
+            for j in range(k):
+                for jj in range(k):
+                    quad -= q[o + j] * d_gspin[i, j, jj] * q[o + jj]
+                    quadt -= q[o + j] * d_gspin[i, j, jj] * qd[o + jj]
+                    sb += q[o + j] * d_gbase[i, j, jj] * q[o + jj]
+                    sbt += q[o + j] * d_gbase[i, j, jj] * qd[o + jj]
+            # base part: -V_base = -(1/2) sum_{k<i} om_k^2 l_k cos(phi_i - phi_k) delta^T G_base delta
+            # (the centripetal pull of the inboard links on link i's root), as F_k a_k a_k^T in M
+            # and F_k' om_k a_k in c, summed per k and applied after the loop
+            for kk in range(i):
+                C = cs * cos_k[kk] + sn * sin_k[kk]
+                S = sn * cos_k[kk] - cs * sin_k[kk]
+                lk = d_length[kk]
+                ok = om_k[kk]
+                F_k[kk] += lk * C * sb
+                Fd_k[kk] += ok * lk * (2.0 * C * sbt - S * (om - ok) * sb)
+                # + (1/2) om_k^2 dF/dq: F depends on q through phi_i - phi_k = (a_i - a_k) . q
+                X = 0.5 * ok * ok * lk * S * sb
+                sa_b -= X
+                pull += ok * ok * lk * C
+                Fd_k[kk] -= X
         # --- M: m Jp^T Jp + sym(Jp^T G a^T) + sym(Jp^T e_n v^T E) + a a^T (I2 + quad)
         #        + E^T M_phi E + sym(a w^T E)
         Gx = X1 * enx - W1 * erx
@@ -229,7 +277,7 @@ def mass_and_bias(
         ly = m * gy - om2 * X1 * ery - om2 * W1 * eny - 2.0 * om * Wt1 * ery
         eng = enx * gx + eny * gy
         erg = erx * gx + ery * gy
-        sa = X1 * eng - W1 * erg + 2.0 * om * quadt
+        sa = X1 * eng - W1 * erg + 2.0 * om * quadt + sa_b
         for ir in range(na):
             r = act[ir]
             c[r] += Jp[0, r] * lx + Jp[1, r] * ly + a[r] * sa
@@ -237,6 +285,15 @@ def mass_and_bias(
             md = 0.0
             for jj in range(k):
                 md += d_mphi[i, j, jj] * q[o + jj]
+            if stiffen:
+                # + dV_g/d delta: the geometric stiffness (G_spin om^2 + G_base pull) delta
+                gs = 0.0
+                gb = 0.0
+                for jj in range(k):
+                    gs += d_gspin[i, j, jj] * q[o + jj]
+                    gb += d_gbase[i, j, jj] * q[o + jj]
+                md -= gs
+                c[o + j] += pull * gb
             c[o + j] += d_v[i, j] * eng - om2 * md
         # --- on to link i's tip
         L = d_length[i]
@@ -272,6 +329,22 @@ def mass_and_bias(
         for s in range(r, n):
             M[r, s] += mp * (Jp[0, r] * Jp[0, s] + Jp[1, r] * Jp[1, s]) + jp * a[r] * a[s]
         c[r] += mp * (Jp[0, r] * gx + Jp[1, r] * gy)
+    # geometric stiffening, base part: -F_k a_k a_k^T in M and -Fd_k a_k in c, with a_k link k's
+    # root-frame row (link k-1's tip row plus theta_k), nonzero on link k's active columns only
+    if stiffen:
+        for kk in range(N - 1):
+            Fk = F_k[kk]
+            Fdk = Fd_k[kk]
+            act = d_active[kk]
+            na = d_n_active[kk]
+            for ir in range(na):
+                r = act[ir]
+                ar = (tip_angle_vec[kk - 1, r] if kk > 0 else 0.0) + (1.0 if r == kk else 0.0)
+                c[r] -= Fdk * ar
+                for is_ in range(ir, na):
+                    s = act[is_]
+                    as_ = (tip_angle_vec[kk - 1, s] if kk > 0 else 0.0) + (1.0 if s == kk else 0.0)
+                    M[r, s] -= Fk * ar * as_
     # reflected rotors turn with the relative joint angles: (1/2) J_r theta_i'^2
     for i in range(N):
         M[i, i] += d_rotor_inertia[i]
@@ -341,7 +414,7 @@ def make_workspace(n_links: int, n: int) -> Workspace:
         np.zeros((n_links, 2)),
         np.zeros((n_links, 2)),
         np.zeros((n_links, n)),
-        np.zeros((4, n)),
+        np.zeros((10, n)),
         np.zeros(n),
         np.zeros(n),
         np.zeros(n),

@@ -1,7 +1,7 @@
 """The assumed-mode Lagrangian model of a planar serial flexible arm.
 
 :class:`ArmModel` turns an :class:`~flexarm.params.Arm` into the equations of
-motion (DESIGN section 2, paper eq. 2)::
+motion (docs/design.md, section 2, paper eq. 2)::
 
     M(q) q'' + c(q, q') + K q + D q' = [tau; 0],   q = [theta; delta]
 
@@ -32,7 +32,7 @@ True
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -108,6 +108,11 @@ class ArmModel:
     ----------
     arm : Arm
         The physical parameters.
+    geometric_stiffening : bool, optional
+        Override ``arm.geometric_stiffening`` (the centrifugal stiffening of
+        the links, on by default; off gives the classical assumed-mode
+        model). The override is written into :attr:`arm`, so that the arm
+        saved with a result (``arm.to_dict()``) names the model that made it.
 
     Attributes
     ----------
@@ -118,9 +123,15 @@ class ArmModel:
         The flat arrays the compiled kernels take.
     """
 
-    def __init__(self, arm: Arm) -> None:
+    def __init__(self, arm: Arm, *, geometric_stiffening: bool | None = None) -> None:
         if not isinstance(arm, Arm):
             raise ConfigError(f"arm = {arm!r}: must be a flexarm.Arm")
+        if geometric_stiffening is not None:
+            if not isinstance(geometric_stiffening, bool):
+                raise ConfigError(
+                    f"geometric_stiffening = {geometric_stiffening!r}: must be True or False (or None: the arm's)"
+                )
+            arm = replace(arm, geometric_stiffening=geometric_stiffening)
         self.arm = arm
         loads = arm.tip_loads()
         self.modes: list[LinkModes] = [
@@ -168,12 +179,16 @@ class ArmModel:
         offset[:] = N + np.concatenate([[0], np.cumsum(nm)[:-1]])
         n = N + int(nm.sum())
         phi_tip, dphi_tip, ddphi, v, w = (np.zeros((N, P)) for _ in range(5))
-        mphi = np.zeros((N, P, P))
+        mphi, gspin, gbase = (np.zeros((N, P, P)) for _ in range(3))
+        spin, base = self._tension_polynomials()
         stiff, damp = np.zeros(n), np.zeros(n)
         for i, (ln, md) in enumerate(zip(arm.links, self.modes)):
             k = md.n
             phi_tip[i, :k], dphi_tip[i, :k], ddphi[i, :k] = md.phi_tip, md.dphi_tip, md.ddphi_root
             v[i, :k], w[i, :k], mphi[i, :k, :k] = md.v, md.w, md.mass_matrix
+            if arm.geometric_stiffening and k:
+                gspin[i, :k, :k] = md.tension_matrix(spin[i])
+                gbase[i, :k, :k] = md.tension_matrix(base[i])
             sl = slice(offset[i], offset[i] + k)
             stiff[sl] = md.stiffness
             damp[sl] = 2.0 * ln.damping_ratio * md.omega * md.mass
@@ -199,6 +214,9 @@ class ArmModel:
             v=v,
             w=w,
             mphi=mphi,
+            gspin=gspin,
+            gbase=gbase,
+            stiffening=bool(arm.geometric_stiffening),
             stiffness=stiff,
             damping=damp,
             active=active,
@@ -210,6 +228,35 @@ class ArmModel:
             payload_mass=float(arm.payload.mass),
             payload_inertia=float(arm.payload.inertia),
         )
+
+    def _tension_polynomials(self) -> tuple[list[tuple[float, ...]], list[tuple[float, ...]]]:
+        """Coefficients (p_0, p_1, p_2) of each link's axial tension shapes, x from the root in m.
+
+        Link i spinning at its root rate omega_i, with everything outboard rigid,
+        straight and turning with it (the load of its clamped-mass modes), is
+        pulled at x by omega_i^2 P_spin(x), with
+
+            P_spin(x) = rho (l^2 - x^2) / 2 + M_L l + S_L    (kg m)
+
+        (M_L the outboard mass, S_L its first moment about the tip along the
+        straight chain); the centripetal acceleration of its root,
+        pull = sum_{k<i} omega_k^2 l_k cos(phi_i - phi_k) along e_r, adds
+        pull P_base(x) with P_base(x) = rho (l - x) + M_L (kg).
+        """
+        arm = self.arm
+        N = arm.n_links
+        spin, base = [], []
+        for i, ((ml, _), ln) in enumerate(zip(arm.tip_loads(), arm.links)):
+            s_l, r = 0.0, 0.0
+            for k in range(i + 1, N):
+                lk = arm.links[k].length
+                s_l += arm.hubs[k].mass * r + arm.links[k].mass * (r + lk / 2.0)
+                r += lk
+            s_l += arm.payload.mass * r
+            rho, L = ln.mass / ln.length, ln.length
+            spin.append((rho * L**2 / 2.0 + ml * L + s_l, 0.0, -rho / 2.0))
+            base.append((rho * L + ml, -rho))
+        return spin, base
 
     # ------------------------------------------------------------- dynamics
     def _q(self, q: ArrayLike | None, name: str = "q") -> FloatArray:
@@ -301,7 +348,14 @@ class ArmModel:
         return out
 
     def energy(self, q: ArrayLike | None, qd: ArrayLike | None) -> tuple[float, float]:
-        """(kinetic, potential) energy, J. Potential = (1/2) sum int EI w''^2 = (1/2) q^T K q."""
+        """(kinetic, potential) energy, J; their sum is conserved by the undamped, unforced arm.
+
+        Kinetic = (1/2) q'^T M(q) q'. With geometric stiffening it includes
+        -V_g, the kinetic energy the arm loses to the foreshortening of its
+        bent links (to second order in the deflections; docs/design.md,
+        section 2, and :mod:`flexarm._kernels`). Potential = (1/2) sum int
+        EI w''^2 = (1/2) q^T K q.
+        """
         qv, qdv = self._q(q), self._q(qd, "qd")
         M = self.mass_matrix(qv)
         return 0.5 * float(qdv @ M @ qdv), 0.5 * float(np.sum(self.data.stiffness * qv**2))
@@ -335,7 +389,7 @@ class ArmModel:
     def outputs(
         self, q: ArrayLike | None, qd: ArrayLike | None = None, qdd: ArrayLike | None = None
     ) -> dict[str, FloatArray]:
-        """Physical outputs of DESIGN section 2 at one state.
+        """Physical outputs of docs/design.md, section 2 at one state.
 
         Parameters
         ----------

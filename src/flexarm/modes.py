@@ -2,7 +2,7 @@
 
 A link of length l, mass per length rho and rigidity EI is clamped in its hub
 (phi(0) = phi'(0) = 0) and carries at its tip a mass M_L and an inertia J_L
-(everything outboard, rigid and straight, DESIGN section 2). With
+(everything outboard, rigid and straight, docs/design.md, section 2). With
 omega^2 = EI beta^4 / rho the tip conditions are::
 
     EI phi''(l)  =  omega^2 J_L phi'(l)      (moment of the tip inertia)
@@ -31,6 +31,7 @@ deflection, to within phi(l)).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -198,6 +199,35 @@ class LinkModes:
             + self.tip_mass * np.outer(self.phi_tip, self.phi_tip)
             + self.tip_inertia * np.outer(self.dphi_tip, self.dphi_tip)
         )
+
+    def tension_matrix(self, tension: Sequence[float]) -> FloatArray:
+        """int P(x) phi'(x) phi'(x)^T dx for a polynomial axial tension P(x), shape (n, n).
+
+        The geometric stiffness of the link under the axial force P (N):
+        (1/2) delta^T G delta = (1/2) int P (w')^2 dx is the work of P through
+        the foreshortening u(x) = -(1/2) int_0^x (w')^2 of the bent beam
+        (docs/design.md, section 2). Computed on the same quadrature as the
+        other modal integrals (exact for these integrands to round-off).
+
+        Parameters
+        ----------
+        tension : sequence of float
+            Coefficients p_0, p_1, ... of P(x) = sum_m p_m x^m, x in m from
+            the root; P in N (or N per unit of a common factor: G then carries
+            the same factor, e.g. kg for a tension per (rad/s)^2).
+
+        Returns
+        -------
+        (n, n)
+            G, N/m (times the factor of ``tension``).
+        """
+        p = np.asarray(tension, dtype=float)
+        if p.ndim != 1 or not np.all(np.isfinite(p)):
+            raise ConfigError(f"tension = {tension!r}: must be a 1-D sequence of finite coefficients")
+        x = _XQ * self.length
+        d1 = self.shape(x, 1)
+        P = np.polynomial.polynomial.polyval(x, p) if p.size else np.zeros_like(x)
+        return self.length * (d1.T * (_WQ * P)) @ d1
 
     def stiffness_matrix(self) -> FloatArray:
         """int EI phi'' phi''^T dx by quadrature, N/m; = m diag(omega^2)."""

@@ -153,7 +153,7 @@ class Hub:
         Reflected rotor inertia Kg^2 Jm that turns with the joint's *relative*
         angle theta_i (the rotor spins relative to its housing through the
         gear), kg m^2; kinetic energy (1/2) J_r theta_i'^2. Default 0 (then,
-        as in DESIGN section 2, the rotor is counted in ``inertia``). The
+        as in docs/design.md, section 2, the rotor is counted in ``inertia``). The
         gyroscopic cross term Kg Jm w_housing theta_i' (a fraction 1/Kg of
         this) is neglected; with the joint locked the rotor adds only Jm, so
         it is not part of the previous link's tip load.
@@ -206,12 +206,20 @@ class Arm:
         At the last link's tip.
     name : str
         A label, used in reports.
+    geometric_stiffening : bool
+        Keep the centrifugal (geometric) stiffening of the spinning links
+        (default); ``False`` gives the classical assumed-mode model, which
+        softens with the spin rate (docs/design.md, section 2). A modelling
+        choice rather than a physical parameter, kept on the arm so that it
+        travels with it: to worker processes, into the ``arm`` record of every
+        result and through TOML files.
     """
 
     links: tuple[Link, ...]
     hubs: tuple[Hub, ...]
     payload: Payload = field(default_factory=Payload)
     name: str = "arm"
+    geometric_stiffening: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "links", tuple(self.links))
@@ -235,6 +243,10 @@ class Arm:
             )
         if not isinstance(self.payload, Payload):
             raise ConfigError(f"arm.payload = {self.payload!r}: must be a Payload")
+        if not isinstance(self.geometric_stiffening, bool):
+            raise ConfigError(
+                f"arm.geometric_stiffening = {self.geometric_stiffening!r}: must be true or false"
+            )
 
     @property
     def n_links(self) -> int:
@@ -290,6 +302,7 @@ class Arm:
 
         return {
             "name": self.name,
+            "geometric_stiffening": self.geometric_stiffening,
             "links": [clean(ln) for ln in self.links],
             "hubs": [clean(h) for h in self.hubs],
             "payload": clean(self.payload),
@@ -316,7 +329,12 @@ class Arm:
             "rotor_inertia": "kg m^2, on the relative joint angle",
         }
         d = self.to_dict()
-        out = [f"name = {_toml_value(d['name'])}", ""]
+        stiff = _toml_line(
+            "geometric_stiffening",
+            d["geometric_stiffening"],
+            comments.get("geometric_stiffening", "centrifugal stiffening of the links (false: classical AMM)"),
+        )
+        out = [f"name = {_toml_value(d['name'])}", stiff, ""]
         for section in ("links", "hubs"):
             for i, entry in enumerate(d[section]):
                 key = f"{section}[{i}]"
@@ -395,7 +413,7 @@ def arm_from_dict(data: Mapping[str, Any], *, source: str = "arm") -> Arm:
 
     Unknown keys are refused with the list of valid ones.
     """
-    valid = ["name", "links", "hubs", "payload"]
+    valid = ["name", "geometric_stiffening", "links", "hubs", "payload"]
     for key in data:
         if key not in valid:
             raise unknown_choice(f"top-level key in {source}:", key, valid)
@@ -410,7 +428,10 @@ def arm_from_dict(data: Mapping[str, Any], *, source: str = "arm") -> Arm:
     name = data.get("name", "arm")
     if not isinstance(name, str):
         raise ConfigError(f"name = {name!r}: must be a string")
-    return Arm(links=links, hubs=hubs, payload=payload, name=name)
+    stiffening = data.get("geometric_stiffening", True)
+    if not isinstance(stiffening, bool):
+        raise ConfigError(f"geometric_stiffening = {stiffening!r}: must be true or false")
+    return Arm(links=links, hubs=hubs, payload=payload, name=name, geometric_stiffening=stiffening)
 
 
 def load_arm(path: str | Path) -> Arm:
