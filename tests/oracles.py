@@ -7,6 +7,15 @@ each link is written from the kinematics alone, T = (1/2) |r'|^2 is
 differentiated symbolically (Lagrange's equations), and the link's
 contribution is integrated over its length by Gauss quadrature of the
 *mode-shape values* (no modal integrals, no Jacobian recursion).
+
+With geometric stiffening (``arm.geometric_stiffening``) the Lagrangian also
+holds the kinetic energy lost to foreshortening, -V_g, written point by point
+as -(1/2) w'(x)^2 P(x) with the tension P built here from the mass points
+outboard of x (their distances from the link's root along the straight
+chain) and the rates of the symbolic kinematics: the same modelling choice as
+the kernels (docs/design.md, section 2), by another route (slope values at
+the quadrature points, symbolic differentiation, no tension polynomials or
+modal integrals).
 """
 
 from __future__ import annotations
@@ -53,6 +62,7 @@ def symbolic_lagrange(model: ArmModel, nquad: int = 48) -> Oracle:
     per_link = []  # (lambdified point terms, F symbols, LinkModes)
     p = sp.Matrix([0, 0])
     tip_angle = sp.Integer(0)  # angle of the previous link's tip frame
+    roots: list[sp.Expr] = []  # each earlier link's root angle
     for i in range(N):
         hub = arm.hubs[i]
         md = model.modes[i]
@@ -66,12 +76,36 @@ def symbolic_lagrange(model: ArmModel, nquad: int = 48) -> Oracle:
         v = vel(p)
         lumped += sp.Rational(1, 2) * hub.mass * (v.T * v)[0]
         F = list(sp.symbols(f"F{i}_0:{md.n}", real=True))
+        dF = list(sp.symbols(f"dF{i}_0:{md.n}", real=True))
         w = sum((F[j] * delta[j] for j in range(md.n)), sp.Integer(0))
         r = p + rot(root) * sp.Matrix([xs, w])
         vr = vel(r)
         Tpt = sp.Rational(1, 2) * (vr.T * vr)[0]
+        if arm.geometric_stiffening:
+            link = arm.links[i]
+            rho = link.mass / link.length
+            # outboard point masses and their distances from link i's root, along the straight chain
+            pts, dist = [], link.length
+            for k in range(i + 1, N):
+                lk, mk = arm.links[k].length, arm.links[k].mass
+                pts.append((arm.hubs[k].mass, dist))
+                pts += [(mk * wg_k, dist + lk * xg_k) for xg_k, wg_k in _unit_gauss(8)]
+                dist += lk
+            pts.append((arm.payload.mass, dist))
+            m_out = sum(mb for mb, _ in pts)
+            # spin: the beam beyond x and every outboard point turn at omega_i about the root
+            p_spin = rho * (link.length**2 - xs**2) / 2 + sum(mb * db for mb, db in pts)
+            # root pull: the straight inboard links turning at their own rates
+            pull = sum(
+                (omega(roots[k]) ** 2 * arm.links[k].length * sp.cos(root - roots[k]) for k in range(i)),
+                sp.Integer(0),
+            )
+            p_base = rho * (link.length - xs) + m_out
+            slope = sum((dF[j] * delta[j] for j in range(md.n)), sp.Integer(0))
+            Tpt -= sp.Rational(1, 2) * slope**2 * (omega(root) ** 2 * p_spin + pull * p_base) / rho
+        roots.append(root)
         flat = [e for t in _lagrange_terms(Tpt, q, qd) for e in t]
-        fn = sp.lambdify([q, qd, xs, F], flat, "numpy", cse=True)
+        fn = sp.lambdify([q, qd, xs, F, dF], flat, "numpy", cse=True)
         per_link.append((fn, md, arm.links[i]))
         wl = sum((float(md.phi_tip[j]) * delta[j] for j in range(md.n)), sp.Integer(0))
         p = p + rot(root) * sp.Matrix([arm.links[i].length, wl])
@@ -92,14 +126,21 @@ def symbolic_lagrange(model: ArmModel, nquad: int = 48) -> Oracle:
             xq = 0.5 * L * (xg + 1.0)
             wq = 0.5 * L * wg * rho
             shapes = md.shape(xq)
+            slopes = md.shape(xq, 1)
             # all quadrature points at once: each entry broadcast over the points
-            vals = fn(list(qv), list(qdv), xq, list(shapes.T))
+            vals = fn(list(qv), list(qdv), xq, list(shapes.T), list(slopes.T))
             integ = np.array([wq @ np.broadcast_to(np.asarray(e, dtype=float), xq.shape) for e in vals])
             M += integ[: n * n].reshape(n, n)
             c += integ[n * n :]
         return M, c
 
     return evaluate
+
+
+def _unit_gauss(k: int) -> list[tuple[float, float]]:
+    """Gauss-Legendre points and weights on [0, 1] (they sum to 1)."""
+    x, w = np.polynomial.legendre.leggauss(k)
+    return [(0.5 * (xi + 1.0), 0.5 * wi) for xi, wi in zip(x, w)]
 
 
 def rigid_two_link(arm, theta2: float, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

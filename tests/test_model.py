@@ -13,19 +13,37 @@ from oracles import rigid_two_link, symbolic_lagrange
 
 @pytest.fixture(scope="module")
 def symbolic():
-    """Symbolic derivations, built once per arm (sympy is slow)."""
-    cache: dict[str, object] = {}
+    """Symbolic derivations, built once per arm and stiffening switch (sympy is slow)."""
+    cache: dict[tuple[str, bool], object] = {}
 
-    def get(name: str):
-        if name not in cache:
-            m = ArmModel(ARMS[name]())
-            cache[name] = (m, symbolic_lagrange(m))
-        return cache[name]
+    def get(name: str, stiffening: bool = True):
+        if (name, stiffening) not in cache:
+            m = ArmModel(ARMS[name](), geometric_stiffening=stiffening)
+            cache[name, stiffening] = (m, symbolic_lagrange(m))
+        return cache[name, stiffening]
 
     return get
 
 
+def elastic_state(model: ArmModel, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A random state whose link slopes stay in the elastic range (each mode ~0.1 rad of slope).
+
+    The second-order foreshortening terms of geometric stiffening are valid for
+    slopes well below 1 rad; :func:`conftest.random_state` puts 2 cm on every
+    modal coordinate, which for the higher modes means slopes near 1 rad and
+    strains ten times the yield strain of steel.
+    """
+    q, qd = random_state(model, rng)
+    for i, md in enumerate(model.modes):
+        x = np.linspace(0.0, md.length, 201)
+        peak = np.abs(md.shape(x, 1)).max(axis=0)  # 1/m
+        q[model.mode_slice(i)] = rng.normal(0.0, 0.1 / peak)
+    return q, qd
+
+
 def test_mass_matrix_symmetric_positive_definite(model):
+    # the classical model's M is the kinetic energy of its kinematics: positive definite in any state
+    model = ArmModel(model.arm, geometric_stiffening=False)
     rng = np.random.default_rng(1)
     for _ in range(50):
         q, _ = random_state(model, rng)
@@ -34,11 +52,28 @@ def test_mass_matrix_symmetric_positive_definite(model):
         assert np.linalg.eigvalsh(M).min() > 0
 
 
+def test_mass_matrix_positive_definite_with_stiffening_in_the_elastic_range(model):
+    # with stiffening M = M_classical - H, H = d^2 V_g / dq'^2 of second order in the deflections
+    # (the kinetic energy lost to foreshortening): positive definite while the slopes are small
+    assert model.arm.geometric_stiffening
+    classical = ArmModel(model.arm, geometric_stiffening=False)
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        q, _ = elastic_state(model, rng)
+        M = model.mass_matrix(q)
+        np.testing.assert_allclose(M, M.T, rtol=0, atol=1e-15 * np.abs(M).max())
+        assert np.linalg.eigvalsh(M).min() > 0
+        if model.n_modes:
+            # and it differs from the classical M (H is not trivially zero) by second-order terms
+            assert 0 < np.abs(classical.mass_matrix(q) - M).max() < 0.1 * np.abs(M).max()
+
+
+@pytest.mark.parametrize("stiffening", [True, False])
 @pytest.mark.parametrize("name", ["quanser-2dsfl", "three-link", "one-link"])
-def test_matches_symbolic_lagrangian(symbolic, name):
-    # A second derivation (sympy, quadrature of the kinetic energy of every point)
-    # agrees to round-off.
-    model, oracle = symbolic(name)
+def test_matches_symbolic_lagrangian(symbolic, name, stiffening):
+    # A second derivation (sympy, quadrature of the kinetic energy of every point, and of
+    # -V_g point by point with stiffening) agrees to round-off.
+    model, oracle = symbolic(name, stiffening)
     rng = np.random.default_rng(2)
     for _ in range(3):
         q, qd = random_state(model, rng)
@@ -139,7 +174,7 @@ def test_rigid_limit_equals_textbook_two_link_arm():
 
 def test_reduced_hub_dynamics_reproduce_the_joint_accelerations(model):
     rng = np.random.default_rng(7)
-    q, qd = random_state(model, rng)
+    q, qd = elastic_state(model, rng)  # M22 positive definite (see elastic_state)
     tau = rng.normal(0, 0.5, model.n_links)
     qdd = model.accelerations(q, qd, tau)
     P, h = model.reduced_hub_dynamics(q, qd)
