@@ -129,7 +129,7 @@ class ArmModel:
         if geometric_stiffening is not None:
             if not isinstance(geometric_stiffening, bool):
                 raise ConfigError(
-                    f"geometric_stiffening = {geometric_stiffening!r}: must be True or False (or None: the arm's)"
+                    f"geometric_stiffening = {geometric_stiffening!r}: must be True, False or None"
                 )
             arm = replace(arm, geometric_stiffening=geometric_stiffening)
         self.arm = arm

@@ -332,7 +332,7 @@ class Arm:
         stiff = _toml_line(
             "geometric_stiffening",
             d["geometric_stiffening"],
-            comments.get("geometric_stiffening", "centrifugal stiffening of the links (false: classical AMM)"),
+            comments.get("geometric_stiffening", "centrifugal stiffening (false: classical AMM)"),
         )
         out = [f"name = {_toml_value(d['name'])}", stiff, ""]
         for section in ("links", "hubs"):
