@@ -1,7 +1,8 @@
 """Time per right-hand-side evaluation of the arm model.
 
 Run: ``python benchmarks/model.py``. Prints a table for the 2-link Quanser
-preset with 1, 2 and 3 modes per link:
+preset with 1, 2 and 3 modes per link, with geometric stiffening on (the
+default) and off (the classical model):
 
 * compiled, in a loop: ``flexarm._kernels.state_derivative`` called from a
   numba loop, as the simulator calls it (no Python in between);
@@ -57,8 +58,8 @@ def _best(fn, reps=5):
 def main() -> None:
     interp = _interpreted()
     rows = []
-    for modes in (1, 2, 3):
-        model = ArmModel(preset("quanser-2dsfl").with_modes(modes))
+    for modes, stiffening in [(k, s) for k in (1, 2, 3) for s in (True, False)]:
+        model = ArmModel(preset("quanser-2dsfl").with_modes(modes), geometric_stiffening=stiffening)
         n = model.n_coordinates
         d = model.data
         ws = K.make_workspace(model.n_links, n)
@@ -88,16 +89,16 @@ def main() -> None:
                 interp(d, x, tau, ws, dx)
 
         t_int = _best(interp_calls, reps=3) / N_int
-        rows.append((modes, n, t_loop, t_py, t_int))
+        rows.append((modes, "on" if stiffening else "off", n, t_loop, t_py, t_int))
 
     print("flexarm model: right-hand side dx/dt = f(x, tau), quanser-2dsfl (2 links)")
     print(
-        f"{'modes/link':>10} {'n (q)':>6} {'compiled loop':>15} {'compiled call':>15} "
+        f"{'modes/link':>10} {'stiffening':>10} {'n (q)':>6} {'compiled loop':>15} {'compiled call':>15} "
         f"{'interpreted':>13} {'speed-up':>9}"
     )
-    for modes, n, t_loop, t_py, t_int in rows:
+    for modes, stiff, n, t_loop, t_py, t_int in rows:
         print(
-            f"{modes:>10} {n:>6} {t_loop * 1e6:>12.3f} us {t_py * 1e6:>12.3f} us "
+            f"{modes:>10} {stiff:>10} {n:>6} {t_loop * 1e6:>12.3f} us {t_py * 1e6:>12.3f} us "
             f"{t_int * 1e6:>10.1f} us {t_int / t_loop:>8.0f}x"
         )
     print("speed-up = interpreted / compiled loop (same code, same process)")

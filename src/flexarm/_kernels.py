@@ -27,10 +27,60 @@ angles linear in q, so they add to M and nothing to c.
 
 Kept: every term of this kinetic energy, including those of second order in
 the deflections (delta^T M_phi delta in the link's inertia). Dropped, as in
-the usual AMM model: foreshortening (the axial shortening of a bent beam),
-rotary inertia of the beam cross-section, shear deformation, and mode shapes
-that change with the configuration (the clamped-mass modes are computed once,
-for the straight arm).
+the usual AMM model: rotary inertia of the beam cross-section, shear
+deformation, and mode shapes that change with the configuration (the
+clamped-mass modes are computed once, for the straight arm).
+
+Geometric (centrifugal) stiffening (on unless ``arm.geometric_stiffening`` is
+false; docs/design.md, section 2). The kinetic energy above keeps the
+softening term -(1/2) omega^2 delta^T M_phi delta of a spinning link but not
+the tension that compensates it: kept alone it makes a spinning arm *softer*
+(the trap of linear assumed-mode models; Kane, Ryan and Banerjee, J. Guidance
+1987). A bent link is shorter along its axis by the foreshortening
+u_i(x) = -(1/2) int_0^x (w_i')^2; its point x and everything outboard move
+inwards by u. To second order in the deflections, the kinetic energy this
+adds is (integrating by parts in time) the work of the axial inertia load
+through u, i.e. minus the potential of the axial tension P_i(x):
+
+    T_u = -V_g,   V_g = (1/2) sum_i int_0^{l_i} P_i(x) (w_i'(x))^2 dx
+                      = (1/2) sum_i delta_i^T (om_i^2 G_spin,i + pull_i G_base,i) delta_i,
+
+with the tension taken from the velocity-product (centripetal) accelerations
+of the rigid, straight arm:
+
+* spin: link i turning at its root rate om_i = a_i . q', carrying its
+  outboard load as the rigid, straight body its clamped-mass modes already
+  assume (mass M_L, first moment S_L about the tip):
+  P_spin(x) = rho (l^2 - x^2) / 2 + M_L l + S_L (kg m, per om_i^2);
+* root pull: the centripetal acceleration of link i's root from the inboard
+  links, pull_i = sum_{k<i} om_k^2 l_k cos(phi_i - phi_k) along e_r (phi_k =
+  a_k . q the root angles): P_base(x) = rho (l - x) + M_L (kg, per pull).
+
+G = int P phi' phi'^T come from :meth:`flexarm.modes.LinkModes.tension_matrix`.
+V_g is a quadratic form in q' with coefficients in q (through delta and the
+angles): it is *kinetic* energy, so it enters M and c by Lagrange's equations
+like the rest of T and the model stays conservative (the energy
+T - V_g + V is conserved by the undamped, unforced arm, and M' - 2C stays
+skew). With F a term (1/2) (a.q')^2 F(q) of V_g, Lagrange gives
+M -= F a a^T, c -= (a.q') F' a - (1/2) (a.q')^2 dF/dq, i.e.
+
+* spin: M_phi -> M_phi - G_spin wherever link i's rotation multiplies it
+  (the I2 term in M, 2 om delta^T M_phi delta' in c, the modal -om^2 M_phi delta);
+* root pull, per k < i with F = l_k cos(phi_i - phi_k) delta_i^T G_base delta_i:
+  M -= F a_k a_k^T; c -= om_k F' a_k; c[delta_i] += pull_i G_base delta_i; and
+  c += (1/2) om_k^2 l_k sin(phi_i - phi_k) delta^T G_base delta (a_k - a_i).
+
+Dropped from the tension (and so from V_g): the tangential (angular-
+acceleration) load of the inboard links along link i's axis (it would put
+q'' into the tension, i.e. O(delta) non-symmetric terms into M), the outboard
+links' own rotation relative to link i (they count as co-rotating, as in the
+tip load of the modes), and deflection corrections to the tension. At a steady
+spin of hub 1 with the other joints locked, all three vanish or are of higher
+order; there the model agrees with a converged ANCF model of the Quanser arm
+to 1e-5 (tests/test_stiffening.py). Being second order, -V_g can outweigh the
+kinetic energy it corrects only at slopes far beyond the elastic range (for
+the Quanser arm's first modes, tip slopes above 2 rad); there M stops being
+positive definite and :func:`cholesky_solve` returns NaN.
 """
 
 from __future__ import annotations
