@@ -65,16 +65,23 @@ def _cheb(N: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def rotating_beam_hz(
-    length: float, mass: float, EI: float, rate: float, tip_mass: float = 0.0, tip_inertia: float = 0.0
+    length: float,
+    mass: float,
+    EI: float,
+    rate: float,
+    tip_mass: float = 0.0,
+    tip_inertia: float = 0.0,
+    hub_radius: float = 0.0,
 ) -> np.ndarray:
-    """In-plane bending frequencies (Hz) of a clamped beam spinning at ``rate`` about its root.
+    """In-plane bending frequencies (Hz) of a clamped beam spinning at ``rate`` (rad/s).
 
-    The rotating-frame eigenproblem, solved by Chebyshev collocation (28
-    points; its frequencies are converged to ~1e-7, limited by the fourth
+    The beam is clamped at ``hub_radius`` R (m) from the spin axis, pointing
+    outwards. The rotating-frame eigenproblem, solved by Chebyshev collocation
+    (28 points; its frequencies are converged to ~1e-7, limited by the fourth
     derivative's round-off)::
 
         EI W'''' - (P W')' - rho Omega^2 W = rho omega^2 W,
-        P(x) = Omega^2 (rho (l^2 - x^2) / 2 + M_t l),
+        P(x) = Omega^2 (rho ((R + l)^2 - (R + x)^2) / 2 + M_t (R + l)),
         W(0) = W'(0) = 0,  EI W''(l) = J_t omega^2 W'(l),
         EI W'''(l) - P(l) W'(l) + M_t Omega^2 W(l) = -M_t omega^2 W(l).
     """
@@ -86,8 +93,9 @@ def rotating_beam_hz(
     D2 = D1 @ D1
     D3 = D2 @ D1
     D4 = D3 @ D1
-    P = rate**2 * (rho * (length**2 - x**2) / 2.0 + tip_mass * length)
-    dP = -(rate**2) * rho * x
+    R = hub_radius
+    P = rate**2 * (rho * ((R + length) ** 2 - (R + x) ** 2) / 2.0 + tip_mass * (R + length))
+    dP = -(rate**2) * rho * (R + x)
     eye = np.eye(N + 1)
     A = EI * D4 - (P[:, None] * D2 + dP[:, None] * D1) - rho * rate**2 * eye
     B = rho * eye
@@ -145,6 +153,31 @@ def test_spinning_beam_with_tip_mass_matches_the_rotating_beam_eigenproblem(rate
         assert np.all(coarse > got) and np.all(got > ref)
     # and the first frequency rises with the spin (Southwell), by far more than these errors
     assert got[0] > model.modes[0].frequencies_hz[0] * (1 + 1e-2 * rate_ratio**2)
+
+
+@pytest.mark.parametrize("hub_radius", [0.1, 0.5])
+def test_beam_on_a_spinning_rigid_link_matches_the_hub_radius_eigenproblem(hub_radius):
+    # Link 1 rigid (no modes) of length R, joint 2 locked: link 2 is a beam clamped at radius R
+    # on a spinning hub. Its tension comes in two parts in the model, the spin of link 2 and the
+    # centripetal pull on its root (Omega^2 R); together they must make the hub-radius tension
+    # of the oracle (the Southwell coefficient grows with R / l).
+    arm = Arm(
+        links=(
+            Link(length=hub_radius, mass=0.2, flexural_rigidity=1.0, modes=0),
+            Link(length=0.4, mass=0.3, flexural_rigidity=5.0, modes=12),
+        ),
+        hubs=(Hub(inertia=0.02), Hub(inertia=0.001, mass=0.1)),
+        payload=Payload(mass=0.05, inertia=1e-4),
+    )
+    model = ArmModel(arm)
+    rate = model.modes[1].omega[0]
+    ref = rotating_beam_hz(0.4, 0.3, 5.0, rate, tip_mass=0.05, tip_inertia=1e-4, hub_radius=hub_radius)
+    got = spin_frequencies(model, rate)[:3]
+    # Ritz error as in the test above at Omega = omega_0, a little larger with the stronger tension
+    np.testing.assert_allclose(got, ref[:3], rtol=2e-6)
+    # without the root pull the tension is that of R = 0: the frequencies are clearly lower
+    no_pull = rotating_beam_hz(0.4, 0.3, 5.0, rate, tip_mass=0.05, tip_inertia=1e-4)[0]
+    assert got[0] > no_pull * (1 + 0.5 * hub_radius)
 
 
 def test_classical_model_softens_with_spin():
