@@ -12,6 +12,13 @@ K = diag(m omega^2) and D = diag(2 zeta omega m) with the clamped-mass modes
 of :mod:`flexarm.modes`. Hub friction belongs to the actuators (the
 simulator), not here.
 
+Geometric (centrifugal) stiffening is on by default
+(``Arm.geometric_stiffening``, or ``ArmModel(arm, geometric_stiffening=False)``
+for the classical model): M and c then also hold -V_g, the kinetic energy a
+spinning arm loses to the foreshortening of its bent links, whose
+d/d delta is the stiffness of the links' axial tension (derivation in
+:mod:`flexarm._kernels`). At rest and undeflected both models coincide.
+
 The heavy lifting is in :mod:`flexarm._kernels` (compiled with numba); the
 methods here are the convenient NumPy face of it. A simulator calls
 ``flexarm._kernels.state_derivative(model.data, x, tau, workspace, dx)``
