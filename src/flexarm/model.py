@@ -252,7 +252,8 @@ class ArmModel:
         """
         arm = self.arm
         N = arm.n_links
-        spin, base = [], []
+        spin: list[tuple[float, ...]] = []
+        base: list[tuple[float, ...]] = []
         for i, ((ml, _), ln) in enumerate(zip(arm.tip_loads(), arm.links)):
             s_l, r = 0.0, 0.0
             for k in range(i + 1, N):
