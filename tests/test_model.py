@@ -103,6 +103,7 @@ def test_energy_conserved_without_damping_or_torque():
 
     arm = replace(arm, links=tuple(replace(ln, damping_ratio=0.0) for ln in arm.links))
     model = ArmModel(arm)
+    assert model.data.stiffening  # the default model: T includes -V_g (geometric stiffening)
     rng = np.random.default_rng(4)
     q0, qd0 = random_state(model, rng)
     x0 = np.concatenate([q0, qd0])
