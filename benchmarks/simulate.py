@@ -35,7 +35,7 @@ import numpy as np
 
 from flexarm import ArmModel, preset, simulate, simulate_batch
 from flexarm.control import lqr
-from flexarm.hardware import quanser_drives
+from flexarm.hardware import quanser_drives, quanser_sensors
 from flexarm.signals import Sinusoid
 
 FS, DURATION, BASE_DURATION = 500.0, 20.0, 2.0
@@ -55,8 +55,6 @@ def _baseline(plant, ctrl, ref, duration, integrate):
     ilim = np.array([d.current_limit for d in drives])
     rows, _ = plant.output_matrix(("hub_angle", "gauge_deflection_angle"))
     from scipy.signal import lfilter_zi
-
-    from flexarm.hardware import quanser_sensors
 
     vb, va = quanser_sensors().velocity_filter(FS)
     n = plant.n_coordinates
@@ -132,7 +130,8 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=1000, help="batch size (default 1000)")
     args = ap.parse_args()
     plant, ctrl, ref = setup()
-    kw = dict(controller=ctrl, duration=DURATION, reference=ref, seed=0)
+    hw = dict(drives=quanser_drives(), sensors=quanser_sensors())
+    kw = dict(controller=ctrl, duration=DURATION, reference=ref, seed=0, **hw)
     simulate(plant, **kw)  # warm-up
     times = []
     for _ in range(5):
@@ -170,12 +169,15 @@ def main() -> None:
     first_sim = (
         "import time; t0 = time.perf_counter(); from flexarm import ArmModel, preset, simulate; "
         "from flexarm.control import state_feedback; p = ArmModel(preset('quanser-2dsfl')); "
+        "from flexarm.presets import preset_hardware; hw = preset_hardware('quanser-2dsfl'); "
         "c = state_feedback([[15.81, -42.93, 2.183, -0.7065], [15.81, -40.33, 0.4239, -0.7109]]); "
-        "simulate(p, controller=c, duration=0.1); print(time.perf_counter() - t0)"
+        "simulate(p, controller=c, drives=hw.drives, sensors=hw.sensors, duration=0.1); "
+        "print(time.perf_counter() - t0)"
     )
     with_lqr = (
         "import time; t0 = time.perf_counter(); import benchmarks.simulate as b; p, c, r = b.setup(); "
-        "from flexarm import simulate; simulate(p, controller=c, duration=0.1, reference=r); "
+        "from flexarm import simulate; from flexarm.hardware import quanser_hardware as q; "
+        "simulate(p, controller=c, drives=q().drives, sensors=q().sensors, duration=0.1, reference=r); "
         "print(time.perf_counter() - t0)"
     )
     for label, code in (
@@ -188,7 +190,9 @@ def main() -> None:
         print(f"new process, start to first simulated result, {label}: {float(out.stdout.strip()):.2f} s")
 
     if args.batch:
-        cases = [dict(controller=ctrl, duration=DURATION, reference=ref, seed=s) for s in range(args.batch)]
+        cases = [
+            dict(controller=ctrl, duration=DURATION, reference=ref, seed=s, **hw) for s in range(args.batch)
+        ]
         t0 = time.perf_counter()
         rmse = simulate_batch(plant, cases, workers=os.cpu_count(), reduce=_metric)
         t_batch = time.perf_counter() - t0

@@ -21,7 +21,7 @@ import numpy as np
 from flexarm import ArmModel, preset, simulate
 from flexarm.control import paper_sfc_gains, state_feedback
 from flexarm.observers import ESO, SMO, CompositeController, SuperTwistingObserver
-from flexarm.presets import identified_drives
+from flexarm.presets import preset_hardware
 from flexarm.signals import Sinusoid
 
 
@@ -30,7 +30,8 @@ def main() -> dict[str, np.ndarray]:
     plant = ArmModel(replace(arm, payload=replace(arm.payload, mass=1.5 * arm.payload.mass)))
     design = ArmModel(arm.with_modes(1))
     P0 = np.diag(design.reduced_hub_dynamics(design.configuration([0.0, 0.0]))[0]).copy()  # kg m^2
-    drives = identified_drives()
+    hw = preset_hardware("quanser-2dsfl-identified")  # the identified drives, Quanser's sensors
+    drives, sensors = hw.drives, hw.sensors
     ktg, limit = [d.ktg for d in drives], [d.current_limit for d in drives]
     G, dt = paper_sfc_gains(), 1 / 500
     controllers = {
@@ -47,7 +48,14 @@ def main() -> dict[str, np.ndarray]:
     print(f"{'controller':<20}{'hub RMSE link 1':>17}{'link 2':>9}  (deg)   rms current (A)")
     for name, ctrl in controllers.items():
         res = simulate(
-            plant, controller=ctrl, drives=drives, duration=10.0, reference=ref, disturbance=dist, seed=0
+            plant,
+            controller=ctrl,
+            drives=drives,
+            sensors=sensors,
+            duration=10.0,
+            reference=ref,
+            disturbance=dist,
+            seed=0,
         )
         rmse = np.degrees(np.sqrt(np.mean((res.q[:, :2] - res.reference) ** 2, axis=0)))
         cur = np.sqrt(np.mean(res.current**2, axis=0))

@@ -18,6 +18,7 @@ from flexarm import (
     Payload,
     SimulationResult,
     preset,
+    preset_hardware,
     simulate,
     simulate_batch,
 )
@@ -48,8 +49,11 @@ def loop():
 
 def test_rk4_is_fourth_order():
     plant = ArmModel(preset("quanser-2dsfl").with_modes(1))
+    hw = preset_hardware("quanser-2dsfl")
     kw = dict(
         controller=open_loop(2),
+        drives=hw.drives,
+        sensors=hw.sensors,
         duration=0.1,
         sample_rate=200.0,
         reference=[Sinusoid(0.3, 3.0), Sinusoid(0.05, 5.0)],

@@ -9,21 +9,29 @@ The layers, from the bottom up:
   reduced hub dynamics, linearisation and modal analysis
   (compiled kernels in :mod:`flexarm._kernels`);
 * :mod:`flexarm.hardware`, :mod:`flexarm.signals`: drives, sensors,
-  references and disturbances;
+  references and disturbances; :mod:`flexarm.measurement`: the layout of
+  the measurement vector (channel names and indices);
 * :mod:`flexarm.control`: the controller interface, open loop and LQR;
-* :mod:`flexarm.simulate`: the sampled-data closed-loop simulator
-  (compiled loop in :mod:`flexarm._simkernel`);
+* :mod:`flexarm.simulate`: the sampled-data closed-loop simulator (the
+  loop chosen in :mod:`flexarm._loops`, compiled in
+  :mod:`flexarm._simkernel`; results in :mod:`flexarm.results`), which
+  imports no observer;
+* :mod:`flexarm.observers`: disturbance observers on the
+  :class:`~flexarm.observers.base.Observer` contract, and the composite
+  controller that reaches the compiled loop through ``compiled_loop()``;
 * :mod:`flexarm.cli`: the ``flexarm`` command.
 """
 
 from importlib.metadata import PackageNotFoundError, version
 
 from .errors import ConfigError, PerformanceWarning, SimulationError
+from .measurement import MeasurementLayout
 from .model import OUTPUTS, ArmModel, ModalAnalysis
 from .modes import LinkModes, frequency_roots, link_modes
 from .params import Arm, Hub, Link, Payload, arm_from_dict, load_arm
-from .presets import PRESETS, preset, preset_comments
-from .simulate import DivergenceError, SimulationResult, simulate, simulate_batch
+from .presets import PRESETS, preset, preset_comments, preset_hardware
+from .results import SimulationResult
+from .simulate import DivergenceError, simulate, simulate_batch
 
 try:
     __version__ = version("flexarm")
@@ -41,6 +49,7 @@ __all__ = [
     "Hub",
     "Link",
     "LinkModes",
+    "MeasurementLayout",
     "ModalAnalysis",
     "Payload",
     "PerformanceWarning",
@@ -52,6 +61,7 @@ __all__ = [
     "load_arm",
     "preset",
     "preset_comments",
+    "preset_hardware",
     "simulate",
     "simulate_batch",
 ]

@@ -3,8 +3,18 @@
 One call runs a whole simulation with no Python in between. The controller
 here is any discrete LTI system on [measurement; reference] (state feedback,
 filters, ...), optionally composed with a compiled disturbance observer (the
-paper's eq. 22, :mod:`flexarm.observers._compiled`); other controllers run
-through :func:`advance`, one sample at a time, from Python.
+paper's eq. 22): the observer's compiled step is passed in as a numba
+``cfunc`` of the signature :data:`OBSERVER_STEP`, so this module knows no
+observer (each one keeps its compiled step beside its Python one, see
+:mod:`flexarm.observers.base`). Other controllers run through
+:func:`advance`, one sample at a time, from Python.
+
+The measurement vector's layout comes from
+:class:`flexarm.measurement.MeasurementLayout` as an index table ``ix``
+(channels, N): row 0 hub angles, 1 deflection angles, 2 and 3 their rates.
+The hub friction law is :func:`hub_friction`, written once: the plant's
+right-hand side and the recorded joint torque (:func:`friction_series`) both
+call it.
 
 State passed to the plant right-hand side is x = [q; q'] (2n,), extended in
 the integrator by two energy accumulators (J): the work done on the joints by
@@ -19,14 +29,34 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import cfunc, njit, types
 from numpy.typing import NDArray
 
 from ._kernels import accelerations
-from .observers._compiled import observer_step
 
 OK = 0
 DIVERGED = 1
+
+#: The compiled observer step's signature: ``step(par, st, theta, theta_dot, tau, d_hat, aux)``,
+#: par (rows, N) parameters, st (rows, N) state (updated in place), theta (N,) rad,
+#: theta_dot (N,) rad/s, tau (N,) N m the torque applied over the last sample; it writes
+#: d_hat (N,) N m and an auxiliary signal aux (N,).
+OBSERVER_STEP = types.void(
+    types.float64[:, ::1],
+    types.float64[:, ::1],
+    types.float64[::1],
+    types.float64[::1],
+    types.float64[::1],
+    types.float64[::1],
+    types.float64[::1],
+)
+
+
+@cfunc(OBSERVER_STEP, cache=True)
+def no_observer(par, st, theta, theta_dot, tau, d_hat, aux):  # pragma: no cover - compiled
+    """The step passed when the loop runs without an observer (never called)."""
+    return
+
 
 FloatArray = NDArray[np.float64]
 
@@ -50,6 +80,7 @@ class LoopInputs(NamedTuple):
     dist: FloatArray  # (K, 2 substeps + 1, N) disturbance on the half-step grid, N m
     delay: bool  # one-sample computation delay
     limits: FloatArray  # (n,) |q| beyond which the run has diverged
+    ix: NDArray[np.int64]  # (channels, N) measurement layout (MeasurementLayout.index_table)
 
 
 class LoopOutputs(NamedTuple):
@@ -63,12 +94,12 @@ class LoopOutputs(NamedTuple):
     W: FloatArray  # (K+1, 2) work in, energy dissipated
 
 
-def make_outputs(n_samples: int, n: int, N: int) -> LoopOutputs:
-    """Zeroed outputs for K = ``n_samples`` and an arm of n coordinates and N joints."""
+def make_outputs(n_samples: int, n: int, N: int, ny: int) -> LoopOutputs:
+    """Zeroed outputs for K = ``n_samples``, an arm of n coordinates and N joints, ny measurements."""
     K1 = n_samples + 1
     return LoopOutputs(
         np.zeros((K1, 2 * n)),
-        np.zeros((K1, 4 * N)),
+        np.zeros((K1, ny)),
         np.zeros((K1, N)),
         np.zeros((K1, N)),
         np.zeros((K1, N)),
@@ -76,12 +107,36 @@ def make_outputs(n_samples: int, n: int, N: int) -> LoopOutputs:
     )
 
 
+@njit(cache=True, error_model="numpy")
+def hub_friction(b, fc, inv_vs, w):
+    """Friction torque of a hub at rate w (rad/s), N m: b w + F_c tanh(w / v_s).
+
+    b viscous (N m s/rad), fc Coulomb F_c (N m), inv_vs 1 / v_s of the tanh velocity
+    scale (s/rad; an inverse, because a division here costs the whole kernel ~2x in
+    numba). Scalar arguments, one column's entries of ``fric`` (3, N): taking the array
+    and an index instead made the compiled loop ~2x slower (measured).
+    """
+    f = b * w
+    if fc != 0.0:
+        f += fc * math.tanh(w * inv_vs)
+    return f
+
+
+@njit(cache=True, error_model="numpy")
+def friction_series(fric, W):
+    """:func:`hub_friction` at every row of hub rates W (K+1, N), N m."""
+    out = np.empty_like(W)
+    for k in range(W.shape[0]):
+        for i in range(W.shape[1]):
+            out[k, i] = hub_friction(fric[0, i], fric[1, i], fric[2, i], W[k, i])
+    return out
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _rhs(d, x, tau_m, tau_dist, fric, tau, mws, dx):
     """dx/dt of [q; q'; W_act; W_diss]; tau_m motor torques (N,), tau_dist disturbance (N,).
 
-    fric rows: viscous b (N m s/rad), Coulomb F_c (N m), 1 / v_s of the tanh velocity
-    scale (s/rad; an inverse, because a division here costs the whole kernel ~2x in numba).
+    fric: the hub friction parameters of :func:`hub_friction`.
     """
     n = (x.shape[0] - 2) // 2
     N = tau_m.shape[0]
@@ -94,9 +149,7 @@ def _rhs(d, x, tau_m, tau_dist, fric, tau, mws, dx):
     p_diss = 0.0
     for i in range(N):
         w = qd[i]
-        f = fric[0, i] * w
-        if fric[1, i] != 0.0:
-            f += fric[1, i] * math.tanh(w * fric[2, i])
+        f = hub_friction(fric[0, i], fric[1, i], fric[2, i], w)
         tau[i] = tau_m[i] + tau_dist[i] - f
         p_act += (tau_m[i] + tau_dist[i]) * w
         p_diss += f * w
@@ -137,8 +190,8 @@ def advance(d, x, tau_m, dist, h, substeps, fric, ws):
 
 
 @njit(cache=True, error_model="numpy")
-def measure(x, n, N, gauge_rows, enc_res, noise_k, vb, va, zf, first, y):
-    """Sensors at one sample: y[4i:4i+4] = [theta_i, alpha_i, theta_i', alpha_i'].
+def measure(x, n, N, gauge_rows, enc_res, noise_k, vb, va, zf, first, y, ix):
+    """Sensors at one sample: theta_i, alpha_i, theta_i', alpha_i' written to y at ix[0..3, i].
 
     Encoders quantise theta to ``enc_res`` (0 = exact); the gauges report
     gauge_rows . q plus ``noise_k``; velocities come from the filtered
@@ -161,9 +214,9 @@ def measure(x, n, N, gauge_rows, enc_res, noise_k, vb, va, zf, first, y):
             v = vb[0] * u + z[0]
             z[0] = vb[1] * u - va[1] * v + z[1]
             z[1] = vb[2] * u - va[2] * v
-            y[4 * i + ch + 2] = v
-        y[4 * i] = th
-        y[4 * i + 1] = al
+            y[ix[ch + 2, i]] = v
+        y[ix[0, i]] = th
+        y[ix[1, i]] = al
 
 
 @njit(cache=True, error_model="numpy")
@@ -179,20 +232,21 @@ def diverged(x, n, N, limits):
 
 
 @njit(cache=True, error_model="numpy")
-def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, kind, par, st0, ctrl_ktg, ctrl_lim, ws, out, E):
+def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg, ctrl_lim, ws, out, E):
     """The whole closed loop under a discrete LTI controller, with or without a compiled observer.
 
     Sample k at t_k = k Ts: measure y_k, u_k = Cc xc + Dc [y_k; r_k],
-    xc <- Ac xc + Bc [y_k; r_k]. With an observer (``kind`` > 0, see
-    :mod:`flexarm.observers._compiled`; its parameters ``par`` and initial
-    state ``st0``), the composite law of the paper's eq. 22: the observer
-    steps on the hub angles, their filtered rates and the torque the
+    xc <- Ac xc + Bc [y_k; r_k]. With an observer (``observe``; its compiled
+    step ``obs_step`` of signature :data:`OBSERVER_STEP`, parameters ``par``
+    and initial state ``st0``), the composite law of the paper's eq. 22: the
+    observer steps on the hub angles, their filtered rates and the torque the
     controller applied over the previous sample (its own saturated command
     times its own Ktg, ``ctrl_ktg`` and ``ctrl_lim``: what it believes of the
     drives), and u_k -= d_hat_k / Ktg; ``E`` (K+1, 2N) records d_hat and the
-    observer's auxiliary signal. ``kind`` = 0: no observer, ``E`` unused.
-    The applied current is u_k (or u_{k-1} with ``delay``), saturated at the
-    plant's ``ilim``, held over [t_k, t_{k+1}).
+    observer's auxiliary signal. Without (``observe`` False, ``obs_step`` =
+    :func:`no_observer`), ``E`` is unused. The applied current is u_k (or
+    u_{k-1} with ``delay``), saturated at the plant's ``ilim``, held over
+    [t_k, t_{k+1}).
 
     Returns (status, sample index reached, rhs evaluations).
     """
@@ -207,11 +261,11 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, kind, par, st0, ctrl_ktg, ctrl_lim, ws
         inp.fric,
     )
     gauge_rows, enc_res, noise, vb, va = inp.gauge_rows, inp.enc_res, inp.noise, inp.vb, inp.va
-    ref, dist, delay, limits = inp.ref, inp.dist, inp.delay, inp.limits
+    ref, dist, delay, limits, ix = inp.ref, inp.dist, inp.delay, inp.limits, inp.ix
     X, Y, U, I_app, TAU, W = out.X, out.Y, out.U, out.I_app, out.TAU, out.W
     N = ktg.shape[0]
     n = (x0.shape[0]) // 2
-    ny = 4 * N
+    ny = Y.shape[1]
     x = ws.x
     x[: 2 * n] = x0
     x[2 * n] = 0.0
@@ -230,21 +284,21 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, kind, par, st0, ctrl_ktg, ctrl_lim, ws
     nfev = 0
     h = Ts / substeps
     for k in range(n_samples + 1):
-        measure(x, n, N, gauge_rows, enc_res, noise[k], vb, va, ws.zf, k == 0, yr[:ny])
+        measure(x, n, N, gauge_rows, enc_res, noise[k], vb, va, ws.zf, k == 0, yr[:ny], ix)
         for i in range(N):
             yr[ny + i] = ref[k, i]
-        if kind > 0:
+        if observe:
             for i in range(N):
-                th[i] = yr[4 * i]
-                thd[i] = yr[4 * i + 2]
-            observer_step(kind, par, st, th, thd, tau_c, dh, aux)
+                th[i] = yr[ix[0, i]]
+                thd[i] = yr[ix[2, i]]
+            obs_step(par, st, th, thd, tau_c, dh, aux)
         for i in range(N):
             s = 0.0
             for j in range(xc.shape[0]):
                 s += Cc[i, j] * xc[j]
             for j in range(ny + N):
                 s += Dc[i, j] * yr[j]
-            if kind > 0:
+            if observe:
                 s -= dh[i] / ctrl_ktg[i]
                 tau_c[i] = ctrl_ktg[i] * min(max(s, -ctrl_lim[i]), ctrl_lim[i])
                 E[k, i] = dh[i]
@@ -276,3 +330,30 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, kind, par, st0, ctrl_ktg, ctrl_lim, ws
         if diverged(x, n, N, limits):
             return DIVERGED, k + 1, nfev
     return OK, n_samples, nfev
+
+
+@njit(cache=True, error_model="numpy")
+def run_observer(obs_step, par, st0, theta, theta_dot, tau):
+    """An observer's compiled step over a recorded series, open loop: (d_hat, aux), (K, N) each.
+
+    theta, theta_dot, tau (K, N): the inputs of each sample (rad, rad/s, N m). For
+    checking a compiled step against its Python reference, and for offline estimation.
+    """
+    K, N = theta.shape
+    st = st0.copy()
+    dh = np.zeros((K, N))
+    aux = np.zeros((K, N))
+    a = np.zeros(N)
+    b = np.zeros(N)
+    th = np.zeros(N)
+    thd = np.zeros(N)
+    ta = np.zeros(N)
+    for k in range(K):
+        for i in range(N):
+            th[i] = theta[k, i]
+            thd[i] = theta_dot[k, i]
+            ta[i] = tau[k, i]
+        obs_step(par, st, th, thd, ta, a, b)
+        dh[k] = a
+        aux[k] = b
+    return dh, aux

@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .control import state_feedback
 from .hardware import Drive, Sensors
+from .measurement import MeasurementLayout
 from .model import ArmModel
 
 __all__ = ["SampledLoop", "sampled_loop"]
@@ -73,7 +74,8 @@ def sampled_loop(
     sample_rate : Hz
     """
     N, n = model.n_links, model.n_coordinates
-    G = -state_feedback(gains).Dc[:, : 4 * N]
+    lay = MeasurementLayout(N)
+    G = -state_feedback(gains).Dc[:, : lay.size]
     A, B, _, _ = model.linearize(theta)
     A = A.copy()
     A[:, n : n + N] -= B @ np.diag([d.viscous_friction for d in drives])  # hub viscous friction
@@ -83,16 +85,16 @@ def sampled_loop(
     Ad, Bd = E[: 2 * n, : 2 * n], E[: 2 * n, 2 * n :]
     rows, _ = model.output_matrix(("hub_angle", "gauge_deflection_angle"))
     b, a = sensors.velocity_filter(sample_rate)
-    nx = 2 * n + 8 * N // 2  # 2 filter states per channel, 2N channels
+    nx = 2 * n + 4 * N  # 2 filter states per filtered channel, 2N channels
     pos = np.zeros((2 * N, nx))  # channel c: theta_1..N, then alpha_1..N
     pos[:, :n] = rows
     Z0 = np.zeros((2 * N, nx))
     for c in range(2 * N):
         Z0[c, 2 * n + 2 * c] = 1.0
     vel = b[0] * pos + Z0  # filter output v = b0 u + z0 (transposed direct form II)
-    Y = np.zeros((4 * N, nx))
-    for i in range(N):
-        Y[4 * i], Y[4 * i + 1], Y[4 * i + 2], Y[4 * i + 3] = pos[i], pos[N + i], vel[i], vel[N + i]
+    Y = np.zeros((lay.size, nx))
+    Y[lay.hub_angle], Y[lay.deflection] = pos[:N], pos[N:]
+    Y[lay.hub_rate], Y[lay.deflection_rate] = vel[:N], vel[N:]
     U = -G @ Y
     Acl = np.zeros((nx, nx))
     Acl[: 2 * n, : 2 * n] = Ad

@@ -7,7 +7,8 @@ A controller is any object with
 * ``step(state, measurement, reference) -> (current, new_state)``, with
   ``measurement`` (4N,) laid out per link as [theta_i, alpha_i, theta_i',
   alpha_i'] (rad, rad/s; alpha is the strain gauges' deflection angle and the
-  velocities are the rig's filtered derivatives), ``reference`` (N,) the hub
+  velocities are the rig's filtered derivatives; the order is owned by
+  :class:`flexarm.measurement.MeasurementLayout`), ``reference`` (N,) the hub
   angle references (rad), and ``current`` (N,) in A. No hidden mutation:
   everything the controller remembers is in ``state``.
 
@@ -15,22 +16,28 @@ Writing your own: subclass nothing, just provide those three members; the
 simulator calls ``step`` once per sample from Python. A controller that is a
 discrete LTI system on [measurement; reference] should be a
 :class:`LinearController`: the simulator then runs the whole loop compiled.
+A controller made of a linear law and a disturbance observer with a compiled
+step runs compiled too when it has ``compiled_loop() ->``
+:class:`CompiledObserverLoop` (as :class:`flexarm.observers.CompositeController`
+does): the simulator reaches it through that method and knows no observer.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ConfigError
 from .hardware import Drive
+from .measurement import MeasurementLayout
 from .model import ArmModel
 
 __all__ = [
+    "CompiledObserverLoop",
     "Controller",
     "LinearController",
     "lqr",
@@ -58,10 +65,11 @@ class Controller(Protocol):
 
 @dataclass(frozen=True)
 class LinearController:
-    """A discrete LTI controller on v = [measurement (4N); reference (N)].
+    """A discrete LTI controller on v = [measurement (ny); reference (N)].
 
     u_k = Cc xc_k + Dc v_k,  xc_{k+1} = Ac xc_k + Bc v_k.  Shapes: Ac (m, m),
-    Bc (m, 5N), Cc (N, m), Dc (N, 5N). Currents in A.
+    Bc (m, ny + N), Cc (N, m), Dc (N, ny + N), with ny = 4N the length of the
+    measurement (:class:`~flexarm.measurement.MeasurementLayout`). Currents in A.
     """
 
     Ac: FloatArray
@@ -74,7 +82,8 @@ class LinearController:
         mats = {k: np.atleast_2d(np.asarray(getattr(self, k), dtype=float)) for k in ("Ac", "Bc", "Cc", "Dc")}
         N = mats["Dc"].shape[0]
         m = mats["Ac"].shape[0] if mats["Ac"].size else 0
-        want = {"Ac": (m, m), "Bc": (m, 5 * N), "Cc": (N, m), "Dc": (N, 5 * N)}
+        nv = MeasurementLayout(N).size + N if N else 0
+        want = {"Ac": (m, m), "Bc": (m, nv), "Cc": (N, m), "Dc": (N, nv)}
         for k, shape in want.items():
             a = mats[k].reshape(shape) if mats[k].size == 0 else mats[k]
             if a.shape != shape:
@@ -101,6 +110,24 @@ class LinearController:
         return self.Cc @ state + self.Dc @ v, self.Ac @ state + self.Bc @ v
 
 
+class CompiledObserverLoop(NamedTuple):
+    """A linear law composed with an observer's compiled step (paper eq. 22), for the compiled loop.
+
+    ``sfc`` the linear law, ``ktg`` (N,) N m/A and ``current_limit`` (N,) A what the
+    controller believes of the drives, ``step`` the observer's compiled step
+    (:data:`flexarm.observers.base.OBSERVER_STEP`), ``par`` and ``state`` its data
+    (rows, N), ``aux_name`` the name of its recorded auxiliary signal.
+    """
+
+    sfc: LinearController
+    ktg: FloatArray
+    current_limit: FloatArray
+    step: Any
+    par: FloatArray
+    state: FloatArray
+    aux_name: str
+
+
 def state_feedback(
     gains: ArrayLike, reference_gains: ArrayLike | None = None, name: str = "state-feedback"
 ) -> LinearController:
@@ -116,31 +143,32 @@ def state_feedback(
         Gain on the references; default: the theta columns of G.
     """
     G = np.asarray(gains, dtype=float)
-    if G.ndim == 2 and G.shape[1] == 4 and G.shape[0] > 1:  # per-link rows -> block diagonal
-        N = G.shape[0]
-        blk = np.zeros((N, 4 * N))
+    N = G.shape[0] if G.ndim == 2 else 0
+    lay = MeasurementLayout(max(N, 1))
+    if G.ndim == 2 and G.shape[1] == lay.per_link and N > 1:  # per-link rows -> block diagonal
+        blk = np.zeros((N, lay.size))
         for i in range(N):
-            blk[i, 4 * i : 4 * i + 4] = G[i]
+            blk[i, lay.block(i + 1)] = G[i]
         G = blk
-    if G.ndim != 2 or G.shape[1] != 4 * G.shape[0]:
+    if G.ndim != 2 or N == 0 or G.shape[1] != lay.size:
         raise ConfigError(f"gains: shape {G.shape}; expected (N, 4) per-link rows or (N, 4N)")
-    N = G.shape[0]
-    Kr = G[:, 0::4] if reference_gains is None else np.asarray(reference_gains, dtype=float)
+    Kr = G[:, lay.hub_angle] if reference_gains is None else np.asarray(reference_gains, dtype=float)
     if Kr.shape != (N, N):
         raise ConfigError(f"reference_gains: shape {Kr.shape}, expected ({N}, {N})")
     return LinearController(
-        np.zeros((0, 0)), np.zeros((0, 5 * N)), np.zeros((N, 0)), np.hstack([-G, Kr]), name=name
+        np.zeros((0, 0)), np.zeros((0, lay.size + N)), np.zeros((N, 0)), np.hstack([-G, Kr]), name=name
     )
 
 
 def open_loop(n_joints: int) -> LinearController:
     """Open loop: the commanded current (A) *is* the reference signal passed to the simulator."""
     N = int(n_joints)
+    ny = MeasurementLayout(N).size
     return LinearController(
         np.zeros((0, 0)),
-        np.zeros((0, 5 * N)),
+        np.zeros((0, ny + N)),
         np.zeros((N, 0)),
-        np.hstack([np.zeros((N, 4 * N)), np.eye(N)]),
+        np.hstack([np.zeros((N, ny)), np.eye(N)]),
         name="open-loop",
     )
 
@@ -153,13 +181,13 @@ def measurement_transform(design: ArmModel) -> FloatArray:
             "needs exactly 1 mode per link (the measurement then is the state)"
         )
     N, n = design.n_links, design.n_coordinates
+    lay = MeasurementLayout(N)
     rows, _ = design.output_matrix(("hub_angle", "gauge_deflection_angle"))
-    T = np.zeros((4 * N, 2 * n))
-    for i in range(N):
-        T[4 * i, :n] = rows[i]
-        T[4 * i + 1, :n] = rows[N + i]
-        T[4 * i + 2, n:] = rows[i]
-        T[4 * i + 3, n:] = rows[N + i]
+    T = np.zeros((lay.size, 2 * n))
+    T[lay.hub_angle, :n] = rows[:N]
+    T[lay.deflection, :n] = rows[N:]
+    T[lay.hub_rate, n:] = rows[:N]
+    T[lay.deflection_rate, n:] = rows[N:]
     return T
 
 

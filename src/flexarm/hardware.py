@@ -1,13 +1,15 @@
-"""Actuators and sensors of a sampled-data rig (DESIGN section 3).
+"""Actuators and sensors of a sampled-data rig (docs/design.md, section 3).
 
 * :class:`Drive` (one per joint): commanded motor current (A) saturated at
   ``current_limit`` and turned into load-shaft torque by ``ktg`` (N m/A); hub
   viscous and Coulomb friction.
 * :class:`Sensors`: quantised encoders on the hub angles, strain gauges
-  reporting the gauge deflection angle (DESIGN section 2) with Gaussian noise,
+  reporting the gauge deflection angle (docs/design.md, section 2) with Gaussian noise,
   and velocities of both by a second-order filtered differentiator
   wc^2 s / (s^2 + 2 zeta wc s + wc^2), discretised by Tustin at the sample rate,
   as on the Quanser rig.
+* :class:`Hardware`: the drives and sensors of one rig together, as a preset
+  carries them (:func:`flexarm.presets.preset_hardware`).
 
 Coulomb friction, -F_c sgn(theta'), is discontinuous at rest; a fixed-step
 integrator stepping over the discontinuity chatters and the exact stick phase
@@ -25,16 +27,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from ._checks import finite_real as _pos
 from .errors import ConfigError
 
-__all__ = ["Drive", "Sensors", "quanser_drives", "quanser_sensors"]
-
-
-def _pos(where: str, name: str, v: float, *, allow_zero: bool = False) -> None:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ConfigError(f"{where}.{name} = {v!r}: must be a finite real number")
-    if (v < 0) if allow_zero else (v <= 0):
-        raise ConfigError(f"{where}.{name} = {v!r}: must be {'>= 0' if allow_zero else '> 0'}")
+__all__ = ["Drive", "Hardware", "Sensors", "quanser_drives", "quanser_hardware", "quanser_sensors"]
 
 
 @dataclass(frozen=True)
@@ -100,6 +96,11 @@ class Sensors:
         _pos("sensors", "velocity_cutoff_hz", self.velocity_cutoff_hz)
         _pos("sensors", "velocity_damping", self.velocity_damping)
 
+    @classmethod
+    def ideal(cls, n_joints: int, **velocity_filter: float) -> Sensors:
+        """Unquantised encoders and noise-free gauges on ``n_joints`` joints (the filter as given)."""
+        return cls((0.0,) * n_joints, (0.0,) * n_joints, **velocity_filter)
+
     def velocity_filter(self, sample_rate: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Discrete (b, a) of the filtered differentiator (Tustin at ``sample_rate`` Hz), a[0] = 1.
 
@@ -121,8 +122,35 @@ class Sensors:
         return b, a
 
 
+@dataclass(frozen=True)
+class Hardware:
+    """A rig's drives (one per joint) and sensors, as a preset carries them.
+
+    Parameters
+    ----------
+    drives : tuple of Drive
+    sensors : Sensors
+    """
+
+    drives: tuple[Drive, ...]
+    sensors: Sensors
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "drives", tuple(self.drives))
+        if not all(isinstance(d, Drive) for d in self.drives):
+            raise ConfigError("Hardware.drives: give Drive objects, one per joint")
+        if not isinstance(self.sensors, Sensors):
+            raise ConfigError(f"Hardware.sensors: a Sensors object, not {type(self.sensors).__name__}")
+        for name in ("encoder_resolution", "gauge_noise"):
+            if len(getattr(self.sensors, name)) != len(self.drives):
+                raise ConfigError(
+                    f"Hardware.sensors.{name}: {len(getattr(self.sensors, name))} entries for "
+                    f"{len(self.drives)} drives"
+                )
+
+
 def quanser_drives() -> tuple[Drive, Drive]:
-    """The Quanser 2DSFL drives (DESIGN section 1): Ktg 8.925 and 0.87 N m/A, 0.94 A limit.
+    """The Quanser 2DSFL drives (docs/design.md, section 1): Ktg 8.925 and 0.87 N m/A, 0.94 A limit.
 
     Friction is not known from the rig's documentation: 0 here, identified
     from rig data in the validation.
@@ -145,3 +173,8 @@ def quanser_sensors() -> Sensors:
         velocity_cutoff_hz=40.0,
         velocity_damping=0.9,
     )
+
+
+def quanser_hardware() -> Hardware:
+    """The Quanser 2DSFL drives and sensors together."""
+    return Hardware(quanser_drives(), quanser_sensors())

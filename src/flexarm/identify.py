@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .hardware import Drive
+from .measurement import MeasurementLayout
 from .model import ArmModel
 from .params import Arm
 from .rig import RigRecord
@@ -60,7 +61,7 @@ PARAMETERS: tuple[Parameter, ...] = (
     Parameter("hub2_coulomb_friction", "N m", 0.005, 0.0, 0.1),
 )
 
-# residual scales: the validation goals (DESIGN / issue): 0.5 deg hub, 0.2 deg deflection, 0.05 A
+# residual scales: the validation goals (docs/design.md): 0.5 deg hub, 0.2 deg deflection, 0.05 A
 _SCALES = (math.radians(0.5), math.radians(0.2), 0.05)
 
 
@@ -95,8 +96,9 @@ def residuals(arm: Arm, record: RigRecord, values: dict[str, float], window: sli
     res = replay(record, ArmModel(a), drives=drives, window=window, quantise=False)
     n = res.t.size
     K = window.stop - window.start
-    th = (res.measurement[:, [0, 4]] - record.hub_angle[window][:n]) / _SCALES[0]
-    al = (res.measurement[:, [1, 5]] - record.deflection_angle[window][:n]) / _SCALES[1]
+    lay = MeasurementLayout(res.n_joints)
+    th = (res.measurement[:, lay.hub_angle] - record.hub_angle[window][:n]) / _SCALES[0]
+    al = (res.measurement[:, lay.deflection] - record.deflection_angle[window][:n]) / _SCALES[1]
     cu = (res.current_command - record.current_command[window][:n]) / _SCALES[2]
     r = np.concatenate([th.ravel(), al.ravel(), cu.ravel()])
     if n < K:  # diverged: penalise the missing samples heavily (keeps the cost continuous-ish)

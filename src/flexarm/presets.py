@@ -2,8 +2,11 @@
 
 Each preset is an :class:`~flexarm.params.Arm` plus a comment for every value
 saying where it comes from (``flexarm params --preset NAME`` prints both as an
-editable TOML file). Sources: the paper's Table II and Quanser's configuration
-of the 2DSFL rig, decoded in DESIGN section 1.
+editable TOML file), and the rig's :class:`~flexarm.hardware.Hardware`
+(drives and sensors, :func:`preset_hardware`): the generic simulator has no
+rig's defaults, so a preset's hardware is passed to it explicitly. Sources:
+the paper's Table II and Quanser's configuration of the 2DSFL rig, decoded
+in docs/design.md, section 1.
 """
 
 from __future__ import annotations
@@ -15,12 +18,21 @@ from importlib import resources
 from typing import Any
 
 from .errors import unknown_choice
-from .hardware import Drive, quanser_drives
+from .hardware import Drive, Hardware, Sensors, quanser_drives, quanser_sensors
 from .params import Arm, Hub, Link, Payload
 
-__all__ = ["PRESETS", "identified_drives", "identified_values", "preset", "preset_comments", "preset_drives"]
+__all__ = [
+    "PRESETS",
+    "identified_drives",
+    "identified_values",
+    "preset",
+    "preset_comments",
+    "preset_drives",
+    "preset_hardware",
+    "preset_sensors",
+]
 
-# --- Quanser 2DSFL (DESIGN section 1) --------------------------------------
+# --- Quanser 2DSFL (docs/design.md, section 1) ------------------------------
 E_STEEL = 2.068427e11  # Pa, Quanser's value for both links (paper: 2.0684e11)
 KG1, KG2 = 100.0, 50.0  # harmonic drive ratios
 JM1, JM2 = 6.28e-6, 1.03e-6  # kg m^2, rotor inertias at the motor shafts (Table II)
@@ -140,16 +152,38 @@ def identified_drives() -> tuple[Drive, Drive]:
     )  # type: ignore[return-value]
 
 
-def preset_drives(name: str) -> tuple[Drive, ...]:
-    """The drives that go with a preset (Ktg, current limit, hub friction)."""
-    preset(name)  # validates the name
-    return identified_drives() if name == "quanser-2dsfl-identified" else quanser_drives()
-
-
 PRESETS: dict[str, Callable[[], Arm]] = {
     "quanser-2dsfl": _quanser_2dsfl,
     "quanser-2dsfl-identified": _quanser_identified,
 }
+#: The hardware of each preset's rig (drives and sensors).
+HARDWARE: dict[str, Callable[[], Hardware]] = {
+    "quanser-2dsfl": lambda: Hardware(quanser_drives(), quanser_sensors()),
+    "quanser-2dsfl-identified": lambda: Hardware(identified_drives(), quanser_sensors()),
+}
+
+
+def preset_hardware(name: str) -> Hardware:
+    """The drives and sensors of a preset's rig.
+
+    >>> hw = preset_hardware("quanser-2dsfl")
+    >>> [d.ktg for d in hw.drives]
+    [8.925, 0.87]
+    """
+    preset(name)  # validates the name
+    return HARDWARE[name]()
+
+
+def preset_drives(name: str) -> tuple[Drive, ...]:
+    """The drives that go with a preset (Ktg, current limit, hub friction)."""
+    return preset_hardware(name).drives
+
+
+def preset_sensors(name: str) -> Sensors:
+    """The sensors that go with a preset (encoder quanta, gauge noise, velocity filter)."""
+    return preset_hardware(name).sensors
+
+
 _COMMENTS: dict[str, dict[str, str]] = {"quanser-2dsfl": _QUANSER_COMMENTS}
 
 

@@ -3,7 +3,7 @@
 :func:`replay` runs the recorded experiment on a model: the recorded
 controller (gains, 40 Hz velocity filters, 500 Hz, current limit, zero-order
 hold), the recorded references, the rig's sensors (encoder quantisation, the
-gauges' deflection angle of DESIGN section 2), starting at the recorded hub
+gauges' deflection angle of docs/design.md, section 2), starting at the recorded hub
 angles at rest. :func:`compare` measures the difference: RMSE of each hub
 angle, deflection angle and current, peak deflections, and frequency and
 damping of the link ringing after each reference step.
@@ -22,10 +22,12 @@ from numpy.typing import NDArray
 
 from ._io import save_figure, writable_dir, write_text
 from .hardware import Drive, Sensors, quanser_sensors
+from .measurement import MeasurementLayout
 from .model import ArmModel
 from .params import Arm
+from .results import SimulationResult
 from .rig import RigRecord
-from .simulate import SimulationResult, simulate
+from .simulate import simulate
 
 __all__ = ["compare", "replay", "ringing", "validate"]
 
@@ -151,8 +153,9 @@ def compare(record: RigRecord, result: SimulationResult, window: slice | None = 
     meas_theta = record.hub_angle[sl][:n]
     meas_alpha = record.deflection_angle[sl][:n]
     meas_i = record.current_command[sl][:n]
-    sim_theta = result.measurement[:, [0, 4]]
-    sim_alpha = result.measurement[:, [1, 5]]
+    lay = MeasurementLayout(result.n_joints)
+    sim_theta = result.measurement[:, lay.hub_angle]
+    sim_alpha = result.measurement[:, lay.deflection]
     sim_i = result.current_command
 
     def rmse(a: FloatArray, b: FloatArray) -> list[float]:
@@ -193,10 +196,16 @@ def _figure(record: RigRecord, result: SimulationResult, window: slice, path: Pa
 
     n = result.t.size
     t = result.t
+    lay = MeasurementLayout(result.n_joints)
     fig, axes = plt.subplots(3, 2, figsize=(12, 8), sharex=True)
     rows: list[tuple[str, FloatArray, FloatArray, Any]] = [
-        ("hub angle (deg)", record.hub_angle, result.measurement[:, [0, 4]], np.degrees),
-        ("gauge deflection angle (deg)", record.deflection_angle, result.measurement[:, [1, 5]], np.degrees),
+        ("hub angle (deg)", record.hub_angle, result.measurement[:, lay.hub_angle], np.degrees),
+        (
+            "gauge deflection angle (deg)",
+            record.deflection_angle,
+            result.measurement[:, lay.deflection],
+            np.degrees,
+        ),
         ("current command (A)", record.current_command, result.current_command, lambda x: x),
     ]
     for r, (label, meas, sim, f) in enumerate(rows):

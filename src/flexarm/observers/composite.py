@@ -5,9 +5,10 @@ A) and d_hat the observer's disturbance-torque estimate (N m) turned into
 current by each drive's Ktg. It runs on the controller interface of
 :mod:`flexarm.control` (from Python, one step per sample); the observer sees
 the measured hub angle and filtered rate and the torque applied over the
-previous sample (the saturated current times Ktg). When the observer has
-``kernel_data()`` (the ESO, the SMO and the super-twisting observer do), the
-simulator runs this law compiled (:mod:`._compiled`), with the same numbers.
+previous sample (the saturated current times Ktg). When the observer's
+class registered a compiled step (:mod:`.base`; every observer of this
+package does), :meth:`CompositeController.compiled_loop` hands it to the
+simulator, which then runs this law compiled, with the same numbers.
 """
 
 from __future__ import annotations
@@ -17,8 +18,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..control import state_feedback
+from ..control import CompiledObserverLoop, state_feedback
 from ..errors import ConfigError
+from ..measurement import MeasurementLayout
+from .base import compiled_step
 
 FloatArray = NDArray[np.float64]
 
@@ -30,8 +33,9 @@ class CompositeController:
     ----------
     gains : (N, 4) per-link rows or (N, 4N)
         SFC gains on [theta_i, alpha_i, theta_i', alpha_i'] (A/rad, A s/rad).
-    observer : ESO, SMO or any object with initial_state() and
-        step(state, theta, theta_dot, tau) -> (d_hat, state)
+    observer : Observer
+        ESO, SMO or any object with initial_state() and
+        step(state, theta, theta_dot, tau) -> (d_hat, state) (:class:`.base.Observer`)
     ktg : (N,) N m/A
     current_limit : (N,) A
     """
@@ -52,6 +56,14 @@ class CompositeController:
         if np.any(self.ktg <= 0):
             raise ConfigError(f"ktg = {self.ktg.tolist()}: must be > 0 (N m/A)")
         self.name = name or f"sfc+{getattr(observer, 'name', 'observer')}"
+        self.layout = MeasurementLayout(self.n_inputs)
+
+    def compiled_loop(self) -> CompiledObserverLoop | None:
+        """The SFC, beliefs and the observer's compiled step for the compiled loop, or None."""
+        cs = compiled_step(self.observer)
+        if cs is None:
+            return None
+        return CompiledObserverLoop(self.sfc, self.ktg, self.limit, cs.step, cs.par, cs.state, cs.aux_name)
 
     def initial_state(self) -> tuple[Any, FloatArray, FloatArray]:
         """(observer state, torque applied over the last sample (N m), last estimate (N m))."""
@@ -67,7 +79,10 @@ class CompositeController:
     ) -> tuple[FloatArray, tuple[Any, FloatArray, FloatArray]]:
         obs_state, tau_prev, _ = state
         uc, _ = self.sfc.step(np.zeros(0), measurement, reference)
-        d_hat, obs_state = self.observer.step(obs_state, measurement[0::4], measurement[2::4], tau_prev)
+        lay = self.layout
+        d_hat, obs_state = self.observer.step(
+            obs_state, measurement[lay.hub_angle], measurement[lay.hub_rate], tau_prev
+        )
         u = uc - d_hat / self.ktg
         tau = self.ktg * np.clip(u, -self.limit, self.limit)
         return u, (obs_state, tau, np.asarray(d_hat, dtype=float))

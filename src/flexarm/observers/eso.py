@@ -1,4 +1,4 @@
-"""Extended state observer (ESO), the paper's baseline (its ref. [14]; DESIGN section 4).
+"""Extended state observer (ESO), the paper's baseline (its ref. [14]; docs/design.md, section 4).
 
 Per joint, on theta'' = b0 tau + f with b0 = 1 / P0 (P0 the nominal hub
 inertia, kg m^2) and f = d / P0 the lumped unknown acceleration::
@@ -17,14 +17,45 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
+from numba import cfunc
 from numpy.typing import ArrayLike, NDArray
 
+from .._checks import per_joint, scalar
+from .._simkernel import OBSERVER_STEP
 from ..errors import ConfigError
-from ._checks import per_joint, scalar
+from .base import register
 
 FloatArray = NDArray[np.float64]
 
 
+@cfunc(OBSERVER_STEP, cache=True, error_model="numpy")
+def eso_step_compiled(par, st, theta, theta_dot, tau, d_hat, aux):  # pragma: no cover - compiled
+    """:meth:`ESO.step` compiled; par rows: Ad (9, row-major), Bd (6, row-major, inputs
+    [theta, tau]), P0; st rows z1, z2, z3; aux: the rate estimate z2 (rad/s)."""
+    for i in range(theta.shape[0]):
+        z0, z1, z2 = st[0, i], st[1, i], st[2, i]
+        th, ta = theta[i], tau[i]
+        # the same sums in the same order as the reference kernel (bit-identical runs)
+        o0 = par[0, i] * z0 + par[1, i] * z1 + par[2, i] * z2
+        o0 += par[9, i] * th + par[10, i] * ta
+        o1 = par[3, i] * z0 + par[4, i] * z1 + par[5, i] * z2
+        o1 += par[11, i] * th + par[12, i] * ta
+        o2 = par[6, i] * z0 + par[7, i] * z1 + par[8, i] * z2
+        o2 += par[13, i] * th + par[14, i] * ta
+        st[0, i], st[1, i], st[2, i] = o0, o1, o2
+        d_hat[i] = par[15, i] * o2
+        aux[i] = o1
+
+
+@register(
+    "eso",
+    {
+        "bandwidth": "w0, rad/s: beta = (3 w0, 3 w0^2, w0^3), all poles at -w0 (default 30)",
+        "betas": "gains [[beta1...], [beta2...], [beta3...]], 1/s, 1/s^2, 1/s^3 (instead of bandwidth)",
+    },
+    compiled=eso_step_compiled,
+    aux_name="rate_estimate",
+)
 @dataclass(frozen=True)
 class ESO:
     """Extended state observer, per joint.
@@ -95,13 +126,11 @@ class ESO:
     def initial_state(self) -> FloatArray:
         return np.zeros((self.P0.size, 3))
 
-    def kernel_data(self) -> tuple[int, FloatArray, FloatArray]:
-        """(kind, parameter rows, initial state rows) for the compiled loop (:mod:`._compiled`)."""
-        from ._compiled import ESO_KIND
-
+    def kernel_data(self) -> tuple[FloatArray, FloatArray]:
+        """(parameter rows, initial state rows) for :func:`eso_step_compiled`."""
         N = self.P0.size
         par = np.vstack([self._Ad.reshape(N, 9).T, self._Bd.reshape(N, 6).T, self.P0[None, :]])
-        return ESO_KIND, par, self.initial_state().T.copy()
+        return par, self.initial_state().T.copy()
 
     def step(
         self, state: FloatArray, theta: ArrayLike, theta_dot: ArrayLike, tau: ArrayLike

@@ -1,4 +1,4 @@
-"""The paper's sliding mode observer (eqs. 13-15) in the consistent form of DESIGN section 4.
+"""The paper's sliding mode observer (eqs. 13-15) in the consistent form of docs/design.md, section 4.
 
 Per joint, in torque units, on the nominal model P0 theta'' = tau + d::
 
@@ -32,10 +32,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import cfunc, njit
 from numpy.typing import ArrayLike, NDArray
 
+from .._checks import count, per_joint, scalar
+from .._simkernel import OBSERVER_STEP
 from ..errors import ConfigError
-from ._checks import count, per_joint, scalar
+from .base import register
 
 FloatArray = NDArray[np.float64]
 
@@ -45,6 +48,59 @@ def paper_gains() -> dict[str, FloatArray]:
     return {"a1": np.array([0.72, 0.24]), "a2": np.array([0.8, 0.42])}
 
 
+@njit(cache=True, inline="always")
+def _sgn(x):  # pragma: no cover - compiled
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+@cfunc(OBSERVER_STEP, cache=True, error_model="numpy")
+def smo_step_compiled(par, st, theta, theta_dot, tau, d_hat, aux):  # pragma: no cover - compiled
+    """:meth:`SMO.step` compiled; par rows: P0, a1, a2, K, p, filter coefficient, boundary layer
+    phi, substeps, dt; st rows xi, d_hat; aux: the sliding variable S (rad/s)."""
+    for i in range(theta.shape[0]):
+        w, ta = theta_dot[i], tau[i]
+        P0, a1, a2, Kg, p = par[0, i], par[1, i], par[2, i], par[3, i], par[4, i]
+        fc, phi, ns, dt = par[5, i], par[6, i], int(par[7, i]), par[8, i]
+        xi, dh = st[0, i], st[1, i]
+        h = dt / ns
+        inv_ns = 1.0 / ns
+        fr_mean = 0.0
+        for _ in range(ns):
+            S = w - xi
+            sw = min(max(S / phi, -1.0), 1.0) if phi > 0.0 else _sgn(S)
+            fr = Kg * S + a1 * sw + a2 * abs(S) ** p * _sgn(S)
+            fr_mean += fr * inv_ns
+            xi = xi + h * (ta + fr) / P0
+        dh = dh + fc * (fr_mean - dh)
+        st[0, i], st[1, i] = xi, dh
+        d_hat[i] = dh
+        aux[i] = w - xi
+
+
+def _smo(P0: Any, dt: float, **options: Any) -> SMO:
+    """The SMO, with the paper's gains a1, a2 on two joints unless given."""
+    if np.size(P0) == 2:
+        for k, v in paper_gains().items():
+            options.setdefault(k, v)
+    return SMO(P0=P0, dt=dt, **options)
+
+
+@register(
+    "smo",
+    {
+        "a1": "switching gain per joint, N m; sliding needs a1 > sup|d| (default: the paper's 0.72, 0.24)",
+        "a2": "power-rate gain per joint, N m (default: the paper's 0.8, 0.42)",
+        "K": "linear gain per joint, N m s/rad (default P0 * bandwidth)",
+        "bandwidth": "w0 of the linear part, rad/s, used when K is not given (default 30)",
+        "p": "exponent d1/d2 in (0, 1) (default 0.5)",
+        "filter_time": "time constant of the low-pass on the equivalent injection, s (0: none; default 0.01)",
+        "boundary_layer": "phi of sat(S/phi) in place of sgn(S), rad/s (0: sgn; default 0)",
+        "substeps": "Euler steps per sample for the observer state (default 10)",
+    },
+    compiled=smo_step_compiled,
+    aux_name="sliding_variable",
+    builder=lambda P0, dt, **o: _smo(P0, dt, **o),
+)
 @dataclass(frozen=True)
 class SMO:
     """Sliding mode disturbance observer, per joint (see the module docstring).
@@ -130,15 +186,67 @@ class SMO:
         xi0 = np.zeros(N) if theta_dot0 is None else np.asarray(theta_dot0, dtype=float)
         return np.array([xi0, np.zeros(N)])
 
-    def kernel_data(self) -> tuple[int, FloatArray, FloatArray]:
-        """(kind, parameter rows, initial state rows) for the compiled loop (:mod:`._compiled`)."""
-        from ._compiled import SMO_KIND
-
+    def kernel_data(self) -> tuple[FloatArray, FloatArray]:
+        """(parameter rows, initial state rows) for :func:`smo_step_compiled`."""
         N = self.P0.size
         fc = 1 - math.exp(-self.dt / self.filter_time) if self.filter_time > 0 else 1.0
         scalars = [self.p, fc, self.boundary_layer, self.substeps, self.dt]
         par = np.vstack([self.P0, self.a1, self.a2, self.K, np.outer(scalars, np.ones(N))])
-        return SMO_KIND, par, self.initial_state()
+        return par, self.initial_state()
+
+    def diagnostics(self, result: Any, disturbance: ArrayLike | None = None) -> dict[str, Any]:
+        """Whether the sliding condition a1 > |d| held, and when S reached its band.
+
+        ``result`` a :class:`~flexarm.results.SimulationResult` of a loop with
+        this observer; ``disturbance`` the true lumped disturbance (K+1, N), N m.
+        The band is the discrete ("real") sliding band of a sampled SMO: between
+        samples, S moves by up to (a1 + |d|) dt / P0, so |S| within that of 0
+        counts as sliding. ``time_to_band_s`` is the first sample in the band
+        (0 when S starts there, as it does from rest), ``stays_in_band_after_s``
+        the time after which S never leaves it again (None if it leaves at the
+        end), ``fraction_in_band`` the share of samples in it. The finite-time
+        bound t_f (corrected eq. 19) is reported from the largest |S| of the run,
+        and only where its premise, a1 > |d| throughout, held (None otherwise).
+        Without ``disturbance`` only the gains are reported.
+        """
+        a1 = np.asarray(self.a1)
+        out: dict[str, Any] = {"a1_Nm": a1.tolist()}
+        if disturbance is None:
+            return out
+        d = np.asarray(disturbance, dtype=float)
+        held = np.abs(d) < a1
+        out["sliding_condition_held_fraction"] = [float(x) for x in held.mean(axis=0)]
+        out["sliding_condition_held"] = [bool(x) for x in np.atleast_1d(held.all(axis=0))]
+        out["finite_time_bound_s"] = None
+        S = result.estimates.get("sliding_variable")
+        if S is None:
+            return out
+        t = result.t
+        band = (a1 + np.abs(d).max(axis=0)) * self.dt / self.P0
+        inband = np.abs(S) <= band
+        first = [int(np.argmax(inband[:, j])) if inband[:, j].any() else None for j in range(S.shape[1])]
+        out["band_rad_per_s"] = band.tolist()
+        out["time_to_band_s"] = [None if k is None else float(t[k]) for k in first]
+        stays: list[float | None] = []
+        for j in range(S.shape[1]):
+            outside = np.flatnonzero(~inband[:, j])
+            if outside.size == 0:
+                stays.append(float(t[0]))
+            elif outside[-1] + 1 < t.size:
+                stays.append(float(t[outside[-1] + 1]))
+            else:
+                stays.append(None)
+        out["stays_in_band_after_s"] = stays
+        out["fraction_in_band"] = [float(x) for x in inband.mean(axis=0)]
+        Smax = np.abs(S).max(axis=0)
+        # per joint, the bound of a fresh reaching phase from the largest |S| seen, where a1 > |d| held
+        out["finite_time_bound_s"] = [
+            self.finite_time_bound(np.where(np.arange(S.shape[1]) == j, Smax, 0.0))
+            if out["sliding_condition_held"][j]
+            else None
+            for j in range(S.shape[1])
+        ]
+        return out
 
     def step(
         self, state: FloatArray, theta: ArrayLike, theta_dot: ArrayLike, tau: ArrayLike

@@ -24,14 +24,61 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import cfunc, njit
 from numpy.typing import ArrayLike, NDArray
 
+from .._checks import count, per_joint, scalar
+from .._simkernel import OBSERVER_STEP
 from ..errors import ConfigError
-from ._checks import count, per_joint, scalar
+from .base import register
 
 FloatArray = NDArray[np.float64]
 
 
+@njit(cache=True, inline="always")
+def _sgn(x):  # pragma: no cover - compiled
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+@cfunc(OBSERVER_STEP, cache=True, error_model="numpy")
+def sto_step_compiled(par, st, theta, theta_dot, tau, d_hat, aux):  # pragma: no cover - compiled
+    """:meth:`SuperTwistingObserver.step` compiled; par rows: P0, L, l0, l1, l2, substeps, dt;
+    st rows z0, z1, z2; aux: the rate estimate z1 (rad/s)."""
+    for i in range(theta.shape[0]):
+        th = theta[i]
+        P0, L, l0, l1, l2, ns, dt = (
+            par[0, i],
+            par[1, i],
+            par[2, i],
+            par[3, i],
+            par[4, i],
+            int(par[5, i]),
+            par[6, i],
+        )
+        acc = tau[i] / P0
+        z0, z1, z2 = st[0, i], st[1, i], st[2, i]
+        h = dt / ns
+        for _ in range(ns):
+            e0 = z0 - th
+            v0 = -l2 * L ** (1 / 3) * abs(e0) ** (2 / 3) * _sgn(e0) + z1
+            e1 = z1 - v0
+            v1 = -l1 * L**0.5 * abs(e1) ** 0.5 * _sgn(e1) + z2 + acc
+            z0, z1, z2 = z0 + h * v0, z1 + h * v1, z2 + h * (-l0 * L * _sgn(z2 + acc - v1))
+        st[0, i], st[1, i], st[2, i] = z0, z1, z2
+        d_hat[i] = P0 * z2
+        aux[i] = z1
+
+
+@register(
+    "super-twisting",
+    {
+        "L": "bound on |d'|/P0 per joint, rad/s^3 (default 200)",
+        "substeps": "Euler steps per sample (default 1; more makes it chase the sample staircase)",
+        "gains": "Levant's differentiator gains (l0, l1, l2) (default 1.1, 1.5, 2)",
+    },
+    compiled=sto_step_compiled,
+    aux_name="rate_estimate",
+)
 @dataclass(frozen=True)
 class SuperTwistingObserver:
     """Second-order sliding mode observer on the hub angle (see the module docstring).
@@ -76,14 +123,12 @@ class SuperTwistingObserver:
             z[0] = np.asarray(theta0, dtype=float)
         return z
 
-    def kernel_data(self) -> tuple[int, FloatArray, FloatArray]:
-        """(kind, parameter rows, initial state rows) for the compiled loop (:mod:`._compiled`)."""
-        from ._compiled import STO_KIND
-
+    def kernel_data(self) -> tuple[FloatArray, FloatArray]:
+        """(parameter rows, initial state rows) for :func:`sto_step_compiled`."""
         N = self.P0.size
         scalars = [*self.gains, self.substeps, self.dt]
         par = np.vstack([self.P0, np.asarray(self.L), np.outer(scalars, np.ones(N))])
-        return STO_KIND, par, self.initial_state()
+        return par, self.initial_state()
 
     def step(
         self, state: FloatArray, theta: ArrayLike, theta_dot: ArrayLike, tau: ArrayLike

@@ -1,4 +1,4 @@
-"""Checks of observer options shared by the observers: one-line ConfigErrors naming the option."""
+"""Validators shared across flexarm: one-line ConfigErrors naming the field, the value and what is allowed."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import ConfigError
+from .errors import ConfigError
 
 
 def per_joint(where: str, value: Any, N: int, *, allow_zero: bool = False) -> NDArray[np.float64]:
@@ -42,3 +42,35 @@ def count(where: str, value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
         raise ConfigError(f"{where} = {value!r}: must be an integer >= 1")
     return int(value)
+
+
+def finite_real(where: str, name: str, v: Any, *, allow_zero: bool = False) -> None:
+    """``where.name`` must be a finite real number > 0 (or >= 0)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ConfigError(f"{where}.{name} = {v!r}: must be a finite real number")
+    if (v < 0) if allow_zero else (v <= 0):
+        raise ConfigError(f"{where}.{name} = {v!r}: must be {'>= 0' if allow_zero else '> 0'}")
+
+
+def positive(name: str, value: Any, unit: str) -> float:
+    """A finite number > 0 in ``unit``, as a float."""
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not math.isfinite(value)
+        or value <= 0
+    ):
+        raise ConfigError(f"{name} = {value!r}: must be a finite number > 0 ({unit})")
+    return float(value)
+
+
+def vector(name: str, v: Any, n: int) -> NDArray[np.float64]:
+    """``v`` as a finite (n,) float array; None gives zeros."""
+    if v is None:
+        return np.zeros(n)
+    a = np.asarray(v, dtype=float)
+    if a.shape != (n,):
+        raise ConfigError(f"{name}: shape {a.shape}, expected ({n},)")
+    if not np.all(np.isfinite(a)):
+        raise ConfigError(f"{name} = {a.tolist()}: all entries must be finite")
+    return a
