@@ -159,3 +159,85 @@ def test_observer_contract(name):
     a, b = run(), run()
     assert a.shape == (200, 2) and np.all(np.isfinite(a))
     np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("name", sorted(REGISTRY))
+def test_compiled_step_equals_python_step(name):
+    # every registered observer's compiled step (kept beside its Python one) against the reference
+    from flexarm.observers import compiled_series
+
+    rng = np.random.default_rng(2)
+    P0 = np.array([0.3, 0.012])
+    obs = REGISTRY[name](P0, 0.002)
+    t = np.arange(400) * 0.002
+    theta = np.column_stack([0.2 * np.sin(2 * t), 0.1 * np.sin(3 * t)]) + rng.normal(0, 1e-5, (400, 2))
+    rate = np.gradient(theta, 0.002, axis=0)
+    tau = rng.normal(0, 0.1, (400, 2))
+    s, ref = obs.initial_state(), []
+    for k in range(400):
+        d, s = obs.step(s, theta[k], rate[k], tau[k])
+        ref.append(np.asarray(d))
+    dh, _ = compiled_series(obs, theta, rate, tau)
+    np.testing.assert_allclose(dh, np.array(ref), rtol=1e-12, atol=1e-12)
+
+
+def test_one_registration_fills_registry_docs_and_compiled_dispatch():
+    from dataclasses import dataclass
+
+    from flexarm.observers import OPTION_DOCS, compiled_step, option_names, register
+    from flexarm.observers.base import _KINDS
+
+    @register("test-zero", {"gain": "unused, - (default 1)"})
+    @dataclass(frozen=True)
+    class Zero:
+        P0: np.ndarray
+        dt: float
+        gain: float = 1.0
+        name: str = "zero"
+
+        def initial_state(self):
+            return None
+
+        def step(self, state, theta, theta_dot, tau):
+            return np.zeros(np.size(self.P0)), state
+
+    try:
+        assert option_names("test-zero") == ["gain"] and OPTION_DOCS["test-zero"]["gain"]
+        obs = REGISTRY["test-zero"]([0.1], 0.002)
+        assert isinstance(obs, Zero) and compiled_step(obs) is None  # no compiled step: runs from Python
+        with pytest.raises(ConfigError, match=r"observer kind 'eso': registered twice"):
+            register("eso", {})(Zero)
+    finally:
+        for table in (REGISTRY, OPTION_DOCS, _KINDS):
+            table.pop("test-zero", None)
+
+
+def test_smo_diagnostics_see_the_sliding_condition():
+    # a rigid joint (P0 theta'' = tau + d exact), SMO with a1 = 0.5: the condition holds for d = 0.3
+    from flexarm.signals import Sinusoid
+
+    J = 0.05
+    arm = Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=1.0, modes=0),), hubs=(Hub(inertia=J),))
+    P0 = J + 0.1 * 0.3**2 / 3
+    smo = SMO(P0=[P0], dt=0.002, a1=[0.5], a2=[0.3])
+    for amp, held in ((0.3, True), (0.8, False)):
+        res = simulate(
+            arm,
+            controller=CompositeController([[4.0, 0.0, 0.4, 0.0]], smo, [1.0], [50.0]),
+            drives=(Drive(ktg=1.0, current_limit=50.0),),
+            duration=4.0,
+            reference=[Sinusoid(0.2, 0.25)],
+            disturbance=[Sinusoid(amp, 0.5)],
+        )
+        diag = smo.diagnostics(res, res.disturbance)  # no friction, rigid: the lumped d is the applied one
+        assert diag["sliding_condition_held"] == [held]
+        assert (diag["finite_time_bound_s"][0] is not None) == held
+
+
+def test_the_simulator_imports_no_observer():
+    import subprocess
+    import sys
+
+    code = "import sys, flexarm.simulate; print(any(m.startswith('flexarm.observers') for m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -130,7 +130,8 @@ def _paper_with(tmp_path, old, new):
         ("column", r"unknown controller column 'SFC\+SMOO' \(did you mean 'SFC\+SMO'\?\); valid: SFC, "),
         (
             "kind",
-            r"unknown observers.SMO.kind .*'smoo' \(did you mean 'smo'\?\); valid: eso, levant, smo, super-twisting",
+            r"unknown observers.SMO.kind .*'smoo' \(did you mean 'smo'\?\); valid: eso, levant, smo, "
+            r"super-twisting",
         ),
         ("unwritable", "cannot write there"),
     ],

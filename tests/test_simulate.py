@@ -314,3 +314,81 @@ def test_step_and_user_function_disturbances_on_a_rigid_link():
     res = simulate(arm, disturbance=lambda tt: 0.1 * tt[:, None], **kw)
     np.testing.assert_allclose(res.q[:, 0], 0.1 * t**3 / (6 * Jt), rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(res.disturbance[:, 0], 0.1 * t)
+
+
+def test_joint_torque_is_recorded_and_matches_the_closed_form_of_a_viscous_rigid_joint():
+    # J theta'' = u - b theta' under a constant current u (ktg = 1): theta' = u/b (1 - e^(-b t / J)),
+    # so the torque acting on the joint is u - b theta' = u e^(-b t / J), N m
+    J, b, u = 0.02, 0.05, 0.3
+    arm = Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=1.0, modes=0),), hubs=(Hub(inertia=J),))
+    Jt = J + 0.1 * 0.3**2 / 3
+    res = simulate(
+        arm,
+        controller=open_loop(1),
+        drives=(Drive(ktg=1.0, viscous_friction=b),),
+        duration=1.0,
+        reference=np.full((501, 1), u),
+        substeps=20,
+    )
+    np.testing.assert_allclose(res["joint_torque1"], u * np.exp(-b * res.t / Jt), rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(res.joint_torque[:, 0], res["joint_torque1"])
+
+
+def test_labels_index_every_column(loop):
+    plant, drives, ctrl = loop
+    res = simulate(plant, controller=ctrl, drives=drives, duration=0.1, reference=[Sinusoid(0.3, 1.0)])
+    assert res.labels["q"] == ["theta1", "delta1_1", "delta1_2"]
+    assert res.labels["measurement"] == ["measured_theta1", "measured_alpha1", "measured_theta1_dot",
+                                         "measured_alpha1_dot"]  # fmt: skip
+    np.testing.assert_array_equal(res["delta1_2_dot"], res.qd[:, 2])
+    np.testing.assert_array_equal(res["measured_theta1_dot"], res.measurement[:, 2])
+    np.testing.assert_array_equal(res["work_dissipated"], res.work[:, 1])
+    with pytest.raises(ConfigError, match=r"unknown signal 'theta_1' \(did you mean 'theta1'\?\)"):
+        res["theta_1"]
+
+
+def test_drives_are_required_and_sensors_default_to_ideal(loop):
+    plant, drives, ctrl = loop
+    with pytest.raises(ConfigError, match=r"drives: give 1 Drive objects .*preset_hardware"):
+        simulate(plant, controller=ctrl, duration=0.1)
+    res = simulate(plant, controller=ctrl, drives=drives, duration=0.1, q0=[0.1234567, 0.0, 0.0])
+    assert res.measurement[0, 0] == 0.1234567  # no encoder quantisation, no noise
+
+
+def test_a_monitoring_observer_follows_the_package_contract():
+    # simulate(observer=...) steps the observer on (theta, theta_dot, tau) like the composite law:
+    # an ESO watching a rigid joint pushed by a constant torque finds it (P0 theta'' = tau + d)
+    from flexarm.observers import ESO
+
+    J = 0.05
+    arm = Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=1.0, modes=0),), hubs=(Hub(inertia=J),))
+    Jt = J + 0.1 * 0.3**2 / 3
+    res = simulate(
+        arm,
+        controller=state_feedback([[4.0, 0.0, 0.4, 0.0]]),
+        observer=ESO(P0=[Jt], dt=0.002, bandwidth=40.0),
+        drives=(Drive(ktg=1.0),),
+        duration=2.0,
+        disturbance=[lambda t: np.full(t.shape, 0.2)],
+    )
+    assert abs(res.estimates["eso"][-1, 0] - 0.2) < 1e-3
+
+
+def test_first_format_results_still_load(loop, tmp_path):
+    # a flexarm-result-1 file has no joint torque: it is rebuilt from the drives in its config
+    plant, _, ctrl = loop
+    drives = (Drive(ktg=1.0, current_limit=2.0, viscous_friction=0.01, coulomb_friction=0.02),)
+    res = simulate(plant, controller=ctrl, drives=drives, duration=0.2, reference=[Sinusoid(0.3, 1.0)])
+    path = res.save(tmp_path / "new.npz")
+    with np.load(path) as z:
+        data = {k: z[k] for k in z.files if k not in ("metadata", "joint_torque")}
+        meta = __import__("json").loads(str(z["metadata"]))
+    meta["format"] = "flexarm-result-1"
+    del meta["shapes"]["joint_torque"]
+    np.savez(tmp_path / "old.npz", metadata=np.array(__import__("json").dumps(meta)), **data)
+    back = SimulationResult.load(tmp_path / "old.npz")
+    np.testing.assert_array_equal(back.joint_torque, res.joint_torque)
+    meta["format"] = "flexarm-result-9"
+    np.savez(tmp_path / "future.npz", metadata=np.array(__import__("json").dumps(meta)), **data)
+    with pytest.raises(ConfigError, match=r"result format 'flexarm-result-9'; this flexarm reads"):
+        SimulationResult.load(tmp_path / "future.npz")

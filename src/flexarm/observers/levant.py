@@ -13,9 +13,12 @@ With |d''| / P0 <= L, z0..z3 converge in finite time to theta, theta',
 d / P0 and d' / P0 (noise-free, continuous time), so d_hat = P0 z2, and the
 disturbance's rate P0 z3 comes as a by-product (recorded as
 ``disturbance_rate_estimate``, N m/s). Sampled at dt with one explicit Euler
-step per sample, the estimate's error is O(L dt^2), one order in dt better
-than the second-order differentiator's O(L dt), for a disturbance with a
-bounded second derivative. (Levant, "Higher-order sliding modes,
+step per sample, the estimate of d lags the true one by about two samples
+(error ~ 2 dt sup|d'| once converged, whatever L; measured in
+``tests/test_levant.py``), and the rate estimate's error is O(L dt), Levant's
+accuracy for the highest derivative; the price of the extra order is a
+slower start (L bounds z3's rate, so a large d' / P0 takes ~ d' / (P0 L) s to reach).
+(Levant, "Higher-order sliding modes,
 differentiation and output-feedback control", Int. J. Control 76, 2003;
 gains l0..l3 = 1.1, 1.5, 2, 3.)
 """
