@@ -54,7 +54,8 @@ FloatArray = NDArray[np.float64]
 class Controller(Protocol):
     """The controller interface (see the module docstring)."""
 
-    n_inputs: int
+    @property
+    def n_inputs(self) -> int: ...
 
     def initial_state(self) -> FloatArray: ...
 
