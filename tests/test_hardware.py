@@ -1,18 +1,15 @@
-"""Sensors and drives: the velocity filter against scipy and against the real rig's controller."""
+"""Sensors and drives: the velocity filter against scipy; a preset's hardware (the rig's controller
+against its record is in tests/test_rig.py)."""
 
 from __future__ import annotations
-
-import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.signal
 
-from flexarm.control import state_feedback
-from flexarm.hardware import quanser_sensors
-
-RIG = Path(__file__).resolve().parents[2] / "shared" / "rig-data" / "quanser-2dsfl-lqr-square-20s.csv"
+from flexarm.errors import ConfigError
+from flexarm.hardware import Drive, Hardware, Sensors, quanser_sensors
+from flexarm.presets import identified_values, preset_hardware
 
 
 def test_velocity_filter_is_tustin_of_the_continuous_filter():
@@ -33,27 +30,18 @@ def test_velocity_filter_is_tustin_of_the_continuous_filter():
     assert abs(h[1] / hc - 1) < 1e-4
 
 
-@pytest.mark.skipif(not RIG.exists(), reason="needs ../shared/rig-data")
-def test_rig_controller_reproduced_from_recorded_angles():
-    # Quanser's LQR with our filters and measurement layout, fed the recorded angles,
-    # reproduces the recorded current commands (the sidecar reports 5.1 / 3.2 mA RMS).
-    meta = json.loads(RIG.with_suffix(".json").read_text())
-    d = np.genfromtxt(RIG, delimiter=",", names=True)
-    ctrl = state_feedback([meta["controller"]["K1"], meta["controller"]["K2"]])
-    b, a = quanser_sensors().velocity_filter(meta["sample_rate_hz"])
-    ang = np.radians(
-        np.column_stack([d["theta11_deg"], d["theta12_deg"], d["theta21_deg"], d["theta22_deg"]])
-    )
-    vel = np.column_stack(
-        [scipy.signal.lfilter(b, a, x, zi=np.array([(b[1] + b[2]) * x[0], b[2] * x[0]]))[0] for x in ang.T]
-    )
-    ref = np.radians(np.column_stack([d["theta11_ref_deg"], d["theta21_ref_deg"]]))
-    y = np.column_stack(
-        [ang[:, 0], ang[:, 1], vel[:, 0], vel[:, 1], ang[:, 2], ang[:, 3], vel[:, 2], vel[:, 3]]
-    )
-    u = np.array([ctrl.step(np.zeros(0), yk, rk)[0] for yk, rk in zip(y, ref)])
-    skip = 250  # the filters' start-up (0.5 s): the record is a window of a longer run
-    err = u[skip:] - np.column_stack([d["im1_cmd_A"], d["im2_cmd_A"]])[skip:]
-    rms = np.sqrt(np.mean(err**2, axis=0))
-    print(f"rig replay: current command RMS error {rms[0] * 1e3:.2f} / {rms[1] * 1e3:.2f} mA")
-    assert np.all(rms < 0.008), rms
+def test_presets_carry_their_hardware():
+    plain, ident = preset_hardware("quanser-2dsfl"), preset_hardware("quanser-2dsfl-identified")
+    assert [d.ktg for d in plain.drives] == [8.925, 0.87] and plain.sensors == quanser_sensors()
+    v = identified_values()["values"]
+    assert [d.viscous_friction for d in ident.drives] == [
+        v["hub1_viscous_friction"],
+        v["hub2_viscous_friction"],
+    ]
+    assert [d.viscous_friction for d in plain.drives] == [0.0, 0.0]
+
+
+def test_hardware_needs_one_sensor_entry_per_drive():
+    with pytest.raises(ConfigError, match=r"Hardware.sensors.encoder_resolution: 2 entries for 1 drives"):
+        Hardware((Drive(ktg=1.0),), Sensors())
+    assert Sensors.ideal(3).gauge_noise == (0.0, 0.0, 0.0)
