@@ -12,7 +12,7 @@ Our reading of the paper's metrics (the paper defines only RMSE, eq. 24):
 
 The lumped disturbance an observer should estimate is computed exactly from
 the run: d_i = P0_i theta_i'' - tau_i (N m), with theta'' from the truth
-plant's equations of motion and tau the motor torque, so each observer's
+plant's equations of motion under the recorded joint torque and tau the motor torque, so each observer's
 estimation error, and whether the SMO's sliding condition a1 > |d| held, are
 measured rather than assumed.
 """
@@ -39,14 +39,7 @@ def run_signals(setup: StudySetup, res: SimulationResult) -> dict[str, FloatArra
     """Accelerations, tip angle and deflection, and the lumped disturbance of one run (module docstring)."""
     model: ArmModel = setup.plant
     N = model.n_links
-    drives = setup.drives
-    w = res.qd[:, :N]
-    fric = np.array([dr.viscous_friction for dr in drives]) * w
-    fric += np.array([dr.coulomb_friction for dr in drives]) * np.tanh(
-        w / np.array([dr.coulomb_velocity for dr in drives])
-    )
-    tau_total = res.torque + res.disturbance - fric
-    qdd = model.accelerations_series(res.q, res.qd, tau_total)
+    qdd = model.accelerations_series(res.q, res.qd, res.joint_torque)  # the torque the joints felt
     C_tip, _ = model.output_matrix(("tip_angle",))
     C_def, _ = model.output_matrix(("tip_deflection",))
     ref_dd = np.column_stack([-((2 * np.pi * s.frequency_hz) ** 2) * s(res.t) for s in setup.reference])
@@ -93,57 +86,12 @@ def metrics(
     if "d_hat" in res.estimates:
         err = res.estimates["d_hat"] - d
         out["estimate_rmse_Nm"] = rms(err[settle])
-    if isinstance(observer, SMO):
-        out["smo"] = smo_diagnostics(observer, res, d)
+    diagnostics = getattr(observer, "diagnostics", None)
+    if diagnostics is not None:  # an observer's own measures (the SMO's sliding condition, ...)
+        out[observer.name] = diagnostics(res, d)
     return out
 
 
 def smo_diagnostics(smo: SMO, res: SimulationResult, d: FloatArray) -> dict[str, Any]:
-    """Whether the sliding condition a1 > |d| held, and when S reached its band.
-
-    The band is the discrete ("real") sliding band of a sampled SMO: between
-    samples, S moves by up to (a1 + |d|) dt / P0, so |S| within that of 0
-    counts as sliding. ``time_to_band_s`` is the first sample in the band
-    (0 when S starts there, as it does from rest), ``stays_in_band_after_s``
-    the time after which S never leaves it again (None if it leaves at the
-    end), ``fraction_in_band`` the share of samples in it. The finite-time
-    bound t_f (corrected eq. 19) is reported from the largest |S| of the run,
-    and only where its premise, a1 > |d| throughout, held (None otherwise).
-    """
-    a1 = np.asarray(smo.a1)
-    dt = smo.dt
-    held = np.abs(d) < a1
-    out: dict[str, Any] = {
-        "a1_Nm": a1.tolist(),
-        "sliding_condition_held_fraction": [float(x) for x in held.mean(axis=0)],
-        "sliding_condition_held": [bool(x) for x in np.atleast_1d(held.all(axis=0))],
-        "finite_time_bound_s": None,
-    }
-    S = res.estimates.get("sliding_variable")
-    if S is None:
-        return out
-    band = (a1 + np.abs(d).max(axis=0)) * dt / smo.P0
-    inband = np.abs(S) <= band
-    first = [int(np.argmax(inband[:, j])) if inband[:, j].any() else None for j in range(S.shape[1])]
-    out["band_rad_per_s"] = band.tolist()
-    out["time_to_band_s"] = [None if k is None else float(res.t[k]) for k in first]
-    stays: list[float | None] = []
-    for j in range(S.shape[1]):
-        outside = np.flatnonzero(~inband[:, j])
-        if outside.size == 0:
-            stays.append(float(res.t[0]))
-        elif outside[-1] + 1 < res.t.size:
-            stays.append(float(res.t[outside[-1] + 1]))
-        else:
-            stays.append(None)
-    out["stays_in_band_after_s"] = stays
-    out["fraction_in_band"] = [float(x) for x in inband.mean(axis=0)]
-    Smax = np.abs(S).max(axis=0)
-    # per joint, the bound of a fresh reaching phase from the largest |S| seen, where a1 > |d| held
-    out["finite_time_bound_s"] = [
-        smo.finite_time_bound(np.where(np.arange(S.shape[1]) == j, Smax, 0.0))
-        if out["sliding_condition_held"][j]
-        else None
-        for j in range(S.shape[1])
-    ]
-    return out
+    """The SMO's own diagnostics of a run (:meth:`flexarm.observers.SMO.diagnostics`), kept by this name."""
+    return smo.diagnostics(res, d)

@@ -130,13 +130,13 @@ def _fig3(path: Path) -> dict[str, Any]:
     for j in range(2):
         ax = axes[0, j]
         ax.plot(t, np.degrees(rec.hub_angle[sl][:n, j]), "k", lw=1.0, label="measured (rig)")
-        ax.plot(t, np.degrees(res.measurement[:, 4 * j]), "C1", lw=0.9, label="identified model")
+        ax.plot(t, np.degrees(res[f"measured_theta{j + 1}"]), "C1", lw=0.9, label="identified model")
         ax.plot(t, np.degrees(rec.reference[sl][:n, j]), color="0.6", ls="--", lw=0.8, label="reference")
         ax.set_title(f"link {j + 1} hub angle (RMSE {cmp['hub_angle_rmse_deg'][j]:.2f} deg)")
         ax.set_ylabel("deg")
         ax = axes[1, j]
         ax.plot(t, np.degrees(rec.deflection_angle[sl][:n, j]), "k", lw=1.0, label="measured")
-        ax.plot(t, np.degrees(res.measurement[:, 4 * j + 1]), "C1", lw=0.9, label="identified model")
+        ax.plot(t, np.degrees(res[f"measured_alpha{j + 1}"]), "C1", lw=0.9, label="identified model")
         ax.set_title(
             f"link {j + 1} gauge deflection angle (RMSE {cmp['deflection_angle_rmse_deg'][j]:.2f} deg)"
         )

@@ -35,7 +35,7 @@ from .hardware import Drive, Sensors, quanser_drives, quanser_sensors
 from .model import ArmModel
 from .observers import REGISTRY, CompositeController, build_observer
 from .params import Arm, load_arm
-from .presets import PRESETS, preset, preset_drives
+from .presets import PRESETS, preset, preset_drives, preset_sensors
 from .signals import Sinusoid
 from .variants import vary
 
@@ -293,7 +293,7 @@ class Scenario:
             plant=plant,
             design=design,
             drives=drives,
-            sensors=quanser_sensors() if N == 2 else Sensors((0.0,) * N, (0.0,) * N),
+            sensors=self._sensors(N),
             sample_rate=fs,
             duration=float(duration),
             reference=[Sinusoid(float(a), float(f)) for a, f in zip(ref_a, ref_f)],
@@ -313,6 +313,14 @@ class Scenario:
         if not path.is_absolute() and self.base_dir:
             path = Path(self.base_dir) / path
         return load_arm(path)
+
+    def _sensors(self, N: int) -> Sensors:
+        """The plant preset's sensors; for an arm file Quanser's on 2 joints (the rig this scenario
+        format was written for), ideal ones otherwise."""
+        pl = self.data["plant"]
+        if "preset" in pl:
+            return preset_sensors(pl["preset"])
+        return quanser_sensors() if N == 2 else Sensors((0.0,) * N, (0.0,) * N)
 
     def _drives(self, N: int) -> tuple[Drive, ...]:
         """The preset's drives (Quanser's for a 2-joint arm file), with [drives] and the current limit."""
