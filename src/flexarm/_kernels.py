@@ -27,10 +27,60 @@ angles linear in q, so they add to M and nothing to c.
 
 Kept: every term of this kinetic energy, including those of second order in
 the deflections (delta^T M_phi delta in the link's inertia). Dropped, as in
-the usual AMM model: foreshortening (the axial shortening of a bent beam),
-rotary inertia of the beam cross-section, shear deformation, and mode shapes
-that change with the configuration (the clamped-mass modes are computed once,
-for the straight arm).
+the usual AMM model: rotary inertia of the beam cross-section, shear
+deformation, and mode shapes that change with the configuration (the
+clamped-mass modes are computed once, for the straight arm).
+
+Geometric (centrifugal) stiffening (on unless ``arm.geometric_stiffening`` is
+false; docs/design.md, section 2). The kinetic energy above keeps the
+softening term -(1/2) omega^2 delta^T M_phi delta of a spinning link but not
+the tension that compensates it: kept alone it makes a spinning arm *softer*
+(the trap of linear assumed-mode models; Kane, Ryan and Banerjee, J. Guidance
+1987). A bent link is shorter along its axis by the foreshortening
+u_i(x) = -(1/2) int_0^x (w_i')^2; its point x and everything outboard move
+inwards by u. To second order in the deflections, the kinetic energy this
+adds is (integrating by parts in time) the work of the axial inertia load
+through u, i.e. minus the potential of the axial tension P_i(x):
+
+    T_u = -V_g,   V_g = (1/2) sum_i int_0^{l_i} P_i(x) (w_i'(x))^2 dx
+                      = (1/2) sum_i delta_i^T (om_i^2 G_spin,i + pull_i G_base,i) delta_i,
+
+with the tension taken from the velocity-product (centripetal) accelerations
+of the rigid, straight arm:
+
+* spin: link i turning at its root rate om_i = a_i . q', carrying its
+  outboard load as the rigid, straight body its clamped-mass modes already
+  assume (mass M_L, first moment S_L about the tip):
+  P_spin(x) = rho (l^2 - x^2) / 2 + M_L l + S_L (kg m, per om_i^2);
+* root pull: the centripetal acceleration of link i's root from the inboard
+  links, pull_i = sum_{k<i} om_k^2 l_k cos(phi_i - phi_k) along e_r (phi_k =
+  a_k . q the root angles): P_base(x) = rho (l - x) + M_L (kg, per pull).
+
+G = int P phi' phi'^T come from :meth:`flexarm.modes.LinkModes.tension_matrix`.
+V_g is a quadratic form in q' with coefficients in q (through delta and the
+angles): it is *kinetic* energy, so it enters M and c by Lagrange's equations
+like the rest of T and the model stays conservative (the energy
+T - V_g + V is conserved by the undamped, unforced arm, and M' - 2C stays
+skew). With F a term (1/2) (a.q')^2 F(q) of V_g, Lagrange gives
+M -= F a a^T, c -= (a.q') F' a - (1/2) (a.q')^2 dF/dq, i.e.
+
+* spin: M_phi -> M_phi - G_spin wherever link i's rotation multiplies it
+  (the I2 term in M, 2 om delta^T M_phi delta' in c, the modal -om^2 M_phi delta);
+* root pull, per k < i with F = l_k cos(phi_i - phi_k) delta_i^T G_base delta_i:
+  M -= F a_k a_k^T; c -= om_k F' a_k; c[delta_i] += pull_i G_base delta_i; and
+  c += (1/2) om_k^2 l_k sin(phi_i - phi_k) delta^T G_base delta (a_k - a_i).
+
+Dropped from the tension (and so from V_g): the tangential (angular-
+acceleration) load of the inboard links along link i's axis (it would put
+q'' into the tension, i.e. O(delta) non-symmetric terms into M), the outboard
+links' own rotation relative to link i (they count as co-rotating, as in the
+tip load of the modes), and deflection corrections to the tension. At a steady
+spin of hub 1 with the other joints locked, all three vanish or are of higher
+order; there the model agrees with a converged ANCF model of the Quanser arm
+to 1e-5 (tests/test_stiffening.py). Being second order, -V_g can outweigh the
+kinetic energy it corrects only at slopes far beyond the elastic range (for
+the Quanser arm's first modes, tip slopes above 2 rad); there M stops being
+positive definite and :func:`cholesky_solve` returns NaN.
 """
 
 from __future__ import annotations
@@ -61,6 +111,9 @@ class ArmData(NamedTuple):
     v: FloatArray  # (N, P) int rho phi, kg
     w: FloatArray  # (N, P) int rho x phi, kg m
     mphi: FloatArray  # (N, P, P) int rho phi phi^T, kg
+    gspin: FloatArray  # (N, P, P) int P_spin phi' phi'^T (tension per omega_i^2), kg
+    gbase: FloatArray  # (N, P, P) int P_base phi' phi'^T (tension per unit root pull), kg/m
+    stiffening: bool  # geometric stiffening on (gspin, gbase used) or off (classical model)
     stiffness: FloatArray  # (n,) diagonal of K over q (0 for the joints), N/m
     damping: FloatArray  # (n,) diagonal of D over q (0 for the joints), N s/m
     active: IntArray  # (N, n) columns where link i's a and Jp can be nonzero, sorted, padded
@@ -106,7 +159,7 @@ def mass_and_bias(
         Tip positions in the base frame, m.
     tip_angle_vec : (N, n), out
         Each link's tip-frame angle as a row: angle = tip_angle_vec[i] . q.
-    scratch : (4, n)
+    scratch : (10, n)
         Workspace (overwritten).
     """
     # locals, not tuple fields, inside the loops: numba re-extracts a field on every access
@@ -129,6 +182,9 @@ def mass_and_bias(
     d_second_moment = d.second_moment
     d_v = d.v
     d_w = d.w
+    d_gspin = d.gspin
+    d_gbase = d.gbase
+    stiffen = d.stiffening
     n = q.shape[0]
     N = d_length.shape[0]
     M[:, :] = 0.0
@@ -136,8 +192,18 @@ def mass_and_bias(
     Jp = scratch[0:2]
     a = scratch[2]
     tmp = scratch[3]
+    # per link k (first N entries): root rate, root-frame cos/sin, and the geometric-stiffening
+    # sums of the links outboard of k on a_k a_k^T (F_k) and on a_k (Fd_k)
+    om_k = scratch[4]
+    cos_k = scratch[5]
+    sin_k = scratch[6]
+    F_k = scratch[7]
+    Fd_k = scratch[8]
     Jp[:, :] = 0.0
     a[:] = 0.0
+    if stiffen:
+        F_k[:] = 0.0
+        Fd_k[:] = 0.0
     gx = 0.0
     gy = 0.0
     px = 0.0
@@ -192,6 +258,38 @@ def mass_and_bias(
             for jj in range(k):
                 quad += q[o + j] * d_mphi[i, j, jj] * q[o + jj]
                 quadt += q[o + j] * d_mphi[i, j, jj] * qd[o + jj]
+        # geometric stiffening, spin part: -V_spin = -(1/2) om^2 delta^T G_spin delta is kinetic
+        # energy lost to foreshortening, with the same structure as the delta^T M_phi delta
+        # term: it enters through (M_phi - G_spin) wherever the link's rotation multiplies it
+        sb = 0.0  # delta^T G_base delta
+        sbt = 0.0  # delta^T G_base delta'
+        sa_b = 0.0  # the base part's d/d(phi_i) on a_i
+        pull = 0.0  # sum_{k<i} om_k^2 l_k cos(phi_i - phi_k): the root's centripetal pull, m/s^2
+        if stiffen:
+            om_k[i] = om
+            cos_k[i] = cs
+            sin_k[i] = sn
+            for j in range(k):
+                for jj in range(k):
+                    quad -= q[o + j] * d_gspin[i, j, jj] * q[o + jj]
+                    quadt -= q[o + j] * d_gspin[i, j, jj] * qd[o + jj]
+                    sb += q[o + j] * d_gbase[i, j, jj] * q[o + jj]
+                    sbt += q[o + j] * d_gbase[i, j, jj] * qd[o + jj]
+            # base part: -V_base = -(1/2) sum_{k<i} om_k^2 l_k cos(phi_i - phi_k) delta^T G_base delta
+            # (the centripetal pull of the inboard links on link i's root), as F_k a_k a_k^T in M
+            # and F_k' om_k a_k in c, summed per k and applied after the loop
+            for kk in range(i):
+                C = cs * cos_k[kk] + sn * sin_k[kk]
+                S = sn * cos_k[kk] - cs * sin_k[kk]
+                lk = d_length[kk]
+                ok = om_k[kk]
+                F_k[kk] += lk * C * sb
+                Fd_k[kk] += ok * lk * (2.0 * C * sbt - S * (om - ok) * sb)
+                # + (1/2) om_k^2 dF/dq: F depends on q through phi_i - phi_k = (a_i - a_k) . q
+                X = 0.5 * ok * ok * lk * S * sb
+                sa_b -= X
+                pull += ok * ok * lk * C
+                Fd_k[kk] -= X
         # --- M: m Jp^T Jp + sym(Jp^T G a^T) + sym(Jp^T e_n v^T E) + a a^T (I2 + quad)
         #        + E^T M_phi E + sym(a w^T E)
         Gx = X1 * enx - W1 * erx
@@ -229,7 +327,7 @@ def mass_and_bias(
         ly = m * gy - om2 * X1 * ery - om2 * W1 * eny - 2.0 * om * Wt1 * ery
         eng = enx * gx + eny * gy
         erg = erx * gx + ery * gy
-        sa = X1 * eng - W1 * erg + 2.0 * om * quadt
+        sa = X1 * eng - W1 * erg + 2.0 * om * quadt + sa_b
         for ir in range(na):
             r = act[ir]
             c[r] += Jp[0, r] * lx + Jp[1, r] * ly + a[r] * sa
@@ -237,6 +335,15 @@ def mass_and_bias(
             md = 0.0
             for jj in range(k):
                 md += d_mphi[i, j, jj] * q[o + jj]
+            if stiffen:
+                # + dV_g/d delta: the geometric stiffness (G_spin om^2 + G_base pull) delta
+                gs = 0.0
+                gb = 0.0
+                for jj in range(k):
+                    gs += d_gspin[i, j, jj] * q[o + jj]
+                    gb += d_gbase[i, j, jj] * q[o + jj]
+                md -= gs
+                c[o + j] += pull * gb
             c[o + j] += d_v[i, j] * eng - om2 * md
         # --- on to link i's tip
         L = d_length[i]
@@ -272,6 +379,22 @@ def mass_and_bias(
         for s in range(r, n):
             M[r, s] += mp * (Jp[0, r] * Jp[0, s] + Jp[1, r] * Jp[1, s]) + jp * a[r] * a[s]
         c[r] += mp * (Jp[0, r] * gx + Jp[1, r] * gy)
+    # geometric stiffening, base part: -F_k a_k a_k^T in M and -Fd_k a_k in c, with a_k link k's
+    # root-frame row (link k-1's tip row plus theta_k), nonzero on link k's active columns only
+    if stiffen:
+        for kk in range(N - 1):
+            Fk = F_k[kk]
+            Fdk = Fd_k[kk]
+            act = d_active[kk]
+            na = d_n_active[kk]
+            for ir in range(na):
+                r = act[ir]
+                ar = (tip_angle_vec[kk - 1, r] if kk > 0 else 0.0) + (1.0 if r == kk else 0.0)
+                c[r] -= Fdk * ar
+                for is_ in range(ir, na):
+                    s = act[is_]
+                    as_ = (tip_angle_vec[kk - 1, s] if kk > 0 else 0.0) + (1.0 if s == kk else 0.0)
+                    M[r, s] -= Fk * ar * as_
     # reflected rotors turn with the relative joint angles: (1/2) J_r theta_i'^2
     for i in range(N):
         M[i, i] += d_rotor_inertia[i]
@@ -341,7 +464,7 @@ def make_workspace(n_links: int, n: int) -> Workspace:
         np.zeros((n_links, 2)),
         np.zeros((n_links, 2)),
         np.zeros((n_links, n)),
-        np.zeros((4, n)),
+        np.zeros((10, n)),
         np.zeros(n),
         np.zeros(n),
         np.zeros(n),
