@@ -12,6 +12,7 @@ code during the build.
 from __future__ import annotations
 
 import importlib
+import inspect
 import re
 import types
 import typing
@@ -49,11 +50,6 @@ root_doc = "index"
 nitpicky = True
 nitpick_ignore_regex = [
     ("py:mod", r"(flexarm\.)?(.*\.)?_\w+"),  # private modules (flexarm._kernels has its own page)
-    # names that autodoc cannot document: a private module's class, an instance attribute set in
-    # __init__, a module constant without a doc comment (autodoc leaves it out)
-    ("py:class", r"ArmData"),
-    ("py:meth", r"flexarm\.model\.ArmModel\.data"),
-    ("py:data", r"PARAMETERS"),
     ("py:.*", r"(numpy|np|scipy|control|matplotlib|plt|dask|distributed|numba|pathlib|typing|"
      r"collections|concurrent|sqlite3|argparse|os|io|enum|dataclasses|collections\.abc)\..*"),
     ("py:.*", r"(Path|Any|Callable|Sequence|Iterable|Iterator|Mapping|Protocol|NamedTuple|"
@@ -199,16 +195,36 @@ def _locate(dotted: str):
     return None
 
 
-def _canonical(obj) -> str | None:
+def _defined_in(name: str, obj) -> str | None:
+    """The public module whose source assigns ``name`` (for data: a dict, a tuple, a number)."""
+    for m in public_modules():
+        mod = importlib.import_module(m)
+        if vars(mod).get(name) is obj:
+            try:
+                source = inspect.getsource(mod)
+            except (OSError, TypeError):
+                continue
+            if re.search(rf"^{re.escape(name)}\s*[:=]", source, re.M):
+                return f"{m}.{name}"
+    return None
+
+
+def _canonical(obj, dotted: str) -> str | None:
     if isinstance(obj, types.ModuleType):
         return obj.__name__
     mod, qual = getattr(obj, "__module__", None), getattr(obj, "__qualname__", None)
     if isinstance(mod, str) and isinstance(qual, str) and mod.startswith("flexarm"):
         return f"{mod}.{qual}"
-    return None
+    return _defined_in(dotted.rsplit(".", 1)[-1], obj)
+
+
+def _private(dotted: str) -> bool:
+    return any(part.startswith("_") for part in dotted.split("."))
 
 
 def resolve_reexport(app, env, node, contnode):
+    """A reference to a re-exported name goes to where it is documented; a name that exists in
+    the code but has no page (a private module's, a compiled function) is set as plain code."""
     if node.get("refdomain") != "py":
         return None
     target = node["reftarget"].lstrip("~.")
@@ -221,16 +237,51 @@ def resolve_reexport(app, env, node, contnode):
     for cand in candidates:
         if not cand.startswith("flexarm"):
             continue
-        canon = _canonical(_locate(cand))
-        if canon and canon != cand:
+        obj = _locate(cand)
+        if obj is None:
+            continue
+        canon = _canonical(obj, cand)
+        if canon and canon != cand and not _private(canon):
             domain = env.get_domain("py")
-            return domain.resolve_xref(env, node["refdoc"], app.builder, node["reftype"], canon, node, contnode)
+            found = domain.resolve_xref(env, node["refdoc"], app.builder, node["reftype"], canon, node, contnode)
+            if found is not None:
+                return found
+        if _private(cand) or canon is None or _private(canon):
+            return contnode
+    # an instance attribute (set in __init__ or a dataclass field without a class default)
+    for cand in candidates:
+        owner, _, attr = cand.rpartition(".")
+        cls = _locate(owner) if owner.startswith("flexarm") else None
+        if isinstance(cls, type) and attr in getattr(cls, "__annotations__", {}) or (
+            isinstance(cls, type) and re.search(rf"self\.{re.escape(attr)}\s*[:=]", _source(cls))
+        ):
+            return contnode
+    # last resort, a bare name that one public module defines (a docstring moved with its code
+    # to a module that no longer imports the name)
+    name = target.rsplit(".", 1)[-1]
+    homes = {
+        canon
+        for m in public_modules()
+        if (obj := vars(importlib.import_module(m)).get(name)) is not None
+        and (canon := _canonical(obj, f"{m}.{name}")) and not _private(canon)
+    }
+    if len(homes) == 1 and "." not in target:
+        domain = env.get_domain("py")
+        return domain.resolve_xref(env, node["refdoc"], app.builder, node["reftype"], homes.pop(), node, contnode)
     return None
+
+
+def _source(obj) -> str:
+    try:
+        return inspect.getsource(obj)
+    except (OSError, TypeError):
+        return ""
 
 
 def skip_aliases(app, what, name, obj, skip, options):
     """Type aliases (FloatArray = NDArray[np.float64]) are not API: skipped."""
-    if what == "module" and (typing.get_origin(obj) is not None or type(obj).__module__ == "typing"):
+    alias = typing.get_origin(obj) is not None or type(obj).__module__ == "typing"
+    if what == "module" and alias and not isinstance(obj, type):
         return True
     return None
 

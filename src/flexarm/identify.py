@@ -49,6 +49,7 @@ class Parameter:
     upper: float
 
 
+#: What :func:`identify` fits by default: each parameter's name, unit, initial value and bounds.
 PARAMETERS: tuple[Parameter, ...] = (
     Parameter("hub1_inertia_scale", "-", 2.0, 0.5, 6.0),
     Parameter("hub2_inertia_scale", "-", 2.0, 0.5, 6.0),
