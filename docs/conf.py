@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import os
+import pkgutil
 import re
 import types
 import typing
-import os
-import pkgutil
 from datetime import date
 from pathlib import Path
 
@@ -42,7 +42,15 @@ extensions = [
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "myst-nb"}
-exclude_patterns = ["_build", "_out", "**/_out", "Thumbs.db", ".DS_Store", "**.ipynb_checkpoints", "jupyter_execute"]
+exclude_patterns = [
+    "_build",
+    "_out",
+    "**/_out",
+    "Thumbs.db",
+    ".DS_Store",
+    "**.ipynb_checkpoints",
+    "jupyter_execute",
+]
 root_doc = "index"
 
 # -- cross-references: every Python reference must resolve (a renamed or removed name fails the
@@ -50,12 +58,21 @@ root_doc = "index"
 nitpicky = True
 nitpick_ignore_regex = [
     ("py:mod", r"(flexarm\.)?(.*\.)?_\w+"),  # private modules (flexarm._kernels has its own page)
-    ("py:.*", r"(numpy|np|scipy|control|matplotlib|plt|dask|distributed|numba|pathlib|typing|"
-     r"collections|concurrent|sqlite3|argparse|os|io|enum|dataclasses|collections\.abc)\..*"),
-    ("py:.*", r"(Path|Any|Callable|Sequence|Iterable|Iterator|Mapping|Protocol|NamedTuple|"
-     r"NDArray|ArrayLike|FloatArray|IntArray|Generator|Literal|Self|TextIO|BinaryIO)"),
-    ("py:class", r"(optional|default.*|array.*|ndarray|float|int|str|bool|dict|list|tuple|"
-     r"callable|sequence|object|None|.*\(.*|.*\).*)"),
+    (
+        "py:.*",
+        r"(numpy|np|scipy|control|matplotlib|plt|dask|distributed|numba|pathlib|typing|"
+        r"collections|concurrent|sqlite3|argparse|os|io|enum|dataclasses|collections\.abc)\..*",
+    ),
+    (
+        "py:.*",
+        r"(Path|Any|Callable|Sequence|Iterable|Iterator|Mapping|Protocol|NamedTuple|"
+        r"NDArray|ArrayLike|FloatArray|IntArray|Generator|Literal|Self|TextIO|BinaryIO)",
+    ),
+    (
+        "py:class",
+        r"(optional|default.*|array.*|ndarray|float|int|str|bool|dict|list|tuple|"
+        r"callable|sequence|object|None|.*\(.*|.*\).*)",
+    ),
 ]
 
 # -- the API reference: one page per public module, found by walking the package, so a module
@@ -243,7 +260,9 @@ def resolve_reexport(app, env, node, contnode):
         canon = _canonical(obj, cand)
         if canon and canon != cand and not _private(canon):
             domain = env.get_domain("py")
-            found = domain.resolve_xref(env, node["refdoc"], app.builder, node["reftype"], canon, node, contnode)
+            found = domain.resolve_xref(
+                env, node["refdoc"], app.builder, node["reftype"], canon, node, contnode
+            )
             if found is not None:
                 return found
         if _private(cand) or canon is None or _private(canon):
@@ -252,8 +271,10 @@ def resolve_reexport(app, env, node, contnode):
     for cand in candidates:
         owner, _, attr = cand.rpartition(".")
         cls = _locate(owner) if owner.startswith("flexarm") else None
-        if isinstance(cls, type) and attr in getattr(cls, "__annotations__", {}) or (
-            isinstance(cls, type) and re.search(rf"self\.{re.escape(attr)}\s*[:=]", _source(cls))
+        if (
+            isinstance(cls, type)
+            and attr in getattr(cls, "__annotations__", {})
+            or (isinstance(cls, type) and re.search(rf"self\.{re.escape(attr)}\s*[:=]", _source(cls)))
         ):
             return contnode
     # last resort, a bare name that one public module defines (a docstring moved with its code
@@ -263,11 +284,14 @@ def resolve_reexport(app, env, node, contnode):
         canon
         for m in public_modules()
         if (obj := vars(importlib.import_module(m)).get(name)) is not None
-        and (canon := _canonical(obj, f"{m}.{name}")) and not _private(canon)
+        and (canon := _canonical(obj, f"{m}.{name}"))
+        and not _private(canon)
     }
     if len(homes) == 1 and "." not in target:
         domain = env.get_domain("py")
-        return domain.resolve_xref(env, node["refdoc"], app.builder, node["reftype"], homes.pop(), node, contnode)
+        return domain.resolve_xref(
+            env, node["refdoc"], app.builder, node["reftype"], homes.pop(), node, contnode
+        )
     return None
 
 
