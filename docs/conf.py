@@ -52,6 +52,7 @@ exclude_patterns = [
     "jupyter_execute",
 ]
 root_doc = "index"
+highlight_language = "text"  # literal blocks in docstrings are equations, not Python
 
 # -- cross-references: every Python reference must resolve (a renamed or removed name fails the
 # build); names of other libraries are not looked up (no intersphinx: the build is offline)
@@ -176,7 +177,40 @@ def _escape_plain(text: str) -> str:
     return "".join(parts)
 
 
+_LIST_ITEM = re.compile(r"^\s*([*+-]|\d+[.)]|\(\w+\))\s")
+
+
+def mark_literal_blocks(lines: list[str]) -> None:
+    """An indented block after a blank line, below a plain paragraph: an equation, kept as typed.
+
+    The module docstrings set equations as indented blocks; reStructuredText would read them as
+    block quotes (lines joined) or definition lists. A " ::" after the paragraph makes them literal.
+    """
+    for k in range(1, len(lines) - 1):
+        if lines[k].strip() or not lines[k + 1].strip():
+            continue
+        j = k - 1
+        if not lines[j].strip():
+            continue
+        start = j
+        while start > 0 and lines[start - 1].strip():
+            start -= 1
+        para_indent = len(lines[start]) - len(lines[start].lstrip())
+        block_indent = len(lines[k + 1]) - len(lines[k + 1].lstrip())
+        last = lines[j].rstrip()
+        if (
+            block_indent > para_indent
+            and not last.endswith("::")
+            and not _LIST_ITEM.match(lines[start])
+            and not lines[start].lstrip().startswith((".. ", ">>>"))
+            and not re.fullmatch(r"\s*[-=~^]{3,}\s*", last)
+        ):
+            lines[j] = last + " ::"
+
+
 def escape_docstring(app, what, name, obj, options, lines: list[str]) -> None:
+    if what == "module":
+        mark_literal_blocks(lines)
     literal_indent = None  # inside a literal block (after "::") deeper than this indent
     for k, line in enumerate(lines):
         stripped = line.lstrip()
