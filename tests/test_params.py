@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import replace
 
 import pytest
@@ -107,7 +108,7 @@ def test_unknown_top_level_key(tmp_path):
 
 def test_bad_value_in_file_names_the_table(tmp_path):
     p = _write(tmp_path, GOOD_LINK + GOOD_LINK.replace("0.05", "-0.05") + GOOD_HUB + GOOD_HUB)
-    with pytest.raises(ConfigError, match=r"^links\[1\].mass = -0.05: must be > 0$"):
+    with pytest.raises(ConfigError, match=rf"^{re.escape(str(p))}: links\[1\].mass = -0.05: must be > 0$"):
         load_arm(p)
 
 

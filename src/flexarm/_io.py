@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import json
+import stat
 import tomllib
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
@@ -19,23 +21,124 @@ from .errors import ConfigError
 __all__ = ["atomic", "parse_toml", "read_text", "save_figure", "write_csv", "write_text", "writable_dir"]
 
 
-def read_text(path: str | Path) -> str:
-    """The text of a file, or a one-line ConfigError (missing, unreadable)."""
+#: the largest config file (arm, scenario, sweep, sidecar) a reader takes, bytes (10 MB); larger
+#: files are refused from their size, without being read
+MAX_CONFIG_BYTES = 10 * 2**20
+#: the largest data file (a rig record CSV) a reader takes, bytes (100 MB)
+MAX_DATA_BYTES = 100 * 2**20
+#: the deepest nesting of arrays and tables a config file may have (the paper's scenario has 3)
+MAX_DEPTH = 16
+
+
+def _size(n: float) -> str:
+    return f"{n / 2**20:.3g} MB" if n >= 2**20 else f"{int(n)} bytes"
+
+
+def read_text(path: str | Path, *, limit: int = MAX_CONFIG_BYTES) -> str:
+    """The UTF-8 text of a regular file of at most ``limit`` bytes, or a one-line ConfigError.
+
+    Refused without reading: a missing path, a directory, anything that is not
+    a regular file (a device such as ``/dev/zero``, a pipe), a file larger than
+    ``limit`` (bytes; default :data:`MAX_CONFIG_BYTES`, 10 MB). Refused after
+    reading: bytes that are not UTF-8 (the message gives the byte offset and
+    line). A UTF-8 byte-order mark is dropped.
+    """
     p = Path(path)
     try:
-        return p.read_text()
+        st = p.stat()
     except FileNotFoundError:
         raise ConfigError(f"{p}: no such file") from None
     except OSError as exc:
-        raise ConfigError(f"{p}: cannot read ({exc.strerror})") from None
+        raise ConfigError(f"{p}: cannot read ({exc.strerror or exc})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise ConfigError(f"{p}: is a directory; give a file")
+    if not stat.S_ISREG(st.st_mode):
+        raise ConfigError(f"{p}: not a regular file (a device, pipe or socket); give a file")
+    if st.st_size > limit:
+        raise ConfigError(f"{p}: {_size(st.st_size)}; the limit for this file is {_size(limit)}")
+    try:
+        with p.open("rb") as fh:
+            raw = fh.read(limit + 1)  # a file that grew since stat() is still bounded
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read ({exc.strerror or exc})") from None
+    if len(raw) > limit:
+        raise ConfigError(f"{p}: more than {_size(limit)}; the limit for this file is {_size(limit)}")
+    return decode_utf8(raw, str(p))
+
+
+def decode_utf8(raw: bytes, source: str) -> str:
+    """``raw`` decoded as UTF-8 (a leading byte-order mark dropped), or a one-line ConfigError
+    naming ``source``, the byte offset and the line of the first byte that is not UTF-8."""
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        bad = raw[exc.start : exc.start + 1].hex()
+        raise ConfigError(
+            f"{source}: not UTF-8 text: byte 0x{bad} at offset {exc.start} (line {line}); "
+            "save the file as UTF-8"
+        ) from None
+    return text.removeprefix("\ufeff")
+
+
+def _depth(obj: object) -> int:
+    """Nesting depth of tables and arrays (a scalar 0), without recursion."""
+    deepest, stack = 0, [(obj, 0)]
+    while stack:
+        o, d = stack.pop()
+        if isinstance(o, dict):
+            stack.extend((v, d + 1) for v in o.values())
+        elif isinstance(o, list):
+            stack.extend((v, d + 1) for v in o)
+        else:
+            deepest = max(deepest, d)
+            continue
+        deepest = max(deepest, d + 1)
+    return deepest
+
+
+def _check_depth(data: object, source: str) -> None:
+    if _depth(data) > MAX_DEPTH:
+        raise ConfigError(
+            f"{source}: arrays and tables nested more than {MAX_DEPTH} deep; the limit is {MAX_DEPTH}"
+        )
 
 
 def parse_toml(text: str, source: str) -> dict[str, Any]:
-    """TOML text parsed, or a one-line ConfigError with the line and column."""
+    """TOML text parsed, or a one-line ConfigError: invalid TOML (with the line and column),
+    nesting deeper than :data:`MAX_DEPTH`, an integer too long to read."""
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(
+            f"{source}: arrays and tables nested more than {MAX_DEPTH} deep; the limit is {MAX_DEPTH}"
+        ) from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise ConfigError(f"{source}: invalid TOML: {str(exc).splitlines()[0]}") from None
+    _check_depth(data, source)
+    return data
+
+
+def parse_json(text: str, source: str) -> Any:
+    """JSON text parsed (NaN and Infinity refused), or a one-line ConfigError as :func:`parse_toml`."""
+
+    def constant(name: str) -> Any:
+        raise ConfigError(f"{source}: invalid JSON: {name} is not a JSON number; give a finite number")
+
+    try:
+        data = json.loads(text, parse_constant=constant)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{source}: invalid JSON: {exc}") from None
+    except RecursionError:
+        raise ConfigError(
+            f"{source}: arrays and objects nested more than {MAX_DEPTH} deep; the limit is {MAX_DEPTH}"
+        ) from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise ConfigError(f"{source}: invalid JSON: {str(exc).splitlines()[0]}") from None
+    _check_depth(data, source)
+    return data
 
 
 def writable_dir(out: str | Path, flag: str = "--out") -> Path:

@@ -17,11 +17,26 @@ from __future__ import annotations
 import difflib
 from collections.abc import Iterable
 
-__all__ = ["ConfigError", "PerformanceWarning", "SimulationError", "unknown_choice"]
+__all__ = ["ConfigError", "PerformanceWarning", "SimulationError", "shown", "unknown_choice"]
+
+#: the longest message a ConfigError carries, characters (a longer one is cut in the middle)
+MAX_MESSAGE = 1000
 
 
 class ConfigError(ValueError):
-    """A parameter, option or configuration value is invalid."""
+    """A parameter, option or configuration value is invalid.
+
+    The message is kept to one line: line breaks in it (from a key or a file
+    name that holds one) are written as ``\\n``, and a message longer than
+    :data:`MAX_MESSAGE` characters is cut in the middle.
+    """
+
+    def __init__(self, message: object = "") -> None:
+        text = str(message).replace("\r", "\\r").replace("\n", "\\n")
+        if len(text) > MAX_MESSAGE:
+            half = MAX_MESSAGE // 2 - 3
+            text = text[:half] + " ... " + text[-half:]
+        super().__init__(text)
 
 
 class SimulationError(RuntimeError):
@@ -32,12 +47,18 @@ class PerformanceWarning(UserWarning):
     """Right results, but set up to run slower than it could (the message says how to fix it)."""
 
 
+def shown(value: object, limit: int = 60) -> str:
+    """``repr(value)``, cut to about ``limit`` characters for an error message."""
+    r = repr(value)
+    return r if len(r) <= limit else r[:limit] + " ..."
+
+
 def unknown_choice(what: str, value: object, valid: Iterable[str]) -> ConfigError:
     """Build the error for an unknown name, listing the valid ones.
 
     The nearest valid name, if any is close, is suggested first.
     """
     valid = sorted(valid)
-    close = difflib.get_close_matches(str(value), valid, n=1)
+    close = difflib.get_close_matches(str(value)[:100], valid, n=1)
     hint = f" (did you mean {close[0]!r}?)" if close else ""
-    return ConfigError(f"unknown {what} {value!r}{hint}; valid: {', '.join(valid)}")
+    return ConfigError(f"unknown {what} {shown(value)}{hint}; valid: {', '.join(valid)}")

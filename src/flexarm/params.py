@@ -36,24 +36,63 @@ from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from .errors import ConfigError, unknown_choice
+from .errors import ConfigError, shown, unknown_choice
 
-__all__ = ["Arm", "Hub", "Link", "Payload", "arm_from_dict", "load_arm"]
+__all__ = ["LIMITS", "MAX_LINKS", "Arm", "Hub", "Link", "Payload", "arm_from_dict", "load_arm"]
+
+
+#: The range each quantity of an arm must lie in, SI units: (smallest nonzero, largest, unit).
+#: Wide enough for any arm from a micro-gripper to a crane; narrow enough that the model's
+#: arithmetic (frequencies from EI / (rho l^4), mass matrices from m l^2, ...) stays finite.
+LIMITS: dict[str, tuple[float, float, str]] = {
+    "length": (1e-4, 1e3, "m"),
+    "mass": (1e-9, 1e6, "kg"),
+    "flexural_rigidity": (1e-9, 1e12, "N m^2"),
+    "youngs_modulus": (1.0, 1e13, "Pa"),
+    "width": (1e-7, 10.0, "m"),
+    "thickness": (1e-7, 10.0, "m"),
+    "damping_ratio": (0.0, 10.0, "-"),
+    "inertia": (1e-15, 1e6, "kg m^2"),
+}
+#: the most links an arm may have
+MAX_LINKS = 16
+#: the longest arm name, characters
+MAX_NAME = 200
 
 
 def _check_real(
-    where: str, name: str, value: object, *, positive: bool = False, nonneg: bool = False
+    where: str,
+    name: str,
+    value: object,
+    *,
+    positive: bool = False,
+    nonneg: bool = False,
+    limits: str | None = None,
 ) -> float:
-    """Return ``value`` as a float, or raise a one-line ConfigError."""
+    """Return ``value`` as a float, or raise a one-line ConfigError.
+
+    ``limits`` names a row of :data:`LIMITS`: a positive value must lie in
+    it, a non-negative one must be 0 or lie in it.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{where}.{name} = {value!r}: must be a real number")
-    x = float(value)
+        raise ConfigError(f"{where}.{name} = {shown(value)}: must be a real number")
+    try:
+        x = float(value)
+    except OverflowError:  # an int too large for a float
+        x = math.inf
     if not math.isfinite(x):
-        raise ConfigError(f"{where}.{name} = {value!r}: must be finite")
+        raise ConfigError(f"{where}.{name} = {shown(value)}: must be finite")
     if positive and not x > 0:
-        raise ConfigError(f"{where}.{name} = {value!r}: must be > 0")
+        raise ConfigError(f"{where}.{name} = {shown(value)}: must be > 0")
     if nonneg and not x >= 0:
-        raise ConfigError(f"{where}.{name} = {value!r}: must be >= 0")
+        raise ConfigError(f"{where}.{name} = {shown(value)}: must be >= 0")
+    if limits is not None:
+        lo, hi, unit = LIMITS[limits]
+        if not (lo <= x <= hi or (nonneg and x == 0.0)):
+            zero = "0 or " if nonneg and lo > 0 else ""
+            raise ConfigError(
+                f"{where}.{name} = {shown(value)}: must be {zero}between {lo:g} and {hi:g} {unit}"
+            )
     return x
 
 
@@ -96,17 +135,17 @@ class Link:
 
     def __post_init__(self) -> None:
         w = "link"
-        _check_real(w, "length", self.length, positive=True)
-        _check_real(w, "mass", self.mass, positive=True)
+        _check_real(w, "length", self.length, positive=True, limits="length")
+        _check_real(w, "mass", self.mass, positive=True, limits="mass")
         for name in ("flexural_rigidity", "youngs_modulus", "width", "thickness"):
             v = getattr(self, name)
             if v is not None:
-                _check_real(w, name, v, positive=True)
+                _check_real(w, name, v, positive=True, limits=name)
         if isinstance(self.modes, bool) or not isinstance(self.modes, int) or self.modes < 0:
-            raise ConfigError(f"link.modes = {self.modes!r}: must be an integer >= 0")
+            raise ConfigError(f"link.modes = {shown(self.modes)}: must be an integer >= 0")
         if self.modes > 12:
             raise ConfigError(f"link.modes = {self.modes!r}: at most 12 modes per link are supported")
-        _check_real(w, "damping_ratio", self.damping_ratio, nonneg=True)
+        _check_real(w, "damping_ratio", self.damping_ratio, nonneg=True, limits="damping_ratio")
         if self.flexural_rigidity is None:
             missing = [n for n in ("youngs_modulus", "width", "thickness") if getattr(self, n) is None]
             if missing:
@@ -117,6 +156,12 @@ class Link:
         elif self.youngs_modulus is not None or self.width is not None:
             raise ConfigError(
                 "link: give either flexural_rigidity or youngs_modulus with width and thickness, not both"
+            )
+        lo, hi, unit = LIMITS["flexural_rigidity"]
+        if not lo <= self.EI <= hi:
+            raise ConfigError(
+                f"link: EI = youngs_modulus width thickness^3 / 12 = {self.EI:g} {unit}: "
+                f"must be between {lo:g} and {hi:g} {unit}"
             )
 
     @property
@@ -153,7 +198,7 @@ class Hub:
         Reflected rotor inertia Kg^2 Jm that turns with the joint's *relative*
         angle theta_i (the rotor spins relative to its housing through the
         gear), kg m^2; kinetic energy (1/2) J_r theta_i'^2. Default 0 (then,
-        as in DESIGN section 2, the rotor is counted in ``inertia``). The
+        as in docs/design.md, section 2, the rotor is counted in ``inertia``). The
         gyroscopic cross term Kg Jm w_housing theta_i' (a fraction 1/Kg of
         this) is neglected; with the joint locked the rotor adds only Jm, so
         it is not part of the previous link's tip load.
@@ -165,10 +210,10 @@ class Hub:
     rotor_inertia: float = 0.0
 
     def __post_init__(self) -> None:
-        _check_real("hub", "inertia", self.inertia, nonneg=True)
-        _check_real("hub", "mass", self.mass, nonneg=True)
-        _check_real("hub", "housing_inertia", self.housing_inertia, nonneg=True)
-        _check_real("hub", "rotor_inertia", self.rotor_inertia, nonneg=True)
+        _check_real("hub", "inertia", self.inertia, nonneg=True, limits="inertia")
+        _check_real("hub", "mass", self.mass, nonneg=True, limits="mass")
+        _check_real("hub", "housing_inertia", self.housing_inertia, nonneg=True, limits="inertia")
+        _check_real("hub", "rotor_inertia", self.rotor_inertia, nonneg=True, limits="inertia")
 
 
 @dataclass(frozen=True)
@@ -188,8 +233,8 @@ class Payload:
     inertia: float = 0.0
 
     def __post_init__(self) -> None:
-        _check_real("payload", "mass", self.mass, nonneg=True)
-        _check_real("payload", "inertia", self.inertia, nonneg=True)
+        _check_real("payload", "mass", self.mass, nonneg=True, limits="mass")
+        _check_real("payload", "inertia", self.inertia, nonneg=True, limits="inertia")
 
 
 @dataclass(frozen=True)
@@ -218,23 +263,29 @@ class Arm:
         object.__setattr__(self, "hubs", tuple(self.hubs))
         if len(self.links) < 1:
             raise ConfigError("arm.links: at least one link is needed, got 0")
+        if len(self.links) > MAX_LINKS:
+            raise ConfigError(f"arm.links: {len(self.links)} links; at most {MAX_LINKS} are supported")
         if len(self.hubs) != len(self.links):
             raise ConfigError(
                 f"arm.hubs: {len(self.hubs)} hubs for {len(self.links)} links; give exactly one hub per link"
             )
         for i, ln in enumerate(self.links):
             if not isinstance(ln, Link):
-                raise ConfigError(f"arm.links[{i}] = {ln!r}: must be a Link")
+                raise ConfigError(f"arm.links[{i}] = {shown(ln)}: must be a Link")
         for i, h in enumerate(self.hubs):
             if not isinstance(h, Hub):
-                raise ConfigError(f"arm.hubs[{i}] = {h!r}: must be a Hub")
+                raise ConfigError(f"arm.hubs[{i}] = {shown(h)}: must be a Hub")
         if self.hubs[0].housing_inertia != 0.0:
             raise ConfigError(
                 f"hubs[0].housing_inertia = {self.hubs[0].housing_inertia!r}: must be 0 "
                 "(hub 0's housing is the fixed base)"
             )
         if not isinstance(self.payload, Payload):
-            raise ConfigError(f"arm.payload = {self.payload!r}: must be a Payload")
+            raise ConfigError(f"arm.payload = {shown(self.payload)}: must be a Payload")
+        if not isinstance(self.name, str) or len(self.name) > MAX_NAME:
+            raise ConfigError(
+                f"arm.name = {shown(self.name)}: must be a string of at most {MAX_NAME} characters"
+            )
 
     @property
     def n_links(self) -> int:
@@ -258,8 +309,8 @@ class Arm:
     def tip_loads(self) -> list[tuple[float, float]]:
         """Mass (kg) and inertia about the next joint (kg m^2) each link carries at its tip.
 
-        Everything outboard of link ``i``, taken rigid and straight (DESIGN
-        section 2): for link i, M_L = sum of the outboard hub, link and payload
+        Everything outboard of link ``i``, taken rigid and straight
+        (docs/design.md, section 2): for link i, M_L = sum of the outboard hub, link and payload
         masses; J_L = the outboard hub and housing inertias, the outboard beams
         (m l^2/3 about their root plus parallel-axis terms), the outboard hub
         masses and the payload, all about link i's tip.
@@ -370,7 +421,7 @@ def _fields_of(cls: type) -> list[str]:
 
 def _build(cls: type, where: str, data: object) -> Any:
     if not isinstance(data, Mapping):
-        raise ConfigError(f"{where}: must be a table of keys, got {data!r}")
+        raise ConfigError(f"{where}: must be a table of keys, got {shown(data)}")
     valid = _fields_of(cls)
     for key in data:
         if key not in valid:
@@ -393,23 +444,35 @@ def _build(cls: type, where: str, data: object) -> Any:
 def arm_from_dict(data: Mapping[str, Any], *, source: str = "arm") -> Arm:
     """Build an :class:`Arm` from plain data laid out as the TOML file.
 
-    Unknown keys are refused with the list of valid ones.
+    Unknown keys are refused with the list of valid ones; every error names
+    ``source`` (the file), the table and key, the value and what is allowed.
     """
+    try:
+        return _arm_from_dict(data)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+
+
+def _arm_from_dict(data: Mapping[str, Any]) -> Arm:
     valid = ["name", "links", "hubs", "payload"]
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"must be a table of keys, got {shown(data)}")
     for key in data:
         if key not in valid:
-            raise unknown_choice(f"top-level key in {source}:", key, valid)
+            raise unknown_choice("top-level key", key, valid)
     for key in ("links", "hubs"):
         if key not in data:
-            raise ConfigError(f"{source}: missing [[{key}]] tables")
-        if not isinstance(data[key], list):
-            raise ConfigError(f"{source}: {key} must be an array of tables ([[{key}]])")
+            raise ConfigError(f"missing [[{key}]] tables")
+        if not isinstance(data[key], (list, tuple)):
+            raise ConfigError(f"{key} = {shown(data[key])}: must be an array of tables ([[{key}]])")
+        if len(data[key]) > MAX_LINKS:
+            raise ConfigError(f"{len(data[key])} [[{key}]] tables; at most {MAX_LINKS} are supported")
     links = tuple(_build(Link, f"links[{i}]", d) for i, d in enumerate(data["links"]))
     hubs = tuple(_build(Hub, f"hubs[{i}]", d) for i, d in enumerate(data["hubs"]))
     payload = _build(Payload, "payload", data.get("payload", {}))
     name = data.get("name", "arm")
-    if not isinstance(name, str):
-        raise ConfigError(f"name = {name!r}: must be a string")
+    if not isinstance(name, str) or len(name) > MAX_NAME:
+        raise ConfigError(f"name = {shown(name)}: must be a string of at most {MAX_NAME} characters")
     return Arm(links=links, hubs=hubs, payload=payload, name=name)
 
 

@@ -14,7 +14,7 @@ current); ``im{i}_A`` (measured current).
 
 from __future__ import annotations
 
-import json
+import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -24,9 +24,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .control import LinearController, state_feedback
-from .errors import ConfigError
+from .errors import ConfigError, shown
 
-__all__ = ["RigRecord", "load_record", "PACKAGED_RECORD"]
+__all__ = ["MIN_ROWS", "PACKAGED_RECORD", "RigRecord", "load_record"]
 
 FloatArray = NDArray[np.float64]
 PACKAGED_RECORD = "quanser-2dsfl-lqr-square-20s.csv"
@@ -93,59 +93,61 @@ class RigRecord:
         return slice(int(round(start * self.sample_rate)), int(round(stop * self.sample_rate)))
 
 
+#: the fewest data rows a record may have
+MIN_ROWS = 10
+#: the highest sample rate a sidecar may give, Hz
+MAX_SAMPLE_RATE_HZ = 1e6
+#: the largest magnitude of a recorded angle (deg) or current (A): beyond it a value is no measurement
+MAX_VALUE = 1e4
+#: how far a time step may be from 1 / sample_rate_hz: this fraction of it, plus 1 us (the CSV's rounding)
+_DT_RTOL, _DT_ATOL = 1e-3, 1e-6
+
+
 def load_record(path: str | Path | None = None) -> RigRecord:
     """Load a rig record (CSV + JSON sidecar of the same name); default: the packaged Quanser run.
+
+    Everything is checked before a record is made: the CSV (UTF-8, at most
+    :data:`flexarm._io.MAX_DATA_BYTES`; the columns of the module docstring;
+    at least :data:`MIN_ROWS` rows, each a full row of finite numbers; the
+    time increasing in uniform steps of 1 / ``sample_rate_hz``), and the
+    sidecar (a JSON object; ``sample_rate_hz`` a number in (0,
+    :data:`MAX_SAMPLE_RATE_HZ`] Hz; ``controller.K1`` and ``K2`` 4 finite
+    gains each; the optional ``controller.current_limit_A`` (A),
+    ``controller.velocity_filter.cutoff_hz`` (Hz) and ``damping``,
+    ``rig_parameters_recorded_with_the_run.Ktg_N_m_per_A`` (N m/A) and
+    ``encoder_rad_per_count_at_load`` (rad) of the right types and signs).
 
     Raises
     ------
     ConfigError
-        A missing file or column, or a sidecar that disagrees with the CSV.
+        One line naming the file, the line or key, the value and what is
+        allowed.
     """
+    from ._io import MAX_DATA_BYTES, parse_json, read_text
+
     if path is None:
-        csv = resources.files("flexarm") / "data" / PACKAGED_RECORD
-        text = csv.read_text()
-        side = json.loads(
-            (resources.files("flexarm") / "data" / PACKAGED_RECORD.replace(".csv", ".json")).read_text()
-        )
+        data_dir = resources.files("flexarm") / "data"
+        text = (data_dir / PACKAGED_RECORD).read_text(encoding="utf-8")
         source = f"flexarm/data/{PACKAGED_RECORD}"
+        sidecar_name = source.replace(".csv", ".json")
+        side = parse_json(
+            (data_dir / PACKAGED_RECORD.replace(".csv", ".json")).read_text(encoding="utf-8"), sidecar_name
+        )
     else:
         p = Path(path)
-        if not p.exists():
-            raise ConfigError(f"{p}: no such file")
+        text = read_text(p, limit=MAX_DATA_BYTES)
         sidecar = p.with_suffix(".json")
+        if sidecar == p:
+            raise ConfigError(f"{p}: give the record's .csv file (its .json sidecar is found beside it)")
         if not sidecar.exists():
             raise ConfigError(f"{p}: its sidecar {sidecar.name} is missing (sample rate and controller)")
-        text = p.read_text()
-        try:
-            side = json.loads(sidecar.read_text())
-        except json.JSONDecodeError as exc:
-            raise ConfigError(f"{sidecar}: invalid JSON: {exc}") from None
+        sidecar_name = str(sidecar)
+        side = parse_json(read_text(sidecar), sidecar_name)
         source = str(p)
-    header = text.splitlines()[0].strip().split(",") if text else []
-    missing = [c for c in _COLUMNS if c not in header]
-    if missing:
-        raise ConfigError(f"{source}: missing column(s) {', '.join(missing)}; expected {', '.join(_COLUMNS)}")
-    try:
-        data = np.loadtxt(text.splitlines()[1:], delimiter=",", ndmin=2)
-    except ValueError as exc:
-        raise ConfigError(f"{source}: unreadable numbers ({exc})") from None
-    col = {name: data[:, header.index(name)] for name in _COLUMNS}
-    for key in ("sample_rate_hz", "controller"):
-        if key not in side:
-            raise ConfigError(f"{source}: sidecar has no {key!r}")
-    fs = float(side["sample_rate_hz"])
+    fs = _check_sidecar(side, sidecar_name)
+    col = _read_columns(text, source)
     t = col["time_s"]
-    if t.size < 2:
-        raise ConfigError(f"{source}: {t.size} samples; a record needs at least 2")
-    dt = np.diff(t)
-    if not np.allclose(dt, 1.0 / fs, rtol=1e-3, atol=1e-6):
-        raise ConfigError(
-            f"{source}: the sidecar's sample_rate_hz = {fs} disagrees with the CSV's time "
-            f"steps ({float(np.median(dt)):.6g} s, i.e. {1 / float(np.median(dt)):.6g} Hz)"
-        )
-    for key in ("K1", "K2"):
-        if len(side["controller"].get(key, [])) != 4:
-            raise ConfigError(f"{source}: sidecar controller.{key} must hold 4 gains")
+    _check_time(t, fs, source, sidecar_name)
 
     def pair(a: str, b: str, scale: float = 1.0) -> FloatArray:
         return np.column_stack([col[a], col[b]]) * scale
@@ -161,4 +163,172 @@ def load_record(path: str | Path | None = None) -> RigRecord:
         sample_rate=fs,
         meta=side,
         source=source,
+    )
+
+
+def _real(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check_sidecar(side: Any, source: str) -> float:
+    """The sample rate (Hz) of a sidecar checked all the way down, or a one-line ConfigError."""
+
+    def need(ok: bool, key: str, value: Any, allowed: str) -> None:
+        if not ok:
+            raise ConfigError(f"{source}: {key} = {shown(value)}: must be {allowed}")
+
+    need(isinstance(side, dict), "the file", side, "a JSON object")
+    for key in ("sample_rate_hz", "controller"):
+        if key not in side:
+            raise ConfigError(f"{source}: sidecar has no {key!r}")
+    fs = side["sample_rate_hz"]
+    need(
+        _real(fs) and 0 < fs <= MAX_SAMPLE_RATE_HZ,
+        "sample_rate_hz",
+        fs,
+        f"a number > 0 and <= {MAX_SAMPLE_RATE_HZ:g} (Hz)",
+    )
+    c = side["controller"]
+    need(isinstance(c, dict), "controller", c, "a JSON object with K1 and K2")
+    for key in ("K1", "K2"):
+        g = c.get(key)
+        need(
+            isinstance(g, list) and len(g) == 4 and all(_real(x) for x in g),
+            f"controller.{key}",
+            g,
+            "4 finite gains [A/rad, A/rad, A s/rad, A s/rad]",
+        )
+    if "current_limit_A" in c:
+        v = c["current_limit_A"]
+        need(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0,
+            "controller.current_limit_A",
+            v,
+            "a number > 0 (A)",
+        )
+    if "velocity_filter" in c:
+        vf = c["velocity_filter"]
+        need(isinstance(vf, dict), "controller.velocity_filter", vf, "a JSON object")
+        for key, unit in (("cutoff_hz", "Hz"), ("damping", "-")):
+            if key in vf:
+                need(
+                    _real(vf[key]) and vf[key] > 0,
+                    f"controller.velocity_filter.{key}",
+                    vf[key],
+                    f"a finite number > 0 ({unit})",
+                )
+        if "cutoff_hz" in vf and not vf["cutoff_hz"] < fs / 2:
+            need(
+                False,
+                "controller.velocity_filter.cutoff_hz",
+                vf["cutoff_hz"],
+                f"below half the sample rate ({fs / 2:g} Hz)",
+            )
+    if "rig_parameters_recorded_with_the_run" in side:
+        rp = side["rig_parameters_recorded_with_the_run"]
+        where = "rig_parameters_recorded_with_the_run"
+        need(isinstance(rp, dict), where, rp, "a JSON object")
+        for key, positive, unit in (
+            ("Ktg_N_m_per_A", True, "N m/A"),
+            ("encoder_rad_per_count_at_load", False, "rad"),
+        ):
+            if key in rp:
+                v = rp[key]
+                ok = (
+                    isinstance(v, list)
+                    and len(v) == 2
+                    and all(_real(x) and (x > 0 if positive else x >= 0) for x in v)
+                )
+                need(
+                    ok,
+                    f"{where}.{key}",
+                    v,
+                    f"2 finite numbers {'> 0' if positive else '>= 0'} ({unit}), one per joint",
+                )
+    return float(fs)
+
+
+def _read_columns(text: str, source: str) -> dict[str, FloatArray]:
+    """The record's columns by name: every row full, every value a finite number of a sane size."""
+    lines = text.splitlines()
+    header = [h.strip() for h in lines[0].split(",")] if lines else []
+    missing = [c for c in _COLUMNS if c not in header]
+    if missing:
+        raise ConfigError(f"{source}: missing column(s) {', '.join(missing)}; expected {', '.join(_COLUMNS)}")
+    twice = sorted({c for c in _COLUMNS if header.count(c) > 1})
+    if twice:
+        raise ConfigError(f"{source}: column(s) {', '.join(twice)} given more than once in the header")
+    body = lines[1:]
+    while body and not body[-1].strip():
+        body.pop()
+    if len(body) < MIN_ROWS:
+        raise ConfigError(f"{source}: {len(body)} data rows; a record needs at least {MIN_ROWS}")
+    use = [header.index(c) for c in _COLUMNS]
+    try:
+        data = np.loadtxt(body, delimiter=",", ndmin=2, usecols=use, dtype=np.float64)
+        ok = data.shape == (len(body), len(_COLUMNS))
+    except ValueError:
+        ok = False
+    if not ok:
+        _first_bad_row(body, header, use, source)
+        raise ConfigError(f"{source}: unreadable numbers")  # pragma: no cover (the scan names the row)
+    bad = ~np.isfinite(data)
+    if bad.any():
+        r, j = np.argwhere(bad)[0]
+        rows = int(bad.any(axis=1).sum())
+        raise ConfigError(
+            f"{source}: line {r + 2}: {_COLUMNS[j]} = {data[r, j]!r}: must be a finite number "
+            f"({rows} row(s) hold NaN or inf)"
+        )
+    big = np.abs(data[:, 1:]) > MAX_VALUE
+    if big.any():
+        r, j = np.argwhere(big)[0]
+        raise ConfigError(
+            f"{source}: line {r + 2}: {_COLUMNS[j + 1]} = {data[r, j + 1]!r}: a recorded angle (deg) or "
+            f"current (A) must be at most {MAX_VALUE:g} in size"
+        )
+    return {name: np.ascontiguousarray(data[:, k]) for k, name in enumerate(_COLUMNS)}
+
+
+def _first_bad_row(body: list[str], header: list[str], use: list[int], source: str) -> None:
+    """Raise a one-line ConfigError for the first row of ``body`` that is not a full row of numbers."""
+    for r, line in enumerate(body):
+        cells = line.split(",")
+        if len(cells) != len(header):
+            raise ConfigError(
+                f"{source}: line {r + 2}: {len(cells)} cells; the header has {len(header)} columns"
+            )
+        for j in use:
+            try:
+                float(cells[j])
+            except ValueError:
+                raise ConfigError(
+                    f"{source}: line {r + 2}: {header[j]} = {shown(cells[j].strip())}: not a number"
+                ) from None
+
+
+def _check_time(t: FloatArray, fs: float, source: str, sidecar: str) -> None:
+    """The time column increases in steps of 1 / ``fs`` (within 0.1 % + 1 us), or a one-line ConfigError."""
+    dt = np.diff(t)
+    back = np.flatnonzero(dt <= 0)
+    if back.size:
+        k = int(back[0])
+        raise ConfigError(
+            f"{source}: line {k + 3}: time_s = {t[k + 1]!r} is not after the previous {t[k]!r}; "
+            "time must increase"
+        )
+    Ts = 1.0 / fs
+    off = np.abs(dt - Ts) > _DT_RTOL * Ts + _DT_ATOL
+    if not off.any():
+        return
+    med = float(np.median(dt))
+    if abs(med - Ts) > _DT_RTOL * Ts + _DT_ATOL:
+        raise ConfigError(
+            f"{source}: the sidecar's sample_rate_hz = {fs} disagrees with the CSV's time "
+            f"steps ({med:.6g} s, i.e. {1 / med:.6g} Hz)"
+        )
+    k = int(np.flatnonzero(off)[0])
+    raise ConfigError(
+        f"{source}: line {k + 3}: time step {dt[k]:.6g} s from the previous row; the samples must be "
+        f"uniform, 1 / sample_rate_hz = {Ts:.6g} s ({sidecar}) within 0.1 %"
     )
