@@ -50,6 +50,8 @@ def read_text(path: str | Path, *, limit: int = MAX_CONFIG_BYTES) -> str:
         raise ConfigError(f"{p}: no such file") from None
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read ({exc.strerror or exc})") from None
+    except ValueError as exc:  # a NUL character in the name
+        raise ConfigError(f"{p}: not a usable file name ({exc})") from None
     if stat.S_ISDIR(st.st_mode):
         raise ConfigError(f"{p}: is a directory; give a file")
     if not stat.S_ISREG(st.st_mode):

@@ -277,15 +277,15 @@ def _read_columns(text: str, source: str) -> dict[str, FloatArray]:
         r, j = np.argwhere(bad)[0]
         rows = int(bad.any(axis=1).sum())
         raise ConfigError(
-            f"{source}: line {r + 2}: {_COLUMNS[j]} = {data[r, j]!r}: must be a finite number "
+            f"{source}: line {r + 2}: {_COLUMNS[j]} = {float(data[r, j])!r}: must be a finite number "
             f"({rows} row(s) hold NaN or inf)"
         )
     big = np.abs(data[:, 1:]) > MAX_VALUE
     if big.any():
         r, j = np.argwhere(big)[0]
         raise ConfigError(
-            f"{source}: line {r + 2}: {_COLUMNS[j + 1]} = {data[r, j + 1]!r}: a recorded angle (deg) or "
-            f"current (A) must be at most {MAX_VALUE:g} in size"
+            f"{source}: line {r + 2}: {_COLUMNS[j + 1]} = {float(data[r, j + 1])!r}: a recorded angle "
+            f"(deg) or current (A) must be at most {MAX_VALUE:g} in size"
         )
     return {name: np.ascontiguousarray(data[:, k]) for k, name in enumerate(_COLUMNS)}
 
@@ -314,8 +314,8 @@ def _check_time(t: FloatArray, fs: float, source: str, sidecar: str) -> None:
     if back.size:
         k = int(back[0])
         raise ConfigError(
-            f"{source}: line {k + 3}: time_s = {t[k + 1]!r} is not after the previous {t[k]!r}; "
-            "time must increase"
+            f"{source}: line {k + 3}: time_s = {float(t[k + 1])!r} is not after the previous "
+            f"{float(t[k])!r}; time must increase"
         )
     Ts = 1.0 / fs
     off = np.abs(dt - Ts) > _DT_RTOL * Ts + _DT_ATOL

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from importlib import resources
@@ -30,7 +31,7 @@ from numpy.typing import NDArray
 
 from ._io import parse_toml, read_text
 from .control import LinearController, lqr, paper_sfc_gains, state_feedback
-from .errors import ConfigError, unknown_choice
+from .errors import ConfigError, shown, unknown_choice
 from .hardware import Drive, Sensors, quanser_drives, quanser_sensors
 from .model import ArmModel
 from .observers import REGISTRY, CompositeController, build_observer
@@ -38,7 +39,18 @@ from .params import Arm, load_arm
 from .presets import PRESETS, preset, preset_drives
 from .signals import Sinusoid
 
-__all__ = ["SCHEMA", "SCENARIOS", "Scenario", "StudySetup", "load_scenario"]
+__all__ = [
+    "MAX_MEMORY_BYTES",
+    "MAX_RK4_STEPS",
+    "SCENARIOS",
+    "SCHEMA",
+    "Scenario",
+    "StudySetup",
+    "WorkEstimate",
+    "check_work",
+    "estimate_work",
+    "load_scenario",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -51,8 +63,26 @@ def _column(label: str, spec: dict[str, Any]) -> Any:
     return spec.get("column", f"SFC+{label}")
 
 
+#: the most joints a per-joint list, or rows a gain matrix, may have (an arm has at most 16 links)
+MAX_JOINTS = 16
+#: the most observer tables a scenario may have
+MAX_OBSERVERS = 32
+#: an observer column's name: a letter or digit, then letters, digits and . _ + -, 64 characters at most
+#: (the name becomes file names: COLUMN.csv, COLUMN.npz, ...)
+COLUMN_RULE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,63}")
+_COLUMN_WORDS = "1 to 64 characters: letters, digits and . _ + -, starting with a letter or digit"
+
+
 def _num(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _float(v: Any) -> float:
+    """A number as a float; an int too large for one is inf."""
+    try:
+        return float(v)
+    except OverflowError:
+        return math.inf if v > 0 else -math.inf
 
 
 def _pos_int(v: Any) -> bool:
@@ -62,7 +92,7 @@ def _pos_int(v: Any) -> bool:
 def _per_joint(pred: Callable[[float], bool]) -> Callable[[Any], bool]:
     def check(v: Any) -> bool:
         vals = v if isinstance(v, list) else [v]
-        return len(vals) > 0 and all(_num(x) and pred(float(x)) for x in vals)
+        return 0 < len(vals) <= MAX_JOINTS and all(_num(x) and pred(_float(x)) for x in vals)
 
     return check
 
@@ -73,8 +103,33 @@ _positive_finite = _per_joint(lambda x: x > 0 and math.isfinite(x))
 _nonneg = _per_joint(lambda x: x >= 0 and math.isfinite(x))
 
 
+def _within(lo: float, hi: float, *, open_lo: bool = False) -> Callable[[Any], bool]:
+    """Numbers (one, or one per joint) in [lo, hi] (or (lo, hi] with ``open_lo``)."""
+    return _per_joint(lambda x: (lo < x if open_lo else lo <= x) and x <= hi)
+
+
+def _number_within(lo: float, hi: float) -> Callable[[Any], bool]:
+    """One number in (lo, hi]."""
+    return lambda v: _num(v) and lo < _float(v) <= hi
+
+
 def _is_str(v: Any) -> bool:
     return isinstance(v, str)
+
+
+def _preset_name(v: Any) -> bool:
+    return isinstance(v, str) and v in PRESETS
+
+
+def _gain_rows(v: Any) -> bool:
+    """Rows of finite gains: 1 to MAX_JOINTS rows, all of one length (4 per link, or 4N)."""
+    if not isinstance(v, list) or not 0 < len(v) <= MAX_JOINTS:
+        return False
+    if not all(isinstance(r, list) for r in v) or len({len(r) for r in v}) != 1:
+        return False
+    if not 0 < len(v[0]) <= 4 * MAX_JOINTS:  # the shape against the plant: build() (state_feedback)
+        return False
+    return all(_num(x) and math.isfinite(_float(x)) for r in v for x in r)
 
 
 #: Every key of a scenario file: section -> key -> (check, allowed values in words, meaning with units).
@@ -84,7 +139,11 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
         "version": (_pos_int, "an integer >= 1", "version of the scenario's numbers (bump on any change)"),
         "description": (lambda v: isinstance(v, str), "a string", "what the scenario is"),
         "periods": (_pos_int, "an integer >= 1", "duration in whole periods of the reference"),
-        "sample_rate_hz": (_positive_finite, "a number > 0", "controller sample rate, Hz"),
+        "sample_rate_hz": (
+            _number_within(0.0, 1e7),
+            "a number > 0 and <= 1e7",
+            "controller sample rate, Hz",
+        ),
         "seed": (
             lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
             "an integer >= 0",
@@ -92,19 +151,27 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
         ),
     },
     "plant": {
-        "preset": (lambda v: v in PRESETS, f"one of {', '.join(sorted(PRESETS))}", "the truth arm"),
+        "preset": (_preset_name, f"one of {', '.join(sorted(PRESETS))}", "the truth arm"),
         "arm": (
             _is_str,
             "a path, relative to the scenario file",
             "the truth arm as an arm TOML file, instead of preset",
         ),
         "modes": (
-            lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
-            "an integer >= 0",
+            lambda v: isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 12,
+            "an integer from 0 to 12",
             "assumed modes per link of the truth plant",
         ),
-        "payload_mass_factor": (_positive_finite, "a number > 0", "truth payload mass / nominal (-)"),
-        "payload_inertia_factor": (_positive_finite, "a number > 0", "truth payload inertia / nominal (-)"),
+        "payload_mass_factor": (
+            _within(1e-3, 1e3),
+            "a number from 0.001 to 1000",
+            "truth payload mass / nominal (-)",
+        ),
+        "payload_inertia_factor": (
+            _within(1e-3, 1e3),
+            "a number from 0.001 to 1000",
+            "truth payload inertia / nominal (-)",
+        ),
         "current_limit_a": (
             _positive,
             "a number > 0 (inf: no saturation), or one per joint",
@@ -113,7 +180,7 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
     },
     "design": {
         "preset": (
-            lambda v: v in PRESETS,
+            _preset_name,
             f"one of {', '.join(sorted(PRESETS))}",
             "the nominal model the controllers know",
         ),
@@ -123,7 +190,7 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
             "the nominal arm as an arm TOML file, instead of preset",
         ),
         "modes": (
-            lambda v: v == 1,
+            lambda v: isinstance(v, int) and not isinstance(v, bool) and v == 1,
             "1",
             "modes per link of the design model (the measured state is its state)",
         ),
@@ -138,16 +205,28 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
         "coulomb_friction": (_nonneg, "numbers >= 0, one per joint", "hub Coulomb friction, N m"),
     },
     "reference": {
-        "amplitude_deg": (_finite, "a number or one per joint", "hub-angle reference amplitude, deg"),
+        "amplitude_deg": (
+            _within(-1e4, 1e4),
+            "a number from -1e4 to 1e4 or one per joint",
+            "hub-angle reference amplitude, deg",
+        ),
         "frequency_hz": (
-            _positive_finite,
-            "a number > 0 or one per joint",
+            _within(0.0, 1e6, open_lo=True),
+            "a number > 0 and <= 1e6 or one per joint",
             "reference frequency, Hz (the first sets the period)",
         ),
     },
     "disturbance": {
-        "amplitude_nm": (_finite, "a number or one per joint", "external joint torque amplitude, N m"),
-        "frequency_hz": (_positive_finite, "a number > 0 or one per joint", "its frequency, Hz"),
+        "amplitude_nm": (
+            _within(-1e6, 1e6),
+            "a number from -1e6 to 1e6 or one per joint",
+            "external joint torque amplitude, N m",
+        ),
+        "frequency_hz": (
+            _within(0.0, 1e6, open_lo=True),
+            "a number > 0 and <= 1e6 or one per joint",
+            "its frequency, Hz",
+        ),
         "phase_deg": (_finite, "a number or one per joint", "its phase, deg (default 0)"),
     },
     "calibration": {
@@ -164,11 +243,9 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
     },
     "controller": {
         "gains": (
-            lambda v: (
-                v in ("paper", "lqr", "lqr-decentralised")
-                or (isinstance(v, list) and all(isinstance(r, list) for r in v))
-            ),
-            "'paper', 'lqr', 'lqr-decentralised' or per-link rows [[A/rad, A/rad, A s/rad, A s/rad], ...]",
+            lambda v: (isinstance(v, str) and v in ("paper", "lqr", "lqr-decentralised")) or _gain_rows(v),
+            "'paper', 'lqr', 'lqr-decentralised' or per-link rows of finite gains "
+            "[[A/rad, A/rad, A s/rad, A s/rad], ...] (or N rows of 4N)",
             "state-feedback gains of eq. 23 on [theta_i, alpha_i, theta_i', alpha_i']",
         ),
     },
@@ -234,23 +311,17 @@ class Scenario:
         data.setdefault(section, {}).update(values)
         return _validated(data, f"{self.source} (modified)", repr(sorted(data.items())), self.base_dir)
 
-    def build(self) -> StudySetup:
-        """The plant, design model, drives, signals and controllers this scenario describes."""
+    def build(self, *, max_memory: float | None = None, max_steps: float | None = None) -> StudySetup:
+        """The plant, design model, drives, signals and controllers this scenario describes.
+
+        The run's size is checked first (:func:`estimate_work`, :func:`check_work`):
+        ``max_memory`` (bytes, default :data:`MAX_MEMORY_BYTES`) and ``max_steps``
+        (RK4 steps, default :data:`MAX_RK4_STEPS`) bound it.
+        """
         d = self.data
-        sc, pl = d["scenario"], d["plant"]
-        arm = self._arm("plant")
-        if "modes" in pl:
-            arm = arm.with_modes(pl["modes"])
-        pay = arm.payload
-        arm = replace(
-            arm,
-            payload=replace(
-                pay,
-                mass=pay.mass * pl.get("payload_mass_factor", 1.0),
-                inertia=pay.inertia * pl.get("payload_inertia_factor", 1.0),
-            ),
-        )
-        plant = ArmModel(arm)
+        sc = d["scenario"]
+        plant = self._plant_model()
+        check_work(estimate_work(self, plant), max_memory=max_memory, max_steps=max_steps)
         N = plant.n_links
         design = ArmModel(self._arm("design").with_modes(1))
         if design.n_links != N:
@@ -308,6 +379,23 @@ class Scenario:
             seed=int(sc.get("seed", 0)),
         )
 
+    def _plant_model(self) -> ArmModel:
+        """The truth plant: the arm with [plant] modes and payload factors."""
+        pl = self.data["plant"]
+        arm = self._arm("plant")
+        if "modes" in pl:
+            arm = arm.with_modes(pl["modes"])
+        pay = arm.payload
+        arm = replace(
+            arm,
+            payload=replace(
+                pay,
+                mass=pay.mass * pl.get("payload_mass_factor", 1.0),
+                inertia=pay.inertia * pl.get("payload_inertia_factor", 1.0),
+            ),
+        )
+        return ArmModel(arm)
+
     def _arm(self, section: str) -> Arm:
         sec = self.data[section]
         if "preset" in sec:
@@ -353,6 +441,126 @@ class Scenario:
         return a
 
 
+#: the default memory a scenario's run may hold, bytes (4 GB)
+MAX_MEMORY_BYTES = 4e9
+#: the default integration work of a scenario's run, RK4 steps of the plant over all columns (the
+#: paper's scenario needs about 3e6)
+MAX_RK4_STEPS = 1e9
+#: the fewest samples a run may have
+MIN_SAMPLES = 2
+
+
+@dataclass(frozen=True)
+class WorkEstimate:
+    """How large a scenario's run is, estimated from the scenario before any work is done.
+
+    Attributes
+    ----------
+    source : str
+        The scenario.
+    samples : float
+        Samples per column, K + 1 = periods / reference frequency x sample rate + 1.
+    columns : int
+        Controller columns (the SFC and one per observer).
+    substeps : int
+        RK4 steps per sample (:func:`flexarm.simulate.default_substeps` of the plant).
+    channels : int
+        Float64 values a finished run holds per sample and column.
+    transient : int
+        Float64 values per sample held while one run is computed (the disturbance on the
+        RK4 stage grid, the sensor noise).
+    memory_bytes : float
+        Peak memory of the results, bytes: 8 (columns channels + transient) samples.
+    output_bytes : float
+        What ``flexarm simulate`` writes (.npz, .mat and .csv per column), bytes, about
+        34 per value.
+    rk4_steps : float
+        Integration work, samples x substeps x columns.
+    """
+
+    source: str
+    samples: float
+    columns: int
+    substeps: int
+    channels: int
+    transient: int
+    memory_bytes: float
+    output_bytes: float
+    rk4_steps: float
+
+
+def estimate_work(scenario: Scenario, plant: ArmModel | None = None) -> WorkEstimate:
+    """The size of the run ``scenario`` describes (memory, output, RK4 steps), computed without running it.
+
+    ``plant`` is the scenario's truth plant if already built (else it is built, which is cheap).
+    """
+    from .simulate import default_substeps
+
+    d = scenario.data
+    sc, ref = d["scenario"], d["reference"]
+    f0 = ref["frequency_hz"][0] if isinstance(ref["frequency_hz"], list) else ref["frequency_hz"]
+    samples = _float(sc["periods"]) / _float(f0) * _float(sc["sample_rate_hz"]) + 1.0
+    columns = 1 + len(d.get("observers", {}))
+    model = plant if plant is not None else scenario._plant_model()
+    N, n = model.n_links, model.n_coordinates
+    substeps = default_substeps(model, float(sc["sample_rate_hz"]))
+    channels = 3 + 2 * n + 11 * N
+    transient = (2 * substeps + 1) * (2 * N + 1) + N
+    return WorkEstimate(
+        source=scenario.source,
+        samples=samples,
+        columns=columns,
+        substeps=substeps,
+        channels=channels,
+        transient=transient,
+        memory_bytes=8.0 * samples * (columns * channels + transient),
+        output_bytes=34.0 * samples * columns * channels,
+        rk4_steps=samples * substeps * columns,
+    )
+
+
+def check_work(
+    est: WorkEstimate, *, max_memory: float | None = None, max_steps: float | None = None
+) -> WorkEstimate:
+    """``est`` if within the limits, else a one-line ConfigError with the estimate and the limit.
+
+    ``max_memory`` is in bytes (default :data:`MAX_MEMORY_BYTES`), ``max_steps`` in RK4 steps
+    (default :data:`MAX_RK4_STEPS`).
+    """
+    mem = MAX_MEMORY_BYTES if max_memory is None else max_memory
+    steps = MAX_RK4_STEPS if max_steps is None else max_steps
+    size = f"{est.samples:.3g} samples x {est.columns} columns"
+    if not est.samples >= MIN_SAMPLES:
+        raise ConfigError(
+            f"{est.source}: periods / frequency_hz x sample_rate_hz gives {est.samples:.3g} samples; "
+            f"a run needs at least {MIN_SAMPLES}"
+        )
+    if not est.memory_bytes <= mem:
+        raise ConfigError(
+            f"{est.source}: {size} x {est.channels} channels need about {_gb(est.memory_bytes)} of "
+            f"memory; the limit is {_gb(mem)} (--max-memory)"
+        )
+    if not est.rk4_steps <= steps:
+        raise ConfigError(
+            f"{est.source}: {size} x {est.substeps} RK4 substeps need about {est.rk4_steps:.3g} RK4 "
+            f"steps; the limit is {steps:.3g} (--max-steps)"
+        )
+    return est
+
+
+def _gb(n: float) -> str:
+    return f"{n / 1e9:.3g} GB"
+
+
+def _option_value(v: Any, depth: int = 0) -> bool:
+    """An observer option: a finite number, or a list (of lists) of them, of sane length and depth."""
+    if _num(v):
+        return math.isfinite(_float(v))
+    if isinstance(v, list) and depth < 2:
+        return 0 < len(v) <= MAX_JOINTS and all(_option_value(x, depth + 1) for x in v)
+    return False
+
+
 def _validated(data: dict[str, Any], source: str, text: str, base_dir: str | None = None) -> Scenario:
     for sec in data:
         if sec not in _SECTIONS:
@@ -365,7 +573,7 @@ def _validated(data: dict[str, Any], source: str, text: str, base_dir: str | Non
                 raise unknown_choice(f"key in [{sec}] of {source}:", key, keys)
             check, allowed, _ = keys[key]
             if not check(value):
-                raise ConfigError(f"{source}: {sec}.{key} = {value!r}: must be {allowed}")
+                raise ConfigError(f"{source}: {sec}.{key} = {shown(value)}: must be {allowed}")
     for sec, required in _REQUIRED.items():
         for key in required:
             if key not in data.get(sec, {}):
@@ -374,26 +582,33 @@ def _validated(data: dict[str, Any], source: str, text: str, base_dir: str | Non
         given = [k for k in ("preset", "arm") if k in data.get(sec, {})]
         if len(given) != 1:
             raise ConfigError(f"{source}: [{sec}] needs exactly one of preset = NAME or arm = FILE.toml")
-    for label, spec in data.get("observers", {}).items():
+    observers = data.get("observers", {})
+    if len(observers) > MAX_OBSERVERS:
+        raise ConfigError(f"{source}: {len(observers)} [observers.*] tables; at most {MAX_OBSERVERS}")
+    for label, spec in observers.items():
         if not isinstance(spec, dict) or "kind" not in spec:
             raise ConfigError(
                 f"{source}: [observers.{label}] needs kind = one of {', '.join(sorted(REGISTRY))}"
             )
-        if spec["kind"] not in REGISTRY:
-            raise unknown_choice(f"observers.{label}.kind in {source}:", spec["kind"], REGISTRY)
+        kind = spec["kind"]
+        if not isinstance(kind, str) or kind not in REGISTRY:
+            raise unknown_choice(f"observers.{label}.kind in {source}:", kind, REGISTRY)
+        for key, value in spec.items():
+            if key not in ("kind", "column") and not _option_value(value):
+                raise ConfigError(
+                    f"{source}: observers.{label}.{key} = {shown(value)}: must be a finite "
+                    f"number, or a list of up to {MAX_JOINTS} (or a list of such lists)"
+                )
     columns = ["SFC"]
-    for label, spec in data.get("observers", {}).items():
+    for label, spec in observers.items():
         col = _column(label, spec)
-        bad = (
-            not isinstance(col, str)
-            or not col
-            or any(ch in col for ch in '/\\:*?"<>|')
-            or col.startswith(".")
-        )
-        if bad:
+        if not isinstance(col, str) or not COLUMN_RULE.fullmatch(col):
+            how = (
+                "" if "column" in spec else " (the default SFC+LABEL; rename the table or give column = NAME)"
+            )
             raise ConfigError(
-                f"{source}: observers.{label}: column {col!r} must be a name usable as a file name "
-                '(no / \\ : * ? " < > |)'
+                f"{source}: observers.{label}: column {shown(col)}{how} must be a name usable as "
+                f"a file name: {_COLUMN_WORDS}"
             )
         if col in columns:
             taken = ", ".join(columns)
@@ -401,6 +616,13 @@ def _validated(data: dict[str, Any], source: str, text: str, base_dir: str | Non
         columns.append(col)
     sha = hashlib.sha256(text.encode()).hexdigest()
     return Scenario(data=data, source=source, sha256=sha, text=text, base_dir=base_dir)
+
+
+def _exists(path: Path) -> bool:
+    try:
+        return path.exists()
+    except ValueError:  # a NUL character in the name
+        return False
 
 
 def load_scenario(name_or_path: str | Path = "paper") -> Scenario:
@@ -419,7 +641,7 @@ def load_scenario(name_or_path: str | Path = "paper") -> Scenario:
         base_dir = None
     else:
         path = Path(s)
-        if path.suffix != ".toml" and not path.exists():
+        if path.suffix != ".toml" and not _exists(path):
             raise unknown_choice("scenario", s, [*SCENARIOS, "<file>.toml"])
         text = read_text(path)
         source = str(path)
@@ -453,8 +675,9 @@ def schema_reference() -> str:
         "## [observers.LABEL]",
         "",
         "One table per observer; the column is named `SFC+LABEL` and runs the SFC with that observer",
-        "(paper eq. 22). `kind` picks the observer; `column` renames the column (unique, usable as a",
-        "file name, not `SFC`); the other keys are the observer's options:",
+        "(paper eq. 22). `kind` picks the observer; `column` renames the column (unique, not `SFC`,",
+        f"{_COLUMN_WORDS}: it names files); the other keys are the observer's options (finite numbers,",
+        "or lists of them):",
         "",
         "| kind | option | meaning, unit (default) |",
         "|---|---|---|",
