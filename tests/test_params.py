@@ -145,3 +145,95 @@ def test_with_modes_changes_every_link():
     arm = preset("quanser-2dsfl").with_modes(3)
     assert arm.n_modes == (3, 3)
     assert replace(arm.links[0], modes=2) == preset("quanser-2dsfl").links[0]
+
+
+@pytest.mark.parametrize(
+    "field,value,match",
+    [
+        ("length", 1e300, r"links\[0\].length = 1e\+300: must be between 0.0001 and 1000 m$"),
+        ("mass", 1e-300, r"links\[0\].mass = 1e-300: must be between 1e-09 and 1e\+06 kg$"),
+        ("flexural_rigidity", 10**400, r"flexural_rigidity = 1000.* ...: must be finite$"),
+        ("damping_ratio", 1e300, r"damping_ratio = 1e\+300: must be between 0 and 10 -$"),
+        ("modes", [2], r"links\[0\].modes = \[2\]: must be an integer >= 0$"),
+        ("length", "0.2", r"links\[0\].length = '0.2': must be a real number$"),
+        ("length", {"m": 0.2}, r"links\[0\].length = \{'m': 0.2\}: must be a real number$"),
+    ],
+)
+def test_out_of_range_and_wrong_type_values_in_a_file(tmp_path, field, value, match):
+    """Every quantity has a stated SI range (params.LIMITS): 1e300 or 1e-300 is refused in one line
+    that names the file, the table, the key and the range, before the model can overflow."""
+    from flexarm._io import parse_toml
+
+    link = parse_toml(GOOD_LINK, "link")["links"][0]
+    link[field] = value
+    p = tmp_path / "arm.toml"
+    p.write_text("[[links]]\n" + "".join(f"{k} = {_toml(v)}\n" for k, v in link.items()) + GOOD_HUB)
+    with pytest.raises(ConfigError, match=rf"^{re.escape(str(p))}: .*{match}") as exc:
+        load_arm(p)
+    assert "\n" not in str(exc.value) and len(str(exc.value)) < 300
+
+
+def _toml(v):
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {_toml(x)}" for k, x in v.items()) + "}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    return f'"{v}"' if isinstance(v, str) else repr(v)
+
+
+def test_zero_is_allowed_where_nonnegative_but_tiny_values_are_not():
+    assert Hub(inertia=0.0, mass=0.0).inertia == 0.0
+    with pytest.raises(
+        ConfigError, match=r"hub.inertia = 1e-300: must be 0 or between 1e-15 and 1e\+06 kg m\^2"
+    ):
+        Hub(inertia=1e-300)
+    with pytest.raises(
+        ConfigError, match=r"EI = youngs_modulus width thickness\^3 / 12 = 8.33333e-16 N m\^2"
+    ):
+        Link(length=0.2, mass=0.05, youngs_modulus=1.0, width=1e-5, thickness=1e-3)
+
+
+@pytest.mark.parametrize(
+    "raw,match",
+    [
+        (b"[[links]]\nlength = 0.2 # caf\xe9\n", r"not UTF-8 text: byte 0xe9 at offset 28 \(line 2\)"),
+        (b"\xff\xfe[\x00[\x00", r"not UTF-8 text: byte 0xff at offset 0 \(line 1\)"),
+        (b"a = " + b"[" * 5000 + b"]" * 5000 + b"\n", r"nested more than 16 deep; the limit is 16$"),
+        (b"a = " + b"[" * 17 + b"]" * 17 + b"\n", r"nested more than 16 deep; the limit is 16$"),
+        (b"a = " + b"9" * 5000 + b"\n", r"invalid TOML: Exceeds the limit \(4300 digits\)"),
+    ],
+)
+def test_unreadable_bytes_are_one_line(tmp_path, raw, match):
+    p = tmp_path / "arm.toml"
+    p.write_bytes(raw)
+    with pytest.raises(ConfigError, match=match) as exc:
+        load_arm(p)
+    assert str(exc.value).startswith(str(p)) and "\n" not in str(exc.value)
+
+
+def test_a_byte_order_mark_is_dropped(tmp_path):
+    arm = preset("quanser-2dsfl")
+    p = tmp_path / "arm.toml"
+    p.write_bytes(b"\xef\xbb\xbf" + arm.to_toml().encode())
+    assert load_arm(p) == arm
+
+
+def test_files_that_are_not_regular_or_too_large_are_refused_unread(tmp_path):
+    big = tmp_path / "big.toml"
+    with big.open("wb") as fh:  # sparse: 11 MB that are never read
+        fh.truncate(11 * 2**20)
+    for path, match in (
+        (tmp_path, r"is a directory; give a file$"),
+        ("/dev/zero", r"^/dev/zero: not a regular file \(a device, pipe or socket\); give a file$"),
+        (big, r"big.toml: 11 MB; the limit for this file is 10 MB$"),
+    ):
+        with pytest.raises(ConfigError, match=match):
+            load_arm(path)
+
+
+def test_a_name_with_control_characters_round_trips():
+    arm = replace(preset("quanser-2dsfl"), name='a\x1fb"c\\d\ne\x7f')
+    from flexarm._io import parse_toml
+    from flexarm.params import arm_from_dict
+
+    assert arm_from_dict(parse_toml(arm.to_toml(), "x")) == arm

@@ -104,3 +104,109 @@ def test_validate_identified_preset_uses_its_drives(tmp_path):
     ident = json.loads((tmp_path / "id" / "summary.json").read_text())
     plain = json.loads((tmp_path / "plain" / "summary.json").read_text())
     assert all(a < b for a, b in zip(ident["current_rmse_A"], plain["current_rmse_A"]))
+
+
+@pytest.mark.parametrize(
+    "edit,match",
+    [
+        (
+            lambda s: {**s, "controller": [1, 2]},
+            r"controller = \[1, 2\]: must be a JSON object with K1 and K2$",
+        ),
+        (
+            lambda s: {**s, "sample_rate_hz": 0},
+            r"sample_rate_hz = 0: must be a number > 0 and <= 1e\+06 \(Hz\)$",
+        ),
+        (lambda s: {**s, "sample_rate_hz": "fast"}, r"sample_rate_hz = 'fast': must be a number > 0"),
+        (lambda s: {**s, "sample_rate_hz": True}, r"sample_rate_hz = True: must be a number > 0"),
+        (
+            lambda s: {**s, "controller": {**s["controller"], "K1": ["a", "b", "c", "d"]}},
+            r"controller.K1 = \['a', 'b', 'c', 'd'\]: must be 4 finite gains",
+        ),
+        (
+            lambda s: {**s, "controller": {**s["controller"], "current_limit_A": -1}},
+            r"controller.current_limit_A = -1: must be a number > 0 \(A\)$",
+        ),
+        (
+            lambda s: {**s, "controller": {**s["controller"], "velocity_filter": {"cutoff_hz": 300.0}}},
+            r"controller.velocity_filter.cutoff_hz = 300.0: must be below half the sample rate \(250 Hz\)$",
+        ),
+        (
+            lambda s: {**s, "rig_parameters_recorded_with_the_run": {"Ktg_N_m_per_A": [8.9]}},
+            r"rig_parameters_recorded_with_the_run.Ktg_N_m_per_A = \[8.9\]: must be 2 finite numbers > 0 \(N m/A\), one per joint$",
+        ),
+        (lambda s: [s], r"the file = \[\{.*: must be a JSON object$"),
+    ],
+)
+def test_sidecar_checked_all_the_way_down(tmp_path, edit, match):
+    p = _copy(tmp_path, edit_json=edit)
+    with pytest.raises(ConfigError, match=rf"^{p.with_suffix('.json')}: {match}") as exc:
+        load_record(p)
+    assert "\n" not in str(exc.value)
+
+
+def test_sidecar_nan_and_bad_bytes(tmp_path):
+    p = _copy(tmp_path)
+    p.with_suffix(".json").write_text('{"sample_rate_hz": NaN, "controller": {}}')
+    with pytest.raises(ConfigError, match=r"invalid JSON: NaN is not a JSON number"):
+        load_record(p)
+    p.with_suffix(".json").write_bytes(b'{"a": "\xe9"}')
+    with pytest.raises(ConfigError, match=r"run.json: not UTF-8 text: byte 0xe9 at offset 7 \(line 1\)"):
+        load_record(p)
+
+
+@pytest.mark.parametrize(
+    "edit,match",
+    [
+        (lambda t: t.splitlines()[0] + "\n", r"0 data rows; a record needs at least 10$"),
+        (lambda t: "\n".join(t.splitlines()[:5]) + "\n", r"4 data rows; a record needs at least 10$"),
+        (lambda t: t.replace("\n0.004,", "\n0.004,x", 1), r"line 4: theta11_ref_deg = 'x-25': not a number$"),
+        (lambda t: t.replace("\n0.004,", "\n0.004,1,", 1), r"line 4: 12 cells; the header has 11 columns$"),
+        (
+            lambda t: t.replace("\n0.004,-25,", "\n0.004,nan,", 1),
+            r"line 4: theta11_ref_deg = nan: must be a finite",
+        ),
+        (
+            lambda t: t.replace("\n0.004,-25,", "\n0.004,1e300,", 1),
+            r"line 4: theta11_ref_deg = 1e\+300: a recorded",
+        ),
+        (
+            lambda t: t.replace("\n0.004,", "\n0.001,", 1),
+            r"line 4: time_s = 0.001 is not after the previous 0.002",
+        ),
+        (lambda t: "\x00\xff garbage", r"missing column\(s\) time_s"),
+    ],
+)
+def test_bad_rows_are_refused_with_their_line(tmp_path, edit, match):
+    p = _copy(tmp_path, edit_csv=edit)
+    with pytest.raises(ConfigError, match=match) as exc:
+        load_record(p)
+    assert str(exc.value).startswith(str(p)) and "\n" not in str(exc.value)
+
+
+def test_binary_csv_and_a_directory_are_one_line(tmp_path, capsys):
+    p = _copy(tmp_path)
+    p.write_bytes(bytes(range(256)))
+    with pytest.raises(ConfigError, match=r"run.csv: not UTF-8 text: byte 0x80 at offset 128 \(line 2\)"):
+        load_record(p)
+    assert main(["validate", "--data", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err == f"flexarm validate: error: {tmp_path}: is a directory; give a file\n"
+
+
+def test_nan_rows_are_refused_not_written_into_the_summary(tmp_path, capsys):
+    def nan_rows(text):
+        lines = text.splitlines()
+        for i in range(100, 110):
+            cells = lines[i].split(",")
+            cells[3] = "NaN"
+            lines[i] = ",".join(cells)
+        return "\n".join(lines) + "\n"
+
+    p = _copy(tmp_path, edit_csv=nan_rows)
+    assert main(["validate", "--data", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err == (
+        f"flexarm validate: error: {p}: line 101: theta12_deg = nan: must be a finite number "
+        "(10 row(s) hold NaN or inf)\n"
+    )
+    assert not (tmp_path / "o" / "summary.json").exists()

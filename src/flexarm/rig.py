@@ -264,6 +264,8 @@ def _read_columns(text: str, source: str) -> dict[str, FloatArray]:
     if len(body) < MIN_ROWS:
         raise ConfigError(f"{source}: {len(body)} data rows; a record needs at least {MIN_ROWS}")
     use = [header.index(c) for c in _COLUMNS]
+    if any(line.count(",") != len(header) - 1 for line in body):  # a shifted row would load silently
+        _first_bad_row(body, header, use, source)
     try:
         data = np.loadtxt(body, delimiter=",", ndmin=2, usecols=use, dtype=np.float64)
         ok = data.shape == (len(body), len(_COLUMNS))
