@@ -133,7 +133,8 @@ def test_validate_identified_preset_uses_its_drives(tmp_path):
         ),
         (
             lambda s: {**s, "rig_parameters_recorded_with_the_run": {"Ktg_N_m_per_A": [8.9]}},
-            r"rig_parameters_recorded_with_the_run.Ktg_N_m_per_A = \[8.9\]: must be 2 finite numbers > 0 \(N m/A\), one per joint$",
+            r"rig_parameters_recorded_with_the_run.Ktg_N_m_per_A = \[8.9\]: "
+            r"must be 2 finite numbers > 0 \(N m/A\), one per joint$",
         ),
         (lambda s: [s], r"the file = \[\{.*: must be a JSON object$"),
     ],
