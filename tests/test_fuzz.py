@@ -482,6 +482,12 @@ def test_work_budget_refuses_a_too_large_run_before_running_it(tmp_path, capsys)
     check_work(est, max_memory=1e12, max_steps=1e12)
     with pytest.raises(ConfigError, match=r"RK4 steps; the limit is 1e\+06 \(--max-steps\)$"):
         check_work(est, max_memory=1e12, max_steps=1e6)
+    # an observer's own substeps count too
+    doc["observers"]["SMO"]["substeps"] = 10**9
+    path.write_text(toml_text(doc))
+    with pytest.raises(ConfigError, match=r"need about 2e\+16 observer steps; the limit is 1e\+09"):
+        check_work(estimate_work(load_scenario(path)), max_memory=1e12)
+    del doc["observers"]["SMO"]["substeps"]
     # a scenario that gives less than one sample
     doc["scenario"].update(sample_rate_hz=1e-3, periods=1)
     path.write_text(toml_text(doc))

@@ -476,6 +476,9 @@ class WorkEstimate:
         34 per value.
     rk4_steps : float
         Integration work, samples x substeps x columns.
+    observer_steps : float
+        The observers' own Euler steps, samples x their ``substeps`` summed over the columns
+        (an observer table without ``substeps`` counts 10, the most any kind takes by default).
     """
 
     source: str
@@ -487,6 +490,7 @@ class WorkEstimate:
     memory_bytes: float
     output_bytes: float
     rk4_steps: float
+    observer_steps: float = 0.0
 
 
 def estimate_work(scenario: Scenario, plant: ArmModel | None = None) -> WorkEstimate:
@@ -504,6 +508,10 @@ def estimate_work(scenario: Scenario, plant: ArmModel | None = None) -> WorkEsti
     model = plant if plant is not None else scenario._plant_model()
     N, n = model.n_links, model.n_coordinates
     substeps = default_substeps(model, float(sc["sample_rate_hz"]))
+    observer_substeps = sum(
+        _float(spec.get("substeps", 10)) if isinstance(spec, dict) else 10.0
+        for spec in d.get("observers", {}).values()
+    )
     channels = 3 + 2 * n + 11 * N
     transient = (2 * substeps + 1) * (2 * N + 1) + N
     return WorkEstimate(
@@ -516,6 +524,7 @@ def estimate_work(scenario: Scenario, plant: ArmModel | None = None) -> WorkEsti
         memory_bytes=8.0 * samples * (columns * channels + transient),
         output_bytes=34.0 * samples * columns * channels,
         rk4_steps=samples * substeps * columns,
+        observer_steps=samples * observer_substeps,
     )
 
 
@@ -544,6 +553,11 @@ def check_work(
         raise ConfigError(
             f"{est.source}: {size} x {est.substeps} RK4 substeps need about {est.rk4_steps:.3g} RK4 "
             f"steps; the limit is {steps:.3g} (--max-steps)"
+        )
+    if not est.observer_steps <= steps:
+        raise ConfigError(
+            f"{est.source}: {est.samples:.3g} samples x the observers' substeps need about "
+            f"{est.observer_steps:.3g} observer steps; the limit is {steps:.3g} (--max-steps)"
         )
     return est
 
