@@ -108,9 +108,9 @@ def _within(lo: float, hi: float, *, open_lo: bool = False) -> Callable[[Any], b
     return _per_joint(lambda x: (lo < x if open_lo else lo <= x) and x <= hi)
 
 
-def _number_within(lo: float, hi: float) -> Callable[[Any], bool]:
-    """One number in (lo, hi]."""
-    return lambda v: _num(v) and lo < _float(v) <= hi
+def _number_within(lo: float, hi: float, *, open_lo: bool = True) -> Callable[[Any], bool]:
+    """One number (not a list) in (lo, hi], or [lo, hi] with ``open_lo=False``."""
+    return lambda v: _num(v) and (lo < _float(v) if open_lo else lo <= _float(v)) and _float(v) <= hi
 
 
 def _is_str(v: Any) -> bool:
@@ -163,12 +163,12 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
             "assumed modes per link of the truth plant",
         ),
         "payload_mass_factor": (
-            _within(1e-3, 1e3),
+            _number_within(1e-3, 1e3, open_lo=False),
             "a number from 0.001 to 1000",
             "truth payload mass / nominal (-)",
         ),
         "payload_inertia_factor": (
-            _within(1e-3, 1e3),
+            _number_within(1e-3, 1e3, open_lo=False),
             "a number from 0.001 to 1000",
             "truth payload inertia / nominal (-)",
         ),
@@ -403,7 +403,10 @@ class Scenario:
         path = Path(sec["arm"])
         if not path.is_absolute() and self.base_dir:
             path = Path(self.base_dir) / path
-        return load_arm(path)
+        try:
+            return load_arm(path)
+        except ConfigError as exc:  # name the scenario key that points at the arm file
+            raise ConfigError(f"{self.source}: {section}.arm: {exc}") from None
 
     def _drives(self, N: int) -> tuple[Drive, ...]:
         """The preset's drives (Quanser's for a 2-joint arm file), with [drives] and the current limit."""
@@ -605,7 +608,12 @@ def _validated(data: dict[str, Any], source: str, text: str, base_dir: str | Non
                 f"{source}: [observers.{label}] needs kind = one of {', '.join(sorted(REGISTRY))}"
             )
         kind = spec["kind"]
-        if not isinstance(kind, str) or kind not in REGISTRY:
+        if not isinstance(kind, str):
+            raise ConfigError(
+                f"{source}: observers.{label}.kind = {shown(kind)}: must be a string, one of "
+                f"{', '.join(sorted(REGISTRY))}"
+            )
+        if kind not in REGISTRY:
             raise unknown_choice(f"observers.{label}.kind in {source}:", kind, REGISTRY)
         for key, value in spec.items():
             if key not in ("kind", "column") and not _option_value(value):
