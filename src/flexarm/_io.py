@@ -1,5 +1,10 @@
 """File input and output shared by the commands: one-line errors on reading, atomic writes.
 
+The readers take regular files only, of bounded size (:data:`MAX_CONFIG_BYTES`,
+10 MB, for config files; :data:`MAX_DATA_BYTES`, 100 MB, for rig records), in
+UTF-8, nested at most :data:`MAX_DEPTH` deep; anything else is a one-line
+ConfigError naming the file (and the byte offset, for an encoding error).
+
 Every file a command writes goes to ``NAME.part`` first and is renamed into
 place, so a crash never leaves a half-written file that looks whole; a write
 that fails removes its ``.part`` file.

@@ -12,7 +12,14 @@ takes. :data:`SCHEMA` documents every key (``flexarm reproduce --help`` and
 the README's reference list are made from it).
 
 Unknown keys, wrong types and out-of-range values are refused with one-line
-errors naming the key (and the nearest valid key for a misspelling).
+errors naming the key (and the nearest valid key for a misspelling), at every
+depth (per-joint lists, gain rows, observer options).
+
+Before any work, :meth:`Scenario.build` estimates the run's size from the file
+(:func:`estimate_work`: samples x columns x channels in bytes, samples x RK4
+substeps x columns) and refuses, in one line with the estimate and the limit, a
+run over :data:`MAX_MEMORY_BYTES` or :data:`MAX_RK4_STEPS` (:func:`check_work`;
+``build(max_memory=..., max_steps=...)`` overrides them).
 """
 
 from __future__ import annotations
