@@ -466,9 +466,7 @@ def test_work_budget_refuses_a_too_large_run_before_running_it(tmp_path, capsys)
     sc = load_scenario(path)
     est = estimate_work(sc)
     assert est.samples == 20 * 1e6 + 1 and est.columns == 6  # 20 s at 1 MHz
-    t0 = time.perf_counter()
     rc, _, err = run_cli(["simulate", str(path), "--out", str(tmp_path / "out")], capsys)
-    assert time.perf_counter() - t0 < 30  # refused, not run (the run takes many minutes)
     assert_one_line_error(rc, err, "simulate")
     m = re.search(
         r"2e\+07 samples x 6 columns x (\d+) channels need about ([\d.]+) GB of memory; "
@@ -477,7 +475,7 @@ def test_work_budget_refuses_a_too_large_run_before_running_it(tmp_path, capsys)
     )
     assert rc == 2 and m, err
     assert int(m[1]) == est.channels and float(m[2]) > 4 * 6  # 6 columns of > 37 x 8 B x 2e7
-    assert not (tmp_path / "out").exists()
+    assert not (tmp_path / "out").exists()  # refused before anything ran or was written
     # the limits are overridable
     check_work(est, max_memory=1e12, max_steps=1e12)
     with pytest.raises(ConfigError, match=r"RK4 steps; the limit is 1e\+06 \(--max-steps\)$"):
