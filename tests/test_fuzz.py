@@ -206,7 +206,7 @@ def valid_arm(draw: st.DrawFn) -> dict[str, Any]:
             "mass": draw(pos(0.01, 2.0)),
             "flexural_rigidity": draw(pos(0.1, 50.0)),
             "modes": draw(st.integers(0, 3)),
-            "damping_ratio": draw(pos(0.0, 0.1)),
+            "damping_ratio": draw(nonneg(0.1)),
         }
         for _ in range(n)
     ]
@@ -555,11 +555,10 @@ def record_files(draw: st.DrawFn, kinds: list[str] = RECORD_KINDS) -> tuple[str,
     csv_bytes = ("\n".join(lines) + "\n").encode()
     json_bytes = json.dumps(side).encode()
     if draw(st.integers(0, 9)) == 0:
-        how, spoiled = draw(garbled("\n".join(lines) + "\n"))
         if draw(st.booleans()):
-            csv_bytes = spoiled
+            how, csv_bytes = draw(garbled(csv_bytes.decode()))
         else:
-            json_bytes = spoiled
+            how, json_bytes = draw(garbled(json_bytes.decode()))
         kind = "valid" if how == "bom" and kind == "valid" else f"bytes ({how})"
     return kind, csv_bytes, json_bytes
 

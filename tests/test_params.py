@@ -153,7 +153,7 @@ def test_with_modes_changes_every_link():
         ("length", 1e300, r"links\[0\].length = 1e\+300: must be between 0.0001 and 1000 m$"),
         ("mass", 1e-300, r"links\[0\].mass = 1e-300: must be between 1e-09 and 1e\+06 kg$"),
         ("flexural_rigidity", 10**400, r"flexural_rigidity = 1000.* ...: must be finite$"),
-        ("damping_ratio", 1e300, r"damping_ratio = 1e\+300: must be between 0 and 10 -$"),
+        ("damping_ratio", 1e300, r"damping_ratio = 1e\+300: must be 0 or between 1e-09 and 10 -$"),
         ("modes", [2], r"links\[0\].modes = \[2\]: must be an integer >= 0$"),
         ("length", "0.2", r"links\[0\].length = '0.2': must be a real number$"),
         ("length", {"m": 0.2}, r"links\[0\].length = \{'m': 0.2\}: must be a real number$"),
@@ -183,6 +183,9 @@ def _toml(v):
 
 def test_zero_is_allowed_where_nonnegative_but_tiny_values_are_not():
     assert Hub(inertia=0.0, mass=0.0).inertia == 0.0
+    # found by tests/test_fuzz.py: a damping ratio of 1e-204 made scipy's eig (ggev) fail to converge
+    with pytest.raises(ConfigError, match=r"damping_ratio = 9.9e-204: must be 0 or between 1e-09 and 10 -"):
+        Link(length=0.2, mass=0.05, flexural_rigidity=0.46, damping_ratio=9.9e-204)
     with pytest.raises(
         ConfigError, match=r"hub.inertia = 1e-300: must be 0 or between 1e-15 and 1e\+06 kg m\^2"
     ):

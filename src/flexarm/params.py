@@ -51,7 +51,7 @@ LIMITS: dict[str, tuple[float, float, str]] = {
     "youngs_modulus": (1.0, 1e13, "Pa"),
     "width": (1e-7, 10.0, "m"),
     "thickness": (1e-7, 10.0, "m"),
-    "damping_ratio": (0.0, 10.0, "-"),
+    "damping_ratio": (1e-9, 10.0, "-"),  # a ratio of 1e-200 stalls LAPACK's eigensolver
     "inertia": (1e-15, 1e6, "kg m^2"),
 }
 #: the most links an arm may have
