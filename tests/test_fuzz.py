@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from flexarm import ConfigError, load_arm
@@ -291,7 +291,7 @@ def test_fuzz_arm_quantities_at_the_edge_of_their_ranges(tmp_path, capsys):
         lo, hi, _ = LIMITS[name]
         return st.sampled_from([lo, hi, math.sqrt(lo * hi) if lo > 0 else hi / 2])
 
-    @settings(max_examples=60, **SETTINGS)
+    @settings(max_examples=60, phases=[Phase.explicit, Phase.generate], **SETTINGS)  # no shrinking
     @given(
         st.lists(
             st.fixed_dictionaries(
@@ -597,7 +597,7 @@ def test_fuzz_validate_command_on_short_records(tmp_path, capsys):
 
     # half of them valid: those are the slow ones (a simulation and a figure each)
     @settings(max_examples=12, **SETTINGS)
-    @given(record_files(["valid", *RECORD_KINDS[2:]]))
+    @given(record_files(["valid"] * 9 + RECORD_KINDS[2:]))
     def check(case: tuple[str, bytes, bytes]) -> None:
         kind, csv_bytes, json_bytes = case
         stats.count(kind)
