@@ -388,11 +388,10 @@ class Arm:
         return "\n".join(out) + "\n"
 
     def save(self, path: str | Path) -> None:
-        """Write the arm to a TOML file (atomically: a temporary file renamed)."""
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(self.to_toml())
-        tmp.replace(path)
+        """Write the arm to a TOML file (UTF-8, atomically: :func:`flexarm._io.write_text`)."""
+        from ._io import write_text
+
+        write_text(path, self.to_toml())
 
 
 _TOML_ESCAPES = {"\\": "\\\\", '"': '\\"', "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
