@@ -19,7 +19,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _kernels, _simkernel
+from . import _kernels, _observer_abi, _simkernel
 from .control import CompiledObserverLoop, LinearController
 from .errors import ConfigError
 from .measurement import MeasurementLayout
@@ -82,7 +82,7 @@ def run(
             c.Dc,
             c.initial_state(),
             False,
-            _simkernel.no_observer,
+            _observer_abi.no_observer,
             none,
             none,
             inp.ktg,

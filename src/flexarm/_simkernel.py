@@ -4,8 +4,8 @@ One call runs a whole simulation with no Python in between. The controller
 here is any discrete LTI system on [measurement; reference] (state feedback,
 filters, ...), optionally composed with a compiled disturbance observer (the
 paper's eq. 22): the observer's compiled step is passed in as a numba
-``cfunc`` of the signature :data:`OBSERVER_STEP`, so this module knows no
-observer (each one keeps its compiled step beside its Python one, see
+``cfunc`` of the signature :data:`flexarm._observer_abi.OBSERVER_STEP`, so this
+module knows no observer (each one keeps its compiled step beside its Python one, see
 :mod:`flexarm.observers.base`). Other controllers run through
 :func:`advance`, one sample at a time, from Python.
 
@@ -29,34 +29,13 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import cfunc, njit, types
+from numba import njit
 from numpy.typing import NDArray
 
 from ._kernels import accelerations
 
 OK = 0
 DIVERGED = 1
-
-#: The compiled observer step's signature: ``step(par, st, theta, theta_dot, tau, d_hat, aux)``,
-#: par (rows, N) parameters, st (rows, N) state (updated in place), theta (N,) rad,
-#: theta_dot (N,) rad/s, tau (N,) N m the torque applied over the last sample; it writes
-#: d_hat (N,) N m and an auxiliary signal aux (N,).
-OBSERVER_STEP = types.void(
-    types.float64[:, ::1],
-    types.float64[:, ::1],
-    types.float64[::1],
-    types.float64[::1],
-    types.float64[::1],
-    types.float64[::1],
-    types.float64[::1],
-)
-
-
-@cfunc(OBSERVER_STEP, cache=True)
-def no_observer(par, st, theta, theta_dot, tau, d_hat, aux):  # pragma: no cover - compiled
-    """The step passed when the loop runs without an observer (never called)."""
-    return
-
 
 FloatArray = NDArray[np.float64]
 
@@ -330,30 +309,3 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg,
         if diverged(x, n, N, limits):
             return DIVERGED, k + 1, nfev
     return OK, n_samples, nfev
-
-
-@njit(cache=True, error_model="numpy")
-def run_observer(obs_step, par, st0, theta, theta_dot, tau):
-    """An observer's compiled step over a recorded series, open loop: (d_hat, aux), (K, N) each.
-
-    theta, theta_dot, tau (K, N): the inputs of each sample (rad, rad/s, N m). For
-    checking a compiled step against its Python reference, and for offline estimation.
-    """
-    K, N = theta.shape
-    st = st0.copy()
-    dh = np.zeros((K, N))
-    aux = np.zeros((K, N))
-    a = np.zeros(N)
-    b = np.zeros(N)
-    th = np.zeros(N)
-    thd = np.zeros(N)
-    ta = np.zeros(N)
-    for k in range(K):
-        for i in range(N):
-            th[i] = theta[k, i]
-            thd[i] = theta_dot[k, i]
-            ta[i] = tau[k, i]
-        obs_step(par, st, th, thd, ta, a, b)
-        dh[k] = a
-        aux[k] = b
-    return dh, aux

@@ -52,7 +52,7 @@ from typing import Any, NamedTuple, Protocol, TypeVar, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._simkernel import OBSERVER_STEP, run_observer
+from .._observer_abi import OBSERVER_STEP, run_observer
 from ..errors import ConfigError, unknown_choice
 
 __all__ = [

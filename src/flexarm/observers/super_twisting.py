@@ -28,7 +28,7 @@ from numba import cfunc, njit
 from numpy.typing import ArrayLike, NDArray
 
 from .._checks import count, per_joint, scalar
-from .._simkernel import OBSERVER_STEP
+from .._observer_abi import OBSERVER_STEP
 from ..errors import ConfigError
 from .base import register
 

@@ -119,7 +119,7 @@ def _case_by_value() -> Callable[..., list[dict[str, Any]]]:
     """
 
     def case(*args: Any) -> list[dict[str, Any]]:
-        from flexarm.sweep import run_case
+        from flexarm.sweep.case import run_case
 
         return run_case(*args)
 
