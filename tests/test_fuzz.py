@@ -273,12 +273,6 @@ def test_fuzz_arm_files_through_the_loader_and_modes_params(tmp_path, capsys):
     stats.report()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=np.linalg.LinAlgError,
-    reason="model.py (ArmModel.modal_analysis) lets scipy's LinAlgError out on an ill-conditioned arm "
-    "(a 0.1 mm, 1 ug link carrying a 1e6 kg m^2 payload): a traceback instead of one line",
-)
 def test_fuzz_arm_quantities_at_the_edge_of_their_ranges(tmp_path, capsys):
     """Every quantity at the ends of params.LIMITS, in any mix: modes either computes finite
     frequencies or fails in one line (exit 1), never overflows."""
@@ -649,4 +643,4 @@ def test_rig_record_refusals_name_the_row(tmp_path, capsys):
         one_line(exc.value)
     rc, _, err = run_cli(["validate", "--data", str(tmp_path), "--out", str(tmp_path / "o")], capsys)
     assert_one_line_error(rc, err, "validate")
-    assert rc == 2 and "is a directory" in err
+    assert rc == 2 and "a folder, not a rig record" in err

@@ -20,8 +20,8 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "flexarm"
 #: placed here
 ORDER: list[list[str]] = [
     ["errors"],
-    ["_io", "_checks", "_numba_cache", "_observer_abi", "_kernels", "measurement", "signals"],
-    ["report", "_boundary", "_outdir", "params", "modes", "sweep.fingerprint"],
+    ["_io", "_checks", "_numba_cache", "_observer_abi", "_kernels", "measurement"],
+    ["report", "_boundary", "_outdir", "params", "modes", "signals", "sweep.fingerprint"],
     ["model", "hardware"],
     ["presets", "variants"],
     ["control", "_simkernel"],

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from flexarm import ConfigError, preset
+from flexarm._io import read_text
 from flexarm.cli import main
 from flexarm.hardware import quanser_sensors
 from flexarm.rig import load_record
@@ -192,8 +193,14 @@ def test_binary_csv_and_a_directory_are_one_line(tmp_path, capsys):
     p.write_bytes(bytes(range(256)))
     with pytest.raises(ConfigError, match=r"run.csv: not UTF-8 text: byte 0x80 at offset 128 \(line 2\)"):
         load_record(p)
+    with pytest.raises(ConfigError, match="is a directory; give a file"):
+        read_text(tmp_path)
+    # the command refuses the folder before reading it, in one line naming the option
     assert main(["validate", "--data", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
-    assert capsys.readouterr().err == f"flexarm validate: error: {tmp_path}: is a directory; give a file\n"
+    err = capsys.readouterr().err
+    assert err == f"flexarm validate: error: --data {tmp_path}: a folder, not a rig record " + (
+        "(FILE.csv with its .json sidecar)\n"
+    )
 
 
 def test_nan_rows_are_refused_not_written_into_the_summary(tmp_path, capsys):

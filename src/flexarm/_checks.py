@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import ConfigError
+from .errors import ConfigError, shown
 
 
 def per_joint(where: str, value: Any, N: int, *, allow_zero: bool = False) -> NDArray[np.float64]:
@@ -64,13 +64,80 @@ def positive(name: str, value: Any, unit: str) -> float:
     return float(value)
 
 
-def vector(name: str, v: Any, n: int) -> NDArray[np.float64]:
-    """``v`` as a finite (n,) float array; None gives zeros."""
+def vector(
+    name: str, v: Any, n: int, *, default: float = 0.0, broadcast: bool = False
+) -> NDArray[np.float64]:
+    """``v`` as a finite, C-contiguous (n,) float array; None gives ``default`` everywhere, and
+    with ``broadcast`` one number stands for all n."""
     if v is None:
-        return np.zeros(n)
+        return np.full(n, default)
     a = np.asarray(v, dtype=float)
+    if broadcast and a.ndim == 0:
+        a = np.full(n, float(a))
     if a.shape != (n,):
         raise ConfigError(f"{name}: shape {a.shape}, expected ({n},)")
     if not np.all(np.isfinite(a)):
         raise ConfigError(f"{name} = {a.tolist()}: all entries must be finite")
-    return a
+    return np.ascontiguousarray(a)
+
+
+def is_number(v: Any) -> bool:
+    """A real number (int or float, not bool), finite or not."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def is_finite_number(v: Any) -> bool:
+    """A finite real number (int or float, not bool)."""
+    return is_number(v) and math.isfinite(as_float(v))
+
+
+def is_count(v: Any) -> bool:
+    """An integer >= 1 (not bool)."""
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+
+def as_float(v: Any) -> float:
+    """A number as a float; an int too large for one is +-inf."""
+    try:
+        return float(v)
+    except OverflowError:
+        return math.inf if v > 0 else -math.inf
+
+
+def finite(where: str, **values: Any) -> None:
+    """Each ``where.key = value`` must be a finite real number (any sign)."""
+    for k, v in values.items():
+        if not is_finite_number(v):
+            raise ConfigError(f"{where}.{k} = {shown(v)}: must be a finite real number")
+
+
+def real(
+    where: str,
+    name: str,
+    value: object,
+    *,
+    positive: bool = False,
+    nonneg: bool = False,
+    limits: tuple[float, float, str] | None = None,
+) -> float:
+    """``where.name`` as a float, finite, > 0 or >= 0 if asked, within ``limits`` (lo, hi, unit).
+
+    A non-negative value within limits may also be exactly 0.
+    """
+    if not is_number(value):
+        raise ConfigError(f"{where}.{name} = {shown(value)}: must be a real number")
+    x = as_float(value)
+    if not math.isfinite(x):
+        raise ConfigError(f"{where}.{name} = {shown(value)}: must be finite")
+    if positive and not x > 0:
+        raise ConfigError(f"{where}.{name} = {shown(value)}: must be > 0")
+    if nonneg and not x >= 0:
+        raise ConfigError(f"{where}.{name} = {shown(value)}: must be >= 0")
+    if limits is not None:
+        lo, hi, unit = limits
+        if not (lo <= x <= hi or (nonneg and x == 0.0)):
+            zero = "0 or " if nonneg and lo > 0 else ""
+            raise ConfigError(
+                f"{where}.{name} = {shown(value)}: must be {zero}between {lo:g} and {hi:g} {unit}"
+            )
+    return x

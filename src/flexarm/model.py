@@ -47,7 +47,8 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from . import _kernels as K_
-from .errors import ConfigError
+from ._checks import vector
+from .errors import ConfigError, SimulationError
 from .modes import LinkModes, link_modes
 from .params import Arm
 
@@ -96,16 +97,8 @@ class ModalAnalysis:
 
 
 def _as_vector(name: str, value: ArrayLike | None, n: int, default: float = 0.0) -> FloatArray:
-    if value is None:
-        return np.full(n, default)
-    x = np.asarray(value, dtype=float)
-    if x.ndim == 0:
-        x = np.full(n, float(x))
-    if x.shape != (n,):
-        raise ConfigError(f"{name}: shape {x.shape}, expected ({n},)")
-    if not np.all(np.isfinite(x)):
-        raise ConfigError(f"{name} = {x.tolist()}: all entries must be finite")
-    return np.ascontiguousarray(x)
+    """``value`` as a finite (n,) array, one number for all n, None for ``default`` everywhere."""
+    return vector(name, value, n, default=default, broadcast=True)
 
 
 class ArmModel:
@@ -600,11 +593,21 @@ class ArmModel:
         M = self.mass_matrix(q0)
         Kf, Df = self.stiffness_matrix(), self.damping_matrix()
         N, n = self.n_links, self.n_coordinates
-        if self.n_modes:
-            lam_locked = scipy.linalg.eigh(Kf[N:, N:], M[N:, N:], eigvals_only=True)
-        else:
-            lam_locked = np.zeros(0)
-        lam, vec = scipy.linalg.eigh(Kf, M)
+        try:
+            if self.n_modes:
+                lam_locked = scipy.linalg.eigh(Kf[N:, N:], M[N:, N:], eigvals_only=True)
+            else:
+                lam_locked = np.zeros(0)
+            lam, vec = scipy.linalg.eigh(Kf, M)
+        except np.linalg.LinAlgError:
+            # an arm whose inertias span more decades than double precision holds (say a 1 ug link
+            # carrying a 1e6 kg m^2 payload): M is singular to working precision
+            cond = np.linalg.cond(M)
+            raise SimulationError(
+                f"modal analysis of arm {self.arm.name!r}: its mass matrix is singular to working "
+                f"precision (condition number {cond:.1e}); bring its masses and inertias "
+                "within a few decades of each other"
+            ) from None
         # the N rigid-body modes have lambda = 0 exactly (K is zero on the joints)
         order = np.argsort(lam)
         lam, vec = lam[order][N:], vec[:, order][:, N:]

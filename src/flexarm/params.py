@@ -30,12 +30,12 @@ the value and what is allowed.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from ._checks import real
 from .errors import ConfigError, shown, unknown_choice
 
 __all__ = ["LIMITS", "MAX_LINKS", "Arm", "Hub", "Link", "Payload", "arm_from_dict", "load_arm"]
@@ -69,31 +69,15 @@ def _check_real(
     nonneg: bool = False,
     limits: str | None = None,
 ) -> float:
-    """Return ``value`` as a float, or raise a one-line ConfigError.
-
-    ``limits`` names a row of :data:`LIMITS`: a positive value must lie in
-    it, a non-negative one must be 0 or lie in it.
-    """
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{where}.{name} = {shown(value)}: must be a real number")
-    try:
-        x = float(value)
-    except OverflowError:  # an int too large for a float
-        x = math.inf
-    if not math.isfinite(x):
-        raise ConfigError(f"{where}.{name} = {shown(value)}: must be finite")
-    if positive and not x > 0:
-        raise ConfigError(f"{where}.{name} = {shown(value)}: must be > 0")
-    if nonneg and not x >= 0:
-        raise ConfigError(f"{where}.{name} = {shown(value)}: must be >= 0")
-    if limits is not None:
-        lo, hi, unit = LIMITS[limits]
-        if not (lo <= x <= hi or (nonneg and x == 0.0)):
-            zero = "0 or " if nonneg and lo > 0 else ""
-            raise ConfigError(
-                f"{where}.{name} = {shown(value)}: must be {zero}between {lo:g} and {hi:g} {unit}"
-            )
-    return x
+    """:func:`flexarm._checks.real` with ``limits`` naming a row of :data:`LIMITS`."""
+    return real(
+        where,
+        name,
+        value,
+        positive=positive,
+        nonneg=nonneg,
+        limits=None if limits is None else LIMITS[limits],
+    )
 
 
 @dataclass(frozen=True)

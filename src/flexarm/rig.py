@@ -14,7 +14,6 @@ current); ``im{i}_A`` (measured current).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -23,6 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._checks import is_finite_number
 from .control import LinearController, state_feedback
 from .errors import ConfigError, shown
 
@@ -166,10 +166,6 @@ def load_record(path: str | Path | None = None) -> RigRecord:
     )
 
 
-def _real(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
 def _check_sidecar(side: Any, source: str) -> float:
     """The sample rate (Hz) of a sidecar checked all the way down, or a one-line ConfigError."""
 
@@ -183,7 +179,7 @@ def _check_sidecar(side: Any, source: str) -> float:
             raise ConfigError(f"{source}: sidecar has no {key!r}")
     fs = side["sample_rate_hz"]
     need(
-        _real(fs) and 0 < fs <= MAX_SAMPLE_RATE_HZ,
+        is_finite_number(fs) and 0 < fs <= MAX_SAMPLE_RATE_HZ,
         "sample_rate_hz",
         fs,
         f"a number > 0 and <= {MAX_SAMPLE_RATE_HZ:g} (Hz)",
@@ -193,7 +189,7 @@ def _check_sidecar(side: Any, source: str) -> float:
     for key in ("K1", "K2"):
         g = c.get(key)
         need(
-            isinstance(g, list) and len(g) == 4 and all(_real(x) for x in g),
+            isinstance(g, list) and len(g) == 4 and all(is_finite_number(x) for x in g),
             f"controller.{key}",
             g,
             "4 finite gains [A/rad, A/rad, A s/rad, A s/rad]",
@@ -212,7 +208,7 @@ def _check_sidecar(side: Any, source: str) -> float:
         for key, unit in (("cutoff_hz", "Hz"), ("damping", "-")):
             if key in vf:
                 need(
-                    _real(vf[key]) and vf[key] > 0,
+                    is_finite_number(vf[key]) and vf[key] > 0,
                     f"controller.velocity_filter.{key}",
                     vf[key],
                     f"a finite number > 0 ({unit})",
@@ -237,7 +233,7 @@ def _check_sidecar(side: Any, source: str) -> float:
                 ok = (
                     isinstance(v, list)
                     and len(v) == 2
-                    and all(_real(x) and (x > 0 if positive else x >= 0) for x in v)
+                    and all(is_finite_number(x) and (x > 0 if positive else x >= 0) for x in v)
                 )
                 need(
                     ok,

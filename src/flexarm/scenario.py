@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._checks import as_float, is_count, is_number
 from ._io import parse_toml, read_text
 from .control import LinearController, lqr, paper_sfc_gains, state_feedback
 from .errors import ConfigError, shown, unknown_choice
@@ -81,26 +82,10 @@ COLUMN_RULE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,63}")
 _COLUMN_WORDS = "1 to 64 characters: letters, digits and . _ + -, starting with a letter or digit"
 
 
-def _num(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _float(v: Any) -> float:
-    """A number as a float; an int too large for one is inf."""
-    try:
-        return float(v)
-    except OverflowError:
-        return math.inf if v > 0 else -math.inf
-
-
-def _pos_int(v: Any) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool) and v >= 1
-
-
 def _per_joint(pred: Callable[[float], bool]) -> Callable[[Any], bool]:
     def check(v: Any) -> bool:
         vals = v if isinstance(v, list) else [v]
-        return 0 < len(vals) <= MAX_JOINTS and all(_num(x) and pred(_float(x)) for x in vals)
+        return 0 < len(vals) <= MAX_JOINTS and all(is_number(x) and pred(as_float(x)) for x in vals)
 
     return check
 
@@ -118,7 +103,9 @@ def _within(lo: float, hi: float, *, open_lo: bool = False) -> Callable[[Any], b
 
 def _number_within(lo: float, hi: float, *, open_lo: bool = True) -> Callable[[Any], bool]:
     """One number (not a list) in (lo, hi], or [lo, hi] with ``open_lo=False``."""
-    return lambda v: _num(v) and (lo < _float(v) if open_lo else lo <= _float(v)) and _float(v) <= hi
+    return lambda v: (
+        is_number(v) and (lo < as_float(v) if open_lo else lo <= as_float(v)) and as_float(v) <= hi
+    )
 
 
 def _is_str(v: Any) -> bool:
@@ -137,16 +124,16 @@ def _gain_rows(v: Any) -> bool:
         return False
     if not 0 < len(v[0]) <= 4 * MAX_JOINTS:  # the shape against the plant: build() (state_feedback)
         return False
-    return all(_num(x) and math.isfinite(_float(x)) for r in v for x in r)
+    return all(is_number(x) and math.isfinite(as_float(x)) for r in v for x in r)
 
 
 #: Every key of a scenario file: section -> key -> (check, allowed values in words, meaning with units).
 SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
     "scenario": {
         "name": (lambda v: isinstance(v, str), "a string", "the scenario's name"),
-        "version": (_pos_int, "an integer >= 1", "version of the scenario's numbers (bump on any change)"),
+        "version": (is_count, "an integer >= 1", "version of the scenario's numbers (bump on any change)"),
         "description": (lambda v: isinstance(v, str), "a string", "what the scenario is"),
-        "periods": (_pos_int, "an integer >= 1", "duration in whole periods of the reference"),
+        "periods": (is_count, "an integer >= 1", "duration in whole periods of the reference"),
         "sample_rate_hz": (
             _number_within(0.0, 1e7),
             "a number > 0 and <= 1e7",
@@ -518,13 +505,13 @@ def estimate_work(scenario: Scenario, plant: ArmModel | None = None) -> WorkEsti
     d = scenario.data
     sc, ref = d["scenario"], d["reference"]
     f0 = ref["frequency_hz"][0] if isinstance(ref["frequency_hz"], list) else ref["frequency_hz"]
-    samples = _float(sc["periods"]) / _float(f0) * _float(sc["sample_rate_hz"]) + 1.0
+    samples = as_float(sc["periods"]) / as_float(f0) * as_float(sc["sample_rate_hz"]) + 1.0
     columns = 1 + len(d.get("observers", {}))
     model = plant if plant is not None else scenario._plant_model()
     N, n = model.n_links, model.n_coordinates
     substeps = default_substeps(model, float(sc["sample_rate_hz"]))
     observer_substeps = sum(
-        _float(spec.get("substeps", 10)) if isinstance(spec, dict) else 10.0
+        as_float(spec.get("substeps", 10)) if isinstance(spec, dict) else 10.0
         for spec in d.get("observers", {}).values()
     )
     channels = 3 + 2 * n + 11 * N
@@ -583,8 +570,8 @@ def _gb(n: float) -> str:
 
 def _option_value(v: Any, depth: int = 0) -> bool:
     """An observer option: a finite number, or a list (of lists) of them, of sane length and depth."""
-    if _num(v):
-        return math.isfinite(_float(v))
+    if is_number(v):
+        return math.isfinite(as_float(v))
     if isinstance(v, list) and depth < 2:
         return 0 < len(v) <= MAX_JOINTS and all(_option_value(x, depth + 1) for x in v)
     return False

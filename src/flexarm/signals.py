@@ -17,18 +17,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ._checks import finite
 from .errors import ConfigError
 
 __all__ = ["BandLimitedNoise", "Constant", "Signal", "Sinusoid", "SmoothSquare", "SmoothStep", "Step"]
 
 FloatArray = NDArray[np.float64]
 Signal = Callable[[FloatArray], FloatArray]
-
-
-def _finite(where: str, **values: float) -> None:
-    for k, v in values.items():
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ConfigError(f"{where}.{k} = {v!r}: must be a finite real number")
 
 
 @dataclass(frozen=True)
@@ -51,7 +46,7 @@ class Sinusoid:
     offset: float = 0.0
 
     def __post_init__(self) -> None:
-        _finite(
+        finite(
             "sinusoid",
             amplitude=self.amplitude,
             frequency_hz=self.frequency_hz,
@@ -81,7 +76,7 @@ class SmoothStep:
     offset: float = 0.0
 
     def __post_init__(self) -> None:
-        _finite("smooth_step", amplitude=self.amplitude, time=self.time, rise_time=self.rise_time)
+        finite("smooth_step", amplitude=self.amplitude, time=self.time, rise_time=self.rise_time)
         if self.rise_time <= 0:
             raise ConfigError(f"smooth_step.rise_time = {self.rise_time}: must be > 0 (s)")
 
@@ -104,7 +99,7 @@ class SmoothSquare:
     phase: float = 0.0
 
     def __post_init__(self) -> None:
-        _finite(
+        finite(
             "smooth_square",
             amplitude=self.amplitude,
             frequency_hz=self.frequency_hz,
@@ -131,7 +126,7 @@ class Step:
     time: float = 0.0
 
     def __post_init__(self) -> None:
-        _finite("step", amplitude=self.amplitude, time=self.time)
+        finite("step", amplitude=self.amplitude, time=self.time)
 
     def __call__(self, t: FloatArray) -> FloatArray:
         return np.where(np.asarray(t) >= self.time, float(self.amplitude), 0.0)
@@ -152,7 +147,7 @@ class BandLimitedNoise:
     duration: float = 100.0
 
     def __post_init__(self) -> None:
-        _finite("band_limited_noise", std=self.std, bandwidth_hz=self.bandwidth_hz)
+        finite("band_limited_noise", std=self.std, bandwidth_hz=self.bandwidth_hz)
         if self.std < 0 or self.bandwidth_hz <= 0:
             raise ConfigError(
                 f"band_limited_noise: std = {self.std} must be >= 0 and "
