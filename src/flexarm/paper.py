@@ -238,14 +238,21 @@ def reproduce(
     out_dir: str | Path,
     scenario: Scenario | str | Path = "paper",
     progress: Callable[[str], None] | None = None,
+    *,
+    max_memory: float | None = None,
+    max_steps: float | None = None,
 ) -> StudyResult:
-    """Run the study and write table3.csv/.md, summary.json and Figs. 3-7 to ``out_dir``."""
+    """Run the study and write table3.csv/.md, summary.json and Figs. 3-7 to ``out_dir``.
+
+    ``max_memory`` (bytes) and ``max_steps`` (RK4 steps) override the work budget the scenario is
+    checked against before any work (:func:`flexarm.scenario.check_work`).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     out = writable_dir(out_dir)
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    setup = sc.build()  # every error in the file before any work
+    setup = sc.build(max_memory=max_memory, max_steps=max_steps)  # every error in the file before any work
     n_links = setup.plant.n_links
     if n_links != 2:
         raise ConfigError(

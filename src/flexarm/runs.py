@@ -109,13 +109,20 @@ def simulate_scenario(
     out_dir: str | Path,
     columns: Sequence[str] | None = None,
     progress: Callable[[str], None] | None = None,
+    *,
+    max_memory: float | None = None,
+    max_steps: float | None = None,
 ) -> StudyResult:
-    """Run a scenario file and write results, metrics, plots and ``report.html`` to ``out_dir``."""
+    """Run a scenario file and write results, metrics, plots and ``report.html`` to ``out_dir``.
+
+    ``max_memory`` (bytes) and ``max_steps`` (RK4 steps) override the work budget the scenario is
+    checked against before any work (:func:`flexarm.scenario.check_work`).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     sc = load_scenario(config)
-    setup = sc.build()  # every error in the file before any work
+    setup = sc.build(max_memory=max_memory, max_steps=max_steps)  # every error in the file before any work
     if columns:
         for c in columns:
             if c not in setup.controllers:

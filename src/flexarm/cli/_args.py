@@ -63,3 +63,29 @@ def arm_from_args(args: argparse.Namespace) -> tuple[Arm, str]:
         return load_arm(args.config), args.config
     name = args.preset or DEFAULT_PRESET
     return preset(name), name
+
+
+def add_budget(p: argparse.ArgumentParser) -> None:
+    """``--max-memory GB`` and ``--max-steps N``: the work budget a scenario is checked against."""
+    p.add_argument(
+        "--max-memory",
+        type=float,
+        metavar="GB",
+        help="refuse a scenario whose time series would need more memory than this, GB (default 4)",
+    )
+    p.add_argument(
+        "--max-steps",
+        type=float,
+        metavar="N",
+        help="refuse a scenario needing more RK4 (or observer) steps than this (default 1e9)",
+    )
+
+
+def budget(args: argparse.Namespace) -> dict[str, float | None]:
+    """The ``build()`` keywords of :func:`add_budget`'s options (bytes, steps), checked."""
+    mem, steps = args.max_memory, args.max_steps
+    if mem is not None:
+        positive_finite(mem, "--max-memory", "the memory limit in GB")
+    if steps is not None:
+        positive_finite(steps, "--max-steps", "the step limit")
+    return {"max_memory": None if mem is None else mem * 1e9, "max_steps": steps}

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from .._outdir import output_dir
-from ._args import not_a_folder, positive_finite, progress_naming
+from ._args import add_budget, budget, not_a_folder, positive_finite, progress_naming
 
 
 def _cmd_init(args: argparse.Namespace) -> int:
@@ -26,9 +26,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from ..runs import simulate_scenario
 
     t0 = time.perf_counter()
+    limits = budget(args)
     with output_dir(args.out, command=args.command_line) as out:
         study = simulate_scenario(
-            args.config, out, columns=args.column, progress=progress_naming(out, args.out)
+            args.config, out, columns=args.column, progress=progress_naming(out, args.out), **limits
         )
     print(f"{'column':<22}" + "".join(f"  hub RMSE {j + 1} (deg)" for j in range(study.setup.plant.n_links)))
     for c, run in study.runs.items():
@@ -88,6 +89,7 @@ def add_parsers(sub: Any) -> None:
         metavar="NAME",
         help="run only this column (repeatable; default all, e.g. SFC, SFC+SMO)",
     )
+    add_budget(pz)
     pz.set_defaults(func=_cmd_simulate)
 
     pa = sub.add_parser(

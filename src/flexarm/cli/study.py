@@ -6,7 +6,7 @@ import argparse
 from typing import Any
 
 from .._outdir import output_dir
-from ._args import progress_naming
+from ._args import add_budget, budget, progress_naming
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -15,8 +15,9 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from ..paper import reproduce, table3
 
     t0 = time.perf_counter()
+    limits = budget(args)
     with output_dir(args.out, command=args.command_line) as out:
-        study = reproduce(out, args.scenario, progress=progress_naming(out, args.out))
+        study = reproduce(out, args.scenario, progress=progress_naming(out, args.out), **limits)
     rows = table3(study)
     cols = list(rows[0])
 
@@ -58,4 +59,5 @@ def add_parsers(sub: Any) -> None:
         help="a packaged scenario (paper) or a scenario file (default paper)",
     )
     pr.add_argument("--out", default="results", metavar="DIR", help="output folder (default ./results)")
+    add_budget(pr)
     pr.set_defaults(func=_cmd_reproduce)
