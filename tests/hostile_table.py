@@ -366,11 +366,21 @@ CASES: list[Case] = [
     ),
     (
         "scenario sample_rate_hz = 1e9",
-        lambda d: ["simulate", w(d, "s.toml", short_scenario(sample_rate_hz="1e9")), "--out", str(d / "o")],
+        lambda d: [
+            "simulate",
+            w(d, "s.toml", PAPER.replace("sample_rate_hz = 500.0", "sample_rate_hz = 1e9")),
+            "--out",
+            str(d / "o"),
+        ],
     ),
     (
-        "scenario sample_rate_hz = 1e6",
-        lambda d: ["simulate", w(d, "s.toml", short_scenario(sample_rate_hz="1e6")), "--out", str(d / "o")],
+        "scenario sample_rate_hz = 1e6 (the paper's 20 s)",
+        lambda d: [
+            "simulate",
+            w(d, "s.toml", PAPER.replace("sample_rate_hz = 500.0", "sample_rate_hz = 1e6")),
+            "--out",
+            str(d / "o"),
+        ],
     ),
     (
         "scenario periods = 1e9",
