@@ -153,7 +153,8 @@ nb_execution_show_tb = True
 # -- HTML
 html_theme = "pydata_sphinx_theme"
 html_title = f"flexarm {release}"
-html_static_path: list[str] = []
+html_static_path = ["_static"]
+html_css_files = ["flexarm.css"]
 html_theme_options = {
     "navigation_with_keys": False,
     "show_toc_level": 2,
