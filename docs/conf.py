@@ -96,6 +96,33 @@ def _summary(module: str) -> str:
     return _escape_plain(" ".join(doc.split()))
 
 
+def _has_page(canon: str, obj) -> bool:
+    """Whether autodoc documents ``canon``: classes, functions and modules; data with a ``#:`` comment."""
+    if isinstance(obj, (type, types.FunctionType, types.ModuleType)) or callable(obj):
+        return True
+    from sphinx.pycode import ModuleAnalyzer
+
+    modname, _, name = canon.rpartition(".")
+    try:
+        return ("", name) in ModuleAnalyzer.for_module(modname).find_attr_docs()
+    except Exception:
+        return False
+
+
+def _reexports(mod: types.ModuleType) -> list[tuple[str, str, bool]]:
+    """(name, where it is defined, whether that has a page) of each name in a package's
+    ``__all__`` defined elsewhere."""
+    if not hasattr(mod, "__path__"):
+        return []
+    out = []
+    for name in getattr(mod, "__all__", []):
+        obj = getattr(mod, name, None)
+        canon = _canonical(obj, f"{mod.__name__}.{name}") if obj is not None else None
+        if canon and canon != f"{mod.__name__}.{name}" and not _private(canon):
+            out.append((name, canon, _has_page(canon, obj)))
+    return out
+
+
 def write_api_pages() -> None:
     out = HERE / "api" / "generated"
     out.mkdir(parents=True, exist_ok=True)
@@ -115,6 +142,12 @@ def write_api_pages() -> None:
             subs = [s for s in modules if s.startswith(m + ".") and s.count(".") == m.count(".") + 1]
             if subs:
                 text += "\n.. rubric:: Modules\n\n" + "".join(f"* :mod:`{s}`: {_summary(s)}\n" for s in subs)
+        reexports = _reexports(mod)
+        if reexports:
+            text += "\n.. rubric:: Names imported from here\n\n" + "".join(
+                f"* :py:obj:`{m}.{name} <{canon}>`\n" if documented else f"* ``{m}.{name}`` (``{canon}``)\n"
+                for name, canon, documented in reexports
+            )
         page = out / f"{m}.rst"
         if not page.exists() or page.read_text() != text:  # unchanged pages keep their mtime
             page.write_text(text)

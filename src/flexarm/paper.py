@@ -41,6 +41,7 @@ PAPER_TABLE3: dict[str, dict[str, list[float]]] = {
         "SFC+SMO": [0.0654, 0.0287],
     },
 }
+#: The paper's peak link-2 tip deflection errors per column, mm (read from its Fig. 6).
 PAPER_PEAK_DEFLECTION_MM = {"SFC": 20.0, "SFC+ESO": 7.1, "SFC+SMO": 4.0}  # link 2, Fig. 6
 
 

@@ -152,6 +152,7 @@ def identified_drives() -> tuple[Drive, Drive]:
     )  # type: ignore[return-value]
 
 
+#: Every preset by name: a function that builds its :class:`~flexarm.params.Arm`.
 PRESETS: dict[str, Callable[[], Arm]] = {
     "quanser-2dsfl": _quanser_2dsfl,
     "quanser-2dsfl-identified": _quanser_identified,

@@ -29,6 +29,7 @@ from .errors import ConfigError, shown
 __all__ = ["MIN_ROWS", "PACKAGED_RECORD", "RigRecord", "load_record"]
 
 FloatArray = NDArray[np.float64]
+#: The rig record packaged in ``flexarm/data`` (with its JSON sidecar), read by default.
 PACKAGED_RECORD = "quanser-2dsfl-lqr-square-20s.csv"
 _COLUMNS = (
     "time_s",

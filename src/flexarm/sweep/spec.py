@@ -29,6 +29,7 @@ PARAMETERS: dict[str, tuple[str, str]] = {
     "coulomb_friction": ("hub Coulomb friction of every joint", "N m"),
     "disturbance": ("amplitude of every joint's disturbance torque", "N m"),
 }
+#: Every distribution a ``[vary.NAME]`` table can draw from: name -> its keys.
 DISTRIBUTIONS = {
     "uniform": ("low", "high"),
     "log-uniform": ("low", "high"),
