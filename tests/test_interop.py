@@ -19,6 +19,7 @@ from flexarm import ArmModel, preset, simulate
 from flexarm.control import LinearController, lqr, measured_state_model
 from flexarm.errors import ConfigError
 from flexarm.hardware import quanser_drives
+from flexarm.presets import preset_hardware
 from flexarm.signals import Sinusoid
 
 FS = 500.0  # Hz, the rig's rate
@@ -112,11 +113,14 @@ def test_lqg_tracks_on_the_nonlinear_sampled_plant_compiled_equals_python(lqg):
     np.testing.assert_array_equal(ctrl.Ac, ctrl_sys.A)
     plant = ArmModel(preset("quanser-2dsfl"))  # the truth: 2 modes per link
     amp, f = 0.2, 0.2  # rad, Hz; links in opposite phase
+    hw = preset_hardware("quanser-2dsfl")  # the rig's drives and sensors
     kw = dict(
         duration=2 / f,
         sample_rate=FS,
         reference=[Sinusoid(amp, f), Sinusoid(-amp, f)],
         seed=3,
+        drives=hw.drives,
+        sensors=hw.sensors,
     )
     res = simulate(plant, controller=ctrl, **kw)
 

@@ -29,6 +29,7 @@ import stat
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from numba.core import config
 from numba.misc.appdirs import AppDirs
@@ -86,22 +87,27 @@ def _private_temporary() -> str | None:
 def _compile_without_cache() -> None:
     """Let ``cache=True`` kernels that find no cache location compile uncached instead of failing.
 
-    numba raises from ``Dispatcher.enable_caching`` at decoration; the
-    dispatcher already holds a ``NullCache`` then, which is what is wanted.
+    numba raises from ``Dispatcher.enable_caching`` (``CFunc.enable_caching`` for a
+    ``cfunc``) at decoration; the object already holds a ``NullCache`` then, which is what is
+    wanted.
     Only that error is absorbed, so every other numba behaviour is unchanged.
     """
+    from numba.core.ccallback import CFunc
     from numba.core.dispatcher import Dispatcher
 
-    enable = Dispatcher.enable_caching
+    for cls in (Dispatcher, CFunc):  # njit kernels, and the cfuncs of the observers' compiled steps
+        cls.enable_caching = _skip_without_locator(cls.enable_caching)  # type: ignore[method-assign]
 
-    def enable_or_skip(self: Dispatcher) -> None:
+
+def _skip_without_locator(enable: Any) -> Any:
+    def enable_or_skip(self: Any) -> None:
         try:
             enable(self)
         except RuntimeError as exc:
             if "no locator available" not in str(exc):
                 raise
 
-    Dispatcher.enable_caching = enable_or_skip  # type: ignore[method-assign]
+    return enable_or_skip
 
 
 def configure() -> str | None:
