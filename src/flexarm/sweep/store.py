@@ -1,16 +1,46 @@
-"""The SQLite results file of a sweep."""
+"""The SQLite results file of a sweep, and the mark that tells flexarm's files from any other.
+
+flexarm writes only into results files it created itself: each carries
+``PRAGMA application_id = APPLICATION_ID`` and a ``meta`` table whose
+``format`` key is :data:`FORMAT`. A file without them (another program's
+database, an empty file, not SQLite at all) is refused in one line before
+anything is written, and so is a damaged file (what ``PRAGMA quick_check``
+or a read reports): nothing is ever added to a file flexarm cannot vouch for.
+
+A new results file is built whole under a temporary name beside it and put
+in place with a hard link, which fails if the name exists: so flexarm never
+leaves (or sees from another flexarm process) a half-made file, and a 0-byte
+file is never flexarm's: it is refused like any foreign file.
+"""
 
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
+import tempfile
 import time
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..errors import ConfigError
+from .. import __version__
+from ..errors import ConfigError, SimulationError
 from .spec import SweepSpec
+
+#: ``PRAGMA application_id`` of every results file flexarm creates (the bytes "FLXA").
+APPLICATION_ID = int.from_bytes(b"FLXA", "big")
+#: The layout of the results file (``meta`` key ``format``); another one is refused.
+FORMAT = 1
+
+_SCHEMA = (
+    "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT)",
+    "CREATE TABLE results (case_id INTEGER NOT NULL, column TEXT NOT NULL, "
+    "status TEXT NOT NULL, error TEXT, duration_s REAL, params TEXT, metrics TEXT, "
+    "hub_rmse_max_deg REAL, PRIMARY KEY (case_id, column))",
+)
+_KEYS = ("case_id", "column", "status", "error", "duration_s", "params", "metrics", "hub_rmse_max_deg")
+_STATUSES = ("ok", "diverged", "error")
 
 
 class ResultsStore:
@@ -20,44 +50,141 @@ class ResultsStore:
     none), keyed on (case_id, column): nothing is ever duplicated, a case is
     stored whole or not at all, and a case re-run after an error replaces
     its error rows.
+
+    Parameters
+    ----------
+    path : str or Path
+        The results file.
+    spec : SweepSpec, optional
+        The sweep that writes: the file is created (marked as flexarm's) if
+        it does not exist, or resumed if it is flexarm's results file of the
+        same sweep file. Without it the file is only read.
+
+    Raises
+    ------
+    ConfigError
+        No such file (to read); not a flexarm results file (another
+        program's database, an empty file, not SQLite); a results file of
+        another sweep file; a file that cannot be created.
+    SimulationError
+        A damaged results file (rerun the sweep into a new file).
     """
 
     def __init__(self, path: str | Path, spec: SweepSpec | None = None) -> None:
         self.path = Path(path)
-        if spec is None and not self.path.exists():
+        if spec is not None and not self.path.exists():
+            self._create(spec)
+        if not self.path.is_file():
             raise ConfigError(f"{self.path}: no such results file")
+        if self.path.stat().st_size == 0:  # flexarm's files are never empty (made whole, then linked)
+            raise self._foreign("an empty file")
         try:
             self.db = sqlite3.connect(self.path, timeout=30)
-            self.db.execute("PRAGMA journal_mode=WAL")
-            self.db.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT)")
-            self.db.execute(
-                "CREATE TABLE IF NOT EXISTS results (case_id INTEGER NOT NULL, column TEXT NOT NULL, "
-                "status TEXT NOT NULL, error TEXT, duration_s REAL, params TEXT, metrics TEXT, "
-                "hub_rmse_max_deg REAL, PRIMARY KEY (case_id, column))"
-            )
-            self.db.commit()
         except sqlite3.Error as exc:
-            raise ConfigError(f"{self.path}: not a usable SQLite results file ({exc})") from None
-        self.meta = dict(self.db.execute("SELECT key, value FROM meta").fetchall())
-        if spec is not None:
-            if self.meta and self.meta.get("sha256") != spec.sha256:
+            raise self._error(exc) from None
+        try:
+            self.meta = self._check()
+        except BaseException:
+            self.db.close()
+            raise
+        if spec is not None and self.meta.get("sha256") != spec.sha256:
+            self.db.close()
+            raise ConfigError(
+                f"{self.path} holds sweep {self.meta.get('name')!r} made from a different sweep file "
+                f"({self.meta.get('source')}); give a new --out file, or restore that sweep file"
+            )
+
+    def _create(self, spec: SweepSpec) -> None:
+        """A new results file, marked and with its ``meta``, built beside ``path`` and linked into place."""
+        meta = {
+            "format": str(FORMAT),
+            "flexarm": __version__,
+            "name": spec.name,
+            "source": spec.source,
+            "sha256": spec.sha256,
+            "sweep_text": spec.text,
+            "scenario_sha256": spec.scenario.sha256,
+            "cases": str(spec.cases),
+            "columns": json.dumps(list(spec.columns)),
+            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        }
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".part", dir=self.path.parent)
+        except OSError as exc:
+            raise ConfigError(f"{self.path}: cannot create the results file ({exc.strerror})") from None
+        os.close(fd)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would make the results file private
+        try:
+            db = sqlite3.connect(tmp)  # a 0-byte file of ours: SQLite makes it a database
+            try:
+                db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+                with db:
+                    for statement in _SCHEMA:
+                        db.execute(statement)
+                    db.executemany("INSERT INTO meta VALUES (?, ?)", list(meta.items()))
+            finally:
+                db.close()
+            try:
+                os.link(tmp, self.path)  # atomic, and never over a file that appeared meanwhile
+            except FileExistsError:
+                pass  # another flexarm process created it first: that one is resumed
+            except OSError:  # a file system without hard links: create-if-absent, then copy
+                try:
+                    out = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+                except FileExistsError:
+                    return
+                with os.fdopen(out, "wb") as f:
+                    f.write(Path(tmp).read_bytes())
+        except sqlite3.Error as exc:
+            raise ConfigError(f"{self.path}: cannot create the results file ({exc})") from None
+        finally:
+            os.unlink(tmp)
+
+    def _check(self) -> dict[str, str]:
+        """The file's ``meta``, after checking that it is an undamaged flexarm results file."""
+        try:
+            app = self.db.execute("PRAGMA application_id").fetchone()[0]
+            q = "SELECT name FROM sqlite_master WHERE type = 'table'"
+            tables = sorted(r[0] for r in self.db.execute(q))
+            if app != APPLICATION_ID:
+                what = f"tables: {', '.join(tables)}" if tables else "no tables"
+                raise self._foreign(f"a SQLite database without flexarm's mark, {what}")
+            meta = dict(self.db.execute("SELECT key, value FROM meta").fetchall())
+            if meta.get("format") != str(FORMAT):
                 raise ConfigError(
-                    f"{self.path} holds sweep {self.meta.get('name')!r} made from a different sweep file "
-                    f"({self.meta.get('source')}); give a new --out file, or restore that sweep file"
+                    f"{self.path}: a flexarm results file of format {meta.get('format')} "
+                    f"(flexarm {meta.get('flexarm')}); this flexarm reads format {FORMAT}"
                 )
-            if not self.meta:
-                self.meta = {
-                    "name": spec.name,
-                    "source": spec.source,
-                    "sha256": spec.sha256,
-                    "sweep_text": spec.text,
-                    "scenario_sha256": spec.scenario.sha256,
-                    "cases": str(spec.cases),
-                    "columns": json.dumps(list(spec.columns)),
-                    "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                }
-                with self.db:
-                    self.db.executemany("INSERT INTO meta VALUES (?, ?)", list(self.meta.items()))
+            problems = [r[0] for r in self.db.execute("PRAGMA quick_check(3)")]
+        except sqlite3.Error as exc:
+            raise self._error(exc) from None
+        if problems != ["ok"]:
+            raise self._damaged("; ".join(problems))
+        return meta
+
+    def _foreign(self, why: str) -> ConfigError:
+        return ConfigError(
+            f"{self.path}: not a flexarm results file ({why}); flexarm writes only into results files "
+            "it created"
+        )
+
+    def _damaged(self, why: str) -> SimulationError:
+        return SimulationError(f"{self.path}: damaged ({why}); the sweep can be rerun into a new file")
+
+    def _error(self, exc: sqlite3.Error) -> ConfigError | SimulationError:
+        """One line for a SQLite error on this file."""
+        name = getattr(exc, "sqlite_errorname", "")
+        if name == "SQLITE_NOTADB":
+            return self._foreign(str(exc))
+        if name == "SQLITE_CORRUPT" or "malformed" in str(exc):
+            return self._damaged(str(exc))
+        if name.startswith("SQLITE_READONLY") or "readonly" in str(exc):
+            return ConfigError(
+                f"{self.path}: read-only ({exc}); make it writable to resume, or give a new --out file"
+            )
+        return SimulationError(f"{self.path}: {exc}")
 
     def done_cases(self, columns: Sequence[str]) -> set[int]:
         """Case ids with a row for every one of ``columns`` and no ``error`` row (those are re-run).
@@ -69,20 +196,38 @@ class ResultsStore:
             "SELECT case_id FROM results GROUP BY case_id "
             "HAVING COUNT(DISTINCT column) >= ? AND SUM(status = 'error') = 0"
         )
-        return {int(r[0]) for r in self.db.execute(q, (len(columns),))}
+        try:
+            return {int(r[0]) for r in self.db.execute(q, (len(columns),))}
+        except sqlite3.Error as exc:
+            raise self._error(exc) from None
 
     def write_case(self, rows: Iterable[dict[str, Any]]) -> None:
-        keys = ["case_id", "column", "status", "error", "duration_s", "params", "metrics", "hub_rmse_max_deg"]
-        with self.db:  # one transaction per case
-            self.db.executemany(
-                f"INSERT OR REPLACE INTO results ({', '.join(keys)}) VALUES ({', '.join('?' * len(keys))})",
-                [tuple(r[k] for k in keys) for r in rows],
-            )
+        """Store one case's rows (every column) in one transaction."""
+        data = [tuple(r[k] for k in _KEYS) for r in rows]
+        q = f"INSERT OR REPLACE INTO results ({', '.join(_KEYS)}) VALUES ({', '.join('?' * len(_KEYS))})"
+        try:
+            with self.db:  # one transaction per case
+                self.db.executemany(q, data)
+        except sqlite3.Error as exc:
+            raise self._error(exc) from None
 
     def rows(self) -> list[dict[str, Any]]:
-        cur = self.db.execute("SELECT * FROM results ORDER BY case_id, column")
-        names = [d[0] for d in cur.description]
-        return [dict(zip(names, r)) for r in cur.fetchall()]
+        """Every stored row, by case and column (a row whose fields do not parse: damaged)."""
+        try:
+            cur = self.db.execute("SELECT * FROM results ORDER BY case_id, column")
+            names = [d[0] for d in cur.description]
+            out = [dict(zip(names, r)) for r in cur.fetchall()]
+        except sqlite3.Error as exc:
+            raise self._error(exc) from None
+        for r in out:
+            try:
+                if r["status"] not in _STATUSES:
+                    raise ValueError(f"status {r['status']!r}")
+                json.loads(r["params"])
+                json.loads(r["metrics"])
+            except (TypeError, ValueError) as exc:
+                raise self._damaged(f"case {r['case_id']}, column {r['column']}: {exc}") from None
+        return out
 
     def close(self) -> None:
         self.db.close()

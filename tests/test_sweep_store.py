@@ -1,0 +1,143 @@
+"""The sweep's results file and process: never written unless flexarm made it, never left hanging.
+
+Only public entry points: ``flexarm.cli.main``, ``python -m flexarm.cli sweep ...`` and
+``flexarm.sweep.ResultsStore``.
+"""
+
+from __future__ import annotations
+
+import re
+import sqlite3
+from pathlib import Path
+
+import pytest
+
+from flexarm import SimulationError
+from flexarm.cli import main
+from flexarm.sweep import ResultsStore, parse_sweep
+
+SWEEP = """
+[sweep]
+name = "store"
+scenario = "paper"
+cases = {cases}
+seed = 3
+columns = ["SFC", "SFC+SMO"]
+
+[override.scenario]
+periods = 1
+
+[vary.payload_mass]
+distribution = "uniform"
+low = 0.8
+high = 1.2
+"""
+COLUMNS = ("SFC", "SFC+SMO")
+
+
+def _sweep_file(folder: Path, cases: int = 2, text: str | None = None) -> Path:
+    p = folder / "sweep.toml"
+    p.write_text(text or SWEEP.format(cases=cases))
+    return p
+
+
+def _row(case_id: int, column: str) -> dict:
+    return {
+        "case_id": case_id,
+        "column": column,
+        "status": "ok",
+        "error": "",
+        "duration_s": 0.0,
+        "params": "{}",
+        "metrics": "{}",
+        "hub_rmse_max_deg": 1.0,
+    }
+
+
+def _stored(db: Path) -> list[tuple[int, str]]:
+    with sqlite3.connect(f"{db.absolute().as_uri()}?mode=ro", uri=True) as con:
+        return con.execute("SELECT case_id, column FROM results").fetchall()
+
+
+def _one_line(err: str, pattern: str) -> None:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and re.search(pattern, lines[0]), err
+
+
+def _foreign_db(path: Path) -> None:
+    with sqlite3.connect(path) as con:
+        con.execute("CREATE TABLE notes (id INTEGER PRIMARY KEY, text TEXT)")
+        con.execute("INSERT INTO notes (text) VALUES ('keep me')")
+    con.close()
+
+
+# 1. flexarm writes only into results files it created
+
+
+@pytest.mark.parametrize(
+    "make, why",
+    [
+        (_foreign_db, r"a SQLite database without flexarm's mark, tables: notes"),
+        (lambda p: p.write_bytes(b""), r"an empty file"),
+        (lambda p: p.write_bytes(b"plain text, not a database\n" * 200), r"file is not a database"),
+    ],
+    ids=["foreign-sqlite", "empty", "not-sqlite"],
+)
+@pytest.mark.parametrize("command", ["sweep", "sweep-report"])
+def test_a_file_flexarm_did_not_create_is_refused_in_one_line_and_left_as_it_was(
+    tmp_path, capsys, make, why, command
+):
+    target = tmp_path / "results.sqlite"
+    make(target)
+    before = target.read_bytes()
+    if command == "sweep":
+        argv = ["sweep", str(_sweep_file(tmp_path)), "--out", str(target), "--workers", "1", "--quiet"]
+    else:
+        argv = ["sweep-report", str(target), "--out", str(tmp_path / "report")]
+    assert main(argv) == 2
+    _one_line(capsys.readouterr().err, rf"{re.escape(str(target))}: not a flexarm results file \({why}")
+    assert target.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("results")) == ["results.sqlite"]
+
+
+def test_a_new_results_file_carries_the_mark_and_resumes(tmp_path):
+    spec = parse_sweep(SWEEP.format(cases=2), str(tmp_path / "sweep.toml"))
+    store = ResultsStore(tmp_path / "r.sqlite", spec)
+    store.write_case([_row(0, c) for c in COLUMNS])
+    store.close()
+    with sqlite3.connect(tmp_path / "r.sqlite") as con:
+        assert con.execute("PRAGMA application_id").fetchone()[0] == int.from_bytes(b"FLXA", "big")
+        assert con.execute("SELECT value FROM meta WHERE key = 'format'").fetchone()[0] == "1"
+    con.close()
+    again = ResultsStore(tmp_path / "r.sqlite", spec)
+    assert again.done_cases(COLUMNS) == {0}
+    again.close()
+    assert [p.name for p in tmp_path.iterdir()] == ["r.sqlite"]  # no temporary file left beside it
+
+
+def _damaged_results(tmp_path: Path) -> Path:
+    """A results file of 200 cases with its second page overwritten (a disk or copy fault)."""
+    spec = parse_sweep(SWEEP.format(cases=200), str(tmp_path / "sweep.toml"))
+    db = tmp_path / "r.sqlite"
+    store = ResultsStore(db, spec)
+    for k in range(200):
+        store.write_case([_row(k, c) for c in COLUMNS])
+    store.close()
+    page = 4096  # SQLite's default page size
+    assert db.stat().st_size > 4 * page
+    with open(db, "r+b") as f:
+        f.seek(page)
+        f.write(b"\xa5" * page)
+    return db
+
+
+def test_a_damaged_results_file_is_refused_in_one_line_by_report_and_resume(tmp_path, capsys):
+    db = _damaged_results(tmp_path)
+    sweep = _sweep_file(tmp_path, cases=200)
+    assert main(["sweep-report", str(db), "--out", str(tmp_path / "report")]) == 1
+    damaged = rf"{re.escape(str(db))}: damaged \(.+\); the sweep can be rerun into a new file"
+    _one_line(capsys.readouterr().err, damaged)
+    assert main(["sweep", str(sweep), "--out", str(db), "--workers", "1", "--quiet"]) == 1
+    _one_line(capsys.readouterr().err, damaged)
+    with pytest.raises(SimulationError, match="damaged"):
+        ResultsStore(db)
