@@ -6,8 +6,13 @@ Only public entry points: ``flexarm.cli.main``, ``python -m flexarm.cli sweep ..
 
 from __future__ import annotations
 
+import ctypes
+import os
 import re
 import sqlite3
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -141,3 +146,69 @@ def test_a_damaged_results_file_is_refused_in_one_line_by_report_and_resume(tmp_
     _one_line(capsys.readouterr().err, damaged)
     with pytest.raises(SimulationError, match="damaged"):
         ResultsStore(db)
+
+
+# 2. sweep-report only reads
+
+
+def _results_with_metrics(folder: Path, cases: int = 4) -> Path:
+    """A finished results file of ``cases`` cases whose rows hold hub RMSEs (deg) for two links."""
+    spec = parse_sweep(SWEEP.format(cases=cases), str(folder / "sweep.toml"))
+    db = folder / "r.sqlite"
+    store = ResultsStore(db, spec)
+    for k in range(cases):
+        rows = []
+        for j, c in enumerate(COLUMNS):
+            r = _row(k, c)
+            r["params"] = f'{{"noise_seed": {k}, "payload_mass": {1 + k / 10}}}'
+            r["metrics"] = f'{{"hub_angle_rmse_deg": [{k + j}, {k + 2 * j}]}}'
+            r["hub_rmse_max_deg"] = float(k + 2 * j)
+            rows.append(r)
+        store.write_case(rows)
+    store.close()
+    return db
+
+
+@pytest.fixture
+def shared_dir(tmp_path):
+    """A folder whose permissions a test takes away (given back afterwards, so that it can be removed)."""
+    yield tmp_path
+    for p in [tmp_path, *tmp_path.rglob("*")]:
+        p.chmod(0o755 if p.is_dir() else 0o644)
+
+
+def _without_root_file_access() -> None:
+    """In a child about to exec: root loses what lets it write any file (CAP_DAC_OVERRIDE,
+    CAP_DAC_READ_SEARCH, CAP_FOWNER), so that a 0444 file and a 0555 folder are read-only to it
+    as to any user. Nothing to do for another user."""
+    if os.geteuid() != 0:
+        return
+    libc = ctypes.CDLL(None, use_errno=True)
+    for cap in (1, 2, 3):
+        if libc.prctl(24, cap, 0, 0, 0) != 0:  # PR_CAPBSET_DROP: gone from the bounding set at exec
+            raise OSError(ctypes.get_errno(), "prctl(PR_CAPBSET_DROP)")
+
+
+def _read_only(*paths: Path) -> None:
+    for p in paths:
+        p.chmod(0o555 if p.is_dir() else 0o444)
+
+
+def test_sweep_report_reads_a_file_it_cannot_write_and_changes_nothing(shared_dir):
+    db = _results_with_metrics(shared_dir)
+    out = shared_dir / "report"
+    out.mkdir()
+    _read_only(db, shared_dir)  # no journal can be made beside it either
+    before = (db.read_bytes(), db.stat().st_mtime_ns)
+    time.sleep(0.01)  # an mtime written now would differ
+    done = subprocess.run(
+        [sys.executable, "-m", "flexarm.cli", "sweep-report", str(db), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        preexec_fn=_without_root_file_access,
+    )
+    assert done.returncode == 0, done.stderr
+    assert (out / "summary.csv").is_file()
+    assert "| SFC | 4 | 0 | 1.5 | " in done.stdout  # link 1 of SFC: the median of 0, 1, 2, 3 deg
+    assert (db.read_bytes(), db.stat().st_mtime_ns) == before
+    assert sorted(p.name for p in shared_dir.iterdir()) == ["r.sqlite", "report"]

@@ -58,7 +58,8 @@ class ResultsStore:
     spec : SweepSpec, optional
         The sweep that writes: the file is created (marked as flexarm's) if
         it does not exist, or resumed if it is flexarm's results file of the
-        same sweep file. Without it the file is only read.
+        same sweep file. Without it the file is opened read-only (SQLite's
+        ``mode=ro``): nothing this object does can change it.
 
     Raises
     ------
@@ -78,8 +79,12 @@ class ResultsStore:
             raise ConfigError(f"{self.path}: no such results file")
         if self.path.stat().st_size == 0:  # flexarm's files are never empty (made whole, then linked)
             raise self._foreign("an empty file")
+        # read-only to read (sweep-report): nothing can change the file, which may be another
+        # user's or on a read-only disk; read-write to resume, but never create (mode=rw)
+        mode = "ro" if spec is None else "rw"
+        target = f"{self.path.absolute().as_uri()}?mode={mode}"
         try:
-            self.db = sqlite3.connect(self.path, timeout=30)
+            self.db = sqlite3.connect(target, timeout=30, uri=True)
         except sqlite3.Error as exc:
             raise self._error(exc) from None
         try:
