@@ -9,6 +9,7 @@ from __future__ import annotations
 import ctypes
 import os
 import re
+import signal
 import sqlite3
 import subprocess
 import sys
@@ -212,3 +213,46 @@ def test_sweep_report_reads_a_file_it_cannot_write_and_changes_nothing(shared_di
     assert "| SFC | 4 | 0 | 1.5 | " in done.stdout  # link 1 of SFC: the median of 0, 1, 2, 3 deg
     assert (db.read_bytes(), db.stat().st_mtime_ns) == before
     assert sorted(p.name for p in shared_dir.iterdir()) == ["r.sqlite", "report"]
+
+
+# 3. two writers on one file
+
+
+def _cli(sweep: Path, db: Path, *extra: str) -> subprocess.Popen:
+    # SIGINT back to its default in the child: a shell that starts a job in the background
+    # (CI may) makes it ignored, and Python then installs no KeyboardInterrupt handler
+    return subprocess.Popen(
+        [sys.executable, "-m", "flexarm.cli", "sweep", str(sweep), "--out", str(db), "--quiet", *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+
+
+@pytest.fixture
+def procs():
+    """Started CLI processes, killed and reaped at the end whatever happened."""
+    started: list[subprocess.Popen] = []
+    yield started
+    for p in started:
+        if p.poll() is None:
+            p.kill()
+        p.communicate()
+
+
+def test_two_sweeps_started_together_on_one_file_share_the_cases_and_both_finish(tmp_path, procs):
+    cases = 8
+    sweep, db = _sweep_file(tmp_path, cases=cases), tmp_path / "r.sqlite"
+    procs += [_cli(sweep, db, "--workers", "1") for _ in range(2)]
+    errs = [p.communicate(timeout=900)[1] for p in procs]
+    for p, err in zip(procs, errs):
+        assert p.returncode == 0, err
+        assert "Error" not in err and "Traceback" not in err, err
+        assert f"{db} holds all {cases}" in err
+    keys = _stored(db)
+    assert len(keys) == len(set(keys)) == cases * len(COLUMNS)
+    # each ran the cases it claimed; at the end, at most the 2 (--workers 1: a window of 2) the
+    # other had in its pool are run again
+    ran = [int(re.search(r"(\d+) cases run", err).group(1)) for err in errs]
+    assert sum(ran) <= cases + 2 * 2, errs

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import time
 from collections.abc import Callable
 from typing import Any
@@ -21,20 +22,25 @@ def run_local(
     store: ResultsStore,
     spec: SweepSpec,
 ) -> None:
+    """Run the cases ``todo`` on ``workers`` local processes, passing each case's rows to ``finished``.
+
+    Cases go to the pool a few at a time, each first claimed in ``store``:
+    a case another process has stored or claimed meanwhile (a second
+    ``flexarm sweep`` on the same file) is skipped, or run last if it is
+    still not stored then. A worker that dies (killed, out of memory) gets
+    the pool restarted for the cases not stored; three deaths in a row with
+    no case finishing raise :class:`SimulationError`.
+    """
     import os
-    from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
-    from multiprocessing import get_context
 
     n = workers or os.cpu_count() or 1
     remaining = list(todo)
     restarts = 0
     while remaining:
-        ex = ProcessPoolExecutor(n, mp_context=get_context("spawn"), initializer=_worker_init)
+        ex = _pool(n)
         try:
-            futs = {ex.submit(run_case, *args, c, sha): c for c in remaining}
-            for f in as_completed(futs):
-                finished(f.result())
+            _run_pool(ex, 2 * n, args, sha, remaining, finished, store, spec)
             remaining = []
             ex.shutdown()
         except KeyboardInterrupt:  # what finished is stored; drop the rest at once
@@ -56,6 +62,55 @@ def run_local(
                     "are not stored; run the same command again to resume"
                 ) from None
             remaining = left
+
+
+def _pool(n: int) -> Any:
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    return ProcessPoolExecutor(n, mp_context=get_context("spawn"), initializer=_worker_init)
+
+
+def _run_pool(
+    ex: Any,
+    window: int,
+    args: tuple[str, str, str | None],
+    sha: str,
+    cases: list[int],
+    finished: Callable[[list[dict[str, Any]]], None],
+    store: ResultsStore,
+    spec: SweepSpec,
+) -> None:
+    """Every case of ``cases`` not stored meanwhile, at most ``window`` in the pool at once."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    queue = collections.deque(cases)
+    others: collections.deque[int] = collections.deque()  # claimed by another process: run last
+    running: dict[Any, int] = {}
+    tail = False  # our own claims all run: now the others' cases not stored yet
+    while queue or others or running:
+        while len(running) < window and (queue or others):
+            if queue:
+                c = queue.popleft()
+                if store.is_done(c, spec.columns):
+                    continue
+                if not store.claim(c):
+                    others.append(c)
+                    continue
+            elif running and not tail:
+                break  # the other process is likely running them right now: wait for ours first
+            else:
+                tail = True
+                c = others.popleft()
+                if store.is_done(c, spec.columns):
+                    continue
+            running[ex.submit(run_case, *args, c, sha)] = c
+        if not running:
+            continue
+        done, _ = wait(running, return_when=FIRST_COMPLETED)
+        for f in done:
+            del running[f]
+            finished(f.result())
 
 
 def _worker_init() -> None:

@@ -20,13 +20,16 @@ import os
 import sqlite3
 import tempfile
 import time
-from collections.abc import Iterable, Sequence
+import uuid
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from .. import __version__
 from ..errors import ConfigError, SimulationError
 from .spec import SweepSpec
+
+T = TypeVar("T")
 
 #: ``PRAGMA application_id`` of every results file flexarm creates (the bytes "FLXA").
 APPLICATION_ID = int.from_bytes(b"FLXA", "big")
@@ -38,9 +41,20 @@ _SCHEMA = (
     "CREATE TABLE results (case_id INTEGER NOT NULL, column TEXT NOT NULL, "
     "status TEXT NOT NULL, error TEXT, duration_s REAL, params TEXT, metrics TEXT, "
     "hub_rmse_max_deg REAL, PRIMARY KEY (case_id, column))",
+    # which process took a case: a hint that lets two processes on one file run different cases
+    "CREATE TABLE claims (case_id INTEGER PRIMARY KEY, owner TEXT NOT NULL)",
 )
 _KEYS = ("case_id", "column", "status", "error", "duration_s", "params", "metrics", "hub_rmse_max_deg")
 _STATUSES = ("ok", "diverged", "error")
+#: How long a write waits for another process's transaction on the same file, s.
+BUSY_TIMEOUT_S = 60.0
+# a stored row stays; an error row is replaced by the case's re-run
+_UPSERT = (
+    f"INSERT INTO results ({', '.join(_KEYS)}) VALUES ({', '.join('?' * len(_KEYS))}) "
+    "ON CONFLICT (case_id, column) DO UPDATE SET "
+    + ", ".join(f"{k} = excluded.{k}" for k in _KEYS[2:])
+    + " WHERE results.status = 'error'"
+)
 
 
 class ResultsStore:
@@ -48,8 +62,11 @@ class ResultsStore:
 
     Each case's rows are written in one transaction (all its columns or
     none), keyed on (case_id, column): nothing is ever duplicated, a case is
-    stored whole or not at all, and a case re-run after an error replaces
-    its error rows.
+    stored whole or not at all, a stored row is never replaced but a case
+    re-run after an error replaces its error rows. Several processes may
+    write one file at once: each write is a ``BEGIN IMMEDIATE`` transaction
+    that waits up to :data:`BUSY_TIMEOUT_S` for the others', and
+    :meth:`claim` lets them run different cases.
 
     Parameters
     ----------
@@ -73,6 +90,7 @@ class ResultsStore:
 
     def __init__(self, path: str | Path, spec: SweepSpec | None = None) -> None:
         self.path = Path(path)
+        self.owner = uuid.uuid4().hex  # this store's claims (see claim)
         if spec is not None and not self.path.exists():
             self._create(spec)
         if not self.path.is_file():
@@ -84,7 +102,8 @@ class ResultsStore:
         mode = "ro" if spec is None else "rw"
         target = f"{self.path.absolute().as_uri()}?mode={mode}"
         try:
-            self.db = sqlite3.connect(target, timeout=30, uri=True)
+            # autocommit: each write opens its own BEGIN IMMEDIATE transaction (_write)
+            self.db = sqlite3.connect(target, timeout=BUSY_TIMEOUT_S, uri=True, isolation_level=None)
         except sqlite3.Error as exc:
             raise self._error(exc) from None
         try:
@@ -185,7 +204,11 @@ class ResultsStore:
             return self._foreign(str(exc))
         if name == "SQLITE_CORRUPT" or "malformed" in str(exc):
             return self._damaged(str(exc))
-        if name.startswith("SQLITE_READONLY") or "readonly" in str(exc):
+        if name == "SQLITE_BUSY":
+            return SimulationError(
+                f"{self.path}: locked by another program for more than {BUSY_TIMEOUT_S:.0f} s ({exc})"
+            )
+        if name.startswith("SQLITE_READONLY") or name == "SQLITE_CANTOPEN" or "readonly" in str(exc):
             return ConfigError(
                 f"{self.path}: read-only ({exc}); make it writable to resume, or give a new --out file"
             )
@@ -206,15 +229,50 @@ class ResultsStore:
         except sqlite3.Error as exc:
             raise self._error(exc) from None
 
-    def write_case(self, rows: Iterable[dict[str, Any]]) -> None:
-        """Store one case's rows (every column) in one transaction."""
-        data = [tuple(r[k] for k in _KEYS) for r in rows]
-        q = f"INSERT OR REPLACE INTO results ({', '.join(_KEYS)}) VALUES ({', '.join('?' * len(_KEYS))})"
+    def is_done(self, case_id: int, columns: Sequence[str]) -> bool:
+        """Whether case ``case_id`` is stored: a row for every one of ``columns``, none an error."""
+        q = "SELECT COUNT(*), SUM(status = 'error') FROM results WHERE case_id = ?"
         try:
-            with self.db:  # one transaction per case
-                self.db.executemany(q, data)
+            n, errors = self.db.execute(q, (case_id,)).fetchone()
         except sqlite3.Error as exc:
             raise self._error(exc) from None
+        return n >= len(columns) and not errors
+
+    def claim(self, case_id: int) -> bool:
+        """Take case ``case_id`` for this store; False if another store (process) took it first.
+
+        A hint only: a process that stops leaves its claims, and a case claimed
+        by another is still run once this process has run its own (if it is not
+        stored by then).
+        """
+
+        def take() -> bool:
+            self.db.execute("INSERT OR IGNORE INTO claims VALUES (?, ?)", (case_id, self.owner))
+            row = self.db.execute("SELECT owner FROM claims WHERE case_id = ?", (case_id,)).fetchone()
+            return bool(row[0] == self.owner)
+
+        return self._write(take)
+
+    def write_case(self, rows: Iterable[dict[str, Any]]) -> None:
+        """Store one case's rows (every column) in one transaction; rows stored already stay."""
+        data = [tuple(r[k] for k in _KEYS) for r in rows]
+        self._write(lambda: self.db.executemany(_UPSERT, data))
+
+    def _write(self, body: Callable[[], T]) -> T:
+        """``body()`` in one ``BEGIN IMMEDIATE`` transaction: the write lock first, waiting for
+        another process's transaction, so that two writers never fail each other halfway."""
+        try:
+            self.db.execute("BEGIN IMMEDIATE")
+            try:
+                out = body()
+                self.db.execute("COMMIT")
+            except BaseException:  # an error, or Ctrl-C: nothing of this transaction is kept
+                if self.db.in_transaction:
+                    self.db.execute("ROLLBACK")
+                raise
+        except sqlite3.Error as exc:
+            raise self._error(exc) from None
+        return out
 
     def rows(self) -> list[dict[str, Any]]:
         """Every stored row, by case and column (a row whose fields do not parse: damaged)."""
