@@ -218,7 +218,9 @@ def test_sweep_report_reads_a_file_it_cannot_write_and_changes_nothing(shared_di
 # 3. two writers on one file
 
 
-def _cli(sweep: Path, db: Path, *extra: str) -> subprocess.Popen:
+def _cli(sweep: Path, db: Path, *extra: str, session: bool = False) -> subprocess.Popen:
+    """``flexarm sweep`` in a child process; ``session``: in a process group of its own, as a
+    terminal's job (a Ctrl-C there reaches every process of the group)."""
     # SIGINT back to its default in the child: a shell that starts a job in the background
     # (CI may) makes it ignored, and Python then installs no KeyboardInterrupt handler
     return subprocess.Popen(
@@ -227,6 +229,7 @@ def _cli(sweep: Path, db: Path, *extra: str) -> subprocess.Popen:
         stderr=subprocess.PIPE,
         text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        start_new_session=session,
     )
 
 
@@ -256,3 +259,100 @@ def test_two_sweeps_started_together_on_one_file_share_the_cases_and_both_finish
     # other had in its pool are run again
     ran = [int(re.search(r"(\d+) cases run", err).group(1)) for err in errs]
     assert sum(ran) <= cases + 2 * 2, errs
+
+
+# 4. Ctrl-C twice and SIGTERM stop at once, and leave nothing behind
+
+
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (the pool's workers, multiprocessing's resource tracker)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        try:
+            if d.name.isdigit() and int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(d.name))
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return (Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]) != "Z"
+    except OSError:
+        return False
+
+
+def _wait_for(db: Path, n: int, proc: subprocess.Popen, timeout: float = 300) -> None:
+    """Until ``n`` cases of a running sweep are stored."""
+    t0 = time.monotonic()
+    while True:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t0 < timeout
+        if db.exists():
+            try:
+                if len({k for k, _ in _stored(db)}) >= n:
+                    return
+            except sqlite3.OperationalError:  # created this moment, or a write under way
+                pass
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize(
+    "signals, code, said",
+    [
+        ((signal.SIGINT, signal.SIGINT), 130, "interrupted"),
+        ((signal.SIGTERM,), 143, r"interrupted \(SIGTERM\)"),
+    ],
+    ids=["ctrl-c-twice", "sigterm"],
+)
+def test_ctrl_c_twice_or_sigterm_stops_the_sweep_at_once_in_one_line(tmp_path, procs, signals, code, said):
+    sweep, db = _sweep_file(tmp_path, cases=40), tmp_path / "r.sqlite"
+    proc = _cli(sweep, db, "--workers", "2", session=True)
+    procs.append(proc)
+    _wait_for(db, 2, proc)
+    children = _children(proc.pid)
+    assert len(children) >= 2  # the two workers (and the resource tracker)
+    t0 = time.monotonic()
+    for s in signals:
+        if s == signal.SIGINT:
+            os.killpg(proc.pid, s)  # Ctrl-C at a terminal: the sweep and its workers get it
+        else:
+            os.kill(proc.pid, s)  # kill PID, a batch system's stop
+        time.sleep(0.05)
+    _, err = proc.communicate(timeout=120)
+    stopped = time.monotonic() - t0
+    assert proc.returncode == code, err
+    lines = err.strip().splitlines()  # nothing else: no traceback, no leaked-semaphore warning
+    assert len(lines) == 2 and lines[0].startswith("flexarm sweep: 'store', 40 cases"), err
+    assert re.fullmatch(
+        rf"flexarm sweep: {said}; \d+ of 40 cases are stored in {re.escape(str(db))}; "
+        "run the same command again to resume",
+        lines[1],
+    ), err
+    # it stopped its workers instead of waiting for their cases (or for ever, as on main); the
+    # bound only tells a stop from a wait: a case takes about as long
+    assert stopped < 20
+    deadline = time.monotonic() + 5  # time for init to reap what was re-parented
+    while [c for c in children if _alive(c)] and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [c for c in children if _alive(c)], "processes left behind"
+
+
+def test_resuming_onto_a_read_only_results_file_is_refused_in_one_line(shared_dir):
+    sweep = _sweep_file(shared_dir, cases=4)
+    spec = parse_sweep(sweep.read_text(), str(sweep))
+    db = shared_dir / "r.sqlite"
+    store = ResultsStore(db, spec)
+    for k in range(2):  # half done
+        store.write_case([_row(k, c) for c in COLUMNS])
+    store.close()
+    _read_only(db, shared_dir)
+    done = subprocess.run(
+        [sys.executable, "-m", "flexarm.cli", "sweep", str(sweep), "--out", str(db), "--quiet"],
+        capture_output=True,
+        text=True,
+        preexec_fn=_without_root_file_access,
+    )
+    assert done.returncode == 2
+    _one_line(done.stderr, rf"{re.escape(str(db))}: read-only \(.+\); make it writable to resume")

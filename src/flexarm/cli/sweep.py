@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
+import signal
 import sys
+import threading
+from collections.abc import Iterator
 from typing import Any
 
 from ..errors import ConfigError
@@ -42,26 +46,62 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         f"on {where} -> {args.out}",
         file=sys.stderr,
     )
-    try:
-        counts = run_sweep(
-            spec, store, scheduler=args.scheduler, workers=args.workers, progress=not args.quiet
-        )
-    except KeyboardInterrupt:
-        n = len(store.done_cases(spec.columns))
-        print(
-            f"flexarm sweep: interrupted; {n} of {spec.cases} cases are stored in {args.out}; "
-            "run the same command again to resume",
-            file=sys.stderr,
-        )
-        return 130
-    finally:
-        store.close()
+    # the signals stay caught until the message is out: a second Ctrl-C cannot break the stopping
+    with _stop_signals() as got:
+        try:
+            counts = run_sweep(
+                spec, store, scheduler=args.scheduler, workers=args.workers, progress=not args.quiet
+            )
+        except KeyboardInterrupt:  # the workers are stopped; what finished is stored
+            n = len(store.done_cases(spec.columns))
+            how = " (SIGTERM)" if got[:1] == [signal.SIGTERM] else ""
+            print(
+                f"flexarm sweep: interrupted{how}; {n} of {spec.cases} cases are stored in {args.out}; "
+                "run the same command again to resume",
+                file=sys.stderr,
+            )
+            return 128 + (got[0] if got else signal.SIGINT)  # 130 for Ctrl-C, 143 for SIGTERM
+        finally:
+            store.close()
     print(
         f"flexarm sweep: {counts['ran']} cases run, {counts['skipped']} already stored; "
         f"{args.out} holds all {spec.cases}",
         file=sys.stderr,
     )
     return 0
+
+
+@contextlib.contextmanager
+def _stop_signals() -> Iterator[list[int]]:
+    """Ctrl-C (SIGINT) and SIGTERM stop a sweep alike; yields the signals received.
+
+    The first raises :class:`KeyboardInterrupt` where the sweep waits, which
+    terminates its workers; any later one is ignored while it stops (a few
+    seconds at most) and, once stopped, until the process exits, so that it
+    cannot break the stopping halfway. A signal ignored when the sweep starts
+    (a job started with ``nohup``) stays ignored.
+    """
+    got: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield got
+        return
+
+    def stop(signum: int, frame: Any) -> None:
+        got.append(signum)
+        if len(got) == 1:
+            raise KeyboardInterrupt
+
+    old = {}
+    for s in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(s) is not signal.SIG_IGN:
+            old[s] = signal.signal(s, stop)
+    try:
+        yield got
+    finally:
+        for s, handler in old.items():
+            # after a stop the command only returns 130/143 and the process exits: a signal then
+            # would break that exit halfway (at its end Python puts back SIG_DFL, but not SIG_IGN)
+            signal.signal(s, signal.SIG_IGN if got else handler)
 
 
 def _cmd_dask_config(args: argparse.Namespace) -> int:

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import collections
+import contextlib
+import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from ..errors import SimulationError
@@ -29,7 +31,9 @@ def run_local(
     ``flexarm sweep`` on the same file) is skipped, or run last if it is
     still not stored then. A worker that dies (killed, out of memory) gets
     the pool restarted for the cases not stored; three deaths in a row with
-    no case finishing raise :class:`SimulationError`.
+    no case finishing raise :class:`SimulationError`. On any other exit
+    (Ctrl-C, an error) the workers are terminated at once: the cases they
+    were running are not stored, and no process is left behind.
     """
     import os
     from concurrent.futures.process import BrokenProcessPool
@@ -38,14 +42,12 @@ def run_local(
     remaining = list(todo)
     restarts = 0
     while remaining:
-        ex = _pool(n)
+        with _no_sigint():
+            ex = _pool(n)
         try:
             _run_pool(ex, 2 * n, args, sha, remaining, finished, store, spec)
             remaining = []
             ex.shutdown()
-        except KeyboardInterrupt:  # what finished is stored; drop the rest at once
-            ex.shutdown(wait=False, cancel_futures=True)
-            raise
         except BrokenProcessPool:
             ex.shutdown(wait=False, cancel_futures=True)
             # a worker process died (killed, out of memory): what finished is stored;
@@ -62,6 +64,47 @@ def run_local(
                     "are not stored; run the same command again to resume"
                 ) from None
             remaining = left
+        except BaseException:  # Ctrl-C, SIGTERM (as the CLI raises it), an error: stop now
+            _stop(ex)
+            raise
+
+
+@contextlib.contextmanager
+def _no_sigint() -> Iterator[None]:
+    """SIGINT held back (delivered when the block ends) while worker processes start.
+
+    A started process inherits the mask, so a Ctrl-C at the terminal, which
+    reaches every process of the group, never interrupts a worker before
+    :func:`_worker_init` makes it ignore SIGINT: it is the parent's to handle.
+    """
+    if not hasattr(signal, "pthread_sigmask"):  # not POSIX
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _stop(ex: Any) -> None:
+    """Terminate the pool's workers now and wait for its manager thread (a few seconds at most).
+
+    ``shutdown(cancel_futures=True)`` alone would wait for the running
+    cases, and a second Ctrl-C would then interrupt Python's own exit.
+    """
+    processes = list((ex._processes or {}).values())
+    manager = ex._executor_manager_thread
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        p.terminate()
+    for p in processes:
+        p.join(5.0)
+        if p.is_alive():
+            p.kill()
+            p.join(5.0)
+    if manager is not None:
+        manager.join(10.0)  # it sees its workers gone, marks the pool broken and ends
 
 
 def _pool(n: int) -> Any:
@@ -104,7 +147,8 @@ def _run_pool(
                 c = others.popleft()
                 if store.is_done(c, spec.columns):
                     continue
-            running[ex.submit(run_case, *args, c, sha)] = c
+            with _no_sigint():  # a submit may start a worker process
+                running[ex.submit(run_case, *args, c, sha)] = c
         if not running:
             continue
         done, _ = wait(running, return_when=FIRST_COMPLETED)
@@ -118,10 +162,11 @@ def _worker_init() -> None:
     and a worker whose parent died (killed with SIGKILL, so that nothing could stop its pool)
     exits instead of lingering as an orphan."""
     import os
-    import signal
     import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked by _no_sigint
     parent = os.getppid()
 
     def watch() -> None:

@@ -117,6 +117,13 @@ class ResultsStore:
                 f"{self.path} holds sweep {self.meta.get('name')!r} made from a different sweep file "
                 f"({self.meta.get('source')}); give a new --out file, or restore that sweep file"
             )
+        if spec is not None:
+            try:  # a read-only file or folder says so now, not when the first case is done
+                probe = "UPDATE meta SET value = value WHERE key = 'format'"
+                self._write(lambda: self.db.execute(probe), commit=False)
+            except BaseException:
+                self.db.close()
+                raise
 
     def _create(self, spec: SweepSpec) -> None:
         """A new results file, marked and with its ``meta``, built beside ``path`` and linked into place."""
@@ -258,14 +265,15 @@ class ResultsStore:
         data = [tuple(r[k] for k in _KEYS) for r in rows]
         self._write(lambda: self.db.executemany(_UPSERT, data))
 
-    def _write(self, body: Callable[[], T]) -> T:
+    def _write(self, body: Callable[[], T], commit: bool = True) -> T:
         """``body()`` in one ``BEGIN IMMEDIATE`` transaction: the write lock first, waiting for
-        another process's transaction, so that two writers never fail each other halfway."""
+        another process's transaction, so that two writers never fail each other halfway.
+        ``commit=False``: rolled back (a probe of whether the file can be written)."""
         try:
             self.db.execute("BEGIN IMMEDIATE")
             try:
                 out = body()
-                self.db.execute("COMMIT")
+                self.db.execute("COMMIT" if commit else "ROLLBACK")
             except BaseException:  # an error, or Ctrl-C: nothing of this transaction is kept
                 if self.db.in_transaction:
                     self.db.execute("ROLLBACK")
