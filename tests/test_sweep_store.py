@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from flexarm import SimulationError
+from flexarm import ConfigError, SimulationError
 from flexarm.cli import main
 from flexarm.sweep import ResultsStore, parse_sweep
 
@@ -356,3 +356,56 @@ def test_resuming_onto_a_read_only_results_file_is_refused_in_one_line(shared_di
     )
     assert done.returncode == 2
     _one_line(done.stderr, rf"{re.escape(str(db))}: read-only \(.+\); make it writable to resume")
+
+
+# 5. the sweep file's values: finite, and a budget on the cases
+
+LIST = '\n[vary.disturbance]\ndistribution = "list"\nvalues = [0.5, {x}]\n'
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (
+            SWEEP.format(cases=2) + LIST.format(x="inf"),
+            r"vary.disturbance.values\[1\] = inf: must be a finite",
+        ),
+        (SWEEP.format(cases=2).replace("high = 1.2", "high = inf"), r"vary.payload_mass.high = inf: must be"),
+        (
+            SWEEP.format(cases=2) + "\n[vary.damping]\ndistribution = 'normal'\nmean = 1.0\nstd = nan\n",
+            r"vary.damping.std = nan: must be a finite number",
+        ),
+    ],
+    ids=["list-inf", "uniform-inf", "normal-nan"],
+)
+def test_a_non_finite_value_in_a_sweep_file_is_refused_in_one_line(tmp_path, capsys, text, message):
+    db = tmp_path / "r.sqlite"
+    assert main(["sweep", str(_sweep_file(tmp_path, text=text)), "--out", str(db), "--quiet"]) == 2
+    _one_line(capsys.readouterr().err, message)
+    assert not db.exists()
+
+
+def test_a_scenario_key_of_the_override_may_be_inf_where_the_scenario_allows_it():
+    # inf is the scenario's own "no current limit" (A)
+    for limit, expected in [("2.0", 2.0), ("inf", float("inf"))]:
+        spec = parse_sweep(
+            SWEEP.format(cases=2) + f"\n[override.plant]\ncurrent_limit_a = {limit}\n", "s.toml"
+        )
+        assert [d.current_limit for d in spec.setup.drives] == [expected, expected]
+
+
+def test_a_sweep_above_the_row_budget_is_refused_with_its_size_unless_the_file_allows_it(tmp_path, capsys):
+    big = SWEEP.format(cases=10**12)
+    db = tmp_path / "r.sqlite"
+    assert main(["sweep", str(_sweep_file(tmp_path, text=big)), "--out", str(db), "--quiet"]) == 2
+    _one_line(
+        capsys.readouterr().err,
+        r"sweep.cases = 1000000000000 x 2 columns = 2e\+12 result rows \(about 2.6 PB of results file\) "
+        r"is above the limit of 1000000 rows; set sweep.max_rows to allow more",
+    )
+    assert not db.exists()
+    # a raised limit lets it through (parsed, not run)
+    allowed = big.replace("seed = 3", "seed = 3\nmax_rows = 2000000000000")
+    assert parse_sweep(allowed, "s.toml").cases == 10**12
+    with pytest.raises(ConfigError, match=r"sweep.max_rows = 0: must be an integer >= 1"):
+        parse_sweep(big.replace("seed = 3", "seed = 3\nmax_rows = 0"), "s.toml")

@@ -10,6 +10,7 @@ of cases and a seed::
     cases = 1000
     seed = 1
     columns = ["SFC", "SFC+ESO", "SFC+SMO"]
+    # max_rows = 1000000                # optional: the most cases x columns allowed (MAX_ROWS)
 
     [override.scenario]                 # optional: keys of the scenario replaced for every case
     periods = 1
@@ -18,6 +19,9 @@ of cases and a seed::
     distribution = "uniform"            # uniform, normal, log-uniform, grid or list
     low = 0.5                           # relative = true (default): factors of the scenario's value
     high = 2.0
+
+Every number of ``[sweep]`` and ``[vary.*]`` must be finite (TOML allows
+``inf`` and ``nan``); ``[override.*]`` keys are checked by the scenario.
 
 Case ``k`` draws its values from a generator seeded by (sweep seed, k) alone,
 so a case computes the same wherever and whenever it runs; grid parameters

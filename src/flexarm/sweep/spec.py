@@ -36,7 +36,12 @@ DISTRIBUTIONS = {
     "grid": ("low", "high", "points"),
     "list": ("values",),
 }
-_SWEEP_KEYS = ("name", "scenario", "cases", "seed", "columns")
+_SWEEP_KEYS = ("name", "scenario", "cases", "seed", "columns", "max_rows")
+#: The most result rows (cases x columns) a sweep may have unless its file raises ``max_rows``:
+#: each row is about ROW_BYTES in the results file (measured on the paper scenario's rows),
+#: and ``sweep-report`` holds every row in memory.
+MAX_ROWS = 1_000_000
+ROW_BYTES = 1300
 
 
 @dataclass(frozen=True)
@@ -123,9 +128,47 @@ def _check_vary(source: str, name: str, v: Any) -> dict[str, Any]:
     return {**v, "relative": rel}
 
 
+def _check_finite(source: str, value: Any, where: str = "") -> None:
+    """Refuse inf and nan (TOML has both) anywhere in a sweep file, naming the key."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(f"{source}: {where} = {value}: must be a finite number")
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _check_finite(source, v, f"{where}.{k}" if where else str(k))
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _check_finite(source, v, f"{where}[{i}]")
+
+
+def _check_budget(source: str, sw: dict[str, Any], cases: int, columns: int) -> None:
+    """Refuse more than ``sweep.max_rows`` (default :data:`MAX_ROWS`) result rows, with the estimate."""
+    limit = sw.get("max_rows", MAX_ROWS)
+    if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+        raise ConfigError(f"{source}: sweep.max_rows = {limit!r}: must be an integer >= 1")
+    rows = cases * columns
+    if rows > limit:
+        raise ConfigError(
+            f"{source}: sweep.cases = {cases} x {columns} columns = {rows:.3g} result rows "
+            f"(about {_size(rows * ROW_BYTES)} of results file) is above the limit of {limit} rows; "
+            "set sweep.max_rows to allow more"
+        )
+
+
+def _size(n_bytes: float) -> str:
+    """``n_bytes`` in kB, MB, ... (powers of 1000), 3 significant digits."""
+    for unit in ("B", "kB", "MB", "GB", "TB"):
+        if n_bytes < 1000:
+            return f"{n_bytes:.3g} {unit}"
+        n_bytes /= 1000
+    return f"{n_bytes:.3g} PB"
+
+
 def parse_sweep(text: str, source: str = "sweep", base_dir: Path | None = None) -> SweepSpec:
     """Validate a sweep file's text (one-line :class:`ConfigError` for anything wrong)."""
     data = parse_toml(text, source)
+    # [override.*] holds scenario keys, which the scenario checks itself (current_limit_a = inf is
+    # its "no limit"); the sweep's own values are all finite
+    _check_finite(source, {k: v for k, v in data.items() if k != "override"})
     for sec in data:
         if sec not in ("sweep", "override", "vary"):
             raise unknown_choice(f"section in {source}:", sec, ["sweep", "override", "vary"])
@@ -171,6 +214,7 @@ def parse_sweep(text: str, source: str = "sweep", base_dir: Path | None = None) 
         sha256=hashlib.sha256((text + scenario.sha256).encode()).hexdigest(),
         setup=setup,
     )
+    _check_budget(source, sw, cases, len(cols))
     g = math.prod(len(vals) for _, vals in spec.grid)
     if cases % g:
         raise ConfigError(f"{source}: sweep.cases = {cases}: must be a multiple of the grid's {g} points")
