@@ -409,3 +409,24 @@ def test_a_sweep_above_the_row_budget_is_refused_with_its_size_unless_the_file_a
     assert parse_sweep(allowed, "s.toml").cases == 10**12
     with pytest.raises(ConfigError, match=r"sweep.max_rows = 0: must be an integer >= 1"):
         parse_sweep(big.replace("seed = 3", "seed = 3\nmax_rows = 0"), "s.toml")
+
+
+def test_a_sweep_with_error_rows_says_how_many_cases_it_holds_and_exits_1(tmp_path, capsys):
+    # EI = 0 for every second case: the model refuses it, so each of those cases is error rows
+    text = SWEEP.format(cases=2).replace(
+        '[vary.payload_mass]\ndistribution = "uniform"\nlow = 0.8\nhigh = 1.2',
+        '[vary.stiffness]\ndistribution = "list"\nvalues = [1.0, 0.0]',
+    )
+    db = tmp_path / "r.sqlite"
+    assert (
+        main(["sweep", str(_sweep_file(tmp_path, text=text)), "--out", str(db), "--workers", "1", "--quiet"])
+        == 1
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2, err  # the start line, and this
+    assert re.fullmatch(
+        rf"flexarm sweep: failed: 2 cases run, 0 already stored; {re.escape(str(db))} holds 1 of 2 cases: "
+        r"1 with errors \(case 1, SFC: ConfigError: link.youngs_modulus = 0.0: must be > 0\); "
+        "flexarm sweep-report lists them, and the same command again retries them",
+        err[1],
+    )

@@ -12,7 +12,7 @@ import threading
 from collections.abc import Iterator
 from typing import Any
 
-from ..errors import ConfigError
+from ..errors import ConfigError, SimulationError
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -52,6 +52,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             counts = run_sweep(
                 spec, store, scheduler=args.scheduler, workers=args.workers, progress=not args.quiet
             )
+            stored = len(store.done_cases(spec.columns))
+            n_errors, first = store.error_cases()
         except KeyboardInterrupt:  # the workers are stopped; what finished is stored
             n = len(store.done_cases(spec.columns))
             how = " (SIGTERM)" if got[:1] == [signal.SIGTERM] else ""
@@ -63,11 +65,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             return 128 + (got[0] if got else signal.SIGINT)  # 130 for Ctrl-C, 143 for SIGTERM
         finally:
             store.close()
-    print(
-        f"flexarm sweep: {counts['ran']} cases run, {counts['skipped']} already stored; "
-        f"{args.out} holds all {spec.cases}",
-        file=sys.stderr,
-    )
+    ran = f"{counts['ran']} cases run, {counts['skipped']} already stored"
+    if stored < spec.cases:  # cases with error rows: say so, not "holds all"
+        eg = f" (case {first['case_id']}, {first['column']}: {first['error']})" if first else ""
+        raise SimulationError(
+            f"{ran}; {args.out} holds {stored} of {spec.cases} cases: {n_errors} with errors{eg}; "
+            "flexarm sweep-report lists them, and the same command again retries them"
+        )
+    print(f"flexarm sweep: {ran}; {args.out} holds all {spec.cases}", file=sys.stderr)
     return 0
 
 

@@ -236,6 +236,19 @@ class ResultsStore:
         except sqlite3.Error as exc:
             raise self._error(exc) from None
 
+    def error_cases(self) -> tuple[int, dict[str, Any] | None]:
+        """How many cases have an ``error`` row, and the first such row (case_id, column, error)."""
+        try:
+            (n,) = self.db.execute(
+                "SELECT COUNT(DISTINCT case_id) FROM results WHERE status = 'error'"
+            ).fetchone()
+            first = self.db.execute(
+                "SELECT case_id, column, error FROM results WHERE status = 'error' ORDER BY case_id, column"
+            ).fetchone()
+        except sqlite3.Error as exc:
+            raise self._error(exc) from None
+        return int(n), None if first is None else dict(zip(("case_id", "column", "error"), first))
+
     def is_done(self, case_id: int, columns: Sequence[str]) -> bool:
         """Whether case ``case_id`` is stored: a row for every one of ``columns``, none an error."""
         q = "SELECT COUNT(*), SUM(status = 'error') FROM results WHERE case_id = ?"
