@@ -430,3 +430,27 @@ def test_a_sweep_with_error_rows_says_how_many_cases_it_holds_and_exits_1(tmp_pa
         "flexarm sweep-report lists them, and the same command again retries them",
         err[1],
     )
+
+
+def test_a_results_file_of_an_earlier_flexarm_is_reported_but_not_resumed(tmp_path, capsys):
+    # made as flexarm 0.x made them: no application_id, no format key, no claims table
+    db = _results_with_metrics(tmp_path)
+    old = tmp_path / "old.sqlite"
+    with sqlite3.connect(old) as con:
+        con.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT)")
+        con.execute(
+            "CREATE TABLE results (case_id INTEGER NOT NULL, column TEXT NOT NULL, status TEXT NOT NULL, "
+            "error TEXT, duration_s REAL, params TEXT, metrics TEXT, hub_rmse_max_deg REAL, "
+            "PRIMARY KEY (case_id, column))"
+        )
+        con.execute(f"ATTACH '{db}' AS new")
+        con.execute("INSERT INTO meta SELECT * FROM new.meta WHERE key != 'format'")
+        con.execute("INSERT INTO results SELECT * FROM new.results")
+    con.close()
+    before = old.read_bytes()
+    assert main(["sweep-report", str(old), "--out", str(tmp_path / "report")]) == 0
+    assert "| SFC | 4 | 0 | 1.5 | " in capsys.readouterr().out
+    sweep = _sweep_file(tmp_path, cases=4)
+    assert main(["sweep", str(sweep), "--out", str(old), "--workers", "1", "--quiet"]) == 2
+    _one_line(capsys.readouterr().err, r"a results file of an earlier flexarm .*give a new --out file")
+    assert old.read_bytes() == before

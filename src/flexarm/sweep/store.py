@@ -107,7 +107,7 @@ class ResultsStore:
         except sqlite3.Error as exc:
             raise self._error(exc) from None
         try:
-            self.meta = self._check()
+            self.meta = self._check(writing=spec is not None)
         except BaseException:
             self.db.close()
             raise
@@ -173,17 +173,30 @@ class ResultsStore:
         finally:
             os.unlink(tmp)
 
-    def _check(self) -> dict[str, str]:
-        """The file's ``meta``, after checking that it is an undamaged flexarm results file."""
+    def _check(self, writing: bool) -> dict[str, str]:
+        """The file's ``meta``, after checking that it is an undamaged flexarm results file.
+
+        A results file of an earlier flexarm (no mark: format 0) is read, never written.
+        """
         try:
             app = self.db.execute("PRAGMA application_id").fetchone()[0]
             q = "SELECT name FROM sqlite_master WHERE type = 'table'"
             tables = sorted(r[0] for r in self.db.execute(q))
             if app != APPLICATION_ID:
                 what = f"tables: {', '.join(tables)}" if tables else "no tables"
-                raise self._foreign(f"a SQLite database without flexarm's mark, {what}")
+                earlier = app == 0 and {"meta", "results"} <= set(tables) and self._earlier_layout()
+                if not earlier:
+                    raise self._foreign(f"a SQLite database without flexarm's mark, {what}")
+                if writing:
+                    raise ConfigError(
+                        f"{self.path}: a results file of an earlier flexarm (without the mark of format "
+                        f"{FORMAT}): sweep-report reads it, but a sweep resumes only a file of format "
+                        f"{FORMAT}; give a new --out file"
+                    )
             meta = dict(self.db.execute("SELECT key, value FROM meta").fetchall())
-            if meta.get("format") != str(FORMAT):
+            if app != APPLICATION_ID:
+                meta["format"] = "0"
+            elif meta.get("format") != str(FORMAT):
                 raise ConfigError(
                     f"{self.path}: a flexarm results file of format {meta.get('format')} "
                     f"(flexarm {meta.get('flexarm')}); this flexarm reads format {FORMAT}"
@@ -194,6 +207,12 @@ class ResultsStore:
         if problems != ["ok"]:
             raise self._damaged("; ".join(problems))
         return meta
+
+    def _earlier_layout(self) -> bool:
+        """Whether an unmarked file has the tables an earlier flexarm made (read, never written)."""
+        cols = [r[1] for r in self.db.execute("PRAGMA table_info(results)")]
+        keys = {r[0] for r in self.db.execute("SELECT key FROM meta")}
+        return cols == list(_KEYS) and {"sha256", "sweep_text", "columns"} <= keys
 
     def _foreign(self, why: str) -> ConfigError:
         return ConfigError(
