@@ -83,7 +83,9 @@ class ResultsStore:
     ConfigError
         No such file (to read); not a flexarm results file (another
         program's database, an empty file, not SQLite); a results file of
-        another sweep file; a file that cannot be created.
+        another sweep file or of an earlier flexarm (to resume); a file
+        that cannot be created, or written (to resume: a read-only file or
+        folder).
     SimulationError
         A damaged results file (rerun the sweep into a new file).
     """
