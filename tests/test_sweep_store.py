@@ -190,6 +190,14 @@ def _without_root_file_access() -> None:
             raise OSError(ctypes.get_errno(), "prctl(PR_CAPBSET_DROP)")
 
 
+def _run_read_only(argv: list[str]) -> subprocess.CompletedProcess:
+    """``argv`` run as a process for which 0444 files and 0555 folders are read-only."""
+    try:
+        return subprocess.run(argv, capture_output=True, text=True, preexec_fn=_without_root_file_access)
+    except subprocess.SubprocessError as exc:  # prctl refused: root here cannot give up the capabilities
+        pytest.skip(f"no read-only file can be made for root here ({exc})")
+
+
 def _read_only(*paths: Path) -> None:
     for p in paths:
         p.chmod(0o555 if p.is_dir() else 0o444)
@@ -202,12 +210,7 @@ def test_sweep_report_reads_a_file_it_cannot_write_and_changes_nothing(shared_di
     _read_only(db, shared_dir)  # no journal can be made beside it either
     before = (db.read_bytes(), db.stat().st_mtime_ns)
     time.sleep(0.01)  # an mtime written now would differ
-    done = subprocess.run(
-        [sys.executable, "-m", "flexarm.cli", "sweep-report", str(db), "--out", str(out)],
-        capture_output=True,
-        text=True,
-        preexec_fn=_without_root_file_access,
-    )
+    done = _run_read_only([sys.executable, "-m", "flexarm.cli", "sweep-report", str(db), "--out", str(out)])
     assert done.returncode == 0, done.stderr
     assert (out / "summary.csv").is_file()
     assert "| SFC | 4 | 0 | 1.5 | " in done.stdout  # link 1 of SFC: the median of 0, 1, 2, 3 deg
@@ -348,11 +351,8 @@ def test_resuming_onto_a_read_only_results_file_is_refused_in_one_line(shared_di
         store.write_case([_row(k, c) for c in COLUMNS])
     store.close()
     _read_only(db, shared_dir)
-    done = subprocess.run(
-        [sys.executable, "-m", "flexarm.cli", "sweep", str(sweep), "--out", str(db), "--quiet"],
-        capture_output=True,
-        text=True,
-        preexec_fn=_without_root_file_access,
+    done = _run_read_only(
+        [sys.executable, "-m", "flexarm.cli", "sweep", str(sweep), "--out", str(db), "--quiet"]
     )
     assert done.returncode == 2
     _one_line(done.stderr, rf"{re.escape(str(db))}: read-only \(.+\); make it writable to resume")
