@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import collections
+import contextlib
+import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from ..errors import SimulationError
@@ -21,25 +24,30 @@ def run_local(
     store: ResultsStore,
     spec: SweepSpec,
 ) -> None:
+    """Run the cases ``todo`` on ``workers`` local processes, passing each case's rows to ``finished``.
+
+    Cases go to the pool a few at a time, each first claimed in ``store``:
+    a case another process has stored or claimed meanwhile (a second
+    ``flexarm sweep`` on the same file) is skipped, or run last if it is
+    still not stored then. A worker that dies (killed, out of memory) gets
+    the pool restarted for the cases not stored; three deaths in a row with
+    no case finishing raise :class:`SimulationError`. On any other exit
+    (Ctrl-C, an error) the workers are terminated at once: the cases they
+    were running are not stored, and no process is left behind.
+    """
     import os
-    from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
-    from multiprocessing import get_context
 
     n = workers or os.cpu_count() or 1
     remaining = list(todo)
     restarts = 0
     while remaining:
-        ex = ProcessPoolExecutor(n, mp_context=get_context("spawn"), initializer=_worker_init)
+        with _no_sigint():
+            ex = _pool(n)
         try:
-            futs = {ex.submit(run_case, *args, c, sha): c for c in remaining}
-            for f in as_completed(futs):
-                finished(f.result())
+            _run_pool(ex, 2 * n, args, sha, remaining, finished, store, spec)
             remaining = []
             ex.shutdown()
-        except KeyboardInterrupt:  # what finished is stored; drop the rest at once
-            ex.shutdown(wait=False, cancel_futures=True)
-            raise
         except BrokenProcessPool:
             ex.shutdown(wait=False, cancel_futures=True)
             # a worker process died (killed, out of memory): what finished is stored;
@@ -56,6 +64,97 @@ def run_local(
                     "are not stored; run the same command again to resume"
                 ) from None
             remaining = left
+        except BaseException:  # Ctrl-C, SIGTERM (as the CLI raises it), an error: stop now
+            _stop(ex)
+            raise
+
+
+@contextlib.contextmanager
+def _no_sigint() -> Iterator[None]:
+    """SIGINT held back (delivered when the block ends) while worker processes start.
+
+    A started process inherits the mask, so a Ctrl-C at the terminal, which
+    reaches every process of the group, never interrupts a worker before
+    :func:`_worker_init` makes it ignore SIGINT: it is the parent's to handle.
+    """
+    if not hasattr(signal, "pthread_sigmask"):  # not POSIX
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _stop(ex: Any) -> None:
+    """Terminate the pool's workers now and wait for its manager thread (a few seconds at most).
+
+    ``shutdown(cancel_futures=True)`` alone would wait for the running
+    cases, and a second Ctrl-C would then interrupt Python's own exit.
+    """
+    processes = list((ex._processes or {}).values())
+    manager = ex._executor_manager_thread
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        p.terminate()
+    for p in processes:
+        p.join(5.0)
+        if p.is_alive():
+            p.kill()
+            p.join(5.0)
+    if manager is not None:
+        manager.join(10.0)  # it sees its workers gone, marks the pool broken and ends
+
+
+def _pool(n: int) -> Any:
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    return ProcessPoolExecutor(n, mp_context=get_context("spawn"), initializer=_worker_init)
+
+
+def _run_pool(
+    ex: Any,
+    window: int,
+    args: tuple[str, str, str | None],
+    sha: str,
+    cases: list[int],
+    finished: Callable[[list[dict[str, Any]]], None],
+    store: ResultsStore,
+    spec: SweepSpec,
+) -> None:
+    """Every case of ``cases`` not stored meanwhile, at most ``window`` in the pool at once."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    queue = collections.deque(cases)
+    others: collections.deque[int] = collections.deque()  # claimed by another process: run last
+    running: dict[Any, int] = {}
+    tail = False  # our own claims all run: now the others' cases not stored yet
+    while queue or others or running:
+        while len(running) < window and (queue or others):
+            if queue:
+                c = queue.popleft()
+                if store.is_done(c, spec.columns):
+                    continue
+                if not store.claim(c):
+                    others.append(c)
+                    continue
+            elif running and not tail:
+                break  # the other process is likely running them right now: wait for ours first
+            else:
+                tail = True
+                c = others.popleft()
+                if store.is_done(c, spec.columns):
+                    continue
+            with _no_sigint():  # a submit may start a worker process
+                running[ex.submit(run_case, *args, c, sha)] = c
+        if not running:
+            continue
+        done, _ = wait(running, return_when=FIRST_COMPLETED)
+        for f in done:
+            del running[f]
+            finished(f.result())
 
 
 def _worker_init() -> None:
@@ -63,10 +162,11 @@ def _worker_init() -> None:
     and a worker whose parent died (killed with SIGKILL, so that nothing could stop its pool)
     exits instead of lingering as an orphan."""
     import os
-    import signal
     import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked by _no_sigint
     parent = os.getppid()
 
     def watch() -> None:
