@@ -463,7 +463,7 @@ def main() -> int:
         try:
             argv = setup(d)
             if isinstance(argv, str):
-                p = run([], d, shell="set -o pipefail; " + argv if "|" not in argv else argv)
+                p = run([], d, shell=argv)
             else:
                 p = run(argv, d)
             err = [ln for ln in p.stderr.splitlines() if ln.strip()]

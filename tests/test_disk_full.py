@@ -4,7 +4,8 @@ Each command writes its outputs once, then again with the file-size limit of ``u
 (``RLIMIT_FSIZE``, SIGXFSZ ignored: a write past the limit fails with EFBIG, as on a full disk) set
 below the size of its larger files. Facts checked for ``simulate``, ``reproduce``, ``validate``,
 ``animate`` and ``sweep-report``: exit status 1 with one line on stderr (after any progress lines)
-that says the disk is full, no traceback; the earlier output byte for byte as it was; nothing temporary left beside it.
+that says the disk is full, no traceback; the earlier output byte for byte as it was; nothing
+temporary left beside it.
 """
 
 from __future__ import annotations

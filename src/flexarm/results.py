@@ -15,6 +15,7 @@ drives recorded in the file's config).
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -242,7 +243,9 @@ class SimulationResult:
         suffix = path.suffix.lower()
         try:
             meta, data = _read(path, suffix)
-        except (KeyError, ValueError, IndexError, OSError) as exc:
+        except (KeyError, ValueError, IndexError, OSError, EOFError, zipfile.BadZipFile) as exc:
+            # a foreign, truncated or corrupted file: numpy, scipy and the CSV reader each say so
+            # with their own exception
             if isinstance(exc, ConfigError):
                 raise
             raise ConfigError(f"{path}: not a flexarm result ({type(exc).__name__}: {exc})") from None
@@ -302,7 +305,8 @@ def _joint_torque(torque: FloatArray, disturbance: FloatArray, qd: FloatArray, d
 
 def _read(path: Path, suffix: str) -> tuple[dict[str, Any], dict[str, Any]]:
     if suffix == ".npz":
-        with np.load(path) as z:
+        # the file opened here, so that it is closed when numpy refuses it (a truncated archive)
+        with open(path, "rb") as fh, np.load(fh) as z:
             meta = json.loads(str(z["metadata"]))
             data = {k: z[k] for k in z.files if k != "metadata"}
     elif suffix == ".mat":

@@ -268,6 +268,8 @@ def animate(
         raise ConfigError(f"--out {out}: no ffmpeg found for .mp4; give a .gif instead")
     writable_dir(out.parent, "--out")
     res = SimulationResult.load(result_path)
+    if res.t.size < 2:
+        raise ConfigError(f"{result_path}: {res.t.size} sample(s); an animation needs at least 2")
     arm_cfg = res.config.get("arm")
     if not arm_cfg:
         raise ConfigError(f"{result_path}: no arm recorded in this result (saved by an older flexarm?)")
