@@ -4,7 +4,8 @@
   ``current_limit`` and turned into load-shaft torque by ``ktg`` (N m/A); hub
   viscous and Coulomb friction.
 * :class:`Sensors`: quantised encoders on the hub angles, strain gauges
-  reporting the gauge deflection angle (docs/design.md, section 2) with Gaussian noise,
+  reporting the gauge deflection angle (docs/design.md, section 2) times a
+  calibration scale per link, with Gaussian noise,
   and velocities of both by a second-order filtered differentiator
   wc^2 s / (s^2 + 2 zeta wc s + wc^2), discretised by Tustin at the sample rate,
   as on the Quanser rig.
@@ -80,26 +81,54 @@ class Sensors:
         Cut-off of the filtered differentiator, Hz.
     velocity_damping : float
         Its damping ratio.
+    gauge_scale : tuple of float
+        Calibration scale of each strain gauge, dimensionless (> 0; empty, the
+        default, means 1 on every joint):
+        the gauge channel reads ``gauge_scale[i]`` times link i's gauge
+        deflection angle, before the noise is added. The rig's gauge
+        calibrations are estimated, so this is a sensor parameter an
+        identification may fit (``dataclasses.replace(sensors, gauge_scale=...)``);
+        the controller sees the scaled channel, as on the rig.
     """
 
     encoder_resolution: tuple[float, ...] = field(default=(0.0, 0.0))
     gauge_noise: tuple[float, ...] = field(default=(0.0, 0.0))
     velocity_cutoff_hz: float = 40.0
     velocity_damping: float = 0.9
+    gauge_scale: tuple[float, ...] = field(default=())
+
+    #: The per-joint fields (one entry per joint each; ``gauge_scale`` may also be empty).
+    PER_JOINT = ("encoder_resolution", "gauge_noise", "gauge_scale")
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "encoder_resolution", tuple(self.encoder_resolution))
-        object.__setattr__(self, "gauge_noise", tuple(self.gauge_noise))
+        for name in self.PER_JOINT:
+            v = getattr(self, name)
+            if isinstance(v, (str, bytes)) or not hasattr(v, "__len__"):
+                raise ConfigError(f"sensors.{name} = {v!r}: give a sequence of numbers, one per joint")
+            object.__setattr__(self, name, tuple(v))
         for name in ("encoder_resolution", "gauge_noise"):
             for i, v in enumerate(getattr(self, name)):
                 _pos("sensors", f"{name}[{i}]", v, allow_zero=True)
+        for i, v in enumerate(self.gauge_scale):
+            _pos("sensors", f"gauge_scale[{i}]", v)
         _pos("sensors", "velocity_cutoff_hz", self.velocity_cutoff_hz)
         _pos("sensors", "velocity_damping", self.velocity_damping)
 
     @classmethod
     def ideal(cls, n_joints: int, **velocity_filter: float) -> Sensors:
-        """Unquantised encoders and noise-free gauges on ``n_joints`` joints (the filter as given)."""
+        """Unquantised encoders, noise-free unit-scale gauges on ``n_joints`` joints (the filter as given)."""
         return cls((0.0,) * n_joints, (0.0,) * n_joints, **velocity_filter)
+
+    def gauge_scales(self, n_joints: int) -> NDArray[np.float64]:
+        """``gauge_scale`` as an (n_joints,) array, dimensionless (ones when it is empty)."""
+        if not self.gauge_scale:
+            return np.ones(n_joints)
+        if len(self.gauge_scale) != n_joints:
+            raise ConfigError(
+                f"sensors.gauge_scale = {self.gauge_scale!r}: {len(self.gauge_scale)} entries for "
+                f"{n_joints} joints (give one per joint, or none for 1)"
+            )
+        return np.array(self.gauge_scale, dtype=float)
 
     def velocity_filter(self, sample_rate: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Discrete (b, a) of the filtered differentiator (Tustin at ``sample_rate`` Hz), a[0] = 1.
@@ -141,7 +170,9 @@ class Hardware:
             raise ConfigError("Hardware.drives: give Drive objects, one per joint")
         if not isinstance(self.sensors, Sensors):
             raise ConfigError(f"Hardware.sensors: a Sensors object, not {type(self.sensors).__name__}")
-        for name in ("encoder_resolution", "gauge_noise"):
+        for name in Sensors.PER_JOINT:
+            if name == "gauge_scale" and not self.sensors.gauge_scale:
+                continue
             if len(getattr(self.sensors, name)) != len(self.drives):
                 raise ConfigError(
                     f"Hardware.sensors.{name}: {len(getattr(self.sensors, name))} entries for "

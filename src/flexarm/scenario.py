@@ -138,6 +138,13 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
         "viscous_friction": (_nonneg, "numbers >= 0, one per joint", "hub viscous friction, N m s/rad"),
         "coulomb_friction": (_nonneg, "numbers >= 0, one per joint", "hub Coulomb friction, N m"),
     },
+    "sensors": {
+        "gauge_scale": (
+            _positive_finite,
+            "numbers > 0, one per joint",
+            "strain-gauge calibration scale, - (the gauge channel reads it times the deflection angle)",
+        ),
+    },
     "reference": {
         "amplitude_deg": (_finite, "a number or one per joint", "hub-angle reference amplitude, deg"),
         "frequency_hz": (
@@ -316,11 +323,16 @@ class Scenario:
 
     def _sensors(self, N: int) -> Sensors:
         """The plant preset's sensors; for an arm file Quanser's on 2 joints (the rig this scenario
-        format was written for), ideal ones otherwise."""
+        format was written for), ideal ones otherwise; with [sensors] gauge_scale."""
         pl = self.data["plant"]
         if "preset" in pl:
-            return preset_sensors(pl["preset"])
-        return quanser_sensors() if N == 2 else Sensors((0.0,) * N, (0.0,) * N)
+            sensors = preset_sensors(pl["preset"])
+        else:
+            sensors = quanser_sensors() if N == 2 else Sensors((0.0,) * N, (0.0,) * N)
+        if "gauge_scale" in self.data.get("sensors", {}):
+            scale = self._joint("sensors", "gauge_scale", N)
+            sensors = replace(sensors, gauge_scale=tuple(float(v) for v in scale))
+        return sensors
 
     def _drives(self, N: int) -> tuple[Drive, ...]:
         """The preset's drives (Quanser's for a 2-joint arm file), with [drives] and the current limit."""

@@ -246,6 +246,7 @@ def simulate(
     sensors = sensors or Sensors.ideal(N)
     if len(sensors.encoder_resolution) != N or len(sensors.gauge_noise) != N:
         raise ConfigError(f"sensors: encoder_resolution and gauge_noise need {N} entries each")
+    gauge_scale = sensors.gauge_scales(N)
     q0v = _vec("q0", q0, n)
     qd0v = _vec("qd0", qd0, n)
     if substeps is None:
@@ -272,6 +273,7 @@ def simulate(
     dist = np.ascontiguousarray(dist)
     noise = np.ascontiguousarray(rng.standard_normal((K + 1, N)) * np.array(sensors.gauge_noise))
     gauge_rows, _ = model.output_matrix(("gauge_deflection_angle",))
+    gauge_rows = np.ascontiguousarray(gauge_rows * gauge_scale[:, None])  # the gauges' calibration
     vb, va = sensors.velocity_filter(fs)
     fric = friction_parameters(drives)
     limits = np.concatenate(
@@ -310,7 +312,13 @@ def simulate(
         "drives": [vars(d) for d in drives],
         "sensors": {
             k: getattr(sensors, k)
-            for k in ("encoder_resolution", "gauge_noise", "velocity_cutoff_hz", "velocity_damping")
+            for k in (
+                "encoder_resolution",
+                "gauge_noise",
+                "velocity_cutoff_hz",
+                "velocity_damping",
+                "gauge_scale",
+            )
         },
         "sample_rate_hz": fs,
         "duration_s": duration,

@@ -71,11 +71,19 @@ def replay(
     plant: Arm | ArmModel,
     *,
     drives: Sequence[Drive] | None = None,
+    sensors: Sensors | None = None,
     substeps: int | None = None,
     window: slice | None = None,
     quantise: bool = True,
 ) -> SimulationResult:
-    """Simulate the recorded experiment (see the module docstring) over ``window`` (samples)."""
+    """Simulate the recorded experiment (see the module docstring) over ``window`` (samples).
+
+    ``drives`` default to :func:`rig_drives` (no friction), ``sensors`` to
+    :func:`rig_sensors` with ``quantise``: pass them to replay with other
+    hardware elements (current amplifier, friction law, gauge scales; see
+    :mod:`flexarm.hardware`), e.g. ``dataclasses.replace(rig_sensors(record),
+    gauge_scale=(0.9, 1.1))``.
+    """
     model = plant if isinstance(plant, ArmModel) else ArmModel(plant)
     sl = window or slice(0, record.t.size)
     ref = record.reference[sl]
@@ -85,7 +93,7 @@ def replay(
         model,
         controller=record.controller(),
         drives=tuple(drives or rig_drives(record)),
-        sensors=rig_sensors(record, quantise=quantise),
+        sensors=sensors if sensors is not None else rig_sensors(record, quantise=quantise),
         sample_rate=record.sample_rate,
         duration=(ref.shape[0] - 1) / record.sample_rate,
         reference=np.ascontiguousarray(ref),
