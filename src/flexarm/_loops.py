@@ -136,7 +136,7 @@ def _run_python(
     motor torque applied over the previous sample (N m), as in the composite law.
     """
     N, n = model.n_links, model.n_coordinates
-    K, substeps, Ts, delay, ilim, ktg = inp.n_samples, inp.substeps, inp.Ts, inp.delay, inp.ilim, inp.ktg
+    K, substeps, Ts = inp.n_samples, inp.substeps, inp.Ts
     X, Y, U, I_app, TAU, W = out
     lay = MeasurementLayout(N)
     x = ws.x
@@ -147,8 +147,9 @@ def _run_python(
     est_list: list[FloatArray] = []
     estimate_of = getattr(controller, "estimate", None)  # a composite controller's d_hat
     dh_list: list[FloatArray] = []
-    u_prev = np.zeros(N)
     tau_applied = np.zeros(N)
+    tau_m, dtau, i_now = np.zeros(N), np.zeros(N), np.zeros(N)
+    lag_end = np.ascontiguousarray(inp.ilag[-1])
     y = np.zeros(lay.size)
     nfev = 0
     h = Ts / substeps
@@ -169,18 +170,19 @@ def _run_python(
                 f"(finite: {bool(np.all(np.isfinite(u)))}); expected ({N},) finite, A"
             )
         U[k] = u
-        cur = (u_prev if k > 0 else np.zeros(N)) if delay else u
-        u_prev = u
-        applied = np.clip(cur, -ilim, ilim)
-        I_app[k] = applied
-        TAU[k] = ktg * applied
+        # the amplifiers: the same compiled step as the compiled loop's
+        _simkernel.amplifier(
+            k, U, inp.igain, inp.idelay, inp.ilim, lag_end, inp.ktg, i_now, tau_m, dtau, I_app, TAU
+        )
         tau_applied = TAU[k]
         X[k] = x[: 2 * n]
         Y[k] = y
         W[k] = x[2 * n :]
         if k == K:
             break
-        nfev += _simkernel.advance(model.data, x, TAU[k].copy(), inp.dist[k], h, substeps, inp.fric, ws)
+        nfev += _simkernel.advance(
+            model.data, x, tau_m, dtau, inp.ilag, inp.dist[k], h, substeps, inp.fric, ws
+        )
         if _simkernel.diverged(x, n, N, inp.limits):
             _store_estimates(estimates, observer, est_list, dh_list, K + 1)
             return _simkernel.DIVERGED, k + 1, nfev

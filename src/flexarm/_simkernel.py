@@ -70,6 +70,9 @@ class LoopInputs(NamedTuple):
     Ts: float  # sample period, s
     ktg: FloatArray  # (N,) N m/A
     ilim: FloatArray  # (N,) current limits, A
+    igain: FloatArray  # (N,) current-amplifier gain, applied / commanded (-)
+    idelay: NDArray[np.int64]  # (N,) samples between command and amplifier (computation delay included)
+    ilag: FloatArray  # (2 substeps + 1, N) exp(-t / T) of the amplifier's lag on the half-step grid
     fric: FloatArray  # (3, N) viscous, Coulomb, 1 / tanh velocity scale
     gauge_rows: FloatArray  # (N, n) gauge deflection angle over q
     enc_res: FloatArray  # (N,) encoder quanta, rad (0 = exact)
@@ -78,7 +81,6 @@ class LoopInputs(NamedTuple):
     va: FloatArray  # (3,) velocity filter denominator
     ref: FloatArray  # (K+1, N) references, rad
     dist: FloatArray  # (K, 2 substeps + 1, N) disturbance on the half-step grid, N m
-    delay: bool  # one-sample computation delay
     limits: FloatArray  # (n,) |q| beyond which the run has diverged
     ix: NDArray[np.int64]  # (channels, N) measurement layout (MeasurementLayout.index_table)
 
@@ -133,12 +135,15 @@ def friction_series(fric, W):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _rhs(d, x, tau_m, tau_dist, fric, tau, mws, dx):
-    """dx/dt of [q; q'; W_act; W_diss]; tau_m motor torques (N,), tau_dist disturbance (N,).
+def _rhs(d, x, tau_m, dtau, lag, tau_dist, fric, tau, mws, dx):
+    """dx/dt of [q; q'; W_act; W_diss]; tau_dist disturbance (N,), N m.
 
-    fric: the hub friction parameters of :func:`hub_friction`.
+    The motor torque (N,) is tau_m + dtau * lag: tau_m the torque the amplifier is
+    heading for, dtau its start-of-sample value minus tau_m, lag (N,) the lag's
+    exp(-t / T) at this stage time (0 without a lag). fric: the hub friction
+    parameters of :func:`hub_friction`.
     """
-    n = (x.shape[0] - 2) // 2
+    n = mws.q.shape[0]
     N = tau_m.shape[0]
     q, qd, qdd = mws.q, mws.qd, mws.qdd
     for r in range(n):
@@ -150,8 +155,9 @@ def _rhs(d, x, tau_m, tau_dist, fric, tau, mws, dx):
     for i in range(N):
         w = qd[i]
         f = hub_friction(fric[0, i], fric[1, i], fric[2, i], w)
-        tau[i] = tau_m[i] + tau_dist[i] - f
-        p_act += (tau_m[i] + tau_dist[i]) * w
+        tm = tau_m[i] + dtau[i] * lag[i]
+        tau[i] = tm + tau_dist[i] - f
+        p_act += (tm + tau_dist[i]) * w
         p_diss += f * w
     accelerations(d, q, qd, tau, mws, qdd)
     for r in range(n):
@@ -163,11 +169,14 @@ def _rhs(d, x, tau_m, tau_dist, fric, tau, mws, dx):
 
 
 @njit(cache=True, error_model="numpy")
-def advance(d, x, tau_m, dist, h, substeps, fric, ws):
+def advance(d, x, tau_m, dtau, lag, dist, h, substeps, fric, ws):
     """Integrate x (2n + 2,) over one sample by ``substeps`` RK4 steps of ``h`` s, in place.
 
     ``dist`` (2 substeps + 1, N) holds the disturbance torque on the half-step
-    grid of the sample. Returns the number of right-hand-side evaluations.
+    grid of the sample, ``lag`` (2 substeps + 1, N) the current amplifier's
+    exp(-t / T) there: the motor torque is tau_m + dtau * lag (N m, see
+    :func:`_rhs`; dtau = 0 holds tau_m). Returns the number of right-hand-side
+    evaluations.
     """
     m = x.shape[0]
     kk, xt = ws.k, ws.xt
@@ -183,7 +192,8 @@ def advance(d, x, tau_m, dist, h, substeps, fric, ws):
             cc = (h if stage == 3 else hh) if stage > 0 else 0.0
             for r in range(m):
                 xt[r] = x[r] + cc * kk[j, r]
-            _rhs(d, xt, tau_m, dist[2 * s + (stage + 1) // 2], fric, tau, mws, kk[stage])
+            g = 2 * s + (stage + 1) // 2
+            _rhs(d, xt, tau_m, dtau, lag[g], dist[g], fric, tau, mws, kk[stage])
         for r in range(m):
             x[r] += h6 * (kk[0, r] + 2.0 * kk[1, r] + 2.0 * kk[2, r] + kk[3, r])
     return 4 * substeps
@@ -220,6 +230,34 @@ def measure(x, n, N, gauge_rows, enc_res, noise_k, vb, va, zf, first, y, ix):
 
 
 @njit(cache=True, error_model="numpy")
+def amplifier(k, U, igain, idelay, ilim, lag_end, ktg, i_now, tau_m, dtau, I_app, TAU):
+    """The current amplifiers at sample k: what the motors get over [t_k, t_{k+1}).
+
+    The amplifier of joint i takes the command of ``idelay[i]`` samples ago
+    (0 A before the first), scales it by its gain ``igain[i]`` and saturates it
+    at ``ilim[i]``: the target i*_k (A). Without a lag (``lag_end[i]`` = 0) the
+    applied current is i*_k, held over the sample. With a first-order lag of
+    time constant T, di/dt = (i* - i) / T, it is exactly
+    i(t_k + t) = i*_k + (i(t_k) - i*_k) exp(-t / T) within the sample
+    (``lag_end`` = exp(-Ts / T) gives i(t_{k+1})). Writes ``I_app[k]`` and
+    ``TAU[k]`` (the applied current and Ktg times it at t_k), ``tau_m`` and
+    ``dtau`` (the motor torque of :func:`advance`, N m) and advances ``i_now``
+    (the applied current, A) to t_{k+1}.
+    """
+    for i in range(tau_m.shape[0]):
+        kd = k - idelay[i]
+        u = U[kd, i] if kd >= 0 else 0.0
+        tgt = min(max(igain[i] * u, -ilim[i]), ilim[i])
+        e = lag_end[i]
+        cur = i_now[i] if e > 0.0 else tgt
+        I_app[k, i] = cur
+        tau_m[i] = ktg[i] * tgt
+        dtau[i] = ktg[i] * cur - tau_m[i]
+        TAU[k, i] = ktg[i] * cur
+        i_now[i] = tgt + (cur - tgt) * e
+
+
+@njit(cache=True, error_model="numpy")
 def diverged(x, n, N, limits):
     """True if the state is not finite or beyond ``limits`` (q bounds, (n,))."""
     for r in range(x.shape[0]):
@@ -244,9 +282,8 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg,
     times its own Ktg, ``ctrl_ktg`` and ``ctrl_lim``: what it believes of the
     drives), and u_k -= d_hat_k / Ktg; ``E`` (K+1, 2N) records d_hat and the
     observer's auxiliary signal. Without (``observe`` False, ``obs_step`` =
-    :func:`no_observer`), ``E`` is unused. The applied current is u_k (or
-    u_{k-1} with ``delay``), saturated at the plant's ``ilim``, held over
-    [t_k, t_{k+1}).
+    :func:`no_observer`), ``E`` is unused. The current amplifier (:func:`amplifier`)
+    turns u_{k - idelay} into the applied current over [t_k, t_{k+1}).
 
     Returns (status, sample index reached, rhs evaluations).
     """
@@ -261,7 +298,8 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg,
         inp.fric,
     )
     gauge_rows, enc_res, noise, vb, va = inp.gauge_rows, inp.enc_res, inp.noise, inp.vb, inp.va
-    ref, dist, delay, limits, ix = inp.ref, inp.dist, inp.delay, inp.limits, inp.ix
+    ref, dist, limits, ix = inp.ref, inp.dist, inp.limits, inp.ix
+    igain, idelay, ilag = inp.igain, inp.idelay, inp.ilag
     X, Y, U, I_app, TAU, W = out.X, out.Y, out.U, out.I_app, out.TAU, out.W
     N = ktg.shape[0]
     n = (x0.shape[0]) // 2
@@ -279,8 +317,10 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg,
     tau_c = np.zeros(N)  # the torque the controller believes it applied (N m)
     dh = np.zeros(N)
     aux = np.zeros(N)
-    u_prev = np.zeros(N)
     tau_m = np.zeros(N)
+    dtau = np.zeros(N)
+    i_now = np.zeros(N)  # the applied current at t_k (the lag's state), A
+    end = ilag.shape[0] - 1
     nfev = 0
     h = Ts / substeps
     for k in range(n_samples + 1):
@@ -312,21 +352,14 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg,
                 s += Bc[j, l] * yr[l]
             xcn[j] = s
         xc[:] = xcn
-        for i in range(N):
-            u = u_prev[i] if (delay and k > 0) else (0.0 if delay else U[k, i])
-            if delay:
-                u_prev[i] = U[k, i]
-            u = min(max(u, -ilim[i]), ilim[i])
-            I_app[k, i] = u
-            tau_m[i] = ktg[i] * u
-            TAU[k, i] = tau_m[i]
+        amplifier(k, U, igain, idelay, ilim, ilag[end], ktg, i_now, tau_m, dtau, I_app, TAU)
         X[k] = x[: 2 * n]
         Y[k] = yr[:ny]
         W[k, 0] = x[2 * n]
         W[k, 1] = x[2 * n + 1]
         if k == n_samples:
             break
-        nfev += advance(d, x, tau_m, dist[k], h, substeps, fric, ws)
+        nfev += advance(d, x, tau_m, dtau, ilag, dist[k], h, substeps, fric, ws)
         if diverged(x, n, N, limits):
             return DIVERGED, k + 1, nfev
     return OK, n_samples, nfev

@@ -1,8 +1,9 @@
 """Actuators and sensors of a sampled-data rig (docs/design.md, section 3).
 
-* :class:`Drive` (one per joint): commanded motor current (A) saturated at
-  ``current_limit`` and turned into load-shaft torque by ``ktg`` (N m/A); hub
-  viscous and Coulomb friction.
+* :class:`Drive` (one per joint): a current amplifier (a pure delay in
+  samples, a gain, a saturation at ``current_limit`` and a first-order lag)
+  between the commanded current (A) and the current the motor gets, turned
+  into load-shaft torque by ``ktg`` (N m/A); hub viscous and Coulomb friction.
 * :class:`Sensors`: quantised encoders on the hub angles, strain gauges
   reporting the gauge deflection angle (docs/design.md, section 2) times a
   calibration scale per link, with Gaussian noise,
@@ -50,6 +51,26 @@ class Drive:
         Hub Coulomb friction F_c, N m.
     coulomb_velocity : float
         Velocity scale v_s of the tanh regularisation, rad/s.
+    current_gain : float
+        Current amplifier gain g, applied current / commanded current,
+        dimensionless (> 0; default 1).
+    current_lag : float
+        Time constant T of the amplifier's first-order lag, s (>= 0; default 0,
+        no lag): di/dt = (i* - i) / T towards the target i*.
+    current_delay : int
+        Pure delay between commanded and applied current, whole samples
+        (>= 0; default 0), on top of :func:`flexarm.simulate`'s ``delay``.
+
+    Notes
+    -----
+    The amplifier (:func:`flexarm._simkernel.amplifier`): the command u of
+    ``current_delay`` samples ago (0 A before the first), times ``current_gain``,
+    saturated at ``current_limit``, is the target i* held over the sample; the
+    applied current follows it through the lag, exactly
+    i(t_k + t) = i* + (i(t_k) - i*) exp(-t / T) (continuous across samples).
+    The defaults give today's ideal drive: the applied current is the saturated
+    command. An identification sets these fields by name
+    (``dataclasses.replace(drive, current_gain=0.94, current_delay=1)``).
     """
 
     ktg: float
@@ -57,6 +78,9 @@ class Drive:
     viscous_friction: float = 0.0
     coulomb_friction: float = 0.0
     coulomb_velocity: float = 0.01
+    current_gain: float = 1.0
+    current_lag: float = 0.0
+    current_delay: int = 0
 
     def __post_init__(self) -> None:
         _pos("drive", "ktg", self.ktg)
@@ -65,6 +89,12 @@ class Drive:
         _pos("drive", "viscous_friction", self.viscous_friction, allow_zero=True)
         _pos("drive", "coulomb_friction", self.coulomb_friction, allow_zero=True)
         _pos("drive", "coulomb_velocity", self.coulomb_velocity)
+        _pos("drive", "current_gain", self.current_gain)
+        _pos("drive", "current_lag", self.current_lag, allow_zero=True)
+        d = self.current_delay
+        if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
+            raise ConfigError(f"drive.current_delay = {d!r}: must be an integer >= 0 (samples)")
+        object.__setattr__(self, "current_delay", int(d))
 
 
 @dataclass(frozen=True)

@@ -50,9 +50,12 @@ class SimulationResult:
     current_command : (K+1, N) A
         The controller's output at each sample.
     current : (K+1, N) A
-        The current applied over [t_k, t_{k+1}) (delayed, saturated).
+        The applied current (what the motors get) at t_k: the command delayed,
+        scaled by the amplifier's gain and saturated, held over [t_k, t_{k+1});
+        with an amplifier lag, the lag's value at t_k (it moves within the
+        sample, see :class:`~flexarm.hardware.Drive`).
     torque : (K+1, N) N m
-        Motor torque at the load shafts, Ktg * current.
+        Motor torque at the load shafts at t_k, Ktg * current.
     joint_torque : (K+1, N) N m
         The torque acting on each joint at t_k: motor torque plus external
         disturbance minus hub friction at the joint's rate

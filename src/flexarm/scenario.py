@@ -137,6 +137,21 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
         ),
         "viscous_friction": (_nonneg, "numbers >= 0, one per joint", "hub viscous friction, N m s/rad"),
         "coulomb_friction": (_nonneg, "numbers >= 0, one per joint", "hub Coulomb friction, N m"),
+        "current_gain": (
+            _positive_finite,
+            "numbers > 0, one per joint",
+            "current amplifier gain, applied / commanded current, - (default 1)",
+        ),
+        "current_lag_s": (
+            _nonneg,
+            "numbers >= 0, one per joint",
+            "current amplifier first-order lag time constant, s (default 0: none)",
+        ),
+        "current_delay_samples": (
+            _per_joint(lambda x: x >= 0 and float(x).is_integer()),
+            "integers >= 0, one per joint",
+            "delay between commanded and applied current, samples (default 0)",
+        ),
     },
     "sensors": {
         "gauge_scale": (
@@ -351,10 +366,14 @@ class Scenario:
             ("ktg_nm_per_a", "ktg"),
             ("viscous_friction", "viscous_friction"),
             ("coulomb_friction", "coulomb_friction"),
+            ("current_gain", "current_gain"),
+            ("current_lag_s", "current_lag"),
+            ("current_delay_samples", "current_delay"),
         ):
             if key in dv:
                 vals = self._joint("drives", key, N)
-                drives = tuple(replace(dr, **{attr: float(v)}) for dr, v in zip(drives, vals))
+                cast = int if attr == "current_delay" else float
+                drives = tuple(replace(dr, **{attr: cast(v)}) for dr, v in zip(drives, vals))
         if "current_limit_a" in pl:
             lim = self._joint("plant", "current_limit_a", N)
             drives = tuple(replace(dr, current_limit=float(v)) for dr, v in zip(drives, lim))

@@ -166,7 +166,8 @@ def simulate(
         ``compiled_loop()`` (a composite controller whose observer has a
         compiled step); any other runs its ``step`` from Python.
     drives : sequence of Drive
-        Required: one per joint (Ktg N m/A, current limit A, hub friction);
+        Required: one per joint (Ktg N m/A, current limit A, the current
+        amplifier's gain, lag and delay, hub friction);
         a preset's are :func:`flexarm.presets.preset_hardware`.
     sensors : Sensors, optional
         Default: ideal sensors (no quantisation, no gauge noise; the
@@ -193,7 +194,8 @@ def simulate(
     substeps : int, optional
         RK4 steps per sample (default :func:`default_substeps`).
     delay : bool
-        One-sample computation delay (default False).
+        One-sample computation delay (default False); it adds to each drive's
+        ``current_delay``.
     seed : int or numpy.random.Generator, optional
         Seeds the sensor noise: the same seed gives a bit-identical run.
     raise_on_divergence : bool
@@ -283,6 +285,9 @@ def simulate(
         ]
     )
     layout = MeasurementLayout(N)
+    lags = np.array([d.current_lag for d in drives], dtype=float)
+    grid_t = np.arange(2 * substeps + 1)[:, None] * (h / 2)  # the half-step grid of one sample, s
+    ilag = np.where(lags > 0, np.exp(-grid_t / np.where(lags > 0, lags, 1.0)), 0.0)  # 0: no lag
     inp = _simkernel.LoopInputs(
         x0=np.concatenate([q0v, qd0v]),
         n_samples=K,
@@ -290,6 +295,9 @@ def simulate(
         Ts=Ts,
         ktg=np.array([d.ktg for d in drives]),
         ilim=np.array([d.current_limit for d in drives]),
+        igain=np.array([d.current_gain for d in drives], dtype=float),
+        idelay=np.array([int(d.current_delay) + int(delay) for d in drives], dtype=np.int64),
+        ilag=np.ascontiguousarray(ilag),
         fric=fric,
         gauge_rows=gauge_rows,
         enc_res=np.array(sensors.encoder_resolution, dtype=float),
@@ -298,7 +306,6 @@ def simulate(
         va=va,
         ref=ref,
         dist=dist,
-        delay=delay,
         limits=limits,
         ix=layout.index_table(),
     )
