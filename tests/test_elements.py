@@ -212,3 +212,185 @@ def test_scenario_drives_section_sets_the_amplifier():
     assert isinstance(d1.current_delay, int)
     with pytest.raises(ConfigError, match=r"drives.current_delay_samples = 0.5: must be integers >= 0"):
         load_scenario("paper").with_values("drives", current_delay_samples=0.5)
+
+
+# ------------------------------------------------------------------ LuGre hub friction
+LUGRE = dict(
+    friction_law="lugre",
+    coulomb_friction=0.3,
+    static_friction=0.45,
+    stribeck_velocity=0.02,
+    bristle_stiffness=1e3,
+    bristle_damping=2.0,
+    viscous_friction=0.05,
+)
+
+
+def _g(v, fc=0.3, fs=0.45, vs=0.02):
+    return fc + (fs - fc) * np.exp(-((v / vs) ** 2))
+
+
+def test_lugre_steady_state_at_constant_velocity_is_the_stribeck_curve():
+    # a hub of 1e14 kg m^2 launched at v0 keeps its rate (dv/dt = -F / J ~ 5e-15 rad/s^2, whose lag
+    # through the bristle moves F by < 1e-14 of itself); the bristle settles at rate
+    # sigma0 |v| / g >= 11 /s, so after 3 s the friction is the steady state
+    # F_ss(v) = (F_c + (F_s - F_c) exp(-(v / v_s)^2)) sgn(v) + sigma2 v to e^-33
+    big = Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=1.0, modes=0),), hubs=(Hub(inertia=1e14),))
+    drive = Drive(ktg=1.0, **LUGRE)
+    for v0 in (-0.2, -0.01, 0.005, 0.02, 0.05, 0.5):
+        res = simulate(
+            big,
+            controller=open_loop(1),
+            drives=(drive,),
+            sensors=Sensors.ideal(1),
+            duration=3.0,
+            qd0=[v0],
+            substeps=4,
+        )
+        v = res.qd[-1, 0]
+        assert abs(v - v0) < 1e-13
+        f_ss = _g(v) * np.sign(v) + 0.05 * v
+        assert -res.joint_torque[-1, 0] == pytest.approx(f_ss, rel=1e-12)
+        assert res.friction_state[-1, 0] == pytest.approx(_g(v) * np.sign(v) / 1e3, rel=1e-12)
+
+
+def test_lugre_presliding_is_a_spring_of_stiffness_sigma0():
+    # a torque tau below breakaway, ramped slowly onto a hub at rest and held: the hub comes to rest
+    # deflected, held by the bristles alone (F = sigma0 z = tau). For monotone loading at |v| << v_s,
+    # dz/dtheta = 1 - sigma0 z / F_s, so theta = -(F_s / sigma0) ln(1 - tau / F_s): sigma0 theta -> tau
+    # for small tau (the spring), the curve bending towards breakaway
+    # sigma1 = 40 N m s/rad: the hub on its bristle spring is overdamped, so its motion is monotone
+    drive = Drive(ktg=1.0, **{**LUGRE, "stribeck_velocity": 1.0, "bristle_damping": 40.0})
+    for frac in (1e-3, 0.3, 0.6):
+        tau = frac * 0.45
+        res = simulate(
+            RIGID,
+            controller=open_loop(1),
+            drives=(drive,),
+            sensors=Sensors.ideal(1),
+            duration=6.0,
+            disturbance=[lambda t, tau=tau: tau * np.clip(t / 4.0, 0.0, 1.0)],
+            substeps=4,
+        )
+        theta = res.q[-1, 0]
+        expected = -(0.45 / 1e3) * np.log(1 - tau / 0.45)
+        # the curve holds along any monotone path with g = F_s: here (v / v_s)^2 < 1e-8 moves g by
+        # < 1e-9, and the settling after the ramp (slowest rate >= 25 /s, 2 s) leaves e^-50
+        assert theta == pytest.approx(expected, rel=1e-8)
+        assert 1e3 * res.friction_state[-1, 0] == pytest.approx(tau, rel=1e-9)  # F = sigma0 z = tau
+        assert abs(res.qd[-1, 0]) < 1e-9
+    assert 1e3 * expected / tau > 1.5  # near breakaway the spring softens: not a linear law
+
+
+def test_lugre_holds_a_torque_between_coulomb_and_static_friction_where_tanh_slides():
+    # 0.4 N m, ramped on over 1 s and held, on a hub with F_c = 0.3, F_s = 0.45 N m: LuGre sticks
+    # (presliding only: about -(F_s / sigma0) ln(1 - 0.4 / F_s) = 1e-3 rad, a little more because g dips
+    # below F_s while the hub creeps during the ramp), the tanh-Coulomb hub (same F_c)
+    # creeps through its viscous region and slides away. (Applied as a step, the torque's dynamic
+    # overshoot on the bristle spring would break the LuGre hub away too: a physical fact, not tested.)
+    kw = dict(
+        controller=open_loop(1),
+        sensors=Sensors.ideal(1),
+        duration=3.0,
+        disturbance=[lambda t: 0.4 * np.clip(t, 0.0, 1.0)],
+        substeps=4,
+    )
+    stick = simulate(RIGID, drives=(Drive(ktg=1.0, **LUGRE),), **kw)
+    slide = simulate(RIGID, drives=(Drive(ktg=1.0, viscous_friction=0.05, coulomb_friction=0.3),), **kw)
+    assert np.abs(stick.q[:, 0]).max() < 1.5e-3
+    held = np.ptp(stick.q[-500:, 0])  # the last second of holding: settled to 1e-4 of the deflection
+    assert held < 1e-4 * stick.q[-1, 0]
+    assert slide.q[-1, 0] > 1.0
+
+
+def test_lugre_friction_never_does_positive_work_over_a_cycle():
+    # stick-slip under 1 Hz pulses of current, +-0.5 N m while |sin| > 0.9, else 0 (the hub slides, then
+    # is stopped and held by friction at zero torque), on a LuGre hub: the energy balance holds
+    # (work in - work against friction = kinetic energy gained), and when sigma1 |v| <= 4 g(v)
+    # (Barabanov and Ortega 2000) the work against friction minus the bristles' stored energy
+    # sigma0 z^2 / 2 never decreases: friction can give back only what its bristles hold, so over a
+    # cycle it never does positive work on the hub
+    drive = Drive(ktg=1.0, **{**LUGRE, "bristle_damping": 1.0})
+    sn = np.sin(2 * np.pi * np.arange(2001) / 500)
+    u = (0.5 * np.sign(sn) * (np.abs(sn) > 0.9))[:, None]
+    res = simulate(RIGID, controller=open_loop(1), drives=(drive,), sensors=Sensors.ideal(1), reference=u,
+                   duration=4.0, substeps=8)  # fmt: skip
+    v = res.qd[:, 0]
+    assert 1.0 * np.abs(v).max() <= 4 * 0.3  # the passivity condition holds on this run
+    stuck = np.abs(v) < 1e-3
+    assert 0.1 < stuck.mean() < 0.9  # it sticks and slips
+    E = 0.5 * RIGID_JT * v**2
+    balance = res.work[:, 0] - res.work[:, 1] - (E - E[0])
+    assert np.abs(balance).max() < 1e-7 * res.work[-1, 1]
+    dissipated = res.work[:, 1] - 0.5 * 1e3 * res.friction_state[:, 0] ** 2
+    assert np.diff(dissipated).min() > -1e-12 * res.work[-1, 1]
+    per_cycle = res.work[::500, 1]
+    assert np.all(np.diff(per_cycle) > 0)
+
+
+def test_lugre_fields_are_validated_in_one_line():
+    for kw, msg in (
+        ({"friction_law": "stribeck"}, r"^unknown drive.friction_law 'stribeck'; valid: lugre, tanh$"),
+        ({**LUGRE, "coulomb_friction": 0.0}, r"^drive.coulomb_friction = 0.0: must be > 0 \(N m\) with"),
+        (
+            {**LUGRE, "static_friction": 0.2},
+            r"^drive.static_friction = 0.2: must be >= coulomb_friction = 0.3",
+        ),
+        ({**LUGRE, "bristle_stiffness": 0.0}, r"^drive.bristle_stiffness = 0.0: must be > 0 \(N m/rad\)"),
+        ({**LUGRE, "stribeck_velocity": 0.0}, r"^drive.stribeck_velocity = 0.0: must be > 0$"),
+        ({**LUGRE, "bristle_damping": -1.0}, r"^drive.bristle_damping = -1.0: must be >= 0$"),
+    ):
+        with pytest.raises(ConfigError, match=msg):
+            Drive(ktg=1.0, **kw)
+    lugre = Drive(ktg=1.0, **LUGRE)
+    assert dataclasses.replace(lugre, static_friction=0.5).static_friction == 0.5
+
+
+def test_scenario_drives_section_sets_the_friction_law():
+    from flexarm.scenario import load_scenario
+
+    sc = load_scenario("paper").with_values(
+        "drives",
+        friction_law="lugre",
+        coulomb_friction=[0.8, 0.05],
+        static_friction=[1.0, 0.2],
+        stribeck_velocity=0.01,
+        bristle_stiffness=[3000.0, 300.0],
+        bristle_damping=[5.0, 0.3],
+    )
+    d1, d2 = sc.build().drives
+    assert (d1.friction_law, d1.static_friction, d1.bristle_stiffness) == ("lugre", 1.0, 3000.0)
+    assert (d2.friction_law, d2.coulomb_friction, d2.bristle_damping) == ("lugre", 0.05, 0.3)
+    with pytest.raises(ConfigError, match=r"drives.friction_law = 'dahl': must be 'tanh' or 'lugre'"):
+        load_scenario("paper").with_values("drives", friction_law="dahl")
+
+
+# ------------------------------------------------------------------ every element at once
+def test_python_loop_equals_the_compiled_loop_with_every_element_on():
+    from flexarm.control import lqr
+    from flexarm.signals import Sinusoid
+
+    plant = ArmModel(one_link(modes=2))
+    drive = Drive(
+        ktg=1.0, current_limit=2.0, current_gain=0.95, current_lag=8e-4, current_delay=1,
+        **{**LUGRE, "bristle_stiffness": 300.0, "bristle_damping": 0.5},
+    )  # fmt: skip
+    ctrl, _ = lqr(ArmModel(one_link(modes=1)), (Drive(ktg=1.0, current_limit=2.0),))
+
+    class InPython:
+        n_inputs = 1
+
+        def initial_state(self):
+            return ctrl.initial_state()
+
+        def step(self, state, y, r):
+            return ctrl.step(state, y, r)
+
+    sensors = Sensors(encoder_resolution=(1e-4,), gauge_noise=(1e-4,), gauge_scale=(1.2,))
+    kw = dict(drives=(drive,), sensors=sensors, duration=1.0, reference=[Sinusoid(0.3, 1.0)], seed=5)
+    a = simulate(plant, controller=ctrl, **kw)
+    b = simulate(plant, controller=InPython(), **kw)
+    assert a.substeps == b.substeps and np.abs(a.friction_state).max() > 0
+    for name in ("q", "qd", "current", "torque", "joint_torque", "friction_state", "measurement", "work"):
+        x, y = getattr(a, name), getattr(b, name)
+        np.testing.assert_allclose(y, x, rtol=0, atol=1e-12 * np.abs(x).max(), err_msg=name)

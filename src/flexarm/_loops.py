@@ -39,10 +39,10 @@ class SimWorkspace(NamedTuple):
     zf: FloatArray
 
 
-def workspace(model: ArmModel) -> SimWorkspace:
-    """Scratch arrays for ``model``."""
+def workspace(model: ArmModel, bristles: bool = False) -> SimWorkspace:
+    """Scratch arrays for ``model`` (with one bristle state per joint if ``bristles``: LuGre hubs)."""
     n, N = model.n_coordinates, model.n_links
-    m = 2 * n + 2
+    m = 2 * n + 2 + (N if bristles else 0)
     return SimWorkspace(
         _kernels.make_workspace(N, n),
         np.zeros(N),
@@ -137,7 +137,7 @@ def _run_python(
     """
     N, n = model.n_links, model.n_coordinates
     K, substeps, Ts = inp.n_samples, inp.substeps, inp.Ts
-    X, Y, U, I_app, TAU, W = out
+    X, Z, Y, U, I_app, TAU, W = out
     lay = MeasurementLayout(N)
     x = ws.x
     x[: 2 * n] = inp.x0
@@ -176,8 +176,9 @@ def _run_python(
         )
         tau_applied = TAU[k]
         X[k] = x[: 2 * n]
+        Z[k, : x.size - 2 * n - 2] = x[2 * n + 2 :]
         Y[k] = y
-        W[k] = x[2 * n :]
+        W[k] = x[2 * n : 2 * n + 2]
         if k == K:
             break
         nfev += _simkernel.advance(

@@ -12,15 +12,19 @@ observer (each one keeps its compiled step beside its Python one, see
 The measurement vector's layout comes from
 :class:`flexarm.measurement.MeasurementLayout` as an index table ``ix``
 (channels, N): row 0 hub angles, 1 deflection angles, 2 and 3 their rates.
-The hub friction law is :func:`hub_friction`, written once: the plant's
+The hub friction laws are :func:`hub_friction` (tanh-regularised Coulomb plus
+viscous) and :func:`lugre_friction` (LuGre), written once: the plant's
 right-hand side and the recorded joint torque (:func:`friction_series`) both
-call it.
+call them through :func:`friction`.
 
 State passed to the plant right-hand side is x = [q; q'] (2n,), extended in
 the integrator by two energy accumulators (J): the work done on the joints by
 the motors and the external disturbance, and the energy dissipated by modal
-damping and hub friction. Both are integrated by the same RK4 steps as the
-state, so the energy balance holds to the integrator's accuracy.
+damping and hub friction (with LuGre hubs, this includes the energy held in
+the bristles, sigma0 z^2 / 2); then, when a hub has the LuGre law, the bristle
+deflection z (rad) of every joint (N; 0 and constant on a tanh hub):
+x = [q; q'; W_act; W_diss; z]. All are integrated by the same RK4 steps, so
+the energy balance holds to the integrator's accuracy.
 """
 
 from __future__ import annotations
@@ -73,7 +77,7 @@ class LoopInputs(NamedTuple):
     igain: FloatArray  # (N,) current-amplifier gain, applied / commanded (-)
     idelay: NDArray[np.int64]  # (N,) samples between command and amplifier (computation delay included)
     ilag: FloatArray  # (2 substeps + 1, N) exp(-t / T) of the amplifier's lag on the half-step grid
-    fric: FloatArray  # (3, N) viscous, Coulomb, 1 / tanh velocity scale
+    fric: FloatArray  # (FRICTION_ROWS, N) friction parameters (FRICTION_ROWS)
     gauge_rows: FloatArray  # (N, n) gauge deflection angle over q
     enc_res: FloatArray  # (N,) encoder quanta, rad (0 = exact)
     noise: FloatArray  # (K+1, N) gauge noise per sample, rad
@@ -89,6 +93,7 @@ class LoopOutputs(NamedTuple):
     """Time series the loop writes, one row per sample."""
 
     X: FloatArray  # (K+1, 2n) state
+    Z: FloatArray  # (K+1, N) bristle deflection of the LuGre hubs, rad (0 elsewhere)
     Y: FloatArray  # (K+1, 4N) measurement
     U: FloatArray  # (K+1, N) commanded current
     I_app: FloatArray  # (K+1, N) applied current
@@ -101,6 +106,7 @@ def make_outputs(n_samples: int, n: int, N: int, ny: int) -> LoopOutputs:
     K1 = n_samples + 1
     return LoopOutputs(
         np.zeros((K1, 2 * n)),
+        np.zeros((K1, N)),
         np.zeros((K1, ny)),
         np.zeros((K1, N)),
         np.zeros((K1, N)),
@@ -125,12 +131,43 @@ def hub_friction(b, fc, inv_vs, w):
 
 
 @njit(cache=True, error_model="numpy")
-def friction_series(fric, W):
-    """:func:`hub_friction` at every row of hub rates W (K+1, N), N m."""
+def lugre_friction(b, fc, fs, inv_vs, s0, s1, w, z):
+    """LuGre friction torque of a hub at rate w (rad/s), bristle deflection z (rad): (F N m, dz/dt rad/s).
+
+    g(w) = F_c + (F_s - F_c) exp(-(w / v_s)^2), dz/dt = w - sigma0 |w| z / g(w),
+    F = sigma0 z + sigma1 dz/dt + sigma2 w (Canudas de Wit, Olsson, Astrom and
+    Lischinsky 1995). b = sigma2 viscous (N m s/rad), fc F_c and fs F_s the
+    Coulomb and static levels (N m, 0 < F_c <= F_s), inv_vs 1 / v_s the inverse
+    Stribeck velocity (s/rad), s0 sigma0 bristle stiffness (N m/rad), s1 sigma1
+    bristle damping (N m s/rad).
+    """
+    r = w * inv_vs
+    g = fc + (fs - fc) * math.exp(-r * r)
+    dz = w - s0 * abs(w) * z / g
+    return s0 * z + s1 * dz + b * w, dz
+
+
+#: Rows of the friction parameter array ``fric`` (rows, N): viscous b, Coulomb F_c,
+#: 1 / tanh velocity scale, law (0 tanh, 1 LuGre), static F_s, 1 / Stribeck velocity,
+#: bristle stiffness sigma0, bristle damping sigma1.
+FRICTION_ROWS = 8
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def friction(fric, i, w, z):
+    """Joint i's friction torque (N m) and bristle rate dz/dt (rad/s; 0 on a tanh hub)."""
+    if fric[3, i] != 0.0:
+        return lugre_friction(fric[0, i], fric[1, i], fric[4, i], fric[5, i], fric[6, i], fric[7, i], w, z)
+    return hub_friction(fric[0, i], fric[1, i], fric[2, i], w), 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def friction_series(fric, W, Z):
+    """Friction torque (:func:`friction`) at every row of hub rates W and bristle states Z (K+1, N), N m."""
     out = np.empty_like(W)
     for k in range(W.shape[0]):
         for i in range(W.shape[1]):
-            out[k, i] = hub_friction(fric[0, i], fric[1, i], fric[2, i], W[k, i])
+            out[k, i] = friction(fric, i, W[k, i], Z[k, i])[0]
     return out
 
 
@@ -141,10 +178,13 @@ def _rhs(d, x, tau_m, dtau, lag, tau_dist, fric, tau, mws, dx):
     The motor torque (N,) is tau_m + dtau * lag: tau_m the torque the amplifier is
     heading for, dtau its start-of-sample value minus tau_m, lag (N,) the lag's
     exp(-t / T) at this stage time (0 without a lag). fric: the hub friction
-    parameters of :func:`hub_friction`.
+    parameters (:data:`FRICTION_ROWS`, :func:`friction`); with bristle states in x,
+    their rates dz/dt go to dx[2n + 2:].
     """
     n = mws.q.shape[0]
     N = tau_m.shape[0]
+    zo = 2 * n + 2  # the bristle states, if any
+    lugre = x.shape[0] > zo
     q, qd, qdd = mws.q, mws.qd, mws.qdd
     for r in range(n):
         q[r] = x[r]
@@ -154,7 +194,11 @@ def _rhs(d, x, tau_m, dtau, lag, tau_dist, fric, tau, mws, dx):
     p_diss = 0.0
     for i in range(N):
         w = qd[i]
-        f = hub_friction(fric[0, i], fric[1, i], fric[2, i], w)
+        if lugre:
+            f, dzi = friction(fric, i, w, x[zo + i])
+            dx[zo + i] = dzi
+        else:
+            f = hub_friction(fric[0, i], fric[1, i], fric[2, i], w)
         tm = tau_m[i] + dtau[i] * lag[i]
         tau[i] = tm + tau_dist[i] - f
         p_act += (tm + tau_dist[i]) * w
@@ -300,14 +344,14 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg,
     gauge_rows, enc_res, noise, vb, va = inp.gauge_rows, inp.enc_res, inp.noise, inp.vb, inp.va
     ref, dist, limits, ix = inp.ref, inp.dist, inp.limits, inp.ix
     igain, idelay, ilag = inp.igain, inp.idelay, inp.ilag
-    X, Y, U, I_app, TAU, W = out.X, out.Y, out.U, out.I_app, out.TAU, out.W
+    X, Z, Y, U, I_app, TAU, W = out.X, out.Z, out.Y, out.U, out.I_app, out.TAU, out.W
     N = ktg.shape[0]
     n = (x0.shape[0]) // 2
     ny = Y.shape[1]
     x = ws.x
     x[: 2 * n] = x0
-    x[2 * n] = 0.0
-    x[2 * n + 1] = 0.0
+    x[2 * n :] = 0.0  # accumulators and bristles start at 0
+    nz = x.shape[0] - 2 * n - 2
     xc = xc0.copy()
     xcn = np.zeros_like(xc)
     yr = np.zeros(ny + N)
@@ -354,6 +398,8 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg,
         xc[:] = xcn
         amplifier(k, U, igain, idelay, ilim, ilag[end], ktg, i_now, tau_m, dtau, I_app, TAU)
         X[k] = x[: 2 * n]
+        for i in range(nz):
+            Z[k, i] = x[2 * n + 2 + i]
         Y[k] = yr[:ny]
         W[k, 0] = x[2 * n]
         W[k, 1] = x[2 * n + 1]

@@ -13,12 +13,28 @@
 * :class:`Hardware`: the drives and sensors of one rig together, as a preset
   carries them (:func:`flexarm.presets.preset_hardware`).
 
-Coulomb friction, -F_c sgn(theta'), is discontinuous at rest; a fixed-step
-integrator stepping over the discontinuity chatters and the exact stick phase
-needs an event-driven solver. flexarm uses the standard smooth regularisation
--F_c tanh(theta' / v_s) with a stated velocity scale v_s
-(``coulomb_velocity``, default 0.01 rad/s): below v_s the friction acts as a
-steep viscous term F_c / v_s, which models stiction as "very slow creep".
+Hub friction has two laws (``Drive.friction_law``):
+
+* ``"tanh"`` (the default). Coulomb friction, -F_c sgn(theta'), is
+  discontinuous at rest; a fixed-step integrator stepping over the
+  discontinuity chatters and the exact stick phase needs an event-driven
+  solver. flexarm uses the standard smooth regularisation -F_c tanh(theta' / v)
+  with a stated velocity scale v (``coulomb_velocity``, default 0.01 rad/s):
+  below v the friction acts as a steep viscous term F_c / v, which models
+  stiction as "very slow creep" and dissipates exactly when the hub should be
+  stuck; it cannot hold a hub at rest against a torque, nor sustain stick-slip.
+* ``"lugre"``: the LuGre law (Canudas de Wit et al. 1995), one bristle state z
+  (rad) per joint integrated with the plant: dz/dt = v - sigma0 |v| z / g(v),
+  g(v) = F_c + (F_s - F_c) exp(-(v / v_s)^2), friction torque
+  F = sigma0 z + sigma1 dz/dt + sigma2 v with sigma2 = ``viscous_friction``.
+  Below breakaway the hub is held by the bristle spring sigma0 (presliding,
+  no dissipation but sigma1's); at constant rate F = g(v) sgn(v) + sigma2 v,
+  the Stribeck curve, whose drop from F_s to F_c can sustain a stick-slip
+  limit cycle. The law is passive (its work over any cycle >= 0) when
+  sigma1 |v| <= 4 g(v) (Barabanov and Ortega 2000). Its stiffness needs RK4
+  steps short against sigma0 |v| / F_c and sqrt(sigma0 / J):
+  :func:`flexarm.simulate.default_substeps` counts the presliding frequency and
+  the bristle rate at :data:`LUGRE_RATE_SCALE`; pass ``substeps`` for faster hubs.
 """
 
 from __future__ import annotations
@@ -30,7 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._checks import finite_real as _pos
-from .errors import ConfigError
+from .errors import ConfigError, unknown_choice
 
 __all__ = ["Drive", "Hardware", "Sensors", "quanser_drives", "quanser_hardware", "quanser_sensors"]
 
@@ -60,6 +76,18 @@ class Drive:
     current_delay : int
         Pure delay between commanded and applied current, whole samples
         (>= 0; default 0), on top of :func:`flexarm.simulate`'s ``delay``.
+    friction_law : str
+        ``"tanh"`` (default: viscous plus tanh-regularised Coulomb) or
+        ``"lugre"`` (module docstring; ``viscous_friction`` is sigma2 and
+        ``coulomb_friction`` F_c, which must be > 0; ``coulomb_velocity`` unused).
+    static_friction : float
+        LuGre static (breakaway) level F_s, N m (>= ``coulomb_friction``).
+    stribeck_velocity : float
+        LuGre Stribeck velocity v_s, rad/s (> 0, default 0.01).
+    bristle_stiffness : float
+        LuGre sigma0, N m/rad (> 0 with the LuGre law).
+    bristle_damping : float
+        LuGre sigma1, N m s/rad (>= 0).
 
     Notes
     -----
@@ -81,6 +109,14 @@ class Drive:
     current_gain: float = 1.0
     current_lag: float = 0.0
     current_delay: int = 0
+    friction_law: str = "tanh"
+    static_friction: float = 0.0
+    stribeck_velocity: float = 0.01
+    bristle_stiffness: float = 0.0
+    bristle_damping: float = 0.0
+
+    #: The friction laws.
+    FRICTION_LAWS = ("tanh", "lugre")
 
     def __post_init__(self) -> None:
         _pos("drive", "ktg", self.ktg)
@@ -95,6 +131,28 @@ class Drive:
         if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
             raise ConfigError(f"drive.current_delay = {d!r}: must be an integer >= 0 (samples)")
         object.__setattr__(self, "current_delay", int(d))
+        if self.friction_law not in self.FRICTION_LAWS:
+            raise unknown_choice("drive.friction_law", self.friction_law, self.FRICTION_LAWS)
+        _pos("drive", "static_friction", self.static_friction, allow_zero=True)
+        _pos("drive", "stribeck_velocity", self.stribeck_velocity)
+        _pos("drive", "bristle_stiffness", self.bristle_stiffness, allow_zero=True)
+        _pos("drive", "bristle_damping", self.bristle_damping, allow_zero=True)
+        if self.friction_law == "lugre":
+            if self.coulomb_friction <= 0:
+                raise ConfigError(
+                    f"drive.coulomb_friction = {self.coulomb_friction!r}: must be > 0 (N m) "
+                    "with friction_law 'lugre'"
+                )
+            if self.static_friction < self.coulomb_friction:
+                raise ConfigError(
+                    f"drive.static_friction = {self.static_friction!r}: must be >= coulomb_friction "
+                    f"= {self.coulomb_friction!r} (N m) with friction_law 'lugre'"
+                )
+            if self.bristle_stiffness <= 0:
+                raise ConfigError(
+                    f"drive.bristle_stiffness = {self.bristle_stiffness!r}: must be > 0 (N m/rad) "
+                    "with friction_law 'lugre'"
+                )
 
 
 @dataclass(frozen=True)
@@ -145,9 +203,14 @@ class Sensors:
         _pos("sensors", "velocity_damping", self.velocity_damping)
 
     @classmethod
-    def ideal(cls, n_joints: int, **velocity_filter: float) -> Sensors:
+    def ideal(cls, n_joints: int, velocity_cutoff_hz: float = 40.0, velocity_damping: float = 0.9) -> Sensors:
         """Unquantised encoders, noise-free unit-scale gauges on ``n_joints`` joints (the filter as given)."""
-        return cls((0.0,) * n_joints, (0.0,) * n_joints, **velocity_filter)
+        return cls(
+            (0.0,) * n_joints,
+            (0.0,) * n_joints,
+            velocity_cutoff_hz=velocity_cutoff_hz,
+            velocity_damping=velocity_damping,
+        )
 
     def gauge_scales(self, n_joints: int) -> NDArray[np.float64]:
         """``gauge_scale`` as an (n_joints,) array, dimensionless (ones when it is empty)."""

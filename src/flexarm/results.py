@@ -58,8 +58,10 @@ class SimulationResult:
         Motor torque at the load shafts at t_k, Ktg * current.
     joint_torque : (K+1, N) N m
         The torque acting on each joint at t_k: motor torque plus external
-        disturbance minus hub friction at the joint's rate
-        (:func:`flexarm._simkernel.hub_friction`).
+        disturbance minus hub friction at the joint's rate (and bristle
+        state; :func:`flexarm._simkernel.friction`).
+    friction_state : (K+1, N) rad
+        The bristle deflection z of each LuGre hub (0 on a tanh hub).
     measurement : (K+1, 4N)
         What the controller saw, in the order of
         :class:`~flexarm.measurement.MeasurementLayout` ([theta_i, alpha_i,
@@ -76,7 +78,9 @@ class SimulationResult:
         the ESO and super-twisting observer, rad/s; ...).
     work : (K+1, 2) J
         Cumulative work done on the joints by motors and disturbance, and
-        energy dissipated by modal damping and friction.
+        energy dissipated by modal damping and friction (the work done against
+        friction: with LuGre hubs it includes the energy sigma0 z^2 / 2 held in
+        the bristles, which they give back).
     success, message
         Whether the run completed, and why not.
     nfev : int
@@ -100,6 +104,7 @@ class SimulationResult:
     nfev: int
     substeps: int
     joint_torque: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
+    friction_state: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
     estimates: dict[str, FloatArray] = field(default_factory=dict)
     config: dict[str, Any] = field(default_factory=dict)
 
@@ -111,6 +116,7 @@ class SimulationResult:
         "current": "A",
         "torque": "N m",
         "joint_torque": "N m",
+        "friction_state": "rad",
         "measurement": "rad | rad/s",
         "reference": "rad",
         "disturbance": "N m",
@@ -124,6 +130,7 @@ class SimulationResult:
         "current",
         "torque",
         "joint_torque",
+        "friction_state",
         "measurement",
         "reference",
         "disturbance",
@@ -170,7 +177,15 @@ class SimulationResult:
             "measurement": ["measured_" + c for c in MeasurementLayout(N).names],
             "work": ["work_in", "work_dissipated"],
         }
-        for k in ("current_command", "current", "torque", "joint_torque", "reference", "disturbance"):
+        for k in (
+            "current_command",
+            "current",
+            "torque",
+            "joint_torque",
+            "friction_state",
+            "reference",
+            "disturbance",
+        ):
             out[k] = [f"{k}{i + 1}" for i in range(N)]
         for k, v in self.estimates.items():
             w = v.reshape(v.shape[0], -1).shape[1]
@@ -255,9 +270,15 @@ class SimulationResult:
         shapes = meta["shapes"]
         names = [k for k in cls._ARRAYS if k in shapes]
         fields_ = {k: np.asarray(data[k], dtype=float).reshape(shapes[k]) for k in names}
+        if "friction_state" not in fields_:  # written before the LuGre law: tanh hubs, no bristles
+            fields_["friction_state"] = np.zeros_like(fields_["torque"])
         if "joint_torque" not in fields_:  # flexarm-result-1: rebuilt with the recorded drives' friction
             fields_["joint_torque"] = _joint_torque(
-                fields_["torque"], fields_["disturbance"], fields_["qd"], meta["config"]["drives"]
+                fields_["torque"],
+                fields_["disturbance"],
+                fields_["qd"],
+                fields_["friction_state"],
+                meta["config"]["drives"],
             )
         est = {
             k: np.asarray(data[f"estimate_{k}"], dtype=float).reshape(len(fields_["t"]), -1)
@@ -275,32 +296,51 @@ class SimulationResult:
 
 
 def friction_parameters(drives: Any) -> FloatArray:
-    """The (3, N) hub friction rows of :func:`flexarm._simkernel.hub_friction` from drives.
+    """The (FRICTION_ROWS, N) hub friction rows of :func:`flexarm._simkernel.friction` from drives.
 
-    ``drives``: Drive objects or their dicts (as a result's config records them).
+    ``drives``: Drive objects or their dicts (as a result's config records them;
+    a dict without the LuGre fields, written before them, is a tanh hub).
     """
 
-    def get(d: Any, k: str) -> float:
-        return float(d[k] if isinstance(d, dict) else getattr(d, k))
+    def get(d: Any, k: str, default: Any = None) -> Any:
+        if isinstance(d, dict):
+            return d[k] if default is None else d.get(k, default)
+        return getattr(d, k)
 
-    return np.array(
-        [
-            [get(d, "viscous_friction") for d in drives],
-            [get(d, "coulomb_friction") for d in drives],
-            [1.0 / get(d, "coulomb_velocity") for d in drives],
+    def col(d: Any) -> list[float]:
+        lugre = get(d, "friction_law", "tanh") == "lugre"
+        return [
+            float(get(d, "viscous_friction")),
+            float(get(d, "coulomb_friction")),
+            1.0 / float(get(d, "coulomb_velocity")),
+            1.0 if lugre else 0.0,
+            float(get(d, "static_friction", 0.0)) if lugre else 0.0,
+            1.0 / float(get(d, "stribeck_velocity", 0.01)) if lugre else 0.0,
+            float(get(d, "bristle_stiffness", 0.0)) if lugre else 0.0,
+            float(get(d, "bristle_damping", 0.0)) if lugre else 0.0,
         ]
-    )
+
+    out = np.array([col(d) for d in drives], dtype=float).T.reshape(_simkernel.FRICTION_ROWS, -1)
+    return np.ascontiguousarray(out)
 
 
-def joint_torque(torque: FloatArray, disturbance: FloatArray, qd: FloatArray, fric: FloatArray) -> FloatArray:
-    """Motor torque + disturbance - hub friction at the hub rates qd[:, :N], (K+1, N) N m."""
+def joint_torque(
+    torque: FloatArray, disturbance: FloatArray, qd: FloatArray, fric: FloatArray, z: FloatArray | None = None
+) -> FloatArray:
+    """Motor torque + disturbance - hub friction at the hub rates qd[:, :N], (K+1, N) N m.
+
+    ``z`` (K+1, N): the LuGre hubs' bristle deflections, rad (default 0: tanh hubs).
+    """
     N = torque.shape[1]
     w = np.ascontiguousarray(qd[:, :N], dtype=float)
-    return np.asarray(torque + disturbance - _simkernel.friction_series(fric, w))
+    zz = np.zeros_like(w) if z is None else np.ascontiguousarray(z, dtype=float)
+    return np.asarray(torque + disturbance - _simkernel.friction_series(fric, w, zz))
 
 
-def _joint_torque(torque: FloatArray, disturbance: FloatArray, qd: FloatArray, drives: Any) -> FloatArray:
-    return joint_torque(torque, disturbance, qd, friction_parameters(drives))
+def _joint_torque(
+    torque: FloatArray, disturbance: FloatArray, qd: FloatArray, z: FloatArray, drives: Any
+) -> FloatArray:
+    return joint_torque(torque, disturbance, qd, friction_parameters(drives), z)
 
 
 def _read(path: Path, suffix: str) -> tuple[dict[str, Any], dict[str, Any]]:

@@ -147,6 +147,27 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
             "numbers >= 0, one per joint",
             "current amplifier first-order lag time constant, s (default 0: none)",
         ),
+        "friction_law": (
+            lambda v: all(x in ("tanh", "lugre") for x in (v if isinstance(v, list) else [v])),
+            "'tanh' or 'lugre', or one per joint",
+            "hub friction law (default 'tanh'; see flexarm.hardware)",
+        ),
+        "static_friction": (_nonneg, "numbers >= 0, one per joint", "LuGre static friction F_s, N m"),
+        "stribeck_velocity": (
+            _positive_finite,
+            "numbers > 0, one per joint",
+            "LuGre Stribeck velocity, rad/s",
+        ),
+        "bristle_stiffness": (
+            _nonneg,
+            "numbers >= 0, one per joint",
+            "LuGre bristle stiffness sigma0, N m/rad",
+        ),
+        "bristle_damping": (
+            _nonneg,
+            "numbers >= 0, one per joint",
+            "LuGre bristle damping sigma1, N m s/rad",
+        ),
         "current_delay_samples": (
             _per_joint(lambda x: x >= 0 and float(x).is_integer()),
             "integers >= 0, one per joint",
@@ -362,18 +383,32 @@ class Scenario:
             raise ConfigError(f"[drives]: give ktg_nm_per_a for the {N} joints of plant.arm (N m/A)")
         if len(drives) != N:
             raise ConfigError(f"plant: {N} joints, but its preset has {len(drives)} drives")
-        for key, attr in (
+        changes: list[dict[str, Any]] = [{} for _ in range(N)]  # one replace per drive: the LuGre
+        for key, attr in (  # fields are checked together
             ("ktg_nm_per_a", "ktg"),
             ("viscous_friction", "viscous_friction"),
             ("coulomb_friction", "coulomb_friction"),
             ("current_gain", "current_gain"),
             ("current_lag_s", "current_lag"),
             ("current_delay_samples", "current_delay"),
+            ("static_friction", "static_friction"),
+            ("stribeck_velocity", "stribeck_velocity"),
+            ("bristle_stiffness", "bristle_stiffness"),
+            ("bristle_damping", "bristle_damping"),
         ):
             if key in dv:
                 vals = self._joint("drives", key, N)
                 cast = int if attr == "current_delay" else float
-                drives = tuple(replace(dr, **{attr: cast(v)}) for dr, v in zip(drives, vals))
+                for ch, v in zip(changes, vals):
+                    ch[attr] = cast(v)
+        if "friction_law" in dv:
+            law = dv["friction_law"]
+            laws = law if isinstance(law, list) else [law] * N
+            if len(laws) != N:
+                raise ConfigError(f"drives.friction_law = {law!r}: give one value or {N} (one per joint)")
+            for ch, v in zip(changes, laws):
+                ch["friction_law"] = v
+        drives = tuple(replace(dr, **ch) for dr, ch in zip(drives, changes))
         if "current_limit_a" in pl:
             lim = self._joint("plant", "current_limit_a", N)
             drives = tuple(replace(dr, current_limit=float(v)) for dr, v in zip(drives, lim))

@@ -121,15 +121,43 @@ def _sample_array(name: str, spec: Any, t: FloatArray, N: int) -> FloatArray:
     return _signal_on(name, spec, t, N)
 
 
-def default_substeps(model: ArmModel, sample_rate: float, theta: ArrayLike | None = None) -> int:
+#: Hub rate (rad/s) at which :func:`default_substeps` counts a LuGre hub's bristle rate sigma0 |v| / F_c.
+LUGRE_RATE_SCALE = 1.0
+
+
+def default_substeps(
+    model: ArmModel,
+    sample_rate: float,
+    theta: ArrayLike | None = None,
+    drives: Sequence[Drive] = (),
+) -> int:
     """RK4 steps per sample so that h * |lambda_max| <= 1 for the plant's fastest mode.
 
     |lambda_max| is the largest eigenvalue magnitude of the linearised plant
     (rad/s). At h |lambda| = 1, RK4's phase error on that mode is about
     (h w)^5 / 120 < 1e-2 rad per step and its stability limit (2.78) is far.
+    A LuGre hub (:class:`~flexarm.hardware.Drive`) adds its own rates: the
+    presliding frequency sqrt(sigma0 / J) and sigma1 / J on the hub inertia J
+    (the mass matrix's diagonal entry, kg m^2), and the bristle rate
+    sigma0 |v| / F_c at |v| = :data:`LUGRE_RATE_SCALE` (pass ``substeps`` when
+    the hubs turn faster). tanh hubs are not counted (as before).
     """
     A, _, _, _ = model.linear_matrices(theta)
     lam = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
+    lugre = [(i, d) for i, d in enumerate(drives) if d.friction_law == "lugre"]
+    if lugre:
+        th = np.zeros(model.n_coordinates)
+        if theta is not None:
+            th[: model.n_links] = np.asarray(theta, dtype=float)
+        M = model.mass_matrix(th)
+        for i, d in lugre:
+            J = float(M[i, i])
+            rates = (
+                math.sqrt(d.bristle_stiffness / J),
+                d.bristle_damping / J,
+                d.bristle_stiffness * LUGRE_RATE_SCALE / d.coulomb_friction,
+            )
+            lam = max(lam, *rates)
     return max(1, math.ceil(lam / sample_rate / 1.0))
 
 
@@ -252,7 +280,7 @@ def simulate(
     q0v = _vec("q0", q0, n)
     qd0v = _vec("qd0", qd0, n)
     if substeps is None:
-        substeps = default_substeps(model, fs, q0v[:N])
+        substeps = default_substeps(model, fs, q0v[:N], drives=drives)
     if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
         raise ConfigError(f"substeps = {substeps!r}: must be an integer >= 1")
     substeps = int(substeps)
@@ -309,7 +337,7 @@ def simulate(
         limits=limits,
         ix=layout.index_table(),
     )
-    ws = _loops.workspace(model)
+    ws = _loops.workspace(model, bristles=any(d.friction_law == "lugre" for d in drives))
     out = _simkernel.make_outputs(K, n, N, layout.size)
     status, k_end, nfev, estimates = _loops.run(model, controller, observer, inp, ws, out)
     config = {
@@ -333,7 +361,7 @@ def simulate(
         "delay": delay,
         "seed": seed if isinstance(seed, (int, type(None))) else "generator",
     }
-    X, Y, U, I_app, TAU, W = out
+    X, Z, Y, U, I_app, TAU, W = out
     success = status == _simkernel.OK
     message = "completed" if success else f"diverged at t = {k_end * Ts:.6g} s"
     kk = K + 1 if success else k_end
@@ -344,7 +372,8 @@ def simulate(
         current_command=U[:kk],
         current=I_app[:kk],
         torque=TAU[:kk],
-        joint_torque=joint_torque(TAU[:kk], dsamp[:kk], X[:kk, n:], fric),
+        joint_torque=joint_torque(TAU[:kk], dsamp[:kk], X[:kk, n:], fric, Z[:kk]),
+        friction_state=Z[:kk],
         measurement=Y[:kk],
         reference=ref[:kk],
         disturbance=dsamp[:kk],
