@@ -394,3 +394,64 @@ def test_python_loop_equals_the_compiled_loop_with_every_element_on():
     for name in ("q", "qd", "current", "torque", "joint_torque", "friction_state", "measurement", "work"):
         x, y = getattr(a, name), getattr(b, name)
         np.testing.assert_allclose(y, x, rtol=0, atol=1e-12 * np.abs(x).max(), err_msg=name)
+
+
+# ------------------------------------------------------------------ drive compliance
+COMPLIANT = dict(drive_stiffness=500.0, rotor_inertia=100**2 * 6.28e-6)  # k N m/rad, Kg^2 Jm kg m^2
+
+
+def test_compliant_drive_rings_at_the_two_inertia_frequency():
+    # a rigid link (J) driven through a spring k from a rotor J_r, a constant motor torque from t = 0,
+    # no damping: the twist r = phi - theta obeys r'' + k (1/J_r + 1/J) r = tau / J_r, so
+    # r = r_ss (1 - cos w t) with w = sqrt(k (1/J_r + 1/J)), r_ss = tau J / (k (J + J_r)), exactly
+    k, Jr, J, tau = 500.0, COMPLIANT["rotor_inertia"], RIGID_JT, 0.2
+    u = np.full((201, 1), tau)
+    res = _open(Drive(ktg=1.0, **COMPLIANT), u, substeps=20)
+    w = np.sqrt(k * (1 / Jr + 1 / J))
+    r_ss = tau * J / (k * (J + Jr))
+    twist = res["rotor_angle1"] - res["theta1"]
+    # RK4's phase error: (h w)^4 w t / 120 = 6e-9 rad of phase at h w = 0.013, t = 0.4 s
+    np.testing.assert_allclose(twist, r_ss * (1 - np.cos(w * res.t)), rtol=0, atol=1e-7 * r_ss)
+    np.testing.assert_allclose(res["joint_torque1"], k * twist, rtol=1e-12, atol=1e-15)
+    # the energy balance with the rotor's kinetic and the spring's potential energy
+    E = 0.5 * J * res.qd[:, 0] ** 2 + 0.5 * Jr * res["rotor_rate1"] ** 2 + 0.5 * k * twist**2
+    np.testing.assert_allclose(res.work[:, 0] - res.work[:, 1], E, rtol=0, atol=1e-9 * E.max())
+    # the same drive made rigid (k = inf) is today's drive: the rotor's states are zero
+    rigid = _open(Drive(ktg=1.0, rotor_inertia=COMPLIANT["rotor_inertia"]), u, substeps=20)
+    assert np.all(rigid.rotor == 0.0)
+    np.testing.assert_allclose(rigid.q[:, 0], tau * rigid.t**2 / (2 * J), rtol=1e-12)
+
+
+def test_compliant_drive_fields_are_validated_in_one_line():
+    with pytest.raises(ConfigError, match=r"^drive.rotor_inertia = 0.0: must be > 0 \(kg m\^2, Kg\^2 Jm\)"):
+        Drive(ktg=1.0, drive_stiffness=100.0)
+    with pytest.raises(ConfigError, match=r"^drive.drive_stiffness = 0.0: must be > 0 \(N m/rad; inf"):
+        Drive(ktg=1.0, drive_stiffness=0.0, rotor_inertia=0.1)
+    with pytest.raises(ConfigError, match=r"^drive.drive_damping = -1.0: must be >= 0$"):
+        Drive(ktg=1.0, drive_damping=-1.0)
+    assert not Drive(ktg=1.0).compliant and Drive(ktg=1.0, **COMPLIANT).compliant
+
+
+def test_python_loop_equals_the_compiled_loop_with_a_compliant_drive():
+    rng = np.random.default_rng(4)
+    u = rng.uniform(-0.5, 0.5, (201, 1))
+    drive = Drive(
+        ktg=1.0, current_gain=0.95, current_lag=5e-4, current_delay=1, drive_damping=0.3,
+        **COMPLIANT, **LUGRE,
+    )  # fmt: skip
+    a = _open(drive, u)
+    b = _open(drive, u, controller=PythonOpenLoop())
+    assert np.abs(a.rotor).max() > 0 and np.abs(a.friction_state).max() > 0
+    for name in ("q", "qd", "current", "joint_torque", "friction_state", "rotor", "work"):
+        np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=name)
+
+
+def test_scenario_drives_section_sets_a_compliant_drive():
+    from flexarm.scenario import load_scenario
+
+    sc = load_scenario("paper").with_values(
+        "drives", drive_stiffness=[2000.0, float("inf")], drive_damping=0.5, rotor_inertia=[0.0628, 0.0]
+    )
+    d1, d2 = sc.build().drives
+    assert d1.compliant and (d1.drive_stiffness, d1.drive_damping, d1.rotor_inertia) == (2000.0, 0.5, 0.0628)
+    assert not d2.compliant

@@ -39,10 +39,11 @@ class SimWorkspace(NamedTuple):
     zf: FloatArray
 
 
-def workspace(model: ArmModel, bristles: bool = False) -> SimWorkspace:
-    """Scratch arrays for ``model`` (with one bristle state per joint if ``bristles``: LuGre hubs)."""
+def workspace(model: ArmModel, bristles: bool = False, rotors: bool = False) -> SimWorkspace:
+    """Scratch arrays for ``model``, with one bristle state per joint if ``bristles`` (LuGre hubs)
+    and a rotor angle and rate per joint if ``rotors`` (compliant drives)."""
     n, N = model.n_coordinates, model.n_links
-    m = 2 * n + 2 + (N if bristles else 0)
+    m = 2 * n + 2 + (N if bristles else 0) + (2 * N if rotors else 0)
     return SimWorkspace(
         _kernels.make_workspace(N, n),
         np.zeros(N),
@@ -137,11 +138,18 @@ def _run_python(
     """
     N, n = model.n_links, model.n_coordinates
     K, substeps, Ts = inp.n_samples, inp.substeps, inp.Ts
-    X, Z, Y, U, I_app, TAU, W = out
+    X, Z, R, Y, U, I_app, TAU, W = out
     lay = MeasurementLayout(N)
     x = ws.x
     x[: 2 * n] = inp.x0
     x[2 * n :] = 0.0
+    extra = x.size - 2 * n - 2
+    nz = N if extra in (N, 3 * N) else 0
+    nr = N if extra >= 2 * N else 0
+    po = 2 * n + 2 + nz
+    if nr:  # the rotors start at the hubs' angles and rates
+        x[po : po + N] = inp.x0[:N]
+        x[po + N : po + 2 * N] = inp.x0[n : n + N]
     xc = controller.initial_state()
     xo = observer.initial_state() if observer is not None else None
     est_list: list[FloatArray] = []
@@ -176,7 +184,8 @@ def _run_python(
         )
         tau_applied = TAU[k]
         X[k] = x[: 2 * n]
-        Z[k, : x.size - 2 * n - 2] = x[2 * n + 2 :]
+        Z[k, :nz] = x[2 * n + 2 : 2 * n + 2 + nz]
+        R[k, : 2 * nr] = x[po : po + 2 * nr]
         Y[k] = y
         W[k] = x[2 * n : 2 * n + 2]
         if k == K:

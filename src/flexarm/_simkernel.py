@@ -23,8 +23,12 @@ the motors and the external disturbance, and the energy dissipated by modal
 damping and hub friction (with LuGre hubs, this includes the energy held in
 the bristles, sigma0 z^2 / 2); then, when a hub has the LuGre law, the bristle
 deflection z (rad) of every joint (N; 0 and constant on a tanh hub):
-x = [q; q'; W_act; W_diss; z]. All are integrated by the same RK4 steps, so
-the energy balance holds to the integrator's accuracy.
+then, when a drive is compliant (a rotor behind a torsional spring), the rotor
+angles phi (rad) and rates phi' (rad/s) of every joint (N each; constant on a
+rigid drive): x = [q; q'; W_act; W_diss; z; phi; phi']. All are integrated by
+the same RK4 steps, so the energy balance holds to the integrator's accuracy
+(with compliant drives the energy includes the rotors' kinetic energy and the
+springs' potential energy).
 """
 
 from __future__ import annotations
@@ -77,7 +81,7 @@ class LoopInputs(NamedTuple):
     igain: FloatArray  # (N,) current-amplifier gain, applied / commanded (-)
     idelay: NDArray[np.int64]  # (N,) samples between command and amplifier (computation delay included)
     ilag: FloatArray  # (2 substeps + 1, N) exp(-t / T) of the amplifier's lag on the half-step grid
-    fric: FloatArray  # (FRICTION_ROWS, N) friction parameters (FRICTION_ROWS)
+    fric: FloatArray  # (FRICTION_ROWS, N) friction and drive parameters (FRICTION_ROWS)
     gauge_rows: FloatArray  # (N, n) gauge deflection angle over q
     enc_res: FloatArray  # (N,) encoder quanta, rad (0 = exact)
     noise: FloatArray  # (K+1, N) gauge noise per sample, rad
@@ -94,6 +98,7 @@ class LoopOutputs(NamedTuple):
 
     X: FloatArray  # (K+1, 2n) state
     Z: FloatArray  # (K+1, N) bristle deflection of the LuGre hubs, rad (0 elsewhere)
+    R: FloatArray  # (K+1, 2N) rotor angle (rad) and rate (rad/s) of compliant drives (0 elsewhere)
     Y: FloatArray  # (K+1, 4N) measurement
     U: FloatArray  # (K+1, N) commanded current
     I_app: FloatArray  # (K+1, N) applied current
@@ -107,6 +112,7 @@ def make_outputs(n_samples: int, n: int, N: int, ny: int) -> LoopOutputs:
     return LoopOutputs(
         np.zeros((K1, 2 * n)),
         np.zeros((K1, N)),
+        np.zeros((K1, 2 * N)),
         np.zeros((K1, ny)),
         np.zeros((K1, N)),
         np.zeros((K1, N)),
@@ -147,10 +153,11 @@ def lugre_friction(b, fc, fs, inv_vs, s0, s1, w, z):
     return s0 * z + s1 * dz + b * w, dz
 
 
-#: Rows of the friction parameter array ``fric`` (rows, N): viscous b, Coulomb F_c,
+#: Rows of the joint parameter array ``fric`` (rows, N): viscous b, Coulomb F_c,
 #: 1 / tanh velocity scale, law (0 tanh, 1 LuGre), static F_s, 1 / Stribeck velocity,
-#: bristle stiffness sigma0, bristle damping sigma1.
-FRICTION_ROWS = 8
+#: bristle stiffness sigma0, bristle damping sigma1; then the drive's compliance:
+#: spring k (N m/rad), damper c (N m s/rad), 1 / rotor inertia (1/(kg m^2); 0: rigid drive).
+FRICTION_ROWS = 11
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -183,8 +190,11 @@ def _rhs(d, x, tau_m, dtau, lag, tau_dist, fric, tau, mws, dx):
     """
     n = mws.q.shape[0]
     N = tau_m.shape[0]
-    zo = 2 * n + 2  # the bristle states, if any
-    lugre = x.shape[0] > zo
+    zo = 2 * n + 2  # the bristle states, if any, then the rotors'
+    extra = x.shape[0] - zo  # 0, N (bristles), 2N (rotors) or 3N (both)
+    lugre = extra == N or extra == 3 * N
+    comp = extra >= 2 * N
+    po = zo + N if lugre else zo
     q, qd, qdd = mws.q, mws.qd, mws.qdd
     for r in range(n):
         q[r] = x[r]
@@ -200,8 +210,23 @@ def _rhs(d, x, tau_m, dtau, lag, tau_dist, fric, tau, mws, dx):
         else:
             f = hub_friction(fric[0, i], fric[1, i], fric[2, i], w)
         tm = tau_m[i] + dtau[i] * lag[i]
-        tau[i] = tm + tau_dist[i] - f
-        p_act += (tm + tau_dist[i]) * w
+        tj = tm  # the torque the drive puts on the joint
+        if comp:
+            if fric[10, i] > 0.0:  # rotor J_r phi'' = tm - k (phi - theta) - c (phi' - theta')
+                rel = x[po + N + i] - w
+                tj = fric[8, i] * (x[po + i] - x[i]) + fric[9, i] * rel
+                dx[po + i] = x[po + N + i]
+                dx[po + N + i] = (tm - tj) * fric[10, i]
+                p_act += tm * x[po + N + i]
+                p_diss += fric[9, i] * rel * rel
+            else:
+                dx[po + i] = 0.0
+                dx[po + N + i] = 0.0
+                p_act += tm * w
+        else:
+            p_act += tm * w
+        tau[i] = tj + tau_dist[i] - f
+        p_act += tau_dist[i] * w
         p_diss += f * w
     accelerations(d, q, qd, tau, mws, qdd)
     for r in range(n):
@@ -344,14 +369,20 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg,
     gauge_rows, enc_res, noise, vb, va = inp.gauge_rows, inp.enc_res, inp.noise, inp.vb, inp.va
     ref, dist, limits, ix = inp.ref, inp.dist, inp.limits, inp.ix
     igain, idelay, ilag = inp.igain, inp.idelay, inp.ilag
-    X, Z, Y, U, I_app, TAU, W = out.X, out.Z, out.Y, out.U, out.I_app, out.TAU, out.W
+    X, Z, R, Y, U, I_app, TAU, W = out.X, out.Z, out.R, out.Y, out.U, out.I_app, out.TAU, out.W
     N = ktg.shape[0]
     n = (x0.shape[0]) // 2
     ny = Y.shape[1]
     x = ws.x
     x[: 2 * n] = x0
-    x[2 * n :] = 0.0  # accumulators and bristles start at 0
-    nz = x.shape[0] - 2 * n - 2
+    x[2 * n :] = 0.0  # accumulators, bristles and rotors start at 0 ...
+    extra = x.shape[0] - 2 * n - 2
+    nz = N if (extra == N or extra == 3 * N) else 0
+    nr = N if extra >= 2 * N else 0
+    po = 2 * n + 2 + nz
+    for i in range(nr):  # ... the rotors at the hubs' angles and rates
+        x[po + i] = x0[i]
+        x[po + N + i] = x0[n + i]
     xc = xc0.copy()
     xcn = np.zeros_like(xc)
     yr = np.zeros(ny + N)
@@ -400,6 +431,8 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg,
         X[k] = x[: 2 * n]
         for i in range(nz):
             Z[k, i] = x[2 * n + 2 + i]
+        for i in range(2 * nr):
+            R[k, i] = x[po + i]
         Y[k] = yr[:ny]
         W[k, 0] = x[2 * n]
         W[k, 1] = x[2 * n + 1]

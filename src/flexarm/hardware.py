@@ -88,6 +88,21 @@ class Drive:
         LuGre sigma0, N m/rad (> 0 with the LuGre law).
     bristle_damping : float
         LuGre sigma1, N m s/rad (>= 0).
+    drive_stiffness : float
+        Torsional stiffness k of the drive (gear) between rotor and hub, at the
+        load side, N m/rad (> 0; default inf: a rigid drive, today's model).
+    drive_damping : float
+        Damper c across that spring, N m s/rad (>= 0).
+    rotor_inertia : float
+        The rotor's inertia at the load side, J_r = Kg^2 Jm, kg m^2 (> 0 with a
+        finite ``drive_stiffness``). With a compliant drive the rotor is a
+        body of its own: J_r phi'' = tau_m - k (phi - theta) - c (phi' - theta')
+        and the hub gets k (phi - theta) + c (phi' - theta') instead of the
+        motor torque; so J_r must then not also be counted in the arm's
+        :class:`~flexarm.params.Hub` (``inertia`` or ``rotor_inertia``). The
+        rotor starts at the hub's angle and rate; the encoder stays on the hub,
+        friction acts on the hub's rate, and the rotor's gyroscopic coupling to
+        a moving housing is neglected (as for ``Hub.rotor_inertia``).
 
     Notes
     -----
@@ -114,6 +129,9 @@ class Drive:
     stribeck_velocity: float = 0.01
     bristle_stiffness: float = 0.0
     bristle_damping: float = 0.0
+    drive_stiffness: float = math.inf
+    drive_damping: float = 0.0
+    rotor_inertia: float = 0.0
 
     #: The friction laws.
     FRICTION_LAWS = ("tanh", "lugre")
@@ -137,6 +155,16 @@ class Drive:
         _pos("drive", "stribeck_velocity", self.stribeck_velocity)
         _pos("drive", "bristle_stiffness", self.bristle_stiffness, allow_zero=True)
         _pos("drive", "bristle_damping", self.bristle_damping, allow_zero=True)
+        k = self.drive_stiffness
+        if isinstance(k, bool) or not isinstance(k, (int, float)) or not k > 0:
+            raise ConfigError(f"drive.drive_stiffness = {k!r}: must be > 0 (N m/rad; inf: a rigid drive)")
+        _pos("drive", "drive_damping", self.drive_damping, allow_zero=True)
+        _pos("drive", "rotor_inertia", self.rotor_inertia, allow_zero=True)
+        if self.compliant and self.rotor_inertia <= 0:
+            raise ConfigError(
+                f"drive.rotor_inertia = {self.rotor_inertia!r}: must be > 0 (kg m^2, Kg^2 Jm) "
+                f"with a finite drive_stiffness ({k!r} N m/rad)"
+            )
         if self.friction_law == "lugre":
             if self.coulomb_friction <= 0:
                 raise ConfigError(
@@ -153,6 +181,11 @@ class Drive:
                     f"drive.bristle_stiffness = {self.bristle_stiffness!r}: must be > 0 (N m/rad) "
                     "with friction_law 'lugre'"
                 )
+
+    @property
+    def compliant(self) -> bool:
+        """True if the drive has a rotor behind a finite spring (``drive_stiffness`` < inf)."""
+        return math.isfinite(self.drive_stiffness)
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ drives recorded in the file's config).
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -62,6 +63,9 @@ class SimulationResult:
         state; :func:`flexarm._simkernel.friction`).
     friction_state : (K+1, N) rad
         The bristle deflection z of each LuGre hub (0 on a tanh hub).
+    rotor : (K+1, 2N)
+        Rotor angle phi_i (rad) then rate phi_i' (rad/s) of each compliant
+        drive (0 on a rigid drive).
     measurement : (K+1, 4N)
         What the controller saw, in the order of
         :class:`~flexarm.measurement.MeasurementLayout` ([theta_i, alpha_i,
@@ -105,6 +109,7 @@ class SimulationResult:
     substeps: int
     joint_torque: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
     friction_state: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
+    rotor: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
     estimates: dict[str, FloatArray] = field(default_factory=dict)
     config: dict[str, Any] = field(default_factory=dict)
 
@@ -117,6 +122,7 @@ class SimulationResult:
         "torque": "N m",
         "joint_torque": "N m",
         "friction_state": "rad",
+        "rotor": "rad | rad/s",
         "measurement": "rad | rad/s",
         "reference": "rad",
         "disturbance": "N m",
@@ -131,6 +137,7 @@ class SimulationResult:
         "torque",
         "joint_torque",
         "friction_state",
+        "rotor",
         "measurement",
         "reference",
         "disturbance",
@@ -176,6 +183,7 @@ class SimulationResult:
             "qd": [c + "_dot" for c in coords],
             "measurement": ["measured_" + c for c in MeasurementLayout(N).names],
             "work": ["work_in", "work_dissipated"],
+            "rotor": [f"rotor_angle{i + 1}" for i in range(N)] + [f"rotor_rate{i + 1}" for i in range(N)],
         }
         for k in (
             "current_command",
@@ -272,6 +280,8 @@ class SimulationResult:
         fields_ = {k: np.asarray(data[k], dtype=float).reshape(shapes[k]) for k in names}
         if "friction_state" not in fields_:  # written before the LuGre law: tanh hubs, no bristles
             fields_["friction_state"] = np.zeros_like(fields_["torque"])
+        if "rotor" not in fields_:  # written before compliant drives: rigid ones
+            fields_["rotor"] = np.zeros((fields_["torque"].shape[0], 2 * fields_["torque"].shape[1]))
         if "joint_torque" not in fields_:  # flexarm-result-1: rebuilt with the recorded drives' friction
             fields_["joint_torque"] = _joint_torque(
                 fields_["torque"],
@@ -309,6 +319,7 @@ def friction_parameters(drives: Any) -> FloatArray:
 
     def col(d: Any) -> list[float]:
         lugre = get(d, "friction_law", "tanh") == "lugre"
+        comp = math.isfinite(float(get(d, "drive_stiffness", math.inf)))
         return [
             float(get(d, "viscous_friction")),
             float(get(d, "coulomb_friction")),
@@ -318,6 +329,9 @@ def friction_parameters(drives: Any) -> FloatArray:
             1.0 / float(get(d, "stribeck_velocity", 0.01)) if lugre else 0.0,
             float(get(d, "bristle_stiffness", 0.0)) if lugre else 0.0,
             float(get(d, "bristle_damping", 0.0)) if lugre else 0.0,
+            float(get(d, "drive_stiffness", math.inf)) if comp else 0.0,
+            float(get(d, "drive_damping", 0.0)) if comp else 0.0,
+            1.0 / float(get(d, "rotor_inertia", 1.0)) if comp else 0.0,
         ]
 
     out = np.array([col(d) for d in drives], dtype=float).T.reshape(_simkernel.FRICTION_ROWS, -1)
@@ -325,16 +339,32 @@ def friction_parameters(drives: Any) -> FloatArray:
 
 
 def joint_torque(
-    torque: FloatArray, disturbance: FloatArray, qd: FloatArray, fric: FloatArray, z: FloatArray | None = None
+    torque: FloatArray,
+    disturbance: FloatArray,
+    qd: FloatArray,
+    fric: FloatArray,
+    z: FloatArray | None = None,
+    q: FloatArray | None = None,
+    rotor: FloatArray | None = None,
 ) -> FloatArray:
-    """Motor torque + disturbance - hub friction at the hub rates qd[:, :N], (K+1, N) N m.
+    """Drive torque + disturbance - hub friction at the hub rates qd[:, :N], (K+1, N) N m.
 
-    ``z`` (K+1, N): the LuGre hubs' bristle deflections, rad (default 0: tanh hubs).
+    The drive torque is the motor torque ``torque``, or on a compliant drive the
+    spring and damper's k (phi - theta) + c (phi' - theta') from the hub angles
+    ``q`` and the ``rotor`` states (K+1, 2N). ``z`` (K+1, N): the LuGre hubs'
+    bristle deflections, rad (default 0: tanh hubs).
     """
     N = torque.shape[1]
     w = np.ascontiguousarray(qd[:, :N], dtype=float)
     zz = np.zeros_like(w) if z is None else np.ascontiguousarray(z, dtype=float)
-    return np.asarray(torque + disturbance - _simkernel.friction_series(fric, w, zz))
+    drive = np.array(torque, dtype=float)
+    comp = fric[10] > 0
+    if comp.any():
+        if q is None or rotor is None:
+            raise ConfigError("joint_torque: compliant drives need the hub angles q and the rotor states")
+        spring = fric[8] * (rotor[:, :N] - q[:, :N]) + fric[9] * (rotor[:, N:] - w)
+        drive[:, comp] = spring[:, comp]
+    return np.asarray(drive + disturbance - _simkernel.friction_series(fric, w, zz))
 
 
 def _joint_torque(

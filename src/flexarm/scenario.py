@@ -168,6 +168,21 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
             "numbers >= 0, one per joint",
             "LuGre bristle damping sigma1, N m s/rad",
         ),
+        "drive_stiffness": (
+            _positive,
+            "numbers > 0 (inf: rigid), one per joint",
+            "drive (gear) stiffness between rotor and hub, N m/rad (default inf: rigid)",
+        ),
+        "drive_damping": (
+            _nonneg,
+            "numbers >= 0, one per joint",
+            "damper across the drive spring, N m s/rad",
+        ),
+        "rotor_inertia": (
+            _nonneg,
+            "numbers >= 0, one per joint",
+            "rotor inertia at the load side Kg^2 Jm of a compliant drive, kg m^2",
+        ),
         "current_delay_samples": (
             _per_joint(lambda x: x >= 0 and float(x).is_integer()),
             "integers >= 0, one per joint",
@@ -395,6 +410,9 @@ class Scenario:
             ("stribeck_velocity", "stribeck_velocity"),
             ("bristle_stiffness", "bristle_stiffness"),
             ("bristle_damping", "bristle_damping"),
+            ("drive_stiffness", "drive_stiffness"),
+            ("drive_damping", "drive_damping"),
+            ("rotor_inertia", "rotor_inertia"),
         ):
             if key in dv:
                 vals = self._joint("drives", key, N)

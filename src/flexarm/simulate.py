@@ -140,7 +140,8 @@ def default_substeps(
     presliding frequency sqrt(sigma0 / J) and sigma1 / J on the hub inertia J
     (the mass matrix's diagonal entry, kg m^2), and the bristle rate
     sigma0 |v| / F_c at |v| = :data:`LUGRE_RATE_SCALE` (pass ``substeps`` when
-    the hubs turn faster). tanh hubs are not counted (as before).
+    the hubs turn faster). tanh hubs are not counted (as before). A compliant
+    drive adds its two-inertia frequency sqrt(k (1/J_r + 1/J)) and c (1/J_r + 1/J).
     """
     A, _, _, _ = model.linear_matrices(theta)
     lam = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
@@ -158,6 +159,11 @@ def default_substeps(
                 d.bristle_stiffness * LUGRE_RATE_SCALE / d.coulomb_friction,
             )
             lam = max(lam, *rates)
+    for i, d in enumerate(drives):
+        if d.compliant:  # the two-inertia mode on the hub's inertia, and the damper on the rotor
+            J = float(model.mass_matrix(np.zeros(model.n_coordinates))[i, i])
+            w2 = d.drive_stiffness * (1.0 / d.rotor_inertia + 1.0 / J)
+            lam = max(lam, math.sqrt(w2), d.drive_damping * (1.0 / d.rotor_inertia + 1.0 / J))
     return max(1, math.ceil(lam / sample_rate / 1.0))
 
 
@@ -337,7 +343,11 @@ def simulate(
         limits=limits,
         ix=layout.index_table(),
     )
-    ws = _loops.workspace(model, bristles=any(d.friction_law == "lugre" for d in drives))
+    ws = _loops.workspace(
+        model,
+        bristles=any(d.friction_law == "lugre" for d in drives),
+        rotors=any(d.compliant for d in drives),
+    )
     out = _simkernel.make_outputs(K, n, N, layout.size)
     status, k_end, nfev, estimates = _loops.run(model, controller, observer, inp, ws, out)
     config = {
@@ -361,7 +371,7 @@ def simulate(
         "delay": delay,
         "seed": seed if isinstance(seed, (int, type(None))) else "generator",
     }
-    X, Z, Y, U, I_app, TAU, W = out
+    X, Z, R, Y, U, I_app, TAU, W = out
     success = status == _simkernel.OK
     message = "completed" if success else f"diverged at t = {k_end * Ts:.6g} s"
     kk = K + 1 if success else k_end
@@ -372,8 +382,9 @@ def simulate(
         current_command=U[:kk],
         current=I_app[:kk],
         torque=TAU[:kk],
-        joint_torque=joint_torque(TAU[:kk], dsamp[:kk], X[:kk, n:], fric, Z[:kk]),
+        joint_torque=joint_torque(TAU[:kk], dsamp[:kk], X[:kk, n:], fric, Z[:kk], X[:kk, :n], R[:kk]),
         friction_state=Z[:kk],
+        rotor=R[:kk],
         measurement=Y[:kk],
         reference=ref[:kk],
         disturbance=dsamp[:kk],
