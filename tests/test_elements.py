@@ -307,7 +307,7 @@ def test_lugre_friction_never_does_positive_work_over_a_cycle():
     # stick-slip under 1 Hz pulses of current, +-0.5 N m while |sin| > 0.9, else 0 (the hub slides, then
     # is stopped and held by friction at zero torque), on a LuGre hub: the energy balance holds
     # (work in - work against friction = kinetic energy gained), and when sigma1 |v| <= 4 g(v)
-    # (Barabanov and Ortega 2000) the work against friction minus the bristles' stored energy
+    # (flexarm.hardware's docstring derives it) the work against friction minus the bristles' stored energy
     # sigma0 z^2 / 2 never decreases: friction can give back only what its bristles hold, so over a
     # cycle it never does positive work on the hub
     drive = Drive(ktg=1.0, **{**LUGRE, "bristle_damping": 1.0})

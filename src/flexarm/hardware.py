@@ -3,7 +3,10 @@
 * :class:`Drive` (one per joint): a current amplifier (a pure delay in
   samples, a gain, a saturation at ``current_limit`` and a first-order lag)
   between the commanded current (A) and the current the motor gets, turned
-  into load-shaft torque by ``ktg`` (N m/A); hub viscous and Coulomb friction.
+  into load-shaft torque by ``ktg`` (N m/A); hub friction (two laws, below);
+  optionally a compliant drive (a rotor behind a torsional spring and damper).
+  Every element is off by default, which is the ideal drive of earlier
+  versions, and each is a field an identification can set by name.
 * :class:`Sensors`: quantised encoders on the hub angles, strain gauges
   reporting the gauge deflection angle (docs/design.md, section 2) times a
   calibration scale per link, with Gaussian noise,
@@ -30,11 +33,14 @@ Hub friction has two laws (``Drive.friction_law``):
   Below breakaway the hub is held by the bristle spring sigma0 (presliding,
   no dissipation but sigma1's); at constant rate F = g(v) sgn(v) + sigma2 v,
   the Stribeck curve, whose drop from F_s to F_c can sustain a stick-slip
-  limit cycle. The law is passive (its work over any cycle >= 0) when
-  sigma1 |v| <= 4 g(v) (Barabanov and Ortega 2000). Its stiffness needs RK4
-  steps short against sigma0 |v| / F_c and sqrt(sigma0 / J):
+  limit cycle. The law is passive (friction does no positive work over a
+  cycle) when sigma1 |v| <= 4 g(v): F v - d/dt(sigma0 z^2 / 2) =
+  (|v| / g) a^2 - sigma1 (|v| v / g) a + (sigma1 + sigma2) v^2 with
+  a = sigma0 z, a quadratic form in a that is >= 0 exactly then. Its stiffness
+  needs RK4 steps short against sigma0 |v| / F_c and sqrt(sigma0 / J):
   :func:`flexarm.simulate.default_substeps` counts the presliding frequency and
-  the bristle rate at :data:`LUGRE_RATE_SCALE`; pass ``substeps`` for faster hubs.
+  the bristle rate at :data:`flexarm.simulate.LUGRE_RATE_SCALE`; pass
+  ``substeps`` for faster hubs.
 """
 
 from __future__ import annotations
