@@ -180,13 +180,13 @@ def friction_series(fric, W, Z):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _rhs(d, x, tau_m, dtau, lag, tau_dist, fric, tau, mws, dx):
-    """dx/dt of [q; q'; W_act; W_diss]; tau_dist disturbance (N,), N m.
+    """dx/dt of [q; q'; W_act; W_diss; z; phi; phi'] (module docstring); tau_dist disturbance (N,), N m.
 
     The motor torque (N,) is tau_m + dtau * lag: tau_m the torque the amplifier is
     heading for, dtau its start-of-sample value minus tau_m, lag (N,) the lag's
     exp(-t / T) at this stage time (0 without a lag). fric: the hub friction
-    parameters (:data:`FRICTION_ROWS`, :func:`friction`); with bristle states in x,
-    their rates dz/dt go to dx[2n + 2:].
+    and drive parameters (:data:`FRICTION_ROWS`, :func:`friction`); with bristle
+    states in x their rates dz/dt go to dx[2n + 2:], then the rotors' phi', phi''.
     """
     n = mws.q.shape[0]
     N = tau_m.shape[0]
@@ -210,23 +210,20 @@ def _rhs(d, x, tau_m, dtau, lag, tau_dist, fric, tau, mws, dx):
         else:
             f = hub_friction(fric[0, i], fric[1, i], fric[2, i], w)
         tm = tau_m[i] + dtau[i] * lag[i]
-        tj = tm  # the torque the drive puts on the joint
-        if comp:
-            if fric[10, i] > 0.0:  # rotor J_r phi'' = tm - k (phi - theta) - c (phi' - theta')
-                rel = x[po + N + i] - w
-                tj = fric[8, i] * (x[po + i] - x[i]) + fric[9, i] * rel
-                dx[po + i] = x[po + N + i]
-                dx[po + N + i] = (tm - tj) * fric[10, i]
-                p_act += tm * x[po + N + i]
-                p_diss += fric[9, i] * rel * rel
-            else:
+        if comp and fric[10, i] > 0.0:  # rotor J_r phi'' = tm - k (phi - theta) - c (phi' - theta')
+            rel = x[po + N + i] - w
+            tj = fric[8, i] * (x[po + i] - x[i]) + fric[9, i] * rel  # what the spring puts on the hub
+            dx[po + i] = x[po + N + i]
+            dx[po + N + i] = (tm - tj) * fric[10, i]
+            tau[i] = tj + tau_dist[i] - f
+            p_act += tm * x[po + N + i] + tau_dist[i] * w
+            p_diss += fric[9, i] * rel * rel
+        else:  # a rigid drive: the motor torque acts on the hub
+            if comp:
                 dx[po + i] = 0.0
                 dx[po + N + i] = 0.0
-                p_act += tm * w
-        else:
-            p_act += tm * w
-        tau[i] = tj + tau_dist[i] - f
-        p_act += tau_dist[i] * w
+            tau[i] = tm + tau_dist[i] - f
+            p_act += (tm + tau_dist[i]) * w
         p_diss += f * w
     accelerations(d, q, qd, tau, mws, qdd)
     for r in range(n):
