@@ -2,9 +2,11 @@
 
 Gauge calibration scale (a static deflection read through the scale), current
 amplifier (gain, first-order lag, delay: the sampled closed forms), LuGre hub
-friction (its steady state, presliding spring, and that it never does positive
-work over a cycle). Each element off is today's model exactly (the rest of the
-suite, and ``flexarm reproduce``, run with them off).
+friction (its steady state, presliding spring, holding between F_c and F_s, and
+that it never does positive work over a cycle), drive compliance (the
+two-inertia resonance); the Python loop equals the compiled one with them on,
+and the rig replay takes them. Each element off is today's model exactly (the
+rest of the suite, and ``flexarm reproduce``, run with them off).
 """
 
 from __future__ import annotations
@@ -455,3 +457,28 @@ def test_scenario_drives_section_sets_a_compliant_drive():
     d1, d2 = sc.build().drives
     assert d1.compliant and (d1.drive_stiffness, d1.drive_damping, d1.rotor_inertia) == (2000.0, 0.5, 0.0628)
     assert not d2.compliant
+
+
+# ------------------------------------------------------------------ the replay takes the elements
+def test_replay_runs_the_record_with_the_elements():
+    # validate.replay with drives and sensors carrying elements (what an identification sets): in the
+    # closed loop, the applied current is the command one sample late, times the gain, saturated; the
+    # gauge channels are the scale times the model's gauge deflection angle
+    from flexarm import preset
+    from flexarm.rig import load_record
+    from flexarm.validate import replay, rig_drives, rig_sensors
+
+    rec = load_record()
+    drives = tuple(dataclasses.replace(d, current_gain=0.95, current_delay=1) for d in rig_drives(rec))
+    sensors = dataclasses.replace(rig_sensors(rec, quantise=False), gauge_scale=(0.8, 1.3))
+    model = ArmModel(preset("quanser-2dsfl"))
+    res = replay(rec, model, drives=drives, sensors=sensors, window=slice(0, 500))
+    assert res.success and res.config["sensors"]["gauge_scale"] == (0.8, 1.3)
+    lim = drives[0].current_limit
+    np.testing.assert_array_equal(res.current[1:], np.clip(0.95 * res.current_command[:-1], -lim, lim))
+    lay = MeasurementLayout(2)
+    C, _ = model.output_matrix(("gauge_deflection_angle",))
+    alpha = res.q @ C.T * [0.8, 1.3]
+    np.testing.assert_allclose(
+        res.measurement[:, lay.deflection], alpha, rtol=0, atol=1e-15 * np.abs(alpha).max()
+    )
