@@ -12,15 +12,23 @@ module knows no observer (each one keeps its compiled step beside its Python one
 The measurement vector's layout comes from
 :class:`flexarm.measurement.MeasurementLayout` as an index table ``ix``
 (channels, N): row 0 hub angles, 1 deflection angles, 2 and 3 their rates.
-The hub friction law is :func:`hub_friction`, written once: the plant's
+The hub friction laws are :func:`hub_friction` (tanh-regularised Coulomb plus
+viscous) and :func:`lugre_friction` (LuGre), written once: the plant's
 right-hand side and the recorded joint torque (:func:`friction_series`) both
-call it.
+call them through :func:`friction`.
 
 State passed to the plant right-hand side is x = [q; q'] (2n,), extended in
 the integrator by two energy accumulators (J): the work done on the joints by
 the motors and the external disturbance, and the energy dissipated by modal
-damping and hub friction. Both are integrated by the same RK4 steps as the
-state, so the energy balance holds to the integrator's accuracy.
+damping and hub friction (with LuGre hubs, this includes the energy held in
+the bristles, sigma0 z^2 / 2); then, when a hub has the LuGre law, the bristle
+deflection z (rad) of every joint (N; 0 and constant on a tanh hub):
+then, when a drive is compliant (a rotor behind a torsional spring), the rotor
+angles phi (rad) and rates phi' (rad/s) of every joint (N each; constant on a
+rigid drive): x = [q; q'; W_act; W_diss; z; phi; phi']. All are integrated by
+the same RK4 steps, so the energy balance holds to the integrator's accuracy
+(with compliant drives the energy includes the rotors' kinetic energy and the
+springs' potential energy).
 """
 
 from __future__ import annotations
@@ -49,7 +57,10 @@ class LoopInputs(NamedTuple):
     Ts: float  # sample period, s
     ktg: FloatArray  # (N,) N m/A
     ilim: FloatArray  # (N,) current limits, A
-    fric: FloatArray  # (3, N) viscous, Coulomb, 1 / tanh velocity scale
+    igain: FloatArray  # (N,) current-amplifier gain, applied / commanded (-)
+    idelay: NDArray[np.int64]  # (N,) samples between command and amplifier (computation delay included)
+    ilag: FloatArray  # (2 substeps + 1, N) exp(-t / T) of the amplifier's lag on the half-step grid
+    fric: FloatArray  # (FRICTION_ROWS, N) friction and drive parameters (FRICTION_ROWS)
     gauge_rows: FloatArray  # (N, n) gauge deflection angle over q
     enc_res: FloatArray  # (N,) encoder quanta, rad (0 = exact)
     noise: FloatArray  # (K+1, N) gauge noise per sample, rad
@@ -57,7 +68,6 @@ class LoopInputs(NamedTuple):
     va: FloatArray  # (3,) velocity filter denominator
     ref: FloatArray  # (K+1, N) references, rad
     dist: FloatArray  # (K, 2 substeps + 1, N) disturbance on the half-step grid, N m
-    delay: bool  # one-sample computation delay
     limits: FloatArray  # (n,) |q| beyond which the run has diverged
     ix: NDArray[np.int64]  # (channels, N) measurement layout (MeasurementLayout.index_table)
 
@@ -66,6 +76,8 @@ class LoopOutputs(NamedTuple):
     """Time series the loop writes, one row per sample."""
 
     X: FloatArray  # (K+1, 2n) state
+    Z: FloatArray  # (K+1, N) bristle deflection of the LuGre hubs, rad (0 elsewhere)
+    R: FloatArray  # (K+1, 2N) rotor angle (rad) and rate (rad/s) of compliant drives (0 elsewhere)
     Y: FloatArray  # (K+1, 4N) measurement
     U: FloatArray  # (K+1, N) commanded current
     I_app: FloatArray  # (K+1, N) applied current
@@ -78,6 +90,8 @@ def make_outputs(n_samples: int, n: int, N: int, ny: int) -> LoopOutputs:
     K1 = n_samples + 1
     return LoopOutputs(
         np.zeros((K1, 2 * n)),
+        np.zeros((K1, N)),
+        np.zeros((K1, 2 * N)),
         np.zeros((K1, ny)),
         np.zeros((K1, N)),
         np.zeros((K1, N)),
@@ -102,23 +116,64 @@ def hub_friction(b, fc, inv_vs, w):
 
 
 @njit(cache=True, error_model="numpy")
-def friction_series(fric, W):
-    """:func:`hub_friction` at every row of hub rates W (K+1, N), N m."""
+def lugre_friction(b, fc, fs, inv_vs, s0, s1, w, z):
+    """LuGre friction torque of a hub at rate w (rad/s), bristle deflection z (rad): (F N m, dz/dt rad/s).
+
+    g(w) = F_c + (F_s - F_c) exp(-(w / v_s)^2), dz/dt = w - sigma0 |w| z / g(w),
+    F = sigma0 z + sigma1 dz/dt + sigma2 w (Canudas de Wit, Olsson, Astrom and
+    Lischinsky 1995). b = sigma2 viscous (N m s/rad), fc F_c and fs F_s the
+    Coulomb and static levels (N m, 0 < F_c <= F_s), inv_vs 1 / v_s the inverse
+    Stribeck velocity (s/rad), s0 sigma0 bristle stiffness (N m/rad), s1 sigma1
+    bristle damping (N m s/rad).
+    """
+    r = w * inv_vs
+    g = fc + (fs - fc) * math.exp(-r * r)
+    dz = w - s0 * abs(w) * z / g
+    return s0 * z + s1 * dz + b * w, dz
+
+
+#: Rows of the joint parameter array ``fric`` (rows, N): viscous b, Coulomb F_c,
+#: 1 / tanh velocity scale, law (0 tanh, 1 LuGre), static F_s, 1 / Stribeck velocity,
+#: bristle stiffness sigma0, bristle damping sigma1; then the drive's compliance:
+#: spring k (N m/rad), damper c (N m s/rad), 1 / rotor inertia (1/(kg m^2); 0: rigid drive).
+FRICTION_ROWS = 11
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def friction(fric, i, w, z):
+    """Joint i's friction torque (N m) and bristle rate dz/dt (rad/s; 0 on a tanh hub)."""
+    if fric[3, i] != 0.0:
+        return lugre_friction(fric[0, i], fric[1, i], fric[4, i], fric[5, i], fric[6, i], fric[7, i], w, z)
+    return hub_friction(fric[0, i], fric[1, i], fric[2, i], w), 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def friction_series(fric, W, Z):
+    """Friction torque (:func:`friction`) at every row of hub rates W and bristle states Z (K+1, N), N m."""
     out = np.empty_like(W)
     for k in range(W.shape[0]):
         for i in range(W.shape[1]):
-            out[k, i] = hub_friction(fric[0, i], fric[1, i], fric[2, i], W[k, i])
+            out[k, i] = friction(fric, i, W[k, i], Z[k, i])[0]
     return out
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _rhs(d, x, tau_m, tau_dist, fric, tau, mws, dx):
-    """dx/dt of [q; q'; W_act; W_diss]; tau_m motor torques (N,), tau_dist disturbance (N,).
+def _rhs(d, x, tau_m, dtau, lag, tau_dist, fric, tau, mws, dx):
+    """dx/dt of [q; q'; W_act; W_diss; z; phi; phi'] (module docstring); tau_dist disturbance (N,), N m.
 
-    fric: the hub friction parameters of :func:`hub_friction`.
+    The motor torque (N,) is tau_m + dtau * lag: tau_m the torque the amplifier is
+    heading for, dtau its start-of-sample value minus tau_m, lag (N,) the lag's
+    exp(-t / T) at this stage time (0 without a lag). fric: the hub friction
+    and drive parameters (:data:`FRICTION_ROWS`, :func:`friction`); with bristle
+    states in x their rates dz/dt go to dx[2n + 2:], then the rotors' phi', phi''.
     """
-    n = (x.shape[0] - 2) // 2
+    n = mws.q.shape[0]
     N = tau_m.shape[0]
+    zo = 2 * n + 2  # the bristle states, if any, then the rotors'
+    extra = x.shape[0] - zo  # 0, N (bristles), 2N (rotors) or 3N (both)
+    lugre = extra == N or extra == 3 * N
+    comp = extra >= 2 * N
+    po = zo + N if lugre else zo
     q, qd, qdd = mws.q, mws.qd, mws.qdd
     for r in range(n):
         q[r] = x[r]
@@ -128,9 +183,26 @@ def _rhs(d, x, tau_m, tau_dist, fric, tau, mws, dx):
     p_diss = 0.0
     for i in range(N):
         w = qd[i]
-        f = hub_friction(fric[0, i], fric[1, i], fric[2, i], w)
-        tau[i] = tau_m[i] + tau_dist[i] - f
-        p_act += (tau_m[i] + tau_dist[i]) * w
+        if lugre:
+            f, dzi = friction(fric, i, w, x[zo + i])
+            dx[zo + i] = dzi
+        else:
+            f = hub_friction(fric[0, i], fric[1, i], fric[2, i], w)
+        tm = tau_m[i] + dtau[i] * lag[i]
+        if comp and fric[10, i] > 0.0:  # rotor J_r phi'' = tm - k (phi - theta) - c (phi' - theta')
+            rel = x[po + N + i] - w
+            tj = fric[8, i] * (x[po + i] - x[i]) + fric[9, i] * rel  # what the spring puts on the hub
+            dx[po + i] = x[po + N + i]
+            dx[po + N + i] = (tm - tj) * fric[10, i]
+            tau[i] = tj + tau_dist[i] - f
+            p_act += tm * x[po + N + i] + tau_dist[i] * w
+            p_diss += fric[9, i] * rel * rel
+        else:  # a rigid drive: the motor torque acts on the hub
+            if comp:
+                dx[po + i] = 0.0
+                dx[po + N + i] = 0.0
+            tau[i] = tm + tau_dist[i] - f
+            p_act += (tm + tau_dist[i]) * w
         p_diss += f * w
     accelerations(d, q, qd, tau, mws, qdd)
     for r in range(n):
@@ -142,11 +214,14 @@ def _rhs(d, x, tau_m, tau_dist, fric, tau, mws, dx):
 
 
 @njit(cache=True, error_model="numpy")
-def advance(d, x, tau_m, dist, h, substeps, fric, ws):
+def advance(d, x, tau_m, dtau, lag, dist, h, substeps, fric, ws):
     """Integrate x (2n + 2,) over one sample by ``substeps`` RK4 steps of ``h`` s, in place.
 
     ``dist`` (2 substeps + 1, N) holds the disturbance torque on the half-step
-    grid of the sample. Returns the number of right-hand-side evaluations.
+    grid of the sample, ``lag`` (2 substeps + 1, N) the current amplifier's
+    exp(-t / T) there: the motor torque is tau_m + dtau * lag (N m, see
+    :func:`_rhs`; dtau = 0 holds tau_m). Returns the number of right-hand-side
+    evaluations.
     """
     m = x.shape[0]
     kk, xt = ws.k, ws.xt
@@ -162,7 +237,8 @@ def advance(d, x, tau_m, dist, h, substeps, fric, ws):
             cc = (h if stage == 3 else hh) if stage > 0 else 0.0
             for r in range(m):
                 xt[r] = x[r] + cc * kk[j, r]
-            _rhs(d, xt, tau_m, dist[2 * s + (stage + 1) // 2], fric, tau, mws, kk[stage])
+            g = 2 * s + (stage + 1) // 2
+            _rhs(d, xt, tau_m, dtau, lag[g], dist[g], fric, tau, mws, kk[stage])
         for r in range(m):
             x[r] += h6 * (kk[0, r] + 2.0 * kk[1, r] + 2.0 * kk[2, r] + kk[3, r])
     return 4 * substeps
@@ -199,6 +275,34 @@ def measure(x, n, N, gauge_rows, enc_res, noise_k, vb, va, zf, first, y, ix):
 
 
 @njit(cache=True, error_model="numpy")
+def amplifier(k, U, igain, idelay, ilim, lag_end, ktg, i_now, tau_m, dtau, I_app, TAU):
+    """The current amplifiers at sample k: what the motors get over [t_k, t_{k+1}).
+
+    The amplifier of joint i takes the command of ``idelay[i]`` samples ago
+    (0 A before the first), scales it by its gain ``igain[i]`` and saturates it
+    at ``ilim[i]``: the target i*_k (A). Without a lag (``lag_end[i]`` = 0) the
+    applied current is i*_k, held over the sample. With a first-order lag of
+    time constant T, di/dt = (i* - i) / T, it is exactly
+    i(t_k + t) = i*_k + (i(t_k) - i*_k) exp(-t / T) within the sample
+    (``lag_end`` = exp(-Ts / T) gives i(t_{k+1})). Writes ``I_app[k]`` and
+    ``TAU[k]`` (the applied current and Ktg times it at t_k), ``tau_m`` and
+    ``dtau`` (the motor torque of :func:`advance`, N m) and advances ``i_now``
+    (the applied current, A) to t_{k+1}.
+    """
+    for i in range(tau_m.shape[0]):
+        kd = k - idelay[i]
+        u = U[kd, i] if kd >= 0 else 0.0
+        tgt = min(max(igain[i] * u, -ilim[i]), ilim[i])
+        e = lag_end[i]
+        cur = i_now[i] if e > 0.0 else tgt
+        I_app[k, i] = cur
+        tau_m[i] = ktg[i] * tgt
+        dtau[i] = ktg[i] * cur - tau_m[i]
+        TAU[k, i] = ktg[i] * cur
+        i_now[i] = tgt + (cur - tgt) * e
+
+
+@njit(cache=True, error_model="numpy")
 def diverged(x, n, N, limits):
     """True if the state is not finite or beyond ``limits`` (q bounds, (n,))."""
     for r in range(x.shape[0]):
@@ -223,9 +327,8 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg,
     times its own Ktg, ``ctrl_ktg`` and ``ctrl_lim``: what it believes of the
     drives), and u_k -= d_hat_k / Ktg; ``E`` (K+1, 2N) records d_hat and the
     observer's auxiliary signal. Without (``observe`` False, ``obs_step`` =
-    :func:`no_observer`), ``E`` is unused. The applied current is u_k (or
-    u_{k-1} with ``delay``), saturated at the plant's ``ilim``, held over
-    [t_k, t_{k+1}).
+    :func:`no_observer`), ``E`` is unused. The current amplifier (:func:`amplifier`)
+    turns u_{k - idelay} into the applied current over [t_k, t_{k+1}).
 
     Returns (status, sample index reached, rhs evaluations).
     """
@@ -240,15 +343,22 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg,
         inp.fric,
     )
     gauge_rows, enc_res, noise, vb, va = inp.gauge_rows, inp.enc_res, inp.noise, inp.vb, inp.va
-    ref, dist, delay, limits, ix = inp.ref, inp.dist, inp.delay, inp.limits, inp.ix
-    X, Y, U, I_app, TAU, W = out.X, out.Y, out.U, out.I_app, out.TAU, out.W
+    ref, dist, limits, ix = inp.ref, inp.dist, inp.limits, inp.ix
+    igain, idelay, ilag = inp.igain, inp.idelay, inp.ilag
+    X, Z, R, Y, U, I_app, TAU, W = out.X, out.Z, out.R, out.Y, out.U, out.I_app, out.TAU, out.W
     N = ktg.shape[0]
     n = (x0.shape[0]) // 2
     ny = Y.shape[1]
     x = ws.x
     x[: 2 * n] = x0
-    x[2 * n] = 0.0
-    x[2 * n + 1] = 0.0
+    x[2 * n :] = 0.0  # accumulators, bristles and rotors start at 0 ...
+    extra = x.shape[0] - 2 * n - 2
+    nz = N if (extra == N or extra == 3 * N) else 0
+    nr = N if extra >= 2 * N else 0
+    po = 2 * n + 2 + nz
+    for i in range(nr):  # ... the rotors at the hubs' angles and rates
+        x[po + i] = x0[i]
+        x[po + N + i] = x0[n + i]
     xc = xc0.copy()
     xcn = np.zeros_like(xc)
     yr = np.zeros(ny + N)
@@ -258,8 +368,10 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg,
     tau_c = np.zeros(N)  # the torque the controller believes it applied (N m)
     dh = np.zeros(N)
     aux = np.zeros(N)
-    u_prev = np.zeros(N)
     tau_m = np.zeros(N)
+    dtau = np.zeros(N)
+    i_now = np.zeros(N)  # the applied current at t_k (the lag's state), A
+    end = ilag.shape[0] - 1
     nfev = 0
     h = Ts / substeps
     for k in range(n_samples + 1):
@@ -291,21 +403,18 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg,
                 s += Bc[j, l] * yr[l]
             xcn[j] = s
         xc[:] = xcn
-        for i in range(N):
-            u = u_prev[i] if (delay and k > 0) else (0.0 if delay else U[k, i])
-            if delay:
-                u_prev[i] = U[k, i]
-            u = min(max(u, -ilim[i]), ilim[i])
-            I_app[k, i] = u
-            tau_m[i] = ktg[i] * u
-            TAU[k, i] = tau_m[i]
+        amplifier(k, U, igain, idelay, ilim, ilag[end], ktg, i_now, tau_m, dtau, I_app, TAU)
         X[k] = x[: 2 * n]
+        for i in range(nz):
+            Z[k, i] = x[2 * n + 2 + i]
+        for i in range(2 * nr):
+            R[k, i] = x[po + i]
         Y[k] = yr[:ny]
         W[k, 0] = x[2 * n]
         W[k, 1] = x[2 * n + 1]
         if k == n_samples:
             break
-        nfev += advance(d, x, tau_m, dist[k], h, substeps, fric, ws)
+        nfev += advance(d, x, tau_m, dtau, ilag, dist[k], h, substeps, fric, ws)
         if diverged(x, n, N, limits):
             return DIVERGED, k + 1, nfev
     return OK, n_samples, nfev

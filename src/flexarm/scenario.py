@@ -198,6 +198,64 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
         ),
         "viscous_friction": (_nonneg, "numbers >= 0, one per joint", "hub viscous friction, N m s/rad"),
         "coulomb_friction": (_nonneg, "numbers >= 0, one per joint", "hub Coulomb friction, N m"),
+        "current_gain": (
+            _positive_finite,
+            "numbers > 0, one per joint",
+            "current amplifier gain, applied / commanded current, - (default 1)",
+        ),
+        "current_lag_s": (
+            _nonneg,
+            "numbers >= 0, one per joint",
+            "current amplifier first-order lag time constant, s (default 0: none)",
+        ),
+        "friction_law": (
+            lambda v: all(x in ("tanh", "lugre") for x in (v if isinstance(v, list) else [v])),
+            "'tanh' or 'lugre', or one per joint",
+            "hub friction law (default 'tanh'; see flexarm.hardware)",
+        ),
+        "static_friction": (_nonneg, "numbers >= 0, one per joint", "LuGre static friction F_s, N m"),
+        "stribeck_velocity": (
+            _positive_finite,
+            "numbers > 0, one per joint",
+            "LuGre Stribeck velocity, rad/s",
+        ),
+        "bristle_stiffness": (
+            _nonneg,
+            "numbers >= 0, one per joint",
+            "LuGre bristle stiffness sigma0, N m/rad",
+        ),
+        "bristle_damping": (
+            _nonneg,
+            "numbers >= 0, one per joint",
+            "LuGre bristle damping sigma1, N m s/rad",
+        ),
+        "drive_stiffness": (
+            _positive,
+            "numbers > 0 (inf: rigid), one per joint",
+            "drive (gear) stiffness between rotor and hub, N m/rad (default inf: rigid)",
+        ),
+        "drive_damping": (
+            _nonneg,
+            "numbers >= 0, one per joint",
+            "damper across the drive spring, N m s/rad",
+        ),
+        "rotor_inertia": (
+            _nonneg,
+            "numbers >= 0, one per joint",
+            "rotor inertia at the load side Kg^2 Jm of a compliant drive, kg m^2",
+        ),
+        "current_delay_samples": (
+            _per_joint(lambda x: x >= 0 and float(x).is_integer()),
+            "integers >= 0, one per joint",
+            "delay between commanded and applied current, samples (default 0)",
+        ),
+    },
+    "sensors": {
+        "gauge_scale": (
+            _positive_finite,
+            "numbers > 0, one per joint",
+            "strain-gauge calibration scale, - (the gauge channel reads it times the deflection angle)",
+        ),
     },
     "reference": {
         "amplitude_deg": (
@@ -401,11 +459,16 @@ class Scenario:
 
     def _sensors(self, N: int) -> Sensors:
         """The plant preset's sensors; for an arm file Quanser's on 2 joints (the rig this scenario
-        format was written for), ideal ones otherwise."""
+        format was written for), ideal ones otherwise; with [sensors] gauge_scale."""
         pl = self.data["plant"]
         if "preset" in pl:
-            return preset_sensors(pl["preset"])
-        return quanser_sensors() if N == 2 else Sensors((0.0,) * N, (0.0,) * N)
+            sensors = preset_sensors(pl["preset"])
+        else:
+            sensors = quanser_sensors() if N == 2 else Sensors((0.0,) * N, (0.0,) * N)
+        if "gauge_scale" in self.data.get("sensors", {}):
+            scale = self._joint("sensors", "gauge_scale", N)
+            sensors = replace(sensors, gauge_scale=tuple(float(v) for v in scale))
+        return sensors
 
     def _drives(self, N: int) -> tuple[Drive, ...]:
         """The preset's drives (Quanser's for a 2-joint arm file), with [drives] and the current limit."""
@@ -420,14 +483,35 @@ class Scenario:
             raise ConfigError(f"[drives]: give ktg_nm_per_a for the {N} joints of plant.arm (N m/A)")
         if len(drives) != N:
             raise ConfigError(f"plant: {N} joints, but its preset has {len(drives)} drives")
-        for key, attr in (
+        changes: list[dict[str, Any]] = [{} for _ in range(N)]  # one replace per drive: the LuGre
+        for key, attr in (  # fields are checked together
             ("ktg_nm_per_a", "ktg"),
             ("viscous_friction", "viscous_friction"),
             ("coulomb_friction", "coulomb_friction"),
+            ("current_gain", "current_gain"),
+            ("current_lag_s", "current_lag"),
+            ("current_delay_samples", "current_delay"),
+            ("static_friction", "static_friction"),
+            ("stribeck_velocity", "stribeck_velocity"),
+            ("bristle_stiffness", "bristle_stiffness"),
+            ("bristle_damping", "bristle_damping"),
+            ("drive_stiffness", "drive_stiffness"),
+            ("drive_damping", "drive_damping"),
+            ("rotor_inertia", "rotor_inertia"),
         ):
             if key in dv:
                 vals = self._joint("drives", key, N)
-                drives = tuple(replace(dr, **{attr: float(v)}) for dr, v in zip(drives, vals))
+                cast = int if attr == "current_delay" else float
+                for ch, v in zip(changes, vals):
+                    ch[attr] = cast(v)
+        if "friction_law" in dv:
+            law = dv["friction_law"]
+            laws = law if isinstance(law, list) else [law] * N
+            if len(laws) != N:
+                raise ConfigError(f"drives.friction_law = {law!r}: give one value or {N} (one per joint)")
+            for ch, v in zip(changes, laws):
+                ch["friction_law"] = v
+        drives = tuple(replace(dr, **ch) for dr, ch in zip(drives, changes))
         if "current_limit_a" in pl:
             lim = self._joint("plant", "current_limit_a", N)
             drives = tuple(replace(dr, current_limit=float(v)) for dr, v in zip(drives, lim))
