@@ -379,7 +379,7 @@ def _joint_torque(
 def _read(path: Path, suffix: str) -> tuple[dict[str, Any], dict[str, Any]]:
     if suffix == ".npz":
         # the file opened here, so that it is closed when numpy refuses it (a truncated archive)
-        with open(path, "rb") as fh, np.load(fh) as z:
+        with open(path, "rb") as raw, np.load(raw) as z:
             meta = json.loads(str(z["metadata"]))
             data = {k: z[k] for k in z.files if k != "metadata"}
     elif suffix == ".mat":
