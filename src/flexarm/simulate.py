@@ -121,15 +121,49 @@ def _sample_array(name: str, spec: Any, t: FloatArray, N: int) -> FloatArray:
     return _signal_on(name, spec, t, N)
 
 
-def default_substeps(model: ArmModel, sample_rate: float, theta: ArrayLike | None = None) -> int:
+#: Hub rate (rad/s) at which :func:`default_substeps` counts a LuGre hub's bristle rate sigma0 |v| / F_c.
+LUGRE_RATE_SCALE = 1.0
+
+
+def default_substeps(
+    model: ArmModel,
+    sample_rate: float,
+    theta: ArrayLike | None = None,
+    drives: Sequence[Drive] = (),
+) -> int:
     """RK4 steps per sample so that h * |lambda_max| <= 1 for the plant's fastest mode.
 
     |lambda_max| is the largest eigenvalue magnitude of the linearised plant
     (rad/s). At h |lambda| = 1, RK4's phase error on that mode is about
     (h w)^5 / 120 < 1e-2 rad per step and its stability limit (2.78) is far.
+    A LuGre hub (:class:`~flexarm.hardware.Drive`) adds its own rates: the
+    presliding frequency sqrt(sigma0 / J) and sigma1 / J on the hub inertia J
+    (the mass matrix's diagonal entry, kg m^2), and the bristle rate
+    sigma0 |v| / F_c at |v| = :data:`LUGRE_RATE_SCALE` (pass ``substeps`` when
+    the hubs turn faster). tanh hubs are not counted (as before). A compliant
+    drive adds its two-inertia frequency sqrt(k (1/J_r + 1/J)) and c (1/J_r + 1/J).
     """
     A, _, _, _ = model.linear_matrices(theta)
     lam = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
+    lugre = [(i, d) for i, d in enumerate(drives) if d.friction_law == "lugre"]
+    if lugre:
+        th = np.zeros(model.n_coordinates)
+        if theta is not None:
+            th[: model.n_links] = np.asarray(theta, dtype=float)
+        M = model.mass_matrix(th)
+        for i, d in lugre:
+            J = float(M[i, i])
+            rates = (
+                math.sqrt(d.bristle_stiffness / J),
+                d.bristle_damping / J,
+                d.bristle_stiffness * LUGRE_RATE_SCALE / d.coulomb_friction,
+            )
+            lam = max(lam, *rates)
+    for i, d in enumerate(drives):
+        if d.compliant:  # the two-inertia mode on the hub's inertia, and the damper on the rotor
+            J = float(model.mass_matrix(np.zeros(model.n_coordinates))[i, i])
+            w2 = d.drive_stiffness * (1.0 / d.rotor_inertia + 1.0 / J)
+            lam = max(lam, math.sqrt(w2), d.drive_damping * (1.0 / d.rotor_inertia + 1.0 / J))
     return max(1, math.ceil(lam / sample_rate / 1.0))
 
 
@@ -166,7 +200,8 @@ def simulate(
         ``compiled_loop()`` (a composite controller whose observer has a
         compiled step); any other runs its ``step`` from Python.
     drives : sequence of Drive
-        Required: one per joint (Ktg N m/A, current limit A, hub friction);
+        Required: one per joint (Ktg N m/A, current limit A, the current
+        amplifier's gain, lag and delay, hub friction);
         a preset's are :func:`flexarm.presets.preset_hardware`.
     sensors : Sensors, optional
         Default: ideal sensors (no quantisation, no gauge noise; the
@@ -193,7 +228,8 @@ def simulate(
     substeps : int, optional
         RK4 steps per sample (default :func:`default_substeps`).
     delay : bool
-        One-sample computation delay (default False).
+        One-sample computation delay (default False); it adds to each drive's
+        ``current_delay``.
     seed : int or numpy.random.Generator, optional
         Seeds the sensor noise: the same seed gives a bit-identical run.
     raise_on_divergence : bool
@@ -246,10 +282,11 @@ def simulate(
     sensors = sensors or Sensors.ideal(N)
     if len(sensors.encoder_resolution) != N or len(sensors.gauge_noise) != N:
         raise ConfigError(f"sensors: encoder_resolution and gauge_noise need {N} entries each")
+    gauge_scale = sensors.gauge_scales(N)
     q0v = _vec("q0", q0, n)
     qd0v = _vec("qd0", qd0, n)
     if substeps is None:
-        substeps = default_substeps(model, fs, q0v[:N])
+        substeps = default_substeps(model, fs, q0v[:N], drives=drives)
     if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
         raise ConfigError(f"substeps = {substeps!r}: must be an integer >= 1")
     substeps = int(substeps)
@@ -272,6 +309,7 @@ def simulate(
     dist = np.ascontiguousarray(dist)
     noise = np.ascontiguousarray(rng.standard_normal((K + 1, N)) * np.array(sensors.gauge_noise))
     gauge_rows, _ = model.output_matrix(("gauge_deflection_angle",))
+    gauge_rows = np.ascontiguousarray(gauge_rows * gauge_scale[:, None])  # the gauges' calibration
     vb, va = sensors.velocity_filter(fs)
     fric = friction_parameters(drives)
     limits = np.concatenate(
@@ -281,6 +319,9 @@ def simulate(
         ]
     )
     layout = MeasurementLayout(N)
+    lags = np.array([d.current_lag for d in drives], dtype=float)
+    grid_t = np.arange(2 * substeps + 1)[:, None] * (h / 2)  # the half-step grid of one sample, s
+    ilag = np.where(lags > 0, np.exp(-grid_t / np.where(lags > 0, lags, 1.0)), 0.0)  # 0: no lag
     inp = _simkernel.LoopInputs(
         x0=np.concatenate([q0v, qd0v]),
         n_samples=K,
@@ -288,6 +329,9 @@ def simulate(
         Ts=Ts,
         ktg=np.array([d.ktg for d in drives]),
         ilim=np.array([d.current_limit for d in drives]),
+        igain=np.array([d.current_gain for d in drives], dtype=float),
+        idelay=np.array([int(d.current_delay) + int(delay) for d in drives], dtype=np.int64),
+        ilag=np.ascontiguousarray(ilag),
         fric=fric,
         gauge_rows=gauge_rows,
         enc_res=np.array(sensors.encoder_resolution, dtype=float),
@@ -296,11 +340,14 @@ def simulate(
         va=va,
         ref=ref,
         dist=dist,
-        delay=delay,
         limits=limits,
         ix=layout.index_table(),
     )
-    ws = _loops.workspace(model)
+    ws = _loops.workspace(
+        model,
+        bristles=any(d.friction_law == "lugre" for d in drives),
+        rotors=any(d.compliant for d in drives),
+    )
     out = _simkernel.make_outputs(K, n, N, layout.size)
     status, k_end, nfev, estimates = _loops.run(model, controller, observer, inp, ws, out)
     config = {
@@ -310,7 +357,13 @@ def simulate(
         "drives": [vars(d) for d in drives],
         "sensors": {
             k: getattr(sensors, k)
-            for k in ("encoder_resolution", "gauge_noise", "velocity_cutoff_hz", "velocity_damping")
+            for k in (
+                "encoder_resolution",
+                "gauge_noise",
+                "velocity_cutoff_hz",
+                "velocity_damping",
+                "gauge_scale",
+            )
         },
         "sample_rate_hz": fs,
         "duration_s": duration,
@@ -318,7 +371,7 @@ def simulate(
         "delay": delay,
         "seed": seed if isinstance(seed, (int, type(None))) else "generator",
     }
-    X, Y, U, I_app, TAU, W = out
+    X, Z, R, Y, U, I_app, TAU, W = out
     success = status == _simkernel.OK
     message = "completed" if success else f"diverged at t = {k_end * Ts:.6g} s"
     kk = K + 1 if success else k_end
@@ -329,7 +382,9 @@ def simulate(
         current_command=U[:kk],
         current=I_app[:kk],
         torque=TAU[:kk],
-        joint_torque=joint_torque(TAU[:kk], dsamp[:kk], X[:kk, n:], fric),
+        joint_torque=joint_torque(TAU[:kk], dsamp[:kk], X[:kk, n:], fric, Z[:kk], X[:kk, :n], R[:kk]),
+        friction_state=Z[:kk],
+        rotor=R[:kk],
         measurement=Y[:kk],
         reference=ref[:kk],
         disturbance=dsamp[:kk],
