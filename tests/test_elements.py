@@ -233,12 +233,19 @@ def _g(v, fc=0.3, fs=0.45, vs=0.02):
 
 
 def test_lugre_steady_state_at_constant_velocity_is_the_stribeck_curve():
-    # a hub of 1e14 kg m^2 launched at v0 keeps its rate (dv/dt = -F / J ~ 5e-15 rad/s^2, whose lag
-    # through the bristle moves F by < 1e-14 of itself); the bristle settles at rate
-    # sigma0 |v| / g >= 11 /s, so after 3 s the friction is the steady state
-    # F_ss(v) = (F_c + (F_s - F_c) exp(-(v / v_s)^2)) sgn(v) + sigma2 v to e^-33
-    big = Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=1.0, modes=0),), hubs=(Hub(inertia=1e14),))
+    # a hub of J = 1e6 kg m^2 (the largest an arm may have) launched at v0 nearly keeps its rate:
+    # |dv/dt| <= F_max / J = 5e-7 rad/s^2 with F_max = F_s + sigma2 0.5 < 0.5 N m, so v moves by
+    # < 1.5e-6 rad/s in 3 s. The bristle settles at rate sigma0 |v| / g >= 11 /s (after 3 s the start
+    # is gone to e^-33) and then lags the slowly moving steady state z_ss(v) = g(v) sgn(v) / sigma0 by
+    # |dz_ss/dv| |dv/dt| / rate <= (max|g'| / sigma0) 5e-7 / 11 = 2.9e-10 rad (max|g'| =
+    # (F_s - F_c) (2 / v_s) max(x e^-x^2) = 6.43 N m s/rad), i.e. sigma0 2.9e-10 = 2.9e-7 N m in F
+    # (sigma1 z' adds 2 x 3.2e-9): F = F_ss(v) = (F_c + (F_s - F_c) exp(-(v / v_s)^2)) sgn(v) + sigma2 v
+    # at the final rate, to those bounds
+    J = 1e6
+    big = Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=1.0, modes=0),), hubs=(Hub(inertia=J),))
     drive = Drive(ktg=1.0, **LUGRE)
+    g_slope = (0.45 - 0.3) * (2 / 0.02) * np.sqrt(0.5) * np.exp(-0.5)  # max |g'|, at v = v_s / sqrt(2)
+    z_lag = g_slope / 1e3 * (0.5 / J) / 11.0
     for v0 in (-0.2, -0.01, 0.005, 0.02, 0.05, 0.5):
         res = simulate(
             big,
@@ -250,10 +257,10 @@ def test_lugre_steady_state_at_constant_velocity_is_the_stribeck_curve():
             substeps=4,
         )
         v = res.qd[-1, 0]
-        assert abs(v - v0) < 1e-13
+        assert abs(v - v0) < 0.5 / J * 3.0
         f_ss = _g(v) * np.sign(v) + 0.05 * v
-        assert -res.joint_torque[-1, 0] == pytest.approx(f_ss, rel=1e-12)
-        assert res.friction_state[-1, 0] == pytest.approx(_g(v) * np.sign(v) / 1e3, rel=1e-12)
+        assert -res.joint_torque[-1, 0] == pytest.approx(f_ss, abs=1e3 * z_lag + 2.0 * 1e-8)
+        assert res.friction_state[-1, 0] == pytest.approx(_g(v) * np.sign(v) / 1e3, abs=z_lag)
 
 
 def test_lugre_presliding_is_a_spring_of_stiffness_sigma0():

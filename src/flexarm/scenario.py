@@ -598,7 +598,10 @@ def estimate_work(scenario: Scenario, plant: ArmModel | None = None) -> WorkEsti
         as_float(spec.get("substeps", 10)) if isinstance(spec, dict) else 10.0
         for spec in d.get("observers", {}).values()
     )
-    channels = 3 + 2 * n + 11 * N
+    # per sample: t and the work pair (3), q and q' (2n), per joint the command, applied current,
+    # motor and joint torque, reference, disturbance (6), the measurement (4), an observer's d_hat
+    # and auxiliary signal (2), the friction state (1) and the rotor's angle and rate (2)
+    channels = 3 + 2 * n + 15 * N
     transient = (2 * substeps + 1) * (2 * N + 1) + N
     return WorkEstimate(
         source=scenario.source,
