@@ -416,6 +416,7 @@ def _writer(out: Path, token: str, pause: float) -> subprocess.Popen:
     )
 
 
+@pytest.mark.slow
 def test_two_runs_at_once_into_one_folder_each_leave_it_whole(tmp_path):
     out = tmp_path / "results"
     procs = [_writer(out, token, 0.05) for token in ("A", "B", "C")]
@@ -521,6 +522,7 @@ def _interrupt(argv: list[str], after: str) -> tuple[int, list[str]]:
     return p.wait(timeout=120), lines + rest
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_simulate_is_one_line_130_and_the_earlier_folder_stays(scenario_file, tmp_path):
     from flexarm.cli import main
 
@@ -535,6 +537,7 @@ def test_ctrl_c_during_simulate_is_one_line_130_and_the_earlier_folder_stays(sce
     assert _leftovers(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_reproduce_is_one_line_130_and_the_earlier_folder_stays(tmp_path):
     out = tmp_path / "results"
     with output_dir(out) as d:  # an earlier run's folder
@@ -548,6 +551,7 @@ def test_ctrl_c_during_reproduce_is_one_line_130_and_the_earlier_folder_stays(tm
     assert _leftovers(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_a_column_that_diverges_on_a_rerun_leaves_no_old_files_beside_the_new_metrics(
     scenario_file, tmp_path, capsys
 ):
@@ -569,6 +573,7 @@ def test_a_column_that_diverges_on_a_rerun_leaves_no_old_files_beside_the_new_me
     assert _leftovers(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_two_simulate_runs_at_once_into_one_folder_leave_one_whole_run(scenario_file, tmp_path):
     out = tmp_path / "x"
     runs = {"SFC": None, "SFC+SMO": None}

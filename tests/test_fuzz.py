@@ -239,6 +239,7 @@ def _arm_ok(arm_path: Path, kind: str) -> bool:
     return True
 
 
+@pytest.mark.slow
 def test_fuzz_arm_files_through_the_loader_and_modes_params(tmp_path, capsys):
     stats = Stats("arm files: load_arm, flexarm modes --json, flexarm params")
     path = tmp_path / "arm.toml"
@@ -370,6 +371,7 @@ SCENARIO_CASES = st.one_of(
 )
 
 
+@pytest.mark.slow
 def test_fuzz_scenario_files_through_load_build_and_the_cli(tmp_path, capsys):
     """load_scenario + build (with the work budget) either give a setup or one ConfigError line;
     for a refused file, ``flexarm simulate`` exits 2 with that line (a valid file is not run here:
@@ -583,6 +585,7 @@ def test_fuzz_rig_records_through_the_loader(tmp_path):
     stats.report()
 
 
+@pytest.mark.slow
 def test_fuzz_validate_command_on_short_records(tmp_path, capsys):
     """flexarm validate --data on short records: exit 0 with a summary.json that is strict JSON
     (no NaN), or one line and exit 2/1."""

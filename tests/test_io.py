@@ -142,6 +142,7 @@ def test_threads_writing_one_path_never_mix_and_never_fail(tmp_path):
     assert [q.name for q in tmp_path.iterdir()] == ["SFC.csv"]
 
 
+@pytest.mark.slow
 def test_processes_writing_one_path_never_mix_and_never_fail(tmp_path):
     # two runs into one --out: separate interpreters, as two `flexarm reproduce` would be
     p = tmp_path / "table3.csv"

@@ -82,6 +82,7 @@ def tmp(tmp_path):
     return d
 
 
+@pytest.mark.slow
 def test_version_runs_and_says_where_it_caches(readonly, tmp):
     site, blocker = readonly
     r = _run(site, blocker, tmp, "--version")
@@ -93,6 +94,7 @@ def test_version_runs_and_says_where_it_caches(readonly, tmp):
     assert _cache_dir(tmp).stat().st_mode & 0o777 == 0o700  # private: cached kernels are code
 
 
+@pytest.mark.slow
 def test_modes_compiles_into_the_fallback_cache_and_writes_nothing_in_the_package(readonly, tmp):
     site, blocker = readonly
     r = _run(site, blocker, tmp, "modes")
@@ -103,6 +105,7 @@ def test_modes_compiles_into_the_fallback_cache_and_writes_nothing_in_the_packag
     assert all(p.is_file() for p in site.rglob("__pycache__"))  # nothing written into the install
 
 
+@pytest.mark.slow
 def test_with_no_writable_place_at_all_modes_runs_uncached(readonly, tmp):
     site, blocker = readonly
     r = _run(site, blocker, tmp, "modes", no_temporary=True)
@@ -112,6 +115,7 @@ def test_with_no_writable_place_at_all_modes_runs_uncached(readonly, tmp):
     assert list(tmp.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_a_writable_numba_cache_dir_of_the_users_is_used_silently(readonly, tmp):
     site, blocker = readonly
     r = _run(site, blocker, tmp, "--version", NUMBA_CACHE_DIR=str(tmp / "mine"))
@@ -120,6 +124,7 @@ def test_a_writable_numba_cache_dir_of_the_users_is_used_silently(readonly, tmp)
     assert not _cache_dir(tmp).exists()
 
 
+@pytest.mark.slow
 def test_an_unwritable_numba_cache_dir_of_the_users_is_named_in_the_note(readonly, tmp):
     site, blocker = readonly
     r = _run(site, blocker, tmp, "--version", NUMBA_CACHE_DIR=str(blocker / "numba"))

@@ -226,6 +226,7 @@ sys.meta_path.insert(0, NoFlexarm())
 """
 
 
+@pytest.mark.slow
 def test_a_worker_without_flexarm_is_refused_in_one_line(tmp_path, environ, monkeypatch):
     pytest.importorskip("distributed")
     dask = pytest.importorskip("dask")

@@ -203,6 +203,7 @@ def _read_only(*paths: Path) -> None:
         p.chmod(0o555 if p.is_dir() else 0o444)
 
 
+@pytest.mark.slow
 def test_sweep_report_reads_a_file_it_cannot_write_and_changes_nothing(shared_dir):
     db = _results_with_metrics(shared_dir)
     out = shared_dir / "report"
@@ -247,6 +248,7 @@ def procs():
         p.communicate()
 
 
+@pytest.mark.slow
 def test_two_sweeps_started_together_on_one_file_share_the_cases_and_both_finish(tmp_path, procs):
     cases = 8
     sweep, db = _sweep_file(tmp_path, cases=cases), tmp_path / "r.sqlite"
@@ -309,6 +311,7 @@ def _wait_for(db: Path, n: int, proc: subprocess.Popen, timeout: float = 300) ->
     ],
     ids=["ctrl-c-twice", "sigterm"],
 )
+@pytest.mark.slow
 def test_ctrl_c_twice_or_sigterm_stops_the_sweep_at_once_in_one_line(tmp_path, procs, signals, code, said):
     sweep, db = _sweep_file(tmp_path, cases=40), tmp_path / "r.sqlite"
     proc = _cli(sweep, db, "--workers", "2", session=True)
@@ -342,6 +345,7 @@ def test_ctrl_c_twice_or_sigterm_stops_the_sweep_at_once_in_one_line(tmp_path, p
     assert not [c for c in children if _alive(c)], "processes left behind"
 
 
+@pytest.mark.slow
 def test_resuming_onto_a_read_only_results_file_is_refused_in_one_line(shared_dir):
     sweep = _sweep_file(shared_dir, cases=4)
     spec = parse_sweep(sweep.read_text(), str(sweep))
