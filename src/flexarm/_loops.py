@@ -39,10 +39,10 @@ class SimWorkspace(NamedTuple):
     zf: FloatArray
 
 
-def workspace(model: ArmModel) -> SimWorkspace:
-    """Scratch arrays for ``model``."""
+def workspace(model: ArmModel, bristles: bool = False) -> SimWorkspace:
+    """Scratch arrays for ``model`` (with one bristle state per joint if ``bristles``: LuGre hubs)."""
     n, N = model.n_coordinates, model.n_links
-    m = 2 * n + 2
+    m = 2 * n + 2 + (N if bristles else 0)
     return SimWorkspace(
         _kernels.make_workspace(N, n),
         np.zeros(N),
@@ -136,8 +136,8 @@ def _run_python(
     motor torque applied over the previous sample (N m), as in the composite law.
     """
     N, n = model.n_links, model.n_coordinates
-    K, substeps, Ts, delay, ilim, ktg = inp.n_samples, inp.substeps, inp.Ts, inp.delay, inp.ilim, inp.ktg
-    X, Y, U, I_app, TAU, W = out
+    K, substeps, Ts = inp.n_samples, inp.substeps, inp.Ts
+    X, Z, Y, U, I_app, TAU, W = out
     lay = MeasurementLayout(N)
     x = ws.x
     x[: 2 * n] = inp.x0
@@ -147,8 +147,9 @@ def _run_python(
     est_list: list[FloatArray] = []
     estimate_of = getattr(controller, "estimate", None)  # a composite controller's d_hat
     dh_list: list[FloatArray] = []
-    u_prev = np.zeros(N)
     tau_applied = np.zeros(N)
+    tau_m, dtau, i_now = np.zeros(N), np.zeros(N), np.zeros(N)
+    lag_end = np.ascontiguousarray(inp.ilag[-1])
     y = np.zeros(lay.size)
     nfev = 0
     h = Ts / substeps
@@ -169,18 +170,20 @@ def _run_python(
                 f"(finite: {bool(np.all(np.isfinite(u)))}); expected ({N},) finite, A"
             )
         U[k] = u
-        cur = (u_prev if k > 0 else np.zeros(N)) if delay else u
-        u_prev = u
-        applied = np.clip(cur, -ilim, ilim)
-        I_app[k] = applied
-        TAU[k] = ktg * applied
+        # the amplifiers: the same compiled step as the compiled loop's
+        _simkernel.amplifier(
+            k, U, inp.igain, inp.idelay, inp.ilim, lag_end, inp.ktg, i_now, tau_m, dtau, I_app, TAU
+        )
         tau_applied = TAU[k]
         X[k] = x[: 2 * n]
+        Z[k, : x.size - 2 * n - 2] = x[2 * n + 2 :]
         Y[k] = y
-        W[k] = x[2 * n :]
+        W[k] = x[2 * n : 2 * n + 2]
         if k == K:
             break
-        nfev += _simkernel.advance(model.data, x, TAU[k].copy(), inp.dist[k], h, substeps, inp.fric, ws)
+        nfev += _simkernel.advance(
+            model.data, x, tau_m, dtau, inp.ilag, inp.dist[k], h, substeps, inp.fric, ws
+        )
         if _simkernel.diverged(x, n, N, inp.limits):
             _store_estimates(estimates, observer, est_list, dh_list, K + 1)
             return _simkernel.DIVERGED, k + 1, nfev

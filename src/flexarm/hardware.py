@@ -1,22 +1,40 @@
 """Actuators and sensors of a sampled-data rig (docs/design.md, section 3).
 
-* :class:`Drive` (one per joint): commanded motor current (A) saturated at
-  ``current_limit`` and turned into load-shaft torque by ``ktg`` (N m/A); hub
-  viscous and Coulomb friction.
+* :class:`Drive` (one per joint): a current amplifier (a pure delay in
+  samples, a gain, a saturation at ``current_limit`` and a first-order lag)
+  between the commanded current (A) and the current the motor gets, turned
+  into load-shaft torque by ``ktg`` (N m/A); hub viscous and Coulomb friction.
 * :class:`Sensors`: quantised encoders on the hub angles, strain gauges
-  reporting the gauge deflection angle (docs/design.md, section 2) with Gaussian noise,
+  reporting the gauge deflection angle (docs/design.md, section 2) times a
+  calibration scale per link, with Gaussian noise,
   and velocities of both by a second-order filtered differentiator
   wc^2 s / (s^2 + 2 zeta wc s + wc^2), discretised by Tustin at the sample rate,
   as on the Quanser rig.
 * :class:`Hardware`: the drives and sensors of one rig together, as a preset
   carries them (:func:`flexarm.presets.preset_hardware`).
 
-Coulomb friction, -F_c sgn(theta'), is discontinuous at rest; a fixed-step
-integrator stepping over the discontinuity chatters and the exact stick phase
-needs an event-driven solver. flexarm uses the standard smooth regularisation
--F_c tanh(theta' / v_s) with a stated velocity scale v_s
-(``coulomb_velocity``, default 0.01 rad/s): below v_s the friction acts as a
-steep viscous term F_c / v_s, which models stiction as "very slow creep".
+Hub friction has two laws (``Drive.friction_law``):
+
+* ``"tanh"`` (the default). Coulomb friction, -F_c sgn(theta'), is
+  discontinuous at rest; a fixed-step integrator stepping over the
+  discontinuity chatters and the exact stick phase needs an event-driven
+  solver. flexarm uses the standard smooth regularisation -F_c tanh(theta' / v)
+  with a stated velocity scale v (``coulomb_velocity``, default 0.01 rad/s):
+  below v the friction acts as a steep viscous term F_c / v, which models
+  stiction as "very slow creep" and dissipates exactly when the hub should be
+  stuck; it cannot hold a hub at rest against a torque, nor sustain stick-slip.
+* ``"lugre"``: the LuGre law (Canudas de Wit et al. 1995), one bristle state z
+  (rad) per joint integrated with the plant: dz/dt = v - sigma0 |v| z / g(v),
+  g(v) = F_c + (F_s - F_c) exp(-(v / v_s)^2), friction torque
+  F = sigma0 z + sigma1 dz/dt + sigma2 v with sigma2 = ``viscous_friction``.
+  Below breakaway the hub is held by the bristle spring sigma0 (presliding,
+  no dissipation but sigma1's); at constant rate F = g(v) sgn(v) + sigma2 v,
+  the Stribeck curve, whose drop from F_s to F_c can sustain a stick-slip
+  limit cycle. The law is passive (its work over any cycle >= 0) when
+  sigma1 |v| <= 4 g(v) (Barabanov and Ortega 2000). Its stiffness needs RK4
+  steps short against sigma0 |v| / F_c and sqrt(sigma0 / J):
+  :func:`flexarm.simulate.default_substeps` counts the presliding frequency and
+  the bristle rate at :data:`LUGRE_RATE_SCALE`; pass ``substeps`` for faster hubs.
 """
 
 from __future__ import annotations
@@ -28,7 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._checks import finite_real as _pos
-from .errors import ConfigError
+from .errors import ConfigError, unknown_choice
 
 __all__ = ["Drive", "Hardware", "Sensors", "quanser_drives", "quanser_hardware", "quanser_sensors"]
 
@@ -49,6 +67,38 @@ class Drive:
         Hub Coulomb friction F_c, N m.
     coulomb_velocity : float
         Velocity scale v_s of the tanh regularisation, rad/s.
+    current_gain : float
+        Current amplifier gain g, applied current / commanded current,
+        dimensionless (> 0; default 1).
+    current_lag : float
+        Time constant T of the amplifier's first-order lag, s (>= 0; default 0,
+        no lag): di/dt = (i* - i) / T towards the target i*.
+    current_delay : int
+        Pure delay between commanded and applied current, whole samples
+        (>= 0; default 0), on top of :func:`flexarm.simulate`'s ``delay``.
+    friction_law : str
+        ``"tanh"`` (default: viscous plus tanh-regularised Coulomb) or
+        ``"lugre"`` (module docstring; ``viscous_friction`` is sigma2 and
+        ``coulomb_friction`` F_c, which must be > 0; ``coulomb_velocity`` unused).
+    static_friction : float
+        LuGre static (breakaway) level F_s, N m (>= ``coulomb_friction``).
+    stribeck_velocity : float
+        LuGre Stribeck velocity v_s, rad/s (> 0, default 0.01).
+    bristle_stiffness : float
+        LuGre sigma0, N m/rad (> 0 with the LuGre law).
+    bristle_damping : float
+        LuGre sigma1, N m s/rad (>= 0).
+
+    Notes
+    -----
+    The amplifier (:func:`flexarm._simkernel.amplifier`): the command u of
+    ``current_delay`` samples ago (0 A before the first), times ``current_gain``,
+    saturated at ``current_limit``, is the target i* held over the sample; the
+    applied current follows it through the lag, exactly
+    i(t_k + t) = i* + (i(t_k) - i*) exp(-t / T) (continuous across samples).
+    The defaults give today's ideal drive: the applied current is the saturated
+    command. An identification sets these fields by name
+    (``dataclasses.replace(drive, current_gain=0.94, current_delay=1)``).
     """
 
     ktg: float
@@ -56,6 +106,17 @@ class Drive:
     viscous_friction: float = 0.0
     coulomb_friction: float = 0.0
     coulomb_velocity: float = 0.01
+    current_gain: float = 1.0
+    current_lag: float = 0.0
+    current_delay: int = 0
+    friction_law: str = "tanh"
+    static_friction: float = 0.0
+    stribeck_velocity: float = 0.01
+    bristle_stiffness: float = 0.0
+    bristle_damping: float = 0.0
+
+    #: The friction laws.
+    FRICTION_LAWS = ("tanh", "lugre")
 
     def __post_init__(self) -> None:
         _pos("drive", "ktg", self.ktg)
@@ -64,6 +125,34 @@ class Drive:
         _pos("drive", "viscous_friction", self.viscous_friction, allow_zero=True)
         _pos("drive", "coulomb_friction", self.coulomb_friction, allow_zero=True)
         _pos("drive", "coulomb_velocity", self.coulomb_velocity)
+        _pos("drive", "current_gain", self.current_gain)
+        _pos("drive", "current_lag", self.current_lag, allow_zero=True)
+        d = self.current_delay
+        if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
+            raise ConfigError(f"drive.current_delay = {d!r}: must be an integer >= 0 (samples)")
+        object.__setattr__(self, "current_delay", int(d))
+        if self.friction_law not in self.FRICTION_LAWS:
+            raise unknown_choice("drive.friction_law", self.friction_law, self.FRICTION_LAWS)
+        _pos("drive", "static_friction", self.static_friction, allow_zero=True)
+        _pos("drive", "stribeck_velocity", self.stribeck_velocity)
+        _pos("drive", "bristle_stiffness", self.bristle_stiffness, allow_zero=True)
+        _pos("drive", "bristle_damping", self.bristle_damping, allow_zero=True)
+        if self.friction_law == "lugre":
+            if self.coulomb_friction <= 0:
+                raise ConfigError(
+                    f"drive.coulomb_friction = {self.coulomb_friction!r}: must be > 0 (N m) "
+                    "with friction_law 'lugre'"
+                )
+            if self.static_friction < self.coulomb_friction:
+                raise ConfigError(
+                    f"drive.static_friction = {self.static_friction!r}: must be >= coulomb_friction "
+                    f"= {self.coulomb_friction!r} (N m) with friction_law 'lugre'"
+                )
+            if self.bristle_stiffness <= 0:
+                raise ConfigError(
+                    f"drive.bristle_stiffness = {self.bristle_stiffness!r}: must be > 0 (N m/rad) "
+                    "with friction_law 'lugre'"
+                )
 
 
 @dataclass(frozen=True)
@@ -80,26 +169,59 @@ class Sensors:
         Cut-off of the filtered differentiator, Hz.
     velocity_damping : float
         Its damping ratio.
+    gauge_scale : tuple of float
+        Calibration scale of each strain gauge, dimensionless (> 0; empty, the
+        default, means 1 on every joint):
+        the gauge channel reads ``gauge_scale[i]`` times link i's gauge
+        deflection angle, before the noise is added. The rig's gauge
+        calibrations are estimated, so this is a sensor parameter an
+        identification may fit (``dataclasses.replace(sensors, gauge_scale=...)``);
+        the controller sees the scaled channel, as on the rig.
     """
 
     encoder_resolution: tuple[float, ...] = field(default=(0.0, 0.0))
     gauge_noise: tuple[float, ...] = field(default=(0.0, 0.0))
     velocity_cutoff_hz: float = 40.0
     velocity_damping: float = 0.9
+    gauge_scale: tuple[float, ...] = field(default=())
+
+    #: The per-joint fields (one entry per joint each; ``gauge_scale`` may also be empty).
+    PER_JOINT = ("encoder_resolution", "gauge_noise", "gauge_scale")
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "encoder_resolution", tuple(self.encoder_resolution))
-        object.__setattr__(self, "gauge_noise", tuple(self.gauge_noise))
+        for name in self.PER_JOINT:
+            v = getattr(self, name)
+            if isinstance(v, (str, bytes)) or not hasattr(v, "__len__"):
+                raise ConfigError(f"sensors.{name} = {v!r}: give a sequence of numbers, one per joint")
+            object.__setattr__(self, name, tuple(v))
         for name in ("encoder_resolution", "gauge_noise"):
             for i, v in enumerate(getattr(self, name)):
                 _pos("sensors", f"{name}[{i}]", v, allow_zero=True)
+        for i, v in enumerate(self.gauge_scale):
+            _pos("sensors", f"gauge_scale[{i}]", v)
         _pos("sensors", "velocity_cutoff_hz", self.velocity_cutoff_hz)
         _pos("sensors", "velocity_damping", self.velocity_damping)
 
     @classmethod
-    def ideal(cls, n_joints: int, **velocity_filter: float) -> Sensors:
-        """Unquantised encoders and noise-free gauges on ``n_joints`` joints (the filter as given)."""
-        return cls((0.0,) * n_joints, (0.0,) * n_joints, **velocity_filter)
+    def ideal(cls, n_joints: int, velocity_cutoff_hz: float = 40.0, velocity_damping: float = 0.9) -> Sensors:
+        """Unquantised encoders, noise-free unit-scale gauges on ``n_joints`` joints (the filter as given)."""
+        return cls(
+            (0.0,) * n_joints,
+            (0.0,) * n_joints,
+            velocity_cutoff_hz=velocity_cutoff_hz,
+            velocity_damping=velocity_damping,
+        )
+
+    def gauge_scales(self, n_joints: int) -> NDArray[np.float64]:
+        """``gauge_scale`` as an (n_joints,) array, dimensionless (ones when it is empty)."""
+        if not self.gauge_scale:
+            return np.ones(n_joints)
+        if len(self.gauge_scale) != n_joints:
+            raise ConfigError(
+                f"sensors.gauge_scale = {self.gauge_scale!r}: {len(self.gauge_scale)} entries for "
+                f"{n_joints} joints (give one per joint, or none for 1)"
+            )
+        return np.array(self.gauge_scale, dtype=float)
 
     def velocity_filter(self, sample_rate: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Discrete (b, a) of the filtered differentiator (Tustin at ``sample_rate`` Hz), a[0] = 1.
@@ -141,7 +263,9 @@ class Hardware:
             raise ConfigError("Hardware.drives: give Drive objects, one per joint")
         if not isinstance(self.sensors, Sensors):
             raise ConfigError(f"Hardware.sensors: a Sensors object, not {type(self.sensors).__name__}")
-        for name in ("encoder_resolution", "gauge_noise"):
+        for name in Sensors.PER_JOINT:
+            if name == "gauge_scale" and not self.sensors.gauge_scale:
+                continue
             if len(getattr(self.sensors, name)) != len(self.drives):
                 raise ConfigError(
                     f"Hardware.sensors.{name}: {len(getattr(self.sensors, name))} entries for "

@@ -1,0 +1,396 @@
+"""The rig's optional physical elements in the hardware layer, each against its oracle.
+
+Gauge calibration scale (a static deflection read through the scale), current
+amplifier (gain, first-order lag, delay: the sampled closed forms), LuGre hub
+friction (its steady state, presliding spring, and that it never does positive
+work over a cycle). Each element off is today's model exactly (the rest of the
+suite, and ``flexarm reproduce``, run with them off).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from flexarm import Arm, ArmModel, ConfigError, Hub, Link, Payload, simulate
+from flexarm.control import open_loop
+from flexarm.hardware import Drive, Hardware, Sensors
+from flexarm.measurement import MeasurementLayout
+
+
+def one_link(modes=1):
+    return Arm(
+        links=(Link(length=0.4, mass=0.3, flexural_rigidity=5.0, modes=modes, damping_ratio=0.02),),
+        hubs=(Hub(inertia=0.02),),
+        payload=Payload(mass=0.05, inertia=1e-5),
+    )
+
+
+LAY = MeasurementLayout(1)
+
+
+# ------------------------------------------------------------------ gauge scale
+def _deflected(sensors, seed=0):
+    # the arm released at rest from a static tip deflection (q0), open loop at zero current: the motion
+    # is the same whatever the sensors read, so the readings can be compared sample by sample
+    model = ArmModel(one_link(modes=2))
+    return model, simulate(
+        model,
+        controller=open_loop(1),
+        drives=(Drive(ktg=1.0),),
+        sensors=sensors,
+        duration=0.2,
+        q0=[0.0, 0.01, -0.002],
+        seed=seed,
+    )
+
+
+def test_gauge_scale_multiplies_a_static_deflection_reading_exactly():
+    model, base = _deflected(Sensors.ideal(1))
+    C, _ = model.output_matrix(("gauge_deflection_angle",))
+    alpha0 = float(C[0] @ [0.0, 0.01, -0.002])
+    assert base.measurement[0, LAY.deflection[0]] == pytest.approx(alpha0, rel=1e-15)
+    for s in (2.0, 0.5):  # powers of two: s x is exact, so the reading is s times, bit for bit
+        _, res = _deflected(dataclasses.replace(Sensors.ideal(1), gauge_scale=(s,)))
+        np.testing.assert_array_equal(res.q, base.q)
+        np.testing.assert_array_equal(res["measured_alpha1"], s * base["measured_alpha1"])
+        np.testing.assert_array_equal(res["measured_alpha1_dot"], s * base["measured_alpha1_dot"])
+        np.testing.assert_array_equal(res["measured_theta1"], base["measured_theta1"])
+    _, res = _deflected(dataclasses.replace(Sensors.ideal(1), gauge_scale=(0.87,)))
+    a = base["measured_alpha1"]  # round-off of a sum of terms: relative to the signal's size
+    np.testing.assert_allclose(res["measured_alpha1"], 0.87 * a, rtol=0, atol=1e-15 * np.abs(a).max())
+
+
+def test_gauge_noise_and_encoder_quantisation_still_apply_with_a_gauge_scale():
+    q = 1e-4
+    noisy = Sensors(encoder_resolution=(q,), gauge_noise=(1e-5,))
+    model, one = _deflected(noisy, seed=3)
+    _, two = _deflected(dataclasses.replace(noisy, gauge_scale=(2.0,)), seed=3)
+    C, _ = model.output_matrix(("gauge_deflection_angle",))
+    true = one.q @ C[0]
+    noise = one["measured_alpha1"] - true  # the same seed: the same noise samples, added after the scale
+    assert np.std(noise) == pytest.approx(1e-5, rel=0.2)
+    np.testing.assert_allclose(
+        two["measured_alpha1"], 2.0 * true + noise, rtol=0, atol=1e-15 * np.abs(true).max()
+    )
+    theta = two["measured_theta1"]
+    np.testing.assert_array_equal(theta, q * np.floor(two.q[:, 0] / q + 0.5))
+    assert two.config["sensors"]["gauge_scale"] == (2.0,)
+
+
+def test_gauge_scale_is_validated_in_one_line():
+    with pytest.raises(ConfigError, match=r"^sensors.gauge_scale\[1\] = -1.0: must be > 0$"):
+        Sensors(gauge_scale=(1.0, -1.0))
+    with pytest.raises(ConfigError, match=r"sensors.gauge_scale = 2.0: give a sequence of numbers"):
+        Sensors(gauge_scale=2.0)
+    with pytest.raises(ConfigError, match=r"Hardware.sensors.gauge_scale: 3 entries for 1 drives"):
+        Hardware((Drive(ktg=1.0),), Sensors((0.0,), (0.0,), gauge_scale=(1.0, 1.0, 1.0)))
+    with pytest.raises(ConfigError, match=r"sensors.gauge_scale = \(1.0, 1.0\): 2 entries for 1 joints"):
+        _deflected(Sensors((0.0,), (0.0,), gauge_scale=(1.0, 1.0)))
+
+
+def test_scenario_sensors_section_sets_the_gauge_scale():
+    from flexarm.scenario import load_scenario
+
+    sc = load_scenario("paper")
+    assert sc.build().sensors.gauge_scale == ()
+    assert sc.with_values("sensors", gauge_scale=[0.9, 1.1]).build().sensors.gauge_scale == (0.9, 1.1)
+    with pytest.raises(ConfigError, match=r"sensors.gauge_scale = \[0.9, -1\]: must be numbers > 0"):
+        sc.with_values("sensors", gauge_scale=[0.9, -1])
+
+
+# ------------------------------------------------------------------ current amplifier
+RIGID_J = 0.05
+RIGID = Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=1.0, modes=0),), hubs=(Hub(inertia=RIGID_J),))
+RIGID_JT = RIGID_J + 0.1 * 0.3**2 / 3  # hub plus the rod about its end, kg m^2
+
+
+class PythonOpenLoop:
+    """open_loop(1) stepped from Python: the same commands through the Python loop."""
+
+    n_inputs = 1
+    name = "python-open-loop"
+
+    def initial_state(self):
+        return np.zeros(0)
+
+    def step(self, state, measurement, reference):
+        return np.array(reference, dtype=float), state
+
+
+def _open(drive, u, *, controller=None, **kw):
+    kw.setdefault("sample_rate", 500.0)
+    return simulate(
+        RIGID,
+        controller=controller or open_loop(1),
+        drives=(drive,),
+        sensors=Sensors.ideal(1),
+        duration=(u.shape[0] - 1) / kw["sample_rate"],
+        reference=u,
+        **kw,
+    )
+
+
+def test_amplifier_lag_step_response_is_the_sampled_first_order_closed_form():
+    # a current step of 0.5 A commanded at t = 0, one sample of delay, gain 0.95, lag T = 1 ms:
+    # i(t_k) = 0.95 * 0.5 * (1 - exp(-(k - 1) Ts / T)) for k >= 1, 0 before
+    Ts, T, g, u0 = 1 / 500, 1e-3, 0.95, 0.5
+    u = np.full((101, 1), u0)
+    drive = Drive(ktg=1.0, current_gain=g, current_lag=T, current_delay=1)
+    res = _open(drive, u, substeps=40)
+    k = np.arange(101)
+    i_exact = np.where(k >= 1, g * u0 * (1 - np.exp(-(k - 1) * Ts / T)), 0.0)
+    np.testing.assert_allclose(res.current[:, 0], i_exact, rtol=1e-13, atol=1e-16)
+    np.testing.assert_array_equal(res.current_command[:, 0], u[:, 0])
+    np.testing.assert_array_equal(res.torque, res.current)  # ktg = 1
+    # the plant feels the lag within each sample: J theta'' = i(t), with tau = t - Ts,
+    # theta = (g u0 / J)(tau^2 / 2 - T tau + T^2 (1 - exp(-tau / T))); RK4 on this quadrature is
+    # Simpson's rule, error ~ h^4 / 2880 |i''''| t / J = 2e-12 rad here
+    tau = np.clip(res.t - Ts, 0.0, None)
+    theta = g * u0 / RIGID_JT * (tau**2 / 2 - T * tau + T**2 * (1 - np.exp(-tau / T)))
+    np.testing.assert_allclose(res.q[:, 0], theta, rtol=0, atol=1e-10)
+
+
+def test_amplifier_delay_is_an_exact_shift_and_adds_to_the_computation_delay():
+    rng = np.random.default_rng(1)
+    u = rng.uniform(-1, 1, (201, 1))
+    base = _open(Drive(ktg=1.0), u)
+    for d in (1, 3):
+        res = _open(Drive(ktg=1.0, current_delay=d), u)
+        np.testing.assert_array_equal(res.current[d:], base.current[:-d])
+        np.testing.assert_array_equal(res.current[:d], 0.0)
+        np.testing.assert_array_equal(res.q[d:], base.q[:-d])  # the whole motion, shifted
+    three = _open(Drive(ktg=1.0, current_delay=3), u)
+    two_plus_one = _open(Drive(ktg=1.0, current_delay=2), u, delay=True)
+    np.testing.assert_array_equal(two_plus_one.current, three.current)
+    assert two_plus_one.config["drives"][0]["current_delay"] == 2
+
+
+def test_amplifier_gain_scales_the_command_before_the_current_limit():
+    rng = np.random.default_rng(2)
+    u = rng.uniform(-2, 2, (201, 1))
+    res = _open(Drive(ktg=0.8, current_limit=0.7, current_gain=0.5), u)
+    applied = np.clip(0.5 * u[:, 0], -0.7, 0.7)
+    np.testing.assert_array_equal(res.current[:, 0], applied)
+    np.testing.assert_array_equal(res.torque[:, 0], 0.8 * applied)
+    assert np.abs(res.current).max() == 0.7  # the limit is on the applied current
+
+
+def test_amplifier_python_loop_equals_the_compiled_loop():
+    rng = np.random.default_rng(3)
+    u = rng.uniform(-1, 1, (201, 1))
+    drive = Drive(ktg=1.3, current_limit=0.8, current_gain=0.93, current_lag=7e-4, current_delay=2)
+    a = _open(drive, u, substeps=4)
+    b = _open(drive, u, substeps=4, controller=PythonOpenLoop())
+    for name in ("current", "torque", "q", "qd", "work", "joint_torque"):
+        np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=name)
+
+
+def test_amplifier_fields_are_validated_in_one_line():
+    for kw, msg in (
+        ({"current_gain": 0.0}, r"^drive.current_gain = 0.0: must be > 0$"),
+        ({"current_lag": -1e-3}, r"^drive.current_lag = -0.001: must be >= 0$"),
+        ({"current_delay": 1.5}, r"^drive.current_delay = 1.5: must be an integer >= 0 \(samples\)$"),
+        ({"current_delay": -1}, r"^drive.current_delay = -1: must be an integer >= 0 \(samples\)$"),
+    ):
+        with pytest.raises(ConfigError, match=msg):
+            Drive(ktg=1.0, **kw)
+    assert dataclasses.replace(Drive(ktg=1.0), current_delay=np.int64(2)).current_delay == 2
+
+
+def test_scenario_drives_section_sets_the_amplifier():
+    from flexarm.scenario import load_scenario
+
+    sc = load_scenario("paper").with_values(
+        "drives", current_gain=[0.98, 0.94], current_lag_s=1e-3, current_delay_samples=[1, 0]
+    )
+    d1, d2 = sc.build().drives
+    assert (d1.current_gain, d1.current_lag, d1.current_delay) == (0.98, 1e-3, 1)
+    assert (d2.current_gain, d2.current_lag, d2.current_delay) == (0.94, 1e-3, 0)
+    assert isinstance(d1.current_delay, int)
+    with pytest.raises(ConfigError, match=r"drives.current_delay_samples = 0.5: must be integers >= 0"):
+        load_scenario("paper").with_values("drives", current_delay_samples=0.5)
+
+
+# ------------------------------------------------------------------ LuGre hub friction
+LUGRE = dict(
+    friction_law="lugre",
+    coulomb_friction=0.3,
+    static_friction=0.45,
+    stribeck_velocity=0.02,
+    bristle_stiffness=1e3,
+    bristle_damping=2.0,
+    viscous_friction=0.05,
+)
+
+
+def _g(v, fc=0.3, fs=0.45, vs=0.02):
+    return fc + (fs - fc) * np.exp(-((v / vs) ** 2))
+
+
+def test_lugre_steady_state_at_constant_velocity_is_the_stribeck_curve():
+    # a hub of 1e14 kg m^2 launched at v0 keeps its rate (dv/dt = -F / J ~ 5e-15 rad/s^2, whose lag
+    # through the bristle moves F by < 1e-14 of itself); the bristle settles at rate
+    # sigma0 |v| / g >= 11 /s, so after 3 s the friction is the steady state
+    # F_ss(v) = (F_c + (F_s - F_c) exp(-(v / v_s)^2)) sgn(v) + sigma2 v to e^-33
+    big = Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=1.0, modes=0),), hubs=(Hub(inertia=1e14),))
+    drive = Drive(ktg=1.0, **LUGRE)
+    for v0 in (-0.2, -0.01, 0.005, 0.02, 0.05, 0.5):
+        res = simulate(
+            big,
+            controller=open_loop(1),
+            drives=(drive,),
+            sensors=Sensors.ideal(1),
+            duration=3.0,
+            qd0=[v0],
+            substeps=4,
+        )
+        v = res.qd[-1, 0]
+        assert abs(v - v0) < 1e-13
+        f_ss = _g(v) * np.sign(v) + 0.05 * v
+        assert -res.joint_torque[-1, 0] == pytest.approx(f_ss, rel=1e-12)
+        assert res.friction_state[-1, 0] == pytest.approx(_g(v) * np.sign(v) / 1e3, rel=1e-12)
+
+
+def test_lugre_presliding_is_a_spring_of_stiffness_sigma0():
+    # a torque tau below breakaway, ramped slowly onto a hub at rest and held: the hub comes to rest
+    # deflected, held by the bristles alone (F = sigma0 z = tau). For monotone loading at |v| << v_s,
+    # dz/dtheta = 1 - sigma0 z / F_s, so theta = -(F_s / sigma0) ln(1 - tau / F_s): sigma0 theta -> tau
+    # for small tau (the spring), the curve bending towards breakaway
+    # sigma1 = 40 N m s/rad: the hub on its bristle spring is overdamped, so its motion is monotone
+    drive = Drive(ktg=1.0, **{**LUGRE, "stribeck_velocity": 1.0, "bristle_damping": 40.0})
+    for frac in (1e-3, 0.3, 0.6):
+        tau = frac * 0.45
+        res = simulate(
+            RIGID,
+            controller=open_loop(1),
+            drives=(drive,),
+            sensors=Sensors.ideal(1),
+            duration=6.0,
+            disturbance=[lambda t, tau=tau: tau * np.clip(t / 4.0, 0.0, 1.0)],
+            substeps=4,
+        )
+        theta = res.q[-1, 0]
+        expected = -(0.45 / 1e3) * np.log(1 - tau / 0.45)
+        # the curve holds along any monotone path with g = F_s: here (v / v_s)^2 < 1e-8 moves g by
+        # < 1e-9, and the settling after the ramp (slowest rate >= 25 /s, 2 s) leaves e^-50
+        assert theta == pytest.approx(expected, rel=1e-8)
+        assert 1e3 * res.friction_state[-1, 0] == pytest.approx(tau, rel=1e-9)  # F = sigma0 z = tau
+        assert abs(res.qd[-1, 0]) < 1e-9
+    assert 1e3 * expected / tau > 1.5  # near breakaway the spring softens: not a linear law
+
+
+def test_lugre_holds_a_torque_between_coulomb_and_static_friction_where_tanh_slides():
+    # 0.4 N m, ramped on over 1 s and held, on a hub with F_c = 0.3, F_s = 0.45 N m: LuGre sticks
+    # (presliding only: about -(F_s / sigma0) ln(1 - 0.4 / F_s) = 1e-3 rad, a little more because g dips
+    # below F_s while the hub creeps during the ramp), the tanh-Coulomb hub (same F_c)
+    # creeps through its viscous region and slides away. (Applied as a step, the torque's dynamic
+    # overshoot on the bristle spring would break the LuGre hub away too: a physical fact, not tested.)
+    kw = dict(
+        controller=open_loop(1),
+        sensors=Sensors.ideal(1),
+        duration=3.0,
+        disturbance=[lambda t: 0.4 * np.clip(t, 0.0, 1.0)],
+        substeps=4,
+    )
+    stick = simulate(RIGID, drives=(Drive(ktg=1.0, **LUGRE),), **kw)
+    slide = simulate(RIGID, drives=(Drive(ktg=1.0, viscous_friction=0.05, coulomb_friction=0.3),), **kw)
+    assert np.abs(stick.q[:, 0]).max() < 1.5e-3
+    held = np.ptp(stick.q[-500:, 0])  # the last second of holding: settled to 1e-4 of the deflection
+    assert held < 1e-4 * stick.q[-1, 0]
+    assert slide.q[-1, 0] > 1.0
+
+
+def test_lugre_friction_never_does_positive_work_over_a_cycle():
+    # stick-slip under 1 Hz pulses of current, +-0.5 N m while |sin| > 0.9, else 0 (the hub slides, then
+    # is stopped and held by friction at zero torque), on a LuGre hub: the energy balance holds
+    # (work in - work against friction = kinetic energy gained), and when sigma1 |v| <= 4 g(v)
+    # (Barabanov and Ortega 2000) the work against friction minus the bristles' stored energy
+    # sigma0 z^2 / 2 never decreases: friction can give back only what its bristles hold, so over a
+    # cycle it never does positive work on the hub
+    drive = Drive(ktg=1.0, **{**LUGRE, "bristle_damping": 1.0})
+    sn = np.sin(2 * np.pi * np.arange(2001) / 500)
+    u = (0.5 * np.sign(sn) * (np.abs(sn) > 0.9))[:, None]
+    res = simulate(RIGID, controller=open_loop(1), drives=(drive,), sensors=Sensors.ideal(1), reference=u,
+                   duration=4.0, substeps=8)  # fmt: skip
+    v = res.qd[:, 0]
+    assert 1.0 * np.abs(v).max() <= 4 * 0.3  # the passivity condition holds on this run
+    stuck = np.abs(v) < 1e-3
+    assert 0.1 < stuck.mean() < 0.9  # it sticks and slips
+    E = 0.5 * RIGID_JT * v**2
+    balance = res.work[:, 0] - res.work[:, 1] - (E - E[0])
+    assert np.abs(balance).max() < 1e-7 * res.work[-1, 1]
+    dissipated = res.work[:, 1] - 0.5 * 1e3 * res.friction_state[:, 0] ** 2
+    assert np.diff(dissipated).min() > -1e-12 * res.work[-1, 1]
+    per_cycle = res.work[::500, 1]
+    assert np.all(np.diff(per_cycle) > 0)
+
+
+def test_lugre_fields_are_validated_in_one_line():
+    for kw, msg in (
+        ({"friction_law": "stribeck"}, r"^unknown drive.friction_law 'stribeck'; valid: lugre, tanh$"),
+        ({**LUGRE, "coulomb_friction": 0.0}, r"^drive.coulomb_friction = 0.0: must be > 0 \(N m\) with"),
+        (
+            {**LUGRE, "static_friction": 0.2},
+            r"^drive.static_friction = 0.2: must be >= coulomb_friction = 0.3",
+        ),
+        ({**LUGRE, "bristle_stiffness": 0.0}, r"^drive.bristle_stiffness = 0.0: must be > 0 \(N m/rad\)"),
+        ({**LUGRE, "stribeck_velocity": 0.0}, r"^drive.stribeck_velocity = 0.0: must be > 0$"),
+        ({**LUGRE, "bristle_damping": -1.0}, r"^drive.bristle_damping = -1.0: must be >= 0$"),
+    ):
+        with pytest.raises(ConfigError, match=msg):
+            Drive(ktg=1.0, **kw)
+    lugre = Drive(ktg=1.0, **LUGRE)
+    assert dataclasses.replace(lugre, static_friction=0.5).static_friction == 0.5
+
+
+def test_scenario_drives_section_sets_the_friction_law():
+    from flexarm.scenario import load_scenario
+
+    sc = load_scenario("paper").with_values(
+        "drives",
+        friction_law="lugre",
+        coulomb_friction=[0.8, 0.05],
+        static_friction=[1.0, 0.2],
+        stribeck_velocity=0.01,
+        bristle_stiffness=[3000.0, 300.0],
+        bristle_damping=[5.0, 0.3],
+    )
+    d1, d2 = sc.build().drives
+    assert (d1.friction_law, d1.static_friction, d1.bristle_stiffness) == ("lugre", 1.0, 3000.0)
+    assert (d2.friction_law, d2.coulomb_friction, d2.bristle_damping) == ("lugre", 0.05, 0.3)
+    with pytest.raises(ConfigError, match=r"drives.friction_law = 'dahl': must be 'tanh' or 'lugre'"):
+        load_scenario("paper").with_values("drives", friction_law="dahl")
+
+
+# ------------------------------------------------------------------ every element at once
+def test_python_loop_equals_the_compiled_loop_with_every_element_on():
+    from flexarm.control import lqr
+    from flexarm.signals import Sinusoid
+
+    plant = ArmModel(one_link(modes=2))
+    drive = Drive(
+        ktg=1.0, current_limit=2.0, current_gain=0.95, current_lag=8e-4, current_delay=1,
+        **{**LUGRE, "bristle_stiffness": 300.0, "bristle_damping": 0.5},
+    )  # fmt: skip
+    ctrl, _ = lqr(ArmModel(one_link(modes=1)), (Drive(ktg=1.0, current_limit=2.0),))
+
+    class InPython:
+        n_inputs = 1
+
+        def initial_state(self):
+            return ctrl.initial_state()
+
+        def step(self, state, y, r):
+            return ctrl.step(state, y, r)
+
+    sensors = Sensors(encoder_resolution=(1e-4,), gauge_noise=(1e-4,), gauge_scale=(1.2,))
+    kw = dict(drives=(drive,), sensors=sensors, duration=1.0, reference=[Sinusoid(0.3, 1.0)], seed=5)
+    a = simulate(plant, controller=ctrl, **kw)
+    b = simulate(plant, controller=InPython(), **kw)
+    assert a.substeps == b.substeps and np.abs(a.friction_state).max() > 0
+    for name in ("q", "qd", "current", "torque", "joint_torque", "friction_state", "measurement", "work"):
+        x, y = getattr(a, name), getattr(b, name)
+        np.testing.assert_allclose(y, x, rtol=0, atol=1e-12 * np.abs(x).max(), err_msg=name)
