@@ -191,7 +191,7 @@ class ArmModel:
                 gbase[i, :k, :k] = md.tension_matrix(base[i])
             sl = slice(offset[i], offset[i] + k)
             stiff[sl] = md.stiffness
-            damp[sl] = 2.0 * ln.damping_ratio * md.omega * md.mass
+            damp[sl] = 2.0 * np.array(ln.mode_damping_ratios) * md.omega * md.mass
         active = np.zeros((N, n), dtype=np.int64)
         n_active = np.zeros(N, dtype=np.int64)
         for i in range(N):

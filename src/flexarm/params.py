@@ -104,8 +104,12 @@ class Link:
         eps = (T/2) w''(0); optional when ``flexural_rigidity`` is given.
     modes : int
         Number of assumed modes, >= 0 (0 makes the link rigid). Default 2.
-    damping_ratio : float
-        Modal damping ratio zeta of every mode, >= 0. Default 0.
+    damping_ratio : float or tuple of float
+        Modal damping ratio zeta, >= 0, dimensionless: one number for every
+        mode, or one per mode (``modes`` entries, first mode first; in TOML an
+        array such as ``[0.015, 0.1]``). Default 0. A lightly damped first mode
+        with a better damped second one is what a sampled loop with gauge
+        feedback needs to stay stable (docs/design.md, section 2).
     """
 
     length: float
@@ -115,7 +119,7 @@ class Link:
     width: float | None = None
     thickness: float | None = None
     modes: int = 2
-    damping_ratio: float = 0.0
+    damping_ratio: float | tuple[float, ...] = 0.0
 
     def __post_init__(self) -> None:
         w = "link"
@@ -129,7 +133,18 @@ class Link:
             raise ConfigError(f"link.modes = {shown(self.modes)}: must be an integer >= 0")
         if self.modes > 12:
             raise ConfigError(f"link.modes = {self.modes!r}: at most 12 modes per link are supported")
-        _check_real(w, "damping_ratio", self.damping_ratio, nonneg=True, limits="damping_ratio")
+        z = self.damping_ratio
+        if isinstance(z, (list, tuple)):
+            if len(z) != self.modes:
+                raise ConfigError(
+                    f"link.damping_ratio = {shown(z)}: {len(z)} entries for {self.modes} modes "
+                    "(give one number for every mode, or one per mode)"
+                )
+            for j, zj in enumerate(z):
+                _check_real(w, f"damping_ratio[{j}]", zj, nonneg=True, limits="damping_ratio")
+            object.__setattr__(self, "damping_ratio", tuple(float(zj) for zj in z))
+        else:
+            _check_real(w, "damping_ratio", z, nonneg=True, limits="damping_ratio")
         if self.flexural_rigidity is None:
             missing = [n for n in ("youngs_modulus", "width", "thickness") if getattr(self, n) is None]
             if missing:
@@ -156,6 +171,12 @@ class Link:
         assert self.youngs_modulus is not None and self.width is not None
         assert self.thickness is not None
         return self.youngs_modulus * self.width * self.thickness**3 / 12.0
+
+    @property
+    def mode_damping_ratios(self) -> tuple[float, ...]:
+        """The damping ratio of each mode, (modes,), dimensionless."""
+        z = self.damping_ratio
+        return tuple(z) if isinstance(z, tuple) else (float(z),) * self.modes
 
     @property
     def linear_density(self) -> float:
@@ -294,13 +315,24 @@ class Arm:
         return tuple(ln.modes for ln in self.links)
 
     def with_modes(self, modes: int | tuple[int, ...]) -> Arm:
-        """A copy with ``modes`` assumed modes per link (one int for all, or one each)."""
+        """A copy with ``modes`` assumed modes per link (one int for all, or one each).
+
+        A per-mode damping ratio keeps its first ``modes`` entries; added modes
+        take the last mode's ratio.
+        """
         from dataclasses import replace
 
         per = (modes,) * self.n_links if isinstance(modes, int) else tuple(modes)
         if len(per) != self.n_links:
             raise ConfigError(f"modes = {modes!r}: give one count or {self.n_links} counts")
-        return replace(self, links=tuple(replace(ln, modes=k) for ln, k in zip(self.links, per)))
+
+        def relinked(ln: Link, k: int) -> Link:
+            z = ln.damping_ratio
+            if isinstance(z, tuple) and isinstance(k, int) and k >= 0:
+                z = tuple(z[: min(k, len(z))]) + (z[-1] if z else 0.0,) * max(k - len(z), 0)
+            return replace(ln, modes=k, damping_ratio=z)
+
+        return replace(self, links=tuple(relinked(ln, k) for ln, k in zip(self.links, per)))
 
     def tip_loads(self) -> list[tuple[float, float]]:
         """Mass (kg) and inertia about the next joint (kg m^2) each link carries at its tip.
@@ -400,6 +432,8 @@ _TOML_ESCAPES = {"\\": "\\\\", '"': '\\"', "\b": "\\b", "\t": "\\t", "\n": "\\n"
 
 
 def _toml_value(v: Any) -> str:
+    if isinstance(v, (list, tuple)):  # a per-mode damping ratio
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     if isinstance(v, str):  # a TOML basic string: backslash, quote and control characters escaped
         return (
             '"'

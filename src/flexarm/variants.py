@@ -113,7 +113,9 @@ def vary(
                     assert ln.youngs_modulus is not None  # EI is given one way or the other
                     ln = replace(ln, youngs_modulus=ln.youngs_modulus * val("stiffness", ln.EI) / ln.EI)
             if "damping" in values:
-                ln = replace(ln, damping_ratio=val("damping", ln.damping_ratio))
+                z = ln.damping_ratio  # one ratio, or one per mode
+                zv = tuple(val("damping", zj) for zj in z) if isinstance(z, tuple) else val("damping", z)
+                ln = replace(ln, damping_ratio=zv)
             links.append(ln)
         arm = replace(arm, links=tuple(links))
     varied = tuple(
