@@ -6,7 +6,17 @@ hold), the recorded references, the rig's sensors (encoder quantisation, the
 gauges' deflection angle of docs/design.md, section 2), starting at the recorded hub
 angles at rest. :func:`compare` measures the difference: RMSE of each hub
 angle, deflection angle and current, peak deflections, and frequency and
-damping of the link ringing after each reference step.
+damping of the free ringing of the links (:func:`free_ringing`). :func:`goals`
+holds the metrics against the validation goals (:data:`GOALS`), and
+:func:`residual_spectra` says where in frequency the model misses.
+
+Which ringing is a mode: after an edge of joint 1's reference the gauges make
+one forced swing lasting the reference's smoothed ramp (~0.9 s on the Quanser
+records), a property of the reference and the loop, not of the arm. After an
+edge of the outermost joint both gauges ring freely, in phase, for many
+cycles, with the hubs held by their friction: the arm's first locked-joint
+mode. The ringing metric is therefore measured after the outermost joint's
+edges, from :data:`RINGING_START_S` after the edge, over :data:`RINGING_LENGTH_S`.
 """
 
 from __future__ import annotations
@@ -29,7 +39,29 @@ from .results import SimulationResult
 from .rig import RigRecord
 from .simulate import simulate
 
-__all__ = ["compare", "replay", "ringing", "validate"]
+__all__ = [
+    "GOALS",
+    "compare",
+    "free_ringing",
+    "goal_matrix_csv",
+    "goal_matrix_markdown",
+    "goals",
+    "replay",
+    "residual_spectra",
+    "ringing",
+    "validate",
+]
+
+#: The validation goals: (metric, threshold, unit); a metric meets its goal when |value| <= threshold.
+GOALS: dict[str, tuple[float, str]] = {
+    "hub_angle_rmse_deg": (0.4, "deg"),
+    "deflection_angle_rmse_deg": (0.2, "deg"),
+    "peak_deflection_error_pct": (15.0, "%"),
+    "ringing_frequency_error_pct": (5.0, "%"),
+    "current_rmse_A": (0.05, "A"),
+}
+#: Free-ringing window after an edge of the outermost joint: start (s after the edge) and length (s).
+RINGING_START_S, RINGING_LENGTH_S = 0.6, 1.6
 
 FloatArray = NDArray[np.float64]
 
@@ -140,7 +172,8 @@ def ringing(
             )
             if best is None or r.cost < best.cost:
                 best = r
-        if best is not None and best.success:
+        on_bound = best is not None and not (0.21 * f0 < best.x[2] < 4.9 * f0)
+        if best is not None and best.success and not on_bound:  # a fit on its frequency bound is no result
             out.append(
                 {"edge_s": float(te), "frequency_hz": float(best.x[2]), "damping_ratio": float(best.x[3])}
             )
@@ -185,15 +218,181 @@ def compare(record: RigRecord, result: SimulationResult, window: slice | None = 
             for j, dr in enumerate(result.config["drives"])
         ],
     }
-    ring: dict[str, Any] = {}
-    for j in range(2):
-        edges = _edges(t, record.reference[sl][:n, j])
-        ring[f"link{j + 1}"] = {
-            "measured": ringing(t, meas_alpha[:, j], edges),
-            "simulated": ringing(t, sim_alpha[:, j], edges),
-        }
-    out["ringing"] = ring
+    out["ringing"] = free_ringing(t, record.reference[sl][:n], meas_alpha, sim_alpha)
     return out
+
+
+def free_ringing(t: FloatArray, reference: FloatArray, measured: FloatArray, simulated: FloatArray) -> dict:
+    """Free ringing of each gauge after the outermost joint's reference edges (module docstring).
+
+    Parameters
+    ----------
+    t : (K,) s
+    reference : (K, N) rad
+        The hub references; the edges of column N-1 are used.
+    measured, simulated : (K, N) rad
+        Deflection angles of the rig and of the model.
+
+    Returns
+    -------
+    dict
+        ``link{i}``: ``measured`` and ``simulated`` lists of :func:`ringing` fits
+        (edge s, frequency Hz, damping ratio), and ``frequency_error_pct``, the
+        median simulated frequency over the median measured one, minus 1, in %
+        (None when either side has no fit).
+    """
+    edges = _edges(t, reference[:, -1])
+    ring: dict[str, Any] = {}
+    for j in range(measured.shape[1]):
+        kw = {"start": RINGING_START_S, "length": RINGING_LENGTH_S}
+        m, s = ringing(t, measured[:, j], edges, **kw), ringing(t, simulated[:, j], edges, **kw)
+        err = None
+        if m and s:
+            fm = float(np.median([x["frequency_hz"] for x in m]))
+            fs = float(np.median([x["frequency_hz"] for x in s]))
+            err = 100.0 * (fs / fm - 1.0)
+        ring[f"link{j + 1}"] = {"measured": m, "simulated": s, "frequency_error_pct": err}
+    return ring
+
+
+def goals(metrics: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Each goal of :data:`GOALS` for a :func:`compare` result: per link, value and met or not.
+
+    The peak deflection error is (simulated peak / measured peak - 1) in %; the
+    ringing error is :func:`free_ringing`'s. A value that could not be measured
+    (no ringing fit) is None and does not meet its goal.
+
+    Returns
+    -------
+    dict
+        metric name -> {"values": [per link], "met": [per link bool], "goal": threshold, "unit": unit}.
+    """
+    pk = metrics["peak_deflection_angle_deg"]
+    values: dict[str, list[float | None]] = {
+        "hub_angle_rmse_deg": list(metrics["hub_angle_rmse_deg"]),
+        "deflection_angle_rmse_deg": list(metrics["deflection_angle_rmse_deg"]),
+        "peak_deflection_error_pct": [
+            100.0 * (s / m - 1.0) if m > 0 else None for s, m in zip(pk["simulated"], pk["measured"])
+        ],
+        "ringing_frequency_error_pct": [
+            metrics["ringing"][k]["frequency_error_pct"] for k in sorted(metrics["ringing"])
+        ],
+        "current_rmse_A": list(metrics["current_rmse_A"]),
+    }
+    out = {}
+    for name, (limit, unit) in GOALS.items():
+        vals = values[name]
+        met = [v is not None and math.isfinite(v) and abs(v) <= limit for v in vals]
+        out[name] = {"values": vals, "met": met, "goal": limit, "unit": unit}
+    return out
+
+
+_GOAL_LABELS = {
+    "hub_angle_rmse_deg": "hub RMSE deg",
+    "deflection_angle_rmse_deg": "deflection RMSE deg",
+    "peak_deflection_error_pct": "peak deflection err %",
+    "ringing_frequency_error_pct": "ringing freq err %",
+    "current_rmse_A": "current RMSE A",
+}
+
+
+def _goal_cell(g: dict[str, Any]) -> str:
+    def one(v: float | None, ok: bool) -> str:
+        return ("n/a" if v is None else f"{v:.3g}") + (" met" if ok else " NOT met")
+
+    return " / ".join(one(v, ok) for v, ok in zip(g["values"], g["met"]))
+
+
+def goal_matrix_rows(rows: dict[str, dict[str, Any]]) -> list[dict[str, str]]:
+    """Table rows (judged window -> one cell per goal, links 1 / 2) of :func:`goals` results."""
+    out = []
+    for window, g in rows.items():
+        row = {"judged window": window}
+        for name, (limit, unit) in GOALS.items():
+            row[f"{_GOAL_LABELS[name]} (<= {limit:g})"] = _goal_cell(g[name])
+        out.append(row)
+    return out
+
+
+def goal_matrix_markdown(rows: dict[str, dict[str, Any]]) -> str:
+    """The goal matrix as a markdown table (rows: judged windows; cells: link 1 / link 2, met or not)."""
+    table = goal_matrix_rows(rows)
+    if not table:
+        return ""
+    cols = list(table[0])
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(r[c] for c in cols) + " |" for r in table]
+    return "\n".join(lines) + "\n"
+
+
+def goal_matrix_csv(rows: dict[str, dict[str, Any]]) -> str:
+    """The goal matrix as CSV: one line per judged window, metric and link (value, goal, met)."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["judged window", "metric", "link", "value", "goal", "unit", "met"])
+    for window, g in rows.items():
+        for name, e in g.items():
+            for j, (v, ok) in enumerate(zip(e["values"], e["met"])):
+                w.writerow([window, name, j + 1, "" if v is None else f"{v:.6g}", e["goal"], e["unit"], ok])
+    return buf.getvalue()
+
+
+def residual_spectra(
+    record: RigRecord, result: SimulationResult, window: slice | None = None, nperseg: int = 1024
+) -> dict[str, Any]:
+    """Welch power spectral density of model minus rig, per channel: where in frequency the model misses.
+
+    Returns
+    -------
+    dict
+        ``frequency_hz`` (F,) Hz and, for each channel, a (F, 2) PSD: ``hub_angle`` and
+        ``deflection_angle`` in deg^2/Hz, ``current_command`` in A^2/Hz.
+    """
+    from scipy.signal import welch
+
+    sl = window or slice(0, record.t.size)
+    n = result.t.size
+    lay = MeasurementLayout(result.n_joints)
+    chans = {
+        "hub_angle": (np.degrees(result.measurement[:, lay.hub_angle] - record.hub_angle[sl][:n])),
+        "deflection_angle": np.degrees(
+            result.measurement[:, lay.deflection] - record.deflection_angle[sl][:n]
+        ),
+        "current_command": result.current_command - record.current_command[sl][:n],
+    }
+    out: dict[str, Any] = {}
+    for name, r in chans.items():
+        f, p = welch(r, fs=record.sample_rate, nperseg=min(nperseg, n), axis=0)
+        out["frequency_hz"] = f
+        out[name] = p
+    return out
+
+
+def _spectra_figure(spectra: dict[str, Any], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    f = spectra["frequency_hz"]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    for ax, (name, unit) in zip(
+        axes, (("hub_angle", "deg^2/Hz"), ("deflection_angle", "deg^2/Hz"), ("current_command", "A^2/Hz"))
+    ):
+        for j in range(spectra[name].shape[1]):
+            ax.semilogy(f[1:], spectra[name][1:, j], lw=0.9, label=f"joint/link {j + 1}")
+        ax.set_xlim(0, 30)
+        ax.set_xlabel("frequency (Hz)")
+        ax.set_ylabel(f"PSD of model - rig ({unit})")
+        ax.set_title(name.replace("_", " "))
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    save_figure(fig, path)
 
 
 def _figure(record: RigRecord, result: SimulationResult, window: slice, path: Path, title: str) -> None:
@@ -247,13 +446,73 @@ def validate(
     *,
     label: str = "model",
     drives: Sequence[Drive] | None = None,
+    sensors: Sensors | None = None,
 ) -> dict[str, Any]:
-    """Replay, compare, and write ``summary.json`` and ``validation.png`` to ``out_dir``."""
+    """Replay, compare, and write ``summary.json``, ``validation.png`` and ``report.html`` to ``out_dir``."""
+    return validate_records([(record, plant, drives, sensors)], out_dir, label=label)[record.source]
+
+
+def validate_records(
+    cases: Sequence[tuple[RigRecord, Arm | ArmModel, Sequence[Drive] | None, Sensors | None]],
+    out_dir: str | Path,
+    *,
+    label: str = "model",
+    parameters: Sequence[dict[str, Any]] = (),
+) -> dict[str, Any]:
+    """Replay each (record, plant, drives, sensors) case and write its overlay, spectra and the report.
+
+    Written to ``out_dir``: ``summary.json`` (the :func:`compare` metrics and
+    :func:`goals` of each record, keyed by record source), ``goals.md`` and
+    ``goals.csv`` (the goal matrix, one row per record), ``validation.png``
+    (first record) and ``validation-<record>.png`` (overlays of rig and model),
+    ``spectra-<record>.png`` (:func:`residual_spectra`), and ``report.html``
+    with all of them and the ``parameters`` table (rows of plain values).
+    """
+    from .report import Section, write_report
+
     out = writable_dir(out_dir)
-    model = plant if isinstance(plant, ArmModel) else ArmModel(plant)
-    sl = slice(0, record.t.size)
-    res = replay(record, model, drives=drives, window=sl)
-    summary = {"record": record.source, "arm": label, **compare(record, res, sl)}
-    _figure(record, res, sl, out / "validation.png", f"{label} against {Path(record.source).name}")
-    write_text(out / "summary.json", json.dumps(summary, indent=2))
-    return summary
+    summaries: dict[str, Any] = {}
+    goal_rows: dict[str, Any] = {}
+    figures: list[tuple[Path, str]] = []
+    for k, (record, plant, drives, sensors) in enumerate(cases):
+        model = plant if isinstance(plant, ArmModel) else ArmModel(plant)
+        sl = slice(0, record.t.size)
+        res = replay(record, model, drives=drives, sensors=sensors, window=sl)
+        metrics = compare(record, res, sl)
+        g = goals(metrics)
+        stem = Path(record.source).stem
+        summaries[record.source] = {"record": record.source, "arm": label, **metrics, "goals": g}
+        goal_rows[f"{stem} (whole record)"] = g
+        title = f"{label} against {Path(record.source).name}"
+        names = [f"validation-{stem}.png", f"spectra-{stem}.png"] + (["validation.png"] if k == 0 else [])
+        _figure(record, res, sl, out / names[0], title)
+        _spectra_figure(residual_spectra(record, res, sl), out / names[1], f"residual spectra, {title}")
+        if k == 0:
+            _figure(record, res, sl, out / "validation.png", title)
+        figures += [(out / names[0], f"rig and model, {stem}"), (out / names[1], f"Welch PSD of model - rig, {stem}")]
+    write_text(out / "summary.json", json.dumps(summaries, indent=2, default=_json_default))
+    write_text(out / "goals.md", goal_matrix_markdown(goal_rows))
+    write_text(out / "goals.csv", goal_matrix_csv(goal_rows))
+    sections = [
+        Section(
+            "Goals",
+            text="Each cell: link (joint) 1 / 2, met or not. Ringing: free ringing after the outermost "
+            f"joint's edges, {RINGING_START_S:g} s after the edge, {RINGING_LENGTH_S:g} s long.",
+            table=goal_matrix_rows(goal_rows),
+        ),
+        Section("Rig and model, residual spectra", figures=figures),
+    ]
+    if parameters:
+        sections.append(Section("Parameters (value, bound, the bound's source)", table=list(parameters)))
+    write_report(out / "report.html", f"flexarm validate: {label}", sections)
+    return summaries
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.bool_):
+        return bool(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
