@@ -1,220 +1,662 @@
-"""Identify what the rig does not tell, by least squares on a measured record.
+"""Identify what the rig records do not tell, over several records at once, judged on what was not fitted.
 
-The parameters (:data:`PARAMETERS`): hub viscous and Coulomb friction, the
-modal damping ratio of each link, the housing inertia of hub 2, and a scale
-on each hub's inertia (the residuals of the plain preset point to it: under
-the rig's own gains the preset's sampled loop is unstable at ~39 Hz, which
-the real rig is not; a larger effective hub inertia, such as a motor-shaft
-encoder or tachometer not counted in Jm, is what stabilises it).
+The structure (docs/design.md, sections 1-3, and the findings on the two
+packaged Quanser records):
 
-The fit replays the record's first window (:func:`flexarm.validate.replay`)
-and minimises the normalised residuals of hub angles, gauge deflection
-angles and current commands with ``scipy.optimize.least_squares`` inside
-physical bounds (no negative friction or damping). Uncertainties come from
-the Jacobian at the optimum, cov = s^2 (J^T J)^-1 with s^2 the residual
-variance; the correlation matrix is reported beside them. The model is then
-judged on a different window than the one it was fitted on.
+* hubs with LuGre friction (:class:`flexarm.hardware.Drive`, ``friction_law
+  = "lugre"``): during the free ringing the hubs are held by friction, so the
+  ringing is the locked-joint mode, which tanh-Coulomb hubs cannot hold;
+* per-mode modal damping (:class:`flexarm.params.Link`): the first mode of each
+  link fitted, the second modes fixed at :data:`SECOND_MODE_DAMPING` (with one
+  ratio for both modes the sampled LQR loop is unstable at link 2's second
+  mode whenever that ratio is below ~0.03);
+* a gauge scale per link (:class:`flexarm.hardware.Sensors`), shared by the
+  records (Quanser's calibrations are "estimated");
+* per record (the records are likely two rigs): the hub-2 housing inertia,
+  the torque-to-inertia ratio of each joint as a scale on Ktg (the hub inertia
+  scale is fixed at 1: Ktg scale and hub inertia are 0.94-0.99 correlated in
+  these records, only their ratio is determined) and the friction of each hub.
+
+Every bound is taken from physics and named in :data:`PARAMETERS` (parameter,
+bound, the bound's source); :data:`FIXED` lists what is held and why.
+
+The fit (:func:`identify`): residuals of hub angles, gauge deflection angles
+and current commands scaled per channel by the validation goals
+(:data:`flexarm.validate.GOALS`: 0.4 deg, 0.2 deg, 0.05 A) and by 1/sqrt(K);
+a multi-start search (a scrambled Sobol sample of the bounded box scored in a
+process pool, then short bounded least-squares runs from the best points)
+before the local bounded least squares (trf). Identifiability: singular values
+of the Jacobian on bound-scaled parameters and the parameter correlations.
+Uncertainty: a bootstrap over segments (each record's fitted window cut into
+:data:`SEGMENT_S` pieces, resampled with replacement; for each resample one
+Gauss-Newton step from the optimum on the resampled residuals, i.e. a
+linearised bootstrap, :data:`BOOTSTRAP_RESAMPLES` resamples).
 """
 
 from __future__ import annotations
 
 import datetime as _dt
 import math
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
+from importlib import resources
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .hardware import Drive
+from .errors import ConfigError
+from .hardware import Drive, Sensors
 from .measurement import MeasurementLayout
 from .model import ArmModel
 from .params import Arm
-from .rig import RigRecord
-from .validate import compare, replay, rig_drives
+from .rig import RigRecord, load_record
+from .validate import GOALS, compare, goals, replay, rig_drives, rig_sensors
 
-__all__ = ["PARAMETERS", "IdentificationResult", "apply", "identify"]
+__all__ = [
+    "FIXED",
+    "PACKAGED_RECORDS",
+    "PARAMETERS",
+    "IdentificationResult",
+    "Parameter",
+    "apply",
+    "bound_table",
+    "identify",
+    "judge",
+    "packaged_records",
+    "record_tag",
+]
 
 FloatArray = NDArray[np.float64]
+
+#: The packaged rig records (file names under flexarm/data) and their short tags.
+PACKAGED_RECORDS = {
+    "lqr": "quanser-2dsfl-lqr-square-20s.csv",
+    "psf": "quanser-2dsfl-psf-square-2011.csv",
+}
+#: Damping ratio of the second mode of each link, fixed (dimensionless).
+SECOND_MODE_DAMPING = 0.1
+#: Bootstrap segment length, s, and the number of resamples.
+SEGMENT_S = 2.5
+BOOTSTRAP_RESAMPLES = 200
+#: Residual scales per channel: the validation goals, rad, rad, A.
+SCALES = (
+    math.radians(GOALS["hub_angle_rmse_deg"][0]),
+    math.radians(GOALS["deflection_angle_rmse_deg"][0]),
+    GOALS["current_rmse_A"][0],
+)
 
 
 @dataclass(frozen=True)
 class Parameter:
-    """One identified quantity: name, unit, initial value and bounds."""
+    """One identified quantity: name, unit, start value, bounds and where the bounds come from.
+
+    ``per_record`` parameters get one value per record (named ``name@tag``);
+    ``lower_physical`` / ``upper_physical`` say whether a bound is a physical
+    limit a value may rightly end on (a friction cannot be negative), as
+    opposed to a bound of knowledge (a CAD or catalogue range).
+    """
 
     name: str
     unit: str
     initial: float
     lower: float
     upper: float
+    source: str
+    per_record: bool = False
+    lower_physical: bool = False
+    upper_physical: bool = False
 
 
 PARAMETERS: tuple[Parameter, ...] = (
-    Parameter("hub1_inertia_scale", "-", 2.0, 0.5, 6.0),
-    Parameter("hub2_inertia_scale", "-", 2.0, 0.5, 6.0),
-    Parameter("hub2_housing_inertia", "kg m^2", 1e-3, 0.0, 0.02),
-    Parameter("link1_damping_ratio", "-", 0.05, 1e-3, 0.5),
-    Parameter("link2_damping_ratio", "-", 0.05, 1e-3, 0.5),
-    Parameter("hub1_viscous_friction", "N m s/rad", 0.1, 0.0, 5.0),
-    Parameter("hub2_viscous_friction", "N m s/rad", 0.01, 0.0, 0.5),
-    Parameter("hub1_coulomb_friction", "N m", 0.05, 0.0, 1.0),
-    Parameter("hub2_coulomb_friction", "N m", 0.005, 0.0, 0.1),
+    Parameter(
+        "link1_first_mode_damping", "-", 0.015, 0.002, 0.05,
+        "physical limit: steel strip with a bolted root, 0.2-5 % (PSF free ringing says 1-2 %)",
+    ),
+    Parameter(
+        "link2_first_mode_damping", "-", 0.015, 0.002, 0.05,
+        "physical limit: steel strip with a bolted root, 0.2-5 %",
+    ),
+    Parameter("gauge1_scale", "-", 1.0, 0.6, 1.6, "Quanser's file: strain-gauge calibrations 'estimated'"),
+    Parameter("gauge2_scale", "-", 1.0, 0.6, 1.6, "Quanser's file: strain-gauge calibrations 'estimated'"),
+    Parameter(
+        "hub2_housing_inertia", "kg m^2", 0.04, 0.0, 0.089,
+        "CAD: link 1 with all it carries is 0.180 kg m^2 about joint 1, the preset has 0.091 outboard; "
+        "0 is physical",
+        per_record=True, lower_physical=True,
+    ),
+    Parameter(
+        "joint1_torque_scale", "-", 0.6, 0.25, 1.34,
+        "catalogue: Ktg <= Kt Kg = 1.34 x Quanser's 0.75 Kt Kg (physical); 0.25: hub inertia at most 4x "
+        "the catalogue rotor + CAD drive (hub inertia scale fixed at 1)",
+        per_record=True, upper_physical=True,
+    ),
+    Parameter(
+        "joint2_torque_scale", "-", 0.8, 0.25, 1.34,
+        "catalogue: Ktg <= Kt Kg = 1.34 x Quanser's 0.75 Kt Kg (physical); 0.25 as joint 1",
+        per_record=True, upper_physical=True,
+    ),
+    Parameter(
+        "hub1_viscous_friction", "N m s/rad", 2.5, 0.0, 5.0,
+        "Quanser's file: B11 = 4.0 'adjusted from open-loop step response'; 0 is physical (passivity)",
+        per_record=True, lower_physical=True,
+    ),
+    Parameter(
+        "hub2_viscous_friction", "N m s/rad", 0.3, 0.0, 1.0,
+        "Quanser's file: B22 = 0.086, B21 = 1.5; 0 is physical (passivity)",
+        per_record=True, lower_physical=True,
+    ),
+    Parameter(
+        "hub1_coulomb_friction", "N m", 0.8, 0.2, 1.5,
+        "physical limit: the PSF hold offsets 0.85 N m and the hub equation's 0.7-1.1 N m bound it; "
+        "LuGre needs F_c > 0",
+        per_record=True,
+    ),
+    Parameter(
+        "hub1_stiction_excess", "N m", 0.3, 0.0, 1.5,
+        "F_s - F_c; 0 is physical (F_s >= F_c by definition); 1.5: F_s below the 1.8 N m the "
+        "amplifier can hold at rest (0.2 of 0.94 A x 8.925 N m/A)",
+        per_record=True, lower_physical=True,
+    ),
+    Parameter(
+        "hub2_coulomb_friction", "N m", 0.04, 0.01, 0.3,
+        "physical limit: the hub equation's 0.03-0.05 N m and PSF's 0.2 N m hold offset bound it; "
+        "LuGre needs F_c > 0",
+        per_record=True,
+    ),
+    Parameter(
+        "hub2_stiction_excess", "N m", 0.1, 0.0, 0.3,
+        "F_s - F_c; 0 is physical (F_s >= F_c); 0.3 N m: above the 0.2-0.25 N m breakaway seen in "
+        "the PSF hold phases",
+        per_record=True, lower_physical=True,
+    ),
 )
 
-# residual scales: the validation goals (docs/design.md): 0.5 deg hub, 0.2 deg deflection, 0.05 A
-_SCALES = (math.radians(0.5), math.radians(0.2), 0.05)
+#: Held quantities: (name, value, unit, source).
+FIXED: tuple[tuple[str, float, str, str], ...] = (
+    ("hub1_inertia_scale", 1.0, "-", "catalogue rotor Kg^2 Jm + CAD J1fix; only torque/inertia is identified"),
+    ("hub2_inertia_scale", 1.0, "-", "catalogue rotor Kg^2 Jm + CAD J2fix; only torque/inertia is identified"),
+    ("second_mode_damping", SECOND_MODE_DAMPING, "-", "above the 0.05 the sampled LQR loop needs at 65 Hz"),
+    ("hub1_bristle_stiffness", 1e4, "N m/rad", "hold windows: hub 1 holds +-0.7 N m with 2-4 encoder counts"),
+    ("hub2_bristle_stiffness", 300.0, "N m/rad", "hold windows: hub 2 presliding 100-400 N m/rad"),
+    ("hub1_bristle_damping", 5.0, "N m s/rad", "LuGre sigma1, passive below 4 g(v)/|v| at the hold rates"),
+    ("hub2_bristle_damping", 0.3, "N m s/rad", "LuGre sigma1, as hub 1 scaled by the bristle stiffness"),
+    ("stribeck_velocity", 0.01, "rad/s", "LuGre v_s, the hold phases' hub rates"),
+    ("current_gain", 1.0, "-", "measured current = command one sample later, gain 0.94-1.00 (into Ktg)"),
+)
+
+_BY_NAME = {p.name: p for p in PARAMETERS}
 
 
-#: The half of the packaged 20 s record the identification never fits on, s (judged there).
-HELD_OUT_WINDOW_S = (10.0, 19.998)
+def record_tag(record: RigRecord) -> str:
+    """A short tag for a record: ``lqr`` / ``psf`` for the packaged ones, else the file's stem."""
+    stem = Path(record.source).name
+    for tag, name in PACKAGED_RECORDS.items():
+        if stem == name:
+            return tag
+    return Path(record.source).stem
 
 
-def apply(arm: Arm, record: RigRecord, values: dict[str, float]) -> tuple[Arm, tuple[Drive, ...]]:
-    """The arm and drives with identified ``values`` (names of :data:`PARAMETERS`) applied."""
+def packaged_records() -> list[RigRecord]:
+    """The packaged rig records (:data:`PACKAGED_RECORDS`), sources named ``flexarm/data/FILE``."""
+    out = []
+    for name in PACKAGED_RECORDS.values():
+        with resources.as_file(resources.files("flexarm") / "data" / name) as p:
+            out.append(replace(load_record(p), source=f"flexarm/data/{name}"))
+    return out
+
+
+def expanded(tags: Sequence[str]) -> list[tuple[str, Parameter]]:
+    """The fitted names (shared ones plain, per-record ones ``name@tag``) with their parameter."""
+    out = []
+    for p in PARAMETERS:
+        if p.per_record:
+            out += [(f"{p.name}@{t}", p) for t in tags]
+        else:
+            out.append((p.name, p))
+    return out
+
+
+def bound_table(tags: Sequence[str] = ("lqr", "psf")) -> list[dict[str, Any]]:
+    """ONE table of every parameter: name, unit, bound, whether each bound is physical, its source; fixed ones."""
+    rows = []
+    for p in PARAMETERS:
+        rows.append(
+            {
+                "parameter": p.name + (f" (per record: {', '.join(tags)})" if p.per_record else ""),
+                "unit": p.unit,
+                "bound": f"{p.lower:g} .. {p.upper:g}",
+                "physical bound": ", ".join(
+                    x for x, ok in (("lower", p.lower_physical), ("upper", p.upper_physical)) if ok
+                )
+                or "neither",
+                "source": p.source,
+            }
+        )
+    for name, v, unit, src in FIXED:
+        rows.append({"parameter": name, "unit": unit, "bound": f"fixed {v:g}", "physical bound": "-", "source": src})
+    return rows
+
+
+def format_table(rows: Sequence[dict[str, Any]]) -> str:
+    """Plain rows as an aligned text table."""
+    cols = list(dict.fromkeys(k for r in rows for k in r))
+    cells = [[("" if r.get(c) is None else f"{r[c]:.4g}" if isinstance(r[c], float) else str(r[c])) for c in cols] for r in rows]
+    w = [max(len(c), *(len(x[i]) for x in cells)) for i, c in enumerate(cols)]
+    lines = ["  ".join(c.ljust(w[i]) for i, c in enumerate(cols))]
+    lines += ["  ".join(x[i].ljust(w[i]) for i in range(len(cols))) for x in cells]
+    return "\n".join(lines)
+
+
+def apply(
+    arm: Arm, record: RigRecord, values: dict[str, float], *, quantise: bool = True
+) -> tuple[Arm, tuple[Drive, ...], Sensors]:
+    """The arm, drives and sensors of ``record``'s rig with identified ``values``.
+
+    ``values`` holds plain names (shared) and ``name@tag`` names (this
+    record's, tag :func:`record_tag`); a per-record name may also be given
+    plain. Missing values take the parameter's start value.
+    """
+    tag = record_tag(record)
+
+    def v(name: str) -> float:
+        if f"{name}@{tag}" in values:
+            return float(values[f"{name}@{tag}"])
+        if name in values:
+            return float(values[name])
+        return _BY_NAME[name].initial
+
     h1, h2 = arm.hubs
-    h1 = replace(h1, inertia=h1.inertia * values.get("hub1_inertia_scale", 1.0))
-    h2 = replace(
-        h2,
-        inertia=h2.inertia * values.get("hub2_inertia_scale", 1.0),
-        housing_inertia=values.get("hub2_housing_inertia", h2.housing_inertia),
+    arm = replace(
+        arm,
+        hubs=(h1, replace(h2, housing_inertia=v("hub2_housing_inertia"))),
+        links=tuple(
+            replace(
+                ln,
+                damping_ratio=tuple(
+                    [v(f"link{i + 1}_first_mode_damping")] + [SECOND_MODE_DAMPING] * max(ln.modes - 1, 0)
+                )[: ln.modes],
+            )
+            for i, ln in enumerate(arm.links)
+        ),
     )
-    links = tuple(
-        replace(ln, damping_ratio=values.get(f"link{i + 1}_damping_ratio", ln.damping_ratio))
-        for i, ln in enumerate(arm.links)
+    fixed = {name: val for name, val, _, _ in FIXED}
+    drives = tuple(
+        replace(
+            d,
+            ktg=d.ktg * v(f"joint{j + 1}_torque_scale"),
+            friction_law="lugre",
+            viscous_friction=v(f"hub{j + 1}_viscous_friction"),
+            coulomb_friction=v(f"hub{j + 1}_coulomb_friction"),
+            static_friction=v(f"hub{j + 1}_coulomb_friction") + v(f"hub{j + 1}_stiction_excess"),
+            stribeck_velocity=fixed["stribeck_velocity"],
+            bristle_stiffness=fixed[f"hub{j + 1}_bristle_stiffness"],
+            bristle_damping=fixed[f"hub{j + 1}_bristle_damping"],
+        )
+        for j, d in enumerate(rig_drives(record))
     )
-    drives = rig_drives(
-        record,
-        viscous=(values.get("hub1_viscous_friction", 0.0), values.get("hub2_viscous_friction", 0.0)),
-        coulomb=(values.get("hub1_coulomb_friction", 0.0), values.get("hub2_coulomb_friction", 0.0)),
-    )
-    return replace(arm, hubs=(h1, h2), links=links), drives
+    sensors = replace(rig_sensors(record, quantise=quantise), gauge_scale=(v("gauge1_scale"), v("gauge2_scale")))
+    return arm, drives, sensors
 
 
-def residuals(arm: Arm, record: RigRecord, values: dict[str, float], window: slice) -> FloatArray:
-    """Normalised residuals (hub angles, deflection angles, currents) of one replay over ``window``."""
-    a, drives = apply(arm, record, values)
-    res = replay(record, ArmModel(a), drives=drives, window=window, quantise=False)
+def substeps_for(record: RigRecord, model: ArmModel, drives: Sequence[Drive], window: slice) -> int:
+    """RK4 steps per sample for a LuGre replay: h times the bristle rate sigma0 |v| / F_c at the record's
+    fastest hub rate (times 1.5) at most 2.5 (inside RK4's real-axis limit 2.78), and the plant's own."""
+    from .simulate import default_substeps
+
+    fs = record.sample_rate
+    vmax = np.abs(np.diff(record.hub_angle[window], axis=0)).max(axis=0) * fs * 1.5
+    rate = max(
+        (d.bristle_stiffness * float(v) / d.coulomb_friction for d, v in zip(drives, vmax) if d.friction_law == "lugre"),
+        default=0.0,
+    )
+    return max(default_substeps(model, fs), math.ceil(rate / fs / 2.5))
+
+
+def simulate_record(
+    arm: Arm, record: RigRecord, values: dict[str, float], window: slice, *, quantise: bool = False
+) -> Any:
+    """Replay ``record`` over ``window`` with ``values`` applied (:func:`apply`)."""
+    a, drives, sensors = apply(arm, record, values, quantise=quantise)
+    model = ArmModel(a)
+    n = substeps_for(record, model, drives, window)
+    return replay(record, model, drives=drives, sensors=sensors, window=window, substeps=n)
+
+
+def residual_block(arm: Arm, record: RigRecord, values: dict[str, float], window: slice) -> FloatArray:
+    """Scaled residuals (hub angles, deflection angles, currents; samples x channels flattened) of one replay."""
+    res = simulate_record(arm, record, values, window)
     n = res.t.size
     K = window.stop - window.start
     lay = MeasurementLayout(res.n_joints)
-    th = (res.measurement[:, lay.hub_angle] - record.hub_angle[window][:n]) / _SCALES[0]
-    al = (res.measurement[:, lay.deflection] - record.deflection_angle[window][:n]) / _SCALES[1]
-    cu = (res.current_command - record.current_command[window][:n]) / _SCALES[2]
-    r = np.concatenate([th.ravel(), al.ravel(), cu.ravel()])
-    if n < K:  # diverged: penalise the missing samples heavily (keeps the cost continuous-ish)
-        r = np.concatenate([r, np.full(6 * (K - n), 100.0)])
-    return r / math.sqrt(K)
+    th = (res.measurement[:, lay.hub_angle] - record.hub_angle[window][:n]) / SCALES[0]
+    al = (res.measurement[:, lay.deflection] - record.deflection_angle[window][:n]) / SCALES[1]
+    cu = (res.current_command - record.current_command[window][:n]) / SCALES[2]
+    r = np.column_stack([th, al, cu])
+    if n < K:  # diverged: a large constant residual on the missing samples
+        r = np.vstack([r, np.full((K - n, 6), 100.0)])
+    return r.ravel() / math.sqrt(K)
+
+
+# ---------------------------------------------------------------- process pool
+_POOL_STATE: dict[str, Any] = {}
+
+
+def _pool_init(arm: Arm, records: list[RigRecord], windows: list[slice]) -> None:
+    _POOL_STATE.update(arm=arm, records=records, windows=windows)
+
+
+def _pool_block(i: int, values: dict[str, float]) -> FloatArray:
+    s = _POOL_STATE
+    return residual_block(s["arm"], s["records"][i], values, s["windows"][i])
+
+
+class _Evaluator:
+    """Residual blocks of several records, in a process pool (or in-process with one worker)."""
+
+    def __init__(self, arm: Arm, records: list[RigRecord], windows: list[slice], workers: int) -> None:
+        self.records, self.windows = records, windows
+        _pool_init(arm, records, windows)
+        self.pool = (
+            ProcessPoolExecutor(workers, initializer=_pool_init, initargs=(arm, records, windows))
+            if workers > 1
+            else None
+        )
+        self.calls = 0
+
+    def blocks(self, jobs: list[tuple[int, dict[str, float]]]) -> list[FloatArray]:
+        self.calls += len(jobs)
+        if self.pool is None:
+            return [_pool_block(i, v) for i, v in jobs]
+        futs = [self.pool.submit(_pool_block, i, v) for i, v in jobs]
+        return [f.result() for f in futs]
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown()
 
 
 @dataclass(frozen=True)
 class IdentificationResult:
-    """Fitted values with 1-sigma uncertainties, their correlation, and provenance."""
+    """Fitted values with bootstrap uncertainties, identifiability, cost and provenance."""
 
     values: dict[str, float]
     sigma: dict[str, float]
     correlation: FloatArray
+    singular_values: FloatArray
     cost: float
+    on_bounds: list[dict[str, Any]]
     provenance: dict[str, Any]
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain data for a JSON file (values, 1-sigma, correlation, provenance)."""
+        """Plain data for a JSON file."""
         return {
             "values": self.values,
             "sigma": self.sigma,
-            "correlation": {"names": list(self.values), "matrix": np.round(self.correlation, 4).tolist()},
             "cost": self.cost,
+            "identifiability": {
+                "singular_values_bound_scaled": [float(x) for x in self.singular_values],
+                "condition": float(self.singular_values[0] / max(self.singular_values[-1], 1e-300)),
+                "correlation": {"names": list(self.values), "matrix": np.round(self.correlation, 4).tolist()},
+            },
+            "on_bounds": self.on_bounds,
+            "bounds": bound_table(sorted({k.split("@")[1] for k in self.values if "@" in k})),
             "provenance": self.provenance,
         }
 
-    def table(self) -> str:
-        """The fitted values as a text table."""
-        lines = [f"{'parameter':<24}{'value':>12}{'1-sigma':>12}  unit"]
-        units = {p.name: p.unit for p in PARAMETERS}
+    def table(self) -> list[dict[str, Any]]:
+        """Rows: parameter, value, bootstrap 1-sigma, unit, bound, the bound's source."""
+        rows = []
         for k, v in self.values.items():
-            lines.append(f"{k:<24}{v:>12.4g}{self.sigma[k]:>12.2g}  {units.get(k, '')}")
-        return "\n".join(lines)
+            p = _BY_NAME[k.split("@")[0]]
+            rows.append(
+                {
+                    "parameter": k,
+                    "value": v,
+                    "1-sigma (bootstrap)": self.sigma[k],
+                    "unit": p.unit,
+                    "bound": f"{p.lower:g} .. {p.upper:g}",
+                    "source": p.source,
+                }
+            )
+        return rows
+
+
+def _strongest_correlations(names: list[str], corr: FloatArray, k: int = 8) -> list[tuple[str, str, float]]:
+    pairs = [
+        (names[i], names[j], float(corr[i, j]))
+        for i in range(len(names))
+        for j in range(i + 1, len(names))
+        if math.isfinite(corr[i, j])
+    ]
+    return sorted(pairs, key=lambda x: -abs(x[2]))[:k]
 
 
 def identify(
     arm: Arm,
-    record: RigRecord,
+    records: Sequence[RigRecord],
+    fit_windows: Sequence[tuple[float, float]] | None = None,
     *,
-    fit_window: tuple[float, float] = (0.0, 10.0),
-    parameters: tuple[Parameter, ...] = PARAMETERS,
-    max_nfev: int = 60,
+    names: Sequence[str] | None = None,
+    start: dict[str, float] | None = None,
+    starts: int = 12,
+    local_starts: int = 2,
+    search_nfev: int = 3,
+    max_nfev: int = 10,
+    workers: int = 2,
+    progress: bool = True,
+    seed: int = 0,
 ) -> IdentificationResult:
-    """Fit ``parameters`` on ``fit_window`` (s) of ``record`` by bounded least squares."""
-    from scipy.optimize import least_squares
+    """Fit :data:`PARAMETERS` on ``fit_windows`` (s, one per record; default the first halves).
 
-    win = record.window(*fit_window)
-    names = [p.name for p in parameters]
+    Parameters
+    ----------
+    arm : Arm
+        The catalogue/CAD arm (``quanser-2dsfl``); hub inertia scales stay 1.
+    records : sequence of RigRecord
+    fit_windows : sequence of (start, stop) s, optional
+    names : sequence of str, optional
+        Which of the expanded names to fit (default all); the rest stay at ``start``.
+    start : dict, optional
+        Start values (default the parameters' initial values).
+    starts : int
+        Sobol points scored by the global search (0: no search).
+    local_starts : int
+        Short least-squares runs (``search_nfev`` evaluations each) from the best points.
+    max_nfev : int
+        Evaluations of the final local least squares.
+    workers : int
+        Processes for the replays (2: the two cores).
+    progress : bool
+        A tqdm progress bar on stderr.
+    """
+    from scipy.optimize import least_squares
+    from scipy.stats import qmc
+    from tqdm import tqdm
+
+    records = list(records)
+    tags = [record_tag(r) for r in records]
+    if len(set(tags)) != len(tags):
+        raise ConfigError(f"records {', '.join(r.source for r in records)}: give each record once")
+    if fit_windows is None:
+        fit_windows = [(0.0, r.duration / 2) for r in records]
+    windows = [r.window(*w) for r, w in zip(records, fit_windows)]
+    allp = expanded(tags)
+    base = {n: p.initial for n, p in allp}
+    base.update(start or {})
+    fitted = [(n, p) for n, p in allp if names is None or n in names]
+    fnames = [n for n, _ in fitted]
+    lo = np.array([p.lower for _, p in fitted])
+    hi = np.array([p.upper for _, p in fitted])
+    width = hi - lo
+    # which records each fitted name touches
+    touches = [[i for i, t in enumerate(tags) if "@" not in n or n.endswith(f"@{t}")] for n in fnames]
+
+    def values_of(x: FloatArray) -> dict[str, float]:
+        v = dict(base)
+        v.update(zip(fnames, map(float, x)))
+        return v
+
+    ev = _Evaluator(arm, records, windows, workers)
+    bar = tqdm(total=starts + (local_starts * search_nfev + max_nfev) * (len(fnames) + 1), desc="identify",
+               unit="eval", disable=not progress, leave=True)
+
+    last: dict[str, Any] = {}
+
+    def fun_blocks(x: FloatArray) -> list[FloatArray]:
+        if "x" in last and np.array_equal(last["x"], x):
+            return list(last["blocks"])
+        b = ev.blocks([(i, values_of(x)) for i in range(len(records))])
+        last.update(x=np.array(x, copy=True), blocks=b)
+        return b
 
     def fun(x: FloatArray) -> FloatArray:
-        return residuals(arm, record, dict(zip(names, x)), win)
+        out = np.concatenate(fun_blocks(x))
+        bar.update(1)
+        return out
 
-    x0 = np.array([p.initial for p in parameters])
-    lo = np.array([p.lower for p in parameters])
-    hi = np.array([p.upper for p in parameters])
-    # The cost is far from convex where the replayed loop chatters (the plain preset):
-    # start from the best point of a coarse grid over what decides the loop's stability
-    # (the hub inertia scales) and the modal damping, then refine all by least squares.
-    grid_names = ("hub1_inertia_scale", "hub2_inertia_scale", "link1_damping_ratio", "link2_damping_ratio")
-    grid_cost = [(float(np.sum(fun(x0) ** 2)), x0)]
-    use_grid = any(nm in names for nm in grid_names)
-    for s1 in (1.0, 1.5, 2.0, 3.0, 4.0) if use_grid else ():
-        for s2 in (1.0, 1.5, 2.0, 3.0):
-            for z in (0.02, 0.1, 0.25):
-                x = x0.copy()
-                for nm, v in zip(grid_names, (s1, s2, z, z)):
-                    if nm in names:
-                        x[names.index(nm)] = v
-                grid_cost.append((float(np.sum(fun(x) ** 2)), x))
-    grid_cost.sort(key=lambda c: c[0])
-    x_start = np.clip(grid_cost[0][1], lo, hi)
-    # diff_step 1e-2: the sampled, saturating replay is not smooth at much finer steps
-    sol = least_squares(
-        fun,
-        x_start,
-        bounds=(lo, hi),
-        x_scale=np.maximum(np.abs(x_start), 1e-3),
-        diff_step=1e-2,
-        max_nfev=max_nfev,
-    )
-    J = sol.jac
-    m, p = J.shape
-    s2 = 2 * sol.cost / max(m - p, 1)
+    def jac(x: FloatArray, *_: Any) -> FloatArray:
+        r0 = fun_blocks(x)
+        sizes = [b.size for b in r0]
+        offs = np.concatenate([[0], np.cumsum(sizes)])
+        steps = []
+        jobs = []
+        for k in range(len(fnames)):
+            h = 1e-2 * width[k]
+            if x[k] + h > hi[k]:
+                h = -h
+            steps.append(h)
+            xk = x.copy()
+            xk[k] += h
+            vk = values_of(xk)
+            jobs += [(i, vk) for i in touches[k]]
+        res = ev.blocks(jobs)
+        J = np.zeros((offs[-1], len(fnames)))
+        it = iter(res)
+        for k in range(len(fnames)):
+            for i in touches[k]:
+                J[offs[i] : offs[i + 1], k] = (next(it) - r0[i]) / steps[k]
+        bar.update(len(fnames))
+        return J
+
+    x_init = np.clip(np.array([base[n] for n in fnames]), lo, hi)
     try:
-        cov = s2 * np.linalg.pinv(J.T @ J)
-    except np.linalg.LinAlgError:
-        cov = np.full((p, p), np.nan)
-    sig = np.sqrt(np.clip(np.diag(cov), 0, None))
+        # global search: Sobol points over the box, scored in the pool, plus the start point
+        cand = [x_init]
+        if starts > 0:
+            sob = qmc.Sobol(len(fnames), scramble=True, seed=seed).random(starts)
+            cand += list(lo + sob * width)
+        jobs = [(i, values_of(x)) for x in cand for i in range(len(records))]
+        blocks = ev.blocks(jobs)
+        costs = [
+            0.5 * sum(float(b @ b) for b in blocks[k * len(records) : (k + 1) * len(records)]) for k in range(len(cand))
+        ]
+        bar.update(len(cand))
+        order = np.argsort(costs)
+        best_x, best_cost = cand[order[0]], costs[order[0]]
+        search = []
+        for k in order[:local_starts]:
+            s = least_squares(fun, cand[k], jac=jac, bounds=(lo, hi), x_scale=width, max_nfev=search_nfev)
+            search.append({"start_cost": costs[k], "cost": float(s.cost)})
+            if s.cost < best_cost:
+                best_x, best_cost = s.x, float(s.cost)
+        sol = least_squares(fun, best_x, jac=jac, bounds=(lo, hi), x_scale=width, max_nfev=max_nfev)
+        x = sol.x
+        J = jac(x)
+        r = fun(x)
+    finally:
+        bar.close()
+        ev.close()
+    # identifiability on bound-scaled parameters
+    Js = J * width
+    sv = np.linalg.svd(Js, compute_uv=False)
+    m, p = J.shape
+    s2 = float(r @ r) / max(m - p, 1)
+    cov = s2 * np.linalg.pinv(J.T @ J)
+    sd = np.sqrt(np.clip(np.diag(cov), 0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(sig, sig)
+        corr = cov / np.outer(sd, sd)
+    # bootstrap over segments: one Gauss-Newton step per resample of the segments
+    seg_of = []
+    for i, (rec, w) in enumerate(zip(records, windows)):
+        K = w.stop - w.start
+        nseg = max(1, int(round(K / rec.sample_rate / SEGMENT_S)))
+        seg = np.minimum((np.arange(K) * nseg) // K, nseg - 1)
+        seg_of.append((i, np.repeat(seg, 6), nseg))
+    labels = np.concatenate([np.full(s.size, 1000 * i) + s for i, s, _ in seg_of])
+    all_segs = np.unique(labels)
+    rng = np.random.default_rng(seed)
+    draws = []
+    for _ in range(BOOTSTRAP_RESAMPLES):
+        pick = rng.choice(all_segs, size=all_segs.size, replace=True)
+        cnt = {s: 0 for s in all_segs}
+        for s in pick:
+            cnt[s] += 1
+        wgt = np.array([cnt[s] for s in labels], dtype=float)
+        A = J.T @ (J * wgt[:, None])
+        g = J.T @ (wgt * r)
+        dx = -np.linalg.lstsq(A, g, rcond=None)[0]
+        draws.append(np.clip(x + dx, lo, hi))
+    sigma = np.std(np.array(draws), axis=0, ddof=1)
+    on_bounds = []
+    for k, (n, prm) in enumerate(fitted):
+        for side, b, phys in (("lower", lo[k], prm.lower_physical), ("upper", hi[k], prm.upper_physical)):
+            if abs(x[k] - b) <= 1e-3 * width[k]:
+                on_bounds.append({"parameter": n, "bound": side, "value": float(b), "physical": phys})
+    values = dict(zip(fnames, map(float, x)))
     prov = {
-        "data": record.source,
-        "fit_window_s": list(fit_window),
+        "data": [r.source for r in records],
+        "fit_windows_s": [list(map(float, w)) for w in fit_windows],
         "cost": float(sol.cost),
-        "grid_start": dict(zip(names, map(float, x_start))),
-        "grid_start_cost": 0.5 * grid_cost[0][0],
+        "search": {"sobol_points": starts, "best_sobol_cost": float(min(costs)), "short_runs": search},
         "nfev": int(sol.nfev),
+        "replays": ev.calls,
         "status": sol.message,
         "date": _dt.date.today().isoformat(),
-        "method": "scipy.optimize.least_squares (trf, bounds); residuals scaled by 0.5 deg, 0.2 deg, 0.05 A",
+        "workers": workers,
+        "strongest_correlations": _strongest_correlations(fnames, corr),
+        "method": "multi-start (scrambled Sobol points scored, short bounded least squares from the best) "
+        "then scipy.optimize.least_squares (trf, bounds, forward-difference Jacobian in a process pool); "
+        "residuals scaled per channel by 0.4 deg, 0.2 deg, 0.05 A and 1/sqrt(K); "
+        f"uncertainty: linearised bootstrap over {SEGMENT_S:g} s segments, {BOOTSTRAP_RESAMPLES} resamples",
     }
     return IdentificationResult(
-        values=dict(zip(names, map(float, sol.x))),
-        sigma=dict(zip(names, map(float, sig))),
+        values=values,
+        sigma=dict(zip(fnames, map(float, sigma))),
         correlation=corr,
+        singular_values=sv,
         cost=float(sol.cost),
+        on_bounds=on_bounds,
         provenance=prov,
     )
 
 
-def held_out(
-    arm: Arm, record: RigRecord, values: dict[str, float], window: tuple[float, float] = HELD_OUT_WINDOW_S
+def judge(
+    arm: Arm, record: RigRecord, values: dict[str, float], window: tuple[float, float] | None = None
 ) -> dict[str, Any]:
-    """Validation metrics on a window the parameters were not fitted on."""
-    a, drives = apply(arm, record, values)
-    win = record.window(*window)
-    res = replay(record, ArmModel(a), drives=drives, window=win)
-    return compare(record, res, win)
+    """:func:`flexarm.validate.compare` metrics and :func:`flexarm.validate.goals` on ``window`` (s).
+
+    The replay starts at the window's start from rest at the recorded hub
+    angles, with the encoders quantised as on the rig.
+    """
+    w = record.window(*window) if window is not None else slice(0, record.t.size)
+    res = simulate_record(arm, record, values, w, quantise=True)
+    metrics = compare(record, res, w)
+    return {"metrics": metrics, "goals": goals(metrics)}
+
+
+def per_record_values(values: dict[str, float], tag: str) -> dict[str, float]:
+    """``values`` as one record's plain names (shared ones as they are, ``name@tag`` without the tag)."""
+    out = {k: v for k, v in values.items() if "@" not in k}
+    out.update({k.split("@")[0]: v for k, v in values.items() if k.endswith(f"@{tag}")})
+    return out
+
+
+def _cpu_workers() -> int:
+    return max(1, min(2, os.cpu_count() or 1))
+
+
+_Progress = Callable[[str], None]

@@ -62,58 +62,134 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _records(paths: list[str] | None) -> list[Any]:
+    """The records given with --data (each checked), or the packaged ones."""
+    from ..identify import packaged_records
+    from ..rig import load_record
+
+    if not paths:
+        return packaged_records()
+    for p in paths:
+        not_a_folder(p, _RECORD, "--data")
+    return [load_record(p) for p in paths]
+
+
 def _cmd_identify(args: argparse.Namespace) -> int:
     from .._io import write_text
 
-    if args.max_nfev < 1:
-        raise ConfigError(
-            f"--max-nfev {args.max_nfev}: must be a whole number >= 1 (least-squares evaluations)"
-        )
-    not_a_folder(args.data, _RECORD, "--data")
+    for flag, v in (("--max-nfev", args.max_nfev), ("--workers", args.workers)):
+        if v < 1:
+            raise ConfigError(f"{flag} {v}: must be a whole number >= 1")
+    if args.starts < 0:
+        raise ConfigError(f"--starts {args.starts}: must be a whole number >= 0 (Sobol points)")
+    for p in args.data or []:
+        not_a_folder(p, _RECORD, "--data")
     with output_dir(args.out, command=args.command_line) as out:  # before the fit: a typo must not cost it
         doc = _identify(args)
-        write_text(out / "identified.json", json.dumps(doc, indent=2))
-    print(f"written: {args.out}/identified.json")
+        write_text(out / "identified.json", json.dumps(doc, indent=2, default=_plain))
+        write_text(out / "bounds.md", _markdown(doc["bounds"]))
+        write_text(out / "goals.md", doc["goal_matrix"]["markdown"])
+        write_text(out / "goals.csv", doc["goal_matrix"]["csv"])
+    print(f"written: {args.out}/identified.json, bounds.md, goals.md, goals.csv")
     return 0
 
 
-def _identify(args: argparse.Namespace) -> dict[str, Any]:
-    """Fit on the record's first half, judge on its second, print both; the identified.json document."""
-    from ..identify import held_out, identify
-    from ..rig import load_record
+def _plain(o: Any) -> Any:
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.bool_):
+        return bool(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o).__name__)
 
-    record = load_record(args.data)
-    arm, source = arm_from_args(args)
-    fit = (0.0, record.duration / 2)
-    judge = (record.duration / 2, record.duration)
-    print(
-        f"identifying on {fit[0]:g}-{fit[1]:g} s of {record.source}, "
-        f"judging on {judge[0]:g}-{judge[1]:g} s ...",
-        flush=True,
+
+def _markdown(rows: list[dict[str, Any]]) -> str:
+    cols = list(dict.fromkeys(k for r in rows for k in r))
+    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    out += ["| " + " | ".join(str(r.get(c, "")) for c in cols) + " |" for r in rows]
+    return "\n".join(out) + "\n"
+
+
+def _identify(args: argparse.Namespace) -> dict[str, Any]:
+    """Fit on the first halves of all records together, judge on the second halves; fit on each alone,
+    predict the others; print the bound table, the values and the goal matrix; the identified.json document."""
+    import time
+
+    from .. import __version__
+    from ..identify import (
+        bound_table,
+        expanded,
+        format_table,
+        identify,
+        judge,
+        per_record_values,
+        record_tag,
     )
-    res = identify(arm, record, fit_window=fit, max_nfev=args.max_nfev)
-    print(res.table())
-    before, after = held_out(arm, record, {}, judge), held_out(arm, record, res.values, judge)
-    print(f"\nheld-out window {judge[0]:g}-{judge[1]:g} s        before (link 1, 2)        after (link 1, 2)")
-    for key, label in (
-        ("hub_angle_rmse_deg", "hub angle RMSE (deg)"),
-        ("deflection_angle_rmse_deg", "deflection RMSE (deg)"),
-        ("current_rmse_A", "current RMSE (A)"),
-    ):
-        b, a = before[key], after[key]
-        print(f"  {label:<26}{b[0]:>10.4g}{b[1]:>10.4g}      {a[0]:>10.4g}{a[1]:>10.4g}")
-    for j in (1, 2):
-        m = [x["frequency_hz"] for x in after["ringing"][f"link{j}"]["measured"]]
-        s = [x["frequency_hz"] for x in after["ringing"][f"link{j}"]["simulated"]]
-        if m and s:
-            print(
-                f"  link {j} ringing: rig {np.median(m):.3g} Hz, model {np.median(s):.3g} Hz "
-                f"({100 * (np.median(s) / np.median(m) - 1):+.1f} %)"
+    from ..validate import goal_matrix_csv, goal_matrix_markdown
+
+    t0 = time.perf_counter()
+    records = _records(args.data)
+    arm, source = arm_from_args(args)
+    if arm.n_links != 2:
+        raise ConfigError(f"{source}: the rig records have 2 joints, the arm has {arm.n_links} links")
+    tags = [record_tag(r) for r in records]
+    print("bounds (parameter, bound, the bound's source):")
+    print(format_table(bound_table(tags)), flush=True)
+    halves = [(0.0, r.duration / 2) for r in records]
+    print(f"\nfitting on the first halves of {', '.join(r.source for r in records)} ...", flush=True)
+    res = identify(
+        arm, records, halves, starts=args.starts, max_nfev=args.max_nfev, workers=args.workers
+    )
+    print(format_table(res.table()))
+    for b in res.on_bounds:
+        print(f"  on its {b['bound']} bound: {b['parameter']} = {b['value']:g} "
+              f"({'a physical bound' if b['physical'] else 'NOT a physical bound'})")
+    sv = res.singular_values
+    print(f"  Jacobian singular values (bound-scaled) {sv[0]:.3g} ... {sv[-1]:.3g}, condition {sv[0] / sv[-1]:.3g}")
+    for a, b, c in res.provenance["strongest_correlations"][:5]:
+        print(f"  correlation {a} - {b}: {c:+.2f}")
+    rows: dict[str, Any] = {}
+    judged: dict[str, Any] = {}
+    for r, tag in zip(records, tags):
+        w = (r.duration / 2, r.duration)
+        key = f"{tag} {w[0]:.4g}-{w[1]:.4g} s (fitted: first halves of all)"
+        judged[key] = judge(arm, r, res.values, w)
+        rows[key] = judged[key]["goals"]
+    cross: dict[str, Any] = {}
+    if len(records) > 1:
+        shared = [n for n, p in expanded(tags) if not p.per_record]
+        for i, (ra, ta) in enumerate(zip(records, tags)):
+            names = shared + [n for n, _ in expanded([ta]) if "@" in n]
+            print(f"\nfitting on {ra.source} alone (whole record) ...", flush=True)
+            alone = identify(
+                arm, [ra], [(0.0, ra.duration)], names=names,
+                start=per_record_values(res.values, ta) | {n: res.values[n] for n in names if n in res.values},
+                starts=0, local_starts=0, max_nfev=args.cross_nfev, workers=args.workers,
             )
+            va = per_record_values(alone.values, ta)
+            cross[ta] = {"values": alone.values, "cost": alone.cost}
+            for rb, tb in zip(records, tags):
+                if rb is ra:
+                    continue
+                key = f"{tb} whole record (predicted from the fit on {ta} alone)"
+                judged[key] = judge(arm, rb, va)
+                rows[key] = judged[key]["goals"]
+    md = goal_matrix_markdown(rows)
+    print("\njudged only on what was not fitted (link 1 / link 2):")
+    print(md)
+    doc = res.to_dict()
+    doc["provenance"].update(
+        command=getattr(args, "command_line", "flexarm identify"),
+        flexarm_version=__version__,
+        arm=source,
+        wall_time_s=time.perf_counter() - t0,
+    )
     return {
-        **res.to_dict(),
-        "arm": source,
-        "held_out": {"window_s": list(judge), "before": before, "after": after},
+        **doc,
+        "cross_record_fits": cross,
+        "judged": judged,
+        "goal_matrix": {"markdown": md, "csv": goal_matrix_csv(rows)},
     }
 
 
@@ -131,11 +207,23 @@ def add_parsers(sub: Any) -> None:
 
     pi = sub.add_parser(
         "identify",
-        help="fit friction, damping and inertias to a rig record (first half), judge on the second half",
-        description="Least-squares identification of what the rig does not tell (hub friction, modal "
-        "damping, hub-2 housing inertia, hub inertia scales) on the first half of a record; the "
-        "result is judged on the second half and written to DIR/identified.json.",
+        help="fit friction, damping, gauges and inertias to rig records (first halves), judge on the rest",
+        description="Identification of what the rigs do not tell (LuGre hub friction, first-mode "
+        "damping, gauge scales, hub-2 housing inertia, torque-to-inertia ratios) on the first halves "
+        "of the records together, judged on their second halves and across records (fit on one "
+        "alone, predict the other); bounds from physics, multi-start search, bootstrap uncertainty.",
     )
-    add_rig_source(pi, "folder for identified.json")
-    pi.add_argument("--max-nfev", type=int, default=40, help="least-squares evaluations (default 40)")
+    pi.add_argument(
+        "--data",
+        metavar="FILE.csv",
+        action="append",
+        help="a rig record with its .json sidecar; repeat for several (default: both packaged records)",
+    )
+    pi.add_argument("--arm", dest="config", metavar="CONFIG.toml", help="an arm as a TOML file")
+    pi.add_argument("--preset", metavar="NAME", help="a named arm (default quanser-2dsfl)")
+    pi.add_argument("--out", required=True, metavar="DIR", help="folder for identified.json, bounds.md, goals")
+    pi.add_argument("--max-nfev", type=int, default=8, help="local least-squares evaluations (default 8)")
+    pi.add_argument("--cross-nfev", type=int, default=3, help="evaluations of each single-record fit (default 3)")
+    pi.add_argument("--starts", type=int, default=8, help="Sobol points of the global search (default 8)")
+    pi.add_argument("--workers", type=int, default=2, help="processes for the replays (default 2)")
     pi.set_defaults(func=_cmd_identify)
