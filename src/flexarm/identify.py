@@ -53,6 +53,7 @@ from .hardware import Drive, Sensors
 from .measurement import MeasurementLayout
 from .model import ArmModel
 from .params import Arm
+from .presets import LUGRE_FIXED, SECOND_MODE_DAMPING, apply_identified
 from .rig import RigRecord, load_record
 from .validate import GOALS, compare, goals, replay, rig_drives, rig_sensors
 
@@ -77,8 +78,6 @@ PACKAGED_RECORDS = {
     "lqr": "quanser-2dsfl-lqr-square-20s.csv",
     "psf": "quanser-2dsfl-psf-square-2011.csv",
 }
-#: Damping ratio of the second mode of each link, fixed (dimensionless).
-SECOND_MODE_DAMPING = 0.1
 #: Bootstrap segment length, s, and the number of resamples.
 SEGMENT_S = 2.5
 BOOTSTRAP_RESAMPLES = 200
@@ -113,82 +112,166 @@ class Parameter:
 
 PARAMETERS: tuple[Parameter, ...] = (
     Parameter(
-        "link1_first_mode_damping", "-", 0.015, 0.002, 0.05,
+        "link1_first_mode_damping",
+        "-",
+        0.015,
+        0.002,
+        0.05,
         "physical limit: steel strip with a bolted root, 0.2-5 % (PSF free ringing says 1-2 %)",
     ),
     Parameter(
-        "link2_first_mode_damping", "-", 0.015, 0.002, 0.05,
+        "link2_first_mode_damping",
+        "-",
+        0.015,
+        0.002,
+        0.05,
         "physical limit: steel strip with a bolted root, 0.2-5 %",
     ),
     Parameter("gauge1_scale", "-", 1.0, 0.6, 1.6, "Quanser's file: strain-gauge calibrations 'estimated'"),
     Parameter("gauge2_scale", "-", 1.0, 0.6, 1.6, "Quanser's file: strain-gauge calibrations 'estimated'"),
     Parameter(
-        "hub2_housing_inertia", "kg m^2", 0.04, 0.0, 0.089,
+        "hub2_housing_inertia",
+        "kg m^2",
+        0.04,
+        0.0,
+        0.089,
         "CAD: link 1 with all it carries is 0.180 kg m^2 about joint 1, the preset has 0.091 outboard; "
         "0 is physical",
-        per_record=True, lower_physical=True,
+        per_record=True,
+        lower_physical=True,
     ),
     Parameter(
-        "joint1_torque_scale", "-", 0.6, 0.25, 1.34,
+        "joint1_torque_scale",
+        "-",
+        0.6,
+        0.25,
+        1.34,
         "catalogue: Ktg <= Kt Kg = 1.34 x Quanser's 0.75 Kt Kg (physical); 0.25: hub inertia at most 4x "
         "the catalogue rotor + CAD drive (hub inertia scale fixed at 1)",
-        per_record=True, upper_physical=True,
+        per_record=True,
+        upper_physical=True,
     ),
     Parameter(
-        "joint2_torque_scale", "-", 0.8, 0.25, 1.34,
+        "joint2_torque_scale",
+        "-",
+        0.8,
+        0.25,
+        1.34,
         "catalogue: Ktg <= Kt Kg = 1.34 x Quanser's 0.75 Kt Kg (physical); 0.25 as joint 1",
-        per_record=True, upper_physical=True,
+        per_record=True,
+        upper_physical=True,
     ),
     Parameter(
-        "hub1_viscous_friction", "N m s/rad", 2.5, 0.0, 5.0,
+        "hub1_viscous_friction",
+        "N m s/rad",
+        2.5,
+        0.0,
+        5.0,
         "Quanser's file: B11 = 4.0 'adjusted from open-loop step response'; 0 is physical (passivity)",
-        per_record=True, lower_physical=True,
+        per_record=True,
+        lower_physical=True,
     ),
     Parameter(
-        "hub2_viscous_friction", "N m s/rad", 0.3, 0.0, 1.0,
+        "hub2_viscous_friction",
+        "N m s/rad",
+        0.3,
+        0.0,
+        1.0,
         "Quanser's file: B22 = 0.086, B21 = 1.5; 0 is physical (passivity)",
-        per_record=True, lower_physical=True,
+        per_record=True,
+        lower_physical=True,
     ),
     Parameter(
-        "hub1_coulomb_friction", "N m", 0.8, 0.2, 1.5,
+        "hub1_coulomb_friction",
+        "N m",
+        0.8,
+        0.2,
+        1.5,
         "physical limit: the PSF hold offsets 0.85 N m and the hub equation's 0.7-1.1 N m bound it; "
         "LuGre needs F_c > 0",
         per_record=True,
     ),
     Parameter(
-        "hub1_stiction_excess", "N m", 0.3, 0.0, 1.5,
+        "hub1_stiction_excess",
+        "N m",
+        0.3,
+        0.0,
+        1.5,
         "F_s - F_c; 0 is physical (F_s >= F_c by definition); 1.5: F_s below the 1.8 N m the "
         "amplifier can hold at rest (0.2 of 0.94 A x 8.925 N m/A)",
-        per_record=True, lower_physical=True,
+        per_record=True,
+        lower_physical=True,
     ),
     Parameter(
-        "hub2_coulomb_friction", "N m", 0.04, 0.01, 0.3,
+        "hub2_coulomb_friction",
+        "N m",
+        0.04,
+        0.01,
+        0.3,
         "physical limit: the hub equation's 0.03-0.05 N m and PSF's 0.2 N m hold offset bound it; "
         "LuGre needs F_c > 0",
         per_record=True,
     ),
     Parameter(
-        "hub2_stiction_excess", "N m", 0.1, 0.0, 0.3,
+        "hub2_stiction_excess",
+        "N m",
+        0.1,
+        0.0,
+        0.3,
         "F_s - F_c; 0 is physical (F_s >= F_c); 0.3 N m: above the 0.2-0.25 N m breakaway seen in "
         "the PSF hold phases",
-        per_record=True, lower_physical=True,
+        per_record=True,
+        lower_physical=True,
     ),
 )
 
 #: Held quantities: (name, value, unit, source).
 FIXED: tuple[tuple[str, float, str, str], ...] = (
-    ("hub1_inertia_scale", 1.0, "-", "catalogue rotor Kg^2 Jm + CAD J1fix; only torque/inertia is identified"),
-    ("hub2_inertia_scale", 1.0, "-", "catalogue rotor Kg^2 Jm + CAD J2fix; only torque/inertia is identified"),
+    (
+        "hub1_inertia_scale",
+        1.0,
+        "-",
+        "catalogue rotor Kg^2 Jm + CAD J1fix; only torque/inertia is identified",
+    ),
+    (
+        "hub2_inertia_scale",
+        1.0,
+        "-",
+        "catalogue rotor Kg^2 Jm + CAD J2fix; only torque/inertia is identified",
+    ),
     ("second_mode_damping", SECOND_MODE_DAMPING, "-", "above the 0.05 the sampled LQR loop needs at 65 Hz"),
-    ("hub1_bristle_stiffness", 1e4, "N m/rad", "hold windows: hub 1 holds +-0.7 N m with 2-4 encoder counts"),
-    ("hub2_bristle_stiffness", 300.0, "N m/rad", "hold windows: hub 2 presliding 100-400 N m/rad"),
-    ("hub1_bristle_damping", 5.0, "N m s/rad", "LuGre sigma1, passive below 4 g(v)/|v| at the hold rates"),
-    ("hub2_bristle_damping", 0.3, "N m s/rad", "LuGre sigma1, as hub 1 scaled by the bristle stiffness"),
-    ("stribeck_velocity", 0.01, "rad/s", "LuGre v_s, the hold phases' hub rates"),
+    (
+        "hub1_bristle_stiffness",
+        LUGRE_FIXED["bristle_stiffness"][0],
+        "N m/rad",
+        "hold windows: hub 1 holds +-0.7 N m with 2-4 encoder counts",
+    ),
+    (
+        "hub2_bristle_stiffness",
+        LUGRE_FIXED["bristle_stiffness"][1],
+        "N m/rad",
+        "hold windows: hub 2 presliding 100-400 N m/rad",
+    ),
+    (
+        "hub1_bristle_damping",
+        LUGRE_FIXED["bristle_damping"][0],
+        "N m s/rad",
+        "LuGre sigma1, passive below 4 g(v)/|v| at the hold rates",
+    ),
+    (
+        "hub2_bristle_damping",
+        LUGRE_FIXED["bristle_damping"][1],
+        "N m s/rad",
+        "LuGre sigma1, as hub 1 scaled by the bristle stiffness",
+    ),
+    ("stribeck_velocity", LUGRE_FIXED["stribeck_velocity"], "rad/s", "LuGre v_s, the hold phases' hub rates"),
     ("current_gain", 1.0, "-", "measured current = command one sample later, gain 0.94-1.00 (into Ktg)"),
 )
 
 _BY_NAME = {p.name: p for p in PARAMETERS}
+
+#: The half of the packaged LQR record the identification never fits on, s (judged there).
+HELD_OUT_WINDOW_S = (10.0, 19.998)
 
 
 def record_tag(record: RigRecord) -> str:
@@ -221,7 +304,7 @@ def expanded(tags: Sequence[str]) -> list[tuple[str, Parameter]]:
 
 
 def bound_table(tags: Sequence[str] = ("lqr", "psf")) -> list[dict[str, Any]]:
-    """ONE table of every parameter: name, unit, bound, whether each bound is physical, its source; fixed ones."""
+    """ONE table: every parameter (name, unit, bound, which bound is physical, source), then the fixed."""
     rows = []
     for p in PARAMETERS:
         rows.append(
@@ -237,14 +320,19 @@ def bound_table(tags: Sequence[str] = ("lqr", "psf")) -> list[dict[str, Any]]:
             }
         )
     for name, v, unit, src in FIXED:
-        rows.append({"parameter": name, "unit": unit, "bound": f"fixed {v:g}", "physical bound": "-", "source": src})
+        rows.append(
+            {"parameter": name, "unit": unit, "bound": f"fixed {v:g}", "physical bound": "-", "source": src}
+        )
     return rows
 
 
 def format_table(rows: Sequence[dict[str, Any]]) -> str:
     """Plain rows as an aligned text table."""
     cols = list(dict.fromkeys(k for r in rows for k in r))
-    cells = [[("" if r.get(c) is None else f"{r[c]:.4g}" if isinstance(r[c], float) else str(r[c])) for c in cols] for r in rows]
+    cells = [
+        [("" if r.get(c) is None else f"{r[c]:.4g}" if isinstance(r[c], float) else str(r[c])) for c in cols]
+        for r in rows
+    ]
     w = [max(len(c), *(len(x[i]) for x in cells)) for i, c in enumerate(cols)]
     lines = ["  ".join(c.ljust(w[i]) for i, c in enumerate(cols))]
     lines += ["  ".join(x[i].ljust(w[i]) for i in range(len(cols))) for x in cells]
@@ -269,37 +357,8 @@ def apply(
             return float(values[name])
         return _BY_NAME[name].initial
 
-    h1, h2 = arm.hubs
-    arm = replace(
-        arm,
-        hubs=(h1, replace(h2, housing_inertia=v("hub2_housing_inertia"))),
-        links=tuple(
-            replace(
-                ln,
-                damping_ratio=tuple(
-                    [v(f"link{i + 1}_first_mode_damping")] + [SECOND_MODE_DAMPING] * max(ln.modes - 1, 0)
-                )[: ln.modes],
-            )
-            for i, ln in enumerate(arm.links)
-        ),
-    )
-    fixed = {name: val for name, val, _, _ in FIXED}
-    drives = tuple(
-        replace(
-            d,
-            ktg=d.ktg * v(f"joint{j + 1}_torque_scale"),
-            friction_law="lugre",
-            viscous_friction=v(f"hub{j + 1}_viscous_friction"),
-            coulomb_friction=v(f"hub{j + 1}_coulomb_friction"),
-            static_friction=v(f"hub{j + 1}_coulomb_friction") + v(f"hub{j + 1}_stiction_excess"),
-            stribeck_velocity=fixed["stribeck_velocity"],
-            bristle_stiffness=fixed[f"hub{j + 1}_bristle_stiffness"],
-            bristle_damping=fixed[f"hub{j + 1}_bristle_damping"],
-        )
-        for j, d in enumerate(rig_drives(record))
-    )
-    sensors = replace(rig_sensors(record, quantise=quantise), gauge_scale=(v("gauge1_scale"), v("gauge2_scale")))
-    return arm, drives, sensors
+    plain = {p.name: v(p.name) for p in PARAMETERS}
+    return apply_identified(arm, rig_drives(record), rig_sensors(record, quantise=quantise), plain)
 
 
 def substeps_for(record: RigRecord, model: ArmModel, drives: Sequence[Drive], window: slice) -> int:
@@ -310,7 +369,11 @@ def substeps_for(record: RigRecord, model: ArmModel, drives: Sequence[Drive], wi
     fs = record.sample_rate
     vmax = np.abs(np.diff(record.hub_angle[window], axis=0)).max(axis=0) * fs * 1.5
     rate = max(
-        (d.bristle_stiffness * float(v) / d.coulomb_friction for d, v in zip(drives, vmax) if d.friction_law == "lugre"),
+        (
+            d.bristle_stiffness * float(v) / d.coulomb_friction
+            for d, v in zip(drives, vmax)
+            if d.friction_law == "lugre"
+        ),
         default=0.0,
     )
     return max(default_substeps(model, fs), math.ceil(rate / fs / 2.5))
@@ -327,7 +390,7 @@ def simulate_record(
 
 
 def residual_block(arm: Arm, record: RigRecord, values: dict[str, float], window: slice) -> FloatArray:
-    """Scaled residuals (hub angles, deflection angles, currents; samples x channels flattened) of one replay."""
+    """Scaled residuals of one replay: (K x 6,) hub angles, deflection angles, currents, sample-major."""
     res = simulate_record(arm, record, values, window)
     n = res.t.size
     K = window.stop - window.start
@@ -501,8 +564,13 @@ def identify(
         return v
 
     ev = _Evaluator(arm, records, windows, workers)
-    bar = tqdm(total=starts + (local_starts * search_nfev + max_nfev) * (len(fnames) + 1), desc="identify",
-               unit="eval", disable=not progress, leave=True)
+    bar = tqdm(
+        total=starts + (local_starts * search_nfev + max_nfev) * (len(fnames) + 1),
+        desc="identify",
+        unit="eval",
+        disable=not progress,
+        leave=True,
+    )
 
     last: dict[str, Any] = {}
 
@@ -552,7 +620,8 @@ def identify(
         jobs = [(i, values_of(x)) for x in cand for i in range(len(records))]
         blocks = ev.blocks(jobs)
         costs = [
-            0.5 * sum(float(b @ b) for b in blocks[k * len(records) : (k + 1) * len(records)]) for k in range(len(cand))
+            0.5 * sum(float(b @ b) for b in blocks[k * len(records) : (k + 1) * len(records)])
+            for k in range(len(cand))
         ]
         bar.update(len(cand))
         order = np.argsort(costs)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -116,13 +117,16 @@ def _fig3(path: Path) -> dict[str, Any]:
     import matplotlib.pyplot as plt
 
     from .identify import HELD_OUT_WINDOW_S
-    from .presets import identified_drives, preset
+    from .presets import identified_drives, preset, preset_sensors
     from .rig import load_record
-    from .validate import compare, replay
+    from .validate import compare, replay, rig_sensors
 
     rec = load_record()
     sl = rec.window(*HELD_OUT_WINDOW_S)  # the half the identification did not see
-    res = replay(rec, preset("quanser-2dsfl-identified"), drives=identified_drives(), window=sl)
+    sensors = replace(rig_sensors(rec), gauge_scale=preset_sensors("quanser-2dsfl-identified").gauge_scale)
+    res = replay(
+        rec, preset("quanser-2dsfl-identified"), drives=identified_drives(), sensors=sensors, window=sl
+    )
     cmp = compare(rec, res, sl)
     t = res.t + rec.t[sl.start]
     n = res.t.size

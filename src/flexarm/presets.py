@@ -23,6 +23,7 @@ from .params import Arm, Hub, Link, Payload
 
 __all__ = [
     "PRESETS",
+    "apply_identified",
     "identified_drives",
     "identified_values",
     "preset",
@@ -107,59 +108,106 @@ _QUANSER_COMMENTS = {
 }
 
 IDENTIFIED_FILE = "quanser-2dsfl-identified.json"
+#: The identified rigs: preset name -> record tag in the identification (``name@tag`` values).
+IDENTIFIED_RIGS = {"quanser-2dsfl-identified": "lqr", "quanser-2dsfl-identified-2011": "psf"}
+#: What the identification holds fixed (flexarm.identify.FIXED gives each one's source).
+SECOND_MODE_DAMPING = 0.1
+LUGRE_FIXED = {
+    "stribeck_velocity": 0.01,  # rad/s
+    "bristle_stiffness": (1e4, 300.0),  # N m/rad, hubs 1 and 2
+    "bristle_damping": (5.0, 0.3),  # N m s/rad
+}
 
 
 def identified_values() -> dict[str, Any]:
-    """The packaged identification of the Quanser rig (values, 1-sigma, correlation, provenance).
+    """The packaged identification of the Quanser rigs (values, bootstrap 1-sigma, bounds, provenance).
 
-    Written by ``flexarm identify --out DIR`` on the packaged rig record
-    (fitted on its first 10 s, judged on the last 10 s) and copied into
-    ``flexarm/data``.
+    Written by ``flexarm identify --out DIR`` on both packaged rig records
+    (fitted on their first halves together) and copied into ``flexarm/data``.
+    Per-rig values are named ``name@lqr`` (the 2022 rig) and ``name@psf``
+    (Quanser's 2011 rig).
     """
     text = (resources.files("flexarm") / "data" / IDENTIFIED_FILE).read_text()
     return dict(json.loads(text))
 
 
-def _quanser_identified() -> Arm:
-    base = _quanser_2dsfl()
-    v = identified_values()["values"]
-    h1, h2 = base.hubs
-    return replace(
-        base,
-        name="quanser-2dsfl-identified",
-        hubs=(
-            replace(h1, inertia=h1.inertia * v["hub1_inertia_scale"]),
-            replace(
-                h2, inertia=h2.inertia * v["hub2_inertia_scale"], housing_inertia=v["hub2_housing_inertia"]
-            ),
-        ),
+def rig_values(values: dict[str, float], tag: str) -> dict[str, float]:
+    """One rig's values: the shared ones and that rig's ``name@tag`` ones without the tag."""
+    out = {k: float(v) for k, v in values.items() if "@" not in k}
+    out.update({k.split("@")[0]: float(v) for k, v in values.items() if k.endswith(f"@{tag}")})
+    return out
+
+
+def apply_identified(
+    arm: Arm, drives: tuple[Drive, ...], sensors: Sensors, v: dict[str, float]
+) -> tuple[Arm, tuple[Drive, ...], Sensors]:
+    """Arm, drives and sensors with one rig's identified values ``v`` (plain names of flexarm.identify).
+
+    Hub-2 housing inertia (kg m^2), first-mode damping per link (second modes
+    :data:`SECOND_MODE_DAMPING`), Ktg times each joint's torque scale, LuGre hubs
+    (viscous sigma2 N m s/rad, F_c and F_s = F_c + stiction excess N m, the
+    fixed :data:`LUGRE_FIXED`), and a gauge scale per link.
+    """
+    h1, h2 = arm.hubs
+    arm = replace(
+        arm,
+        hubs=(h1, replace(h2, housing_inertia=v["hub2_housing_inertia"])),
         links=tuple(
-            replace(ln, damping_ratio=v[f"link{i + 1}_damping_ratio"]) for i, ln in enumerate(base.links)
+            replace(
+                ln,
+                damping_ratio=tuple(
+                    [v[f"link{i + 1}_first_mode_damping"]] + [SECOND_MODE_DAMPING] * max(ln.modes - 1, 0)
+                )[: ln.modes],
+            )
+            for i, ln in enumerate(arm.links)
         ),
     )
-
-
-def identified_drives() -> tuple[Drive, Drive]:
-    """The Quanser drives with the identified hub friction (viscous and Coulomb)."""
-    v = identified_values()["values"]
-    return tuple(
+    drives = tuple(
         replace(
             d,
-            viscous_friction=v[f"hub{i + 1}_viscous_friction"],
-            coulomb_friction=v[f"hub{i + 1}_coulomb_friction"],
+            ktg=d.ktg * v[f"joint{j + 1}_torque_scale"],
+            friction_law="lugre",
+            viscous_friction=v[f"hub{j + 1}_viscous_friction"],
+            coulomb_friction=v[f"hub{j + 1}_coulomb_friction"],
+            static_friction=v[f"hub{j + 1}_coulomb_friction"] + v[f"hub{j + 1}_stiction_excess"],
+            stribeck_velocity=LUGRE_FIXED["stribeck_velocity"],
+            bristle_stiffness=LUGRE_FIXED["bristle_stiffness"][j],
+            bristle_damping=LUGRE_FIXED["bristle_damping"][j],
         )
-        for i, d in enumerate(quanser_drives())
-    )  # type: ignore[return-value]
+        for j, d in enumerate(drives)
+    )
+    sensors = replace(sensors, gauge_scale=(v["gauge1_scale"], v["gauge2_scale"]))
+    return arm, drives, sensors
+
+
+def _identified(name: str) -> Hardware:
+    return Hardware(*apply_identified(_quanser_2dsfl(), quanser_drives(), quanser_sensors(), _rig(name))[1:])
+
+
+def _rig(name: str) -> dict[str, float]:
+    return rig_values(identified_values()["values"], IDENTIFIED_RIGS[name])
+
+
+def _identified_arm(name: str) -> Arm:
+    arm = apply_identified(_quanser_2dsfl(), quanser_drives(), quanser_sensors(), _rig(name))[0]
+    return replace(arm, name=name)
+
+
+def identified_drives(name: str = "quanser-2dsfl-identified") -> tuple[Drive, ...]:
+    """The drives of an identified rig (Ktg times the torque scale, LuGre hub friction)."""
+    return _identified(name).drives
 
 
 PRESETS: dict[str, Callable[[], Arm]] = {
     "quanser-2dsfl": _quanser_2dsfl,
-    "quanser-2dsfl-identified": _quanser_identified,
+    "quanser-2dsfl-identified": lambda: _identified_arm("quanser-2dsfl-identified"),
+    "quanser-2dsfl-identified-2011": lambda: _identified_arm("quanser-2dsfl-identified-2011"),
 }
 #: The hardware of each preset's rig (drives and sensors).
 HARDWARE: dict[str, Callable[[], Hardware]] = {
     "quanser-2dsfl": lambda: Hardware(quanser_drives(), quanser_sensors()),
-    "quanser-2dsfl-identified": lambda: Hardware(identified_drives(), quanser_sensors()),
+    "quanser-2dsfl-identified": lambda: _identified("quanser-2dsfl-identified"),
+    "quanser-2dsfl-identified-2011": lambda: _identified("quanser-2dsfl-identified-2011"),
 }
 
 
@@ -202,24 +250,22 @@ def preset(name: str) -> Arm:
 def preset_comments(name: str) -> dict[str, str]:
     """Source and derivation of each value of a preset, keyed like ``links[0].mass``."""
     preset(name)  # validates the name
-    if name == "quanser-2dsfl-identified":
+    if name in IDENTIFIED_RIGS:
         ident = identified_values()
-        v, s, prov = ident["values"], ident["sigma"], ident["provenance"]
-        fit = (
-            f"identified from {prov['data']}, window {prov['fit_window_s']} s, cost {prov['cost']:.4g}, "
-            f"{prov['date']}"
-        )
+        tag = IDENTIFIED_RIGS[name]
+        v, sg, prov = ident["values"], ident["sigma"], ident["provenance"]
+        fit = f"identified ({prov['command']}, flexarm {prov['flexarm_version']}, cost {prov['cost']:.4g})"
+
+        def pm(key: str) -> str:
+            k = key if key in v else f"{key}@{tag}"
+            return f"{v[k]:.4g} +- {sg.get(k, float('nan')):.2g} (bootstrap)"
+
         c = dict(_QUANSER_COMMENTS)
-        c["hubs[0].inertia"] = (
-            f"kg m^2, ({c['hubs[0].inertia'].split(', ', 1)[1]}) x "
-            f"{v['hub1_inertia_scale']:.4g} +- {s['hub1_inertia_scale']:.2g}, {fit}"
-        )
-        c["hubs[1].inertia"] = (
-            f"kg m^2, ({c['hubs[1].inertia'].split(', ', 1)[1]}) x "
-            f"{v['hub2_inertia_scale']:.4g} +- {s['hub2_inertia_scale']:.2g}, {fit}"
-        )
-        c["hubs[1].housing_inertia"] = f"kg m^2, +- {s['hub2_housing_inertia']:.2g}, {fit}"
+        c["hubs[1].housing_inertia"] = f"kg m^2, {pm('hub2_housing_inertia')}, rig '{tag}', {fit}"
         for i in (0, 1):
-            c[f"links[{i}].damping_ratio"] = f"+- {s[f'link{i + 1}_damping_ratio']:.2g}, {fit}"
+            c[f"links[{i}].damping_ratio"] = (
+                f"first mode {pm(f'link{i + 1}_first_mode_damping')}, second mode fixed "
+                f"{SECOND_MODE_DAMPING:g}, {fit}"
+            )
         return c
     return dict(_COMMENTS.get(name, {}))

@@ -308,7 +308,7 @@ def goal_matrix_rows(rows: dict[str, dict[str, Any]]) -> list[dict[str, str]]:
     out = []
     for window, g in rows.items():
         row = {"judged window": window}
-        for name, (limit, unit) in GOALS.items():
+        for name, (limit, _unit) in GOALS.items():
             row[f"{_GOAL_LABELS[name]} (<= {limit:g})"] = _goal_cell(g[name])
         out.append(row)
     return out
@@ -489,7 +489,10 @@ def validate_records(
         _spectra_figure(residual_spectra(record, res, sl), out / names[1], f"residual spectra, {title}")
         if k == 0:
             _figure(record, res, sl, out / "validation.png", title)
-        figures += [(out / names[0], f"rig and model, {stem}"), (out / names[1], f"Welch PSD of model - rig, {stem}")]
+        figures += [
+            (out / names[0], f"rig and model, {stem}"),
+            (out / names[1], f"Welch PSD of model - rig, {stem}"),
+        ]
     write_text(out / "summary.json", json.dumps(summaries, indent=2, default=_json_default))
     write_text(out / "goals.md", goal_matrix_markdown(goal_rows))
     write_text(out / "goals.csv", goal_matrix_csv(goal_rows))

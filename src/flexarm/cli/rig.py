@@ -11,54 +11,98 @@ import numpy as np
 from .._outdir import output_dir
 from ..errors import ConfigError
 from ..presets import preset_drives
-from ._args import add_rig_source, arm_from_args, not_a_folder
+from ._args import arm_from_args, not_a_folder
 
 _RECORD = "a rig record (FILE.csv with its .json sidecar)"
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from ..rig import load_record
-    from ..validate import validate
+    from dataclasses import replace
 
-    not_a_folder(args.data, _RECORD, "--data")
+    from ..identify import bound_table, record_tag
+    from ..presets import IDENTIFIED_RIGS, identified_values, preset, preset_sensors, rig_values
+    from ..validate import goal_matrix_markdown, rig_sensors, validate_records
+
+    for p in args.data or []:
+        not_a_folder(p, _RECORD, "--data")
     with output_dir(args.out, command=args.command_line) as out:  # before any work: --out checked
-        record = load_record(args.data)
+        records = _records(args.data)
         arm, source = arm_from_args(args)
         if arm.n_links != 2:
             raise ConfigError(f"{source}: the rig record has 2 joints, the arm has {arm.n_links} links")
-        # a preset carries its drives (the identified one: its hub friction); a file, the record's
-        drives = None if args.config else preset_drives(source)
-        summary = validate(record, arm, out, label=source, drives=drives)
+        cases = []
+        labels = []
+        by_tag = {t: n for n, t in IDENTIFIED_RIGS.items()}
+        for record in records:
+            name = source
+            if not args.config and source in IDENTIFIED_RIGS and record_tag(record) in by_tag:
+                name = by_tag[record_tag(record)]  # each packaged record with its own rig's identification
+            a = arm if name == source else preset(name)
+            # a preset carries its drives (the identified ones: torque scale, LuGre hubs) and gauge
+            # scales; a file, the record's drives and sensors
+            drives = None if args.config else preset_drives(name)
+            sensors = (
+                None
+                if args.config
+                else replace(rig_sensors(record), gauge_scale=preset_sensors(name).gauge_scale)
+            )
+            cases.append((record, a, drives, sensors))
+            labels.append(f"{record.source}: {name}")
+        params: list[dict[str, Any]] = []
+        if not args.config and source in IDENTIFIED_RIGS:
+            ident = identified_values()
+            for name, tag in IDENTIFIED_RIGS.items():
+                v = rig_values(ident["values"], tag)
+                bounds = {r["parameter"].split(" (")[0]: r for r in bound_table([tag])}
+                for k, x in v.items():
+                    b = bounds.get(k, {})
+                    sig = ident["sigma"].get(k, ident["sigma"].get(f"{k}@{tag}"))
+                    params.append(
+                        {
+                            "rig": name,
+                            "parameter": k,
+                            "value": x,
+                            "1-sigma (bootstrap)": sig,
+                            "unit": b.get("unit", ""),
+                            "bound": b.get("bound", ""),
+                            "source": b.get("source", ""),
+                        }
+                    )
+        summaries = validate_records(cases, out, label=source, parameters=params)
+    for lab, (record, *_rest) in zip(labels, cases):
+        summary = summaries[record.source]
+        print(f"validation of {lab} ({record.duration:.1f} s, {summary['samples']} samples)")
+        print(
+            f"  simulation: {summary['simulation']['message']}, "
+            f"{summary['simulation']['substeps']} RK4 sub-steps"
+        )
+        print(f"{'':24}{'link 1':>12}{'link 2':>12}")
+        for key, label in (
+            ("hub_angle_rmse_deg", "hub angle RMSE (deg)"),
+            ("deflection_angle_rmse_deg", "deflection RMSE (deg)"),
+            ("current_rmse_A", "current RMSE (A)"),
+            ("current_saturated_fraction", "current saturated"),
+        ):
+            v = summary[key]
+            print(f"  {label:<22}{v[0]:>12.4g}{v[1]:>12.4g}")
+        pk = summary["peak_deflection_angle_deg"]
+        print(f"  {'peak deflection, rig':<22}{pk['measured'][0]:>12.4g}{pk['measured'][1]:>12.4g}")
+        print(f"  {'peak deflection, sim':<22}{pk['simulated'][0]:>12.4g}{pk['simulated'][1]:>12.4g}")
+        for j in (1, 2):
+            r = summary["ringing"][f"link{j}"]
+            for kind in ("measured", "simulated"):
+                fs = [x["frequency_hz"] for x in r[kind]]
+                zs = [x["damping_ratio"] for x in r[kind]]
+                if fs:
+                    print(
+                        f"  link {j} free ringing, {kind:<9}: {np.median(fs):.3g} Hz, zeta "
+                        f"{np.median(zs):.3g} (median of {len(fs)} outer-joint edges)"
+                    )
+    print("\ngoals (link 1 / link 2):")
+    print(goal_matrix_markdown({f"{k} (whole record)": v["goals"] for k, v in summaries.items()}))
     print(
-        f"validation of {source} against {record.source} "
-        f"({record.duration:.1f} s, {summary['samples']} samples)"
+        f"written: {args.out}/summary.json, goals.md, goals.csv, validation*.png, spectra-*.png, report.html"
     )
-    print(
-        f"  simulation: {summary['simulation']['message']}, {summary['simulation']['substeps']} RK4 sub-steps"
-    )
-    print(f"{'':24}{'link 1':>12}{'link 2':>12}")
-    for key, label in (
-        ("hub_angle_rmse_deg", "hub angle RMSE (deg)"),
-        ("deflection_angle_rmse_deg", "deflection RMSE (deg)"),
-        ("current_rmse_A", "current RMSE (A)"),
-        ("current_saturated_fraction", "current saturated"),
-    ):
-        v = summary[key]
-        print(f"  {label:<22}{v[0]:>12.4g}{v[1]:>12.4g}")
-    pk = summary["peak_deflection_angle_deg"]
-    print(f"  {'peak deflection, rig':<22}{pk['measured'][0]:>12.4g}{pk['measured'][1]:>12.4g}")
-    print(f"  {'peak deflection, sim':<22}{pk['simulated'][0]:>12.4g}{pk['simulated'][1]:>12.4g}")
-    for j in (1, 2):
-        r = summary["ringing"][f"link{j}"]
-        for kind in ("measured", "simulated"):
-            fs = [x["frequency_hz"] for x in r[kind]]
-            zs = [x["damping_ratio"] for x in r[kind]]
-            if fs:
-                print(
-                    f"  link {j} ringing, {kind:<9}: {np.median(fs):.3g} Hz, zeta {np.median(zs):.3g} "
-                    f"(median of {len(fs)} steps)"
-                )
-    print(f"written: {args.out}/summary.json, {args.out}/validation.png")
     return 0
 
 
@@ -112,8 +156,11 @@ def _markdown(rows: list[dict[str, Any]]) -> str:
 
 
 def _identify(args: argparse.Namespace) -> dict[str, Any]:
-    """Fit on the first halves of all records together, judge on the second halves; fit on each alone,
-    predict the others; print the bound table, the values and the goal matrix; the identified.json document."""
+    """Fit on the first halves of all records together, judge on the second halves.
+
+    Then fit on each record alone and predict the others; print the bound
+    table, the values and the goal matrix; return the identified.json document.
+    """
     import time
 
     from .. import __version__
@@ -138,15 +185,18 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
     print(format_table(bound_table(tags)), flush=True)
     halves = [(0.0, r.duration / 2) for r in records]
     print(f"\nfitting on the first halves of {', '.join(r.source for r in records)} ...", flush=True)
-    res = identify(
-        arm, records, halves, starts=args.starts, max_nfev=args.max_nfev, workers=args.workers
-    )
+    res = identify(arm, records, halves, starts=args.starts, max_nfev=args.max_nfev, workers=args.workers)
     print(format_table(res.table()))
     for b in res.on_bounds:
-        print(f"  on its {b['bound']} bound: {b['parameter']} = {b['value']:g} "
-              f"({'a physical bound' if b['physical'] else 'NOT a physical bound'})")
+        print(
+            f"  on its {b['bound']} bound: {b['parameter']} = {b['value']:g} "
+            f"({'a physical bound' if b['physical'] else 'NOT a physical bound'})"
+        )
     sv = res.singular_values
-    print(f"  Jacobian singular values (bound-scaled) {sv[0]:.3g} ... {sv[-1]:.3g}, condition {sv[0] / sv[-1]:.3g}")
+    print(
+        f"  Jacobian singular values (bound-scaled) {sv[0]:.3g} ... {sv[-1]:.3g}, "
+        f"condition {sv[0] / sv[-1]:.3g}"
+    )
     for a, b, c in res.provenance["strongest_correlations"][:5]:
         print(f"  correlation {a} - {b}: {c:+.2f}")
     rows: dict[str, Any] = {}
@@ -159,13 +209,20 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
     cross: dict[str, Any] = {}
     if len(records) > 1:
         shared = [n for n, p in expanded(tags) if not p.per_record]
-        for i, (ra, ta) in enumerate(zip(records, tags)):
+        for ra, ta in zip(records, tags):
             names = shared + [n for n, _ in expanded([ta]) if "@" in n]
             print(f"\nfitting on {ra.source} alone (whole record) ...", flush=True)
             alone = identify(
-                arm, [ra], [(0.0, ra.duration)], names=names,
-                start=per_record_values(res.values, ta) | {n: res.values[n] for n in names if n in res.values},
-                starts=0, local_starts=0, max_nfev=args.cross_nfev, workers=args.workers,
+                arm,
+                [ra],
+                [(0.0, ra.duration)],
+                names=names,
+                start=per_record_values(res.values, ta)
+                | {n: res.values[n] for n in names if n in res.values},
+                starts=0,
+                local_starts=0,
+                max_nfev=args.cross_nfev,
+                workers=args.workers,
             )
             va = per_record_values(alone.values, ta)
             cross[ta] = {"values": alone.values, "cost": alone.cost}
@@ -202,7 +259,17 @@ def add_parsers(sub: Any) -> None:
         "compare with the measurement: RMSE of hub angles (deg), gauge deflection angles (deg) "
         "and currents (A), peak deflections, ringing frequency (Hz) and damping after each step.",
     )
-    add_rig_source(pv, "folder for summary.json and validation.png")
+    pv.add_argument(
+        "--data",
+        metavar="FILE.csv",
+        action="append",
+        help="a rig record with its .json sidecar; repeat for several (default: both packaged records)",
+    )
+    pv.add_argument("--arm", dest="config", metavar="CONFIG.toml", help="an arm as a TOML file")
+    pv.add_argument("--preset", metavar="NAME", help="a named arm (default quanser-2dsfl)")
+    pv.add_argument(
+        "--out", required=True, metavar="DIR", help="folder for summary.json, goals, figures, report"
+    )
     pv.set_defaults(func=_cmd_validate)
 
     pi = sub.add_parser(
@@ -221,9 +288,13 @@ def add_parsers(sub: Any) -> None:
     )
     pi.add_argument("--arm", dest="config", metavar="CONFIG.toml", help="an arm as a TOML file")
     pi.add_argument("--preset", metavar="NAME", help="a named arm (default quanser-2dsfl)")
-    pi.add_argument("--out", required=True, metavar="DIR", help="folder for identified.json, bounds.md, goals")
+    pi.add_argument(
+        "--out", required=True, metavar="DIR", help="folder for identified.json, bounds.md, goals"
+    )
     pi.add_argument("--max-nfev", type=int, default=8, help="local least-squares evaluations (default 8)")
-    pi.add_argument("--cross-nfev", type=int, default=3, help="evaluations of each single-record fit (default 3)")
+    pi.add_argument(
+        "--cross-nfev", type=int, default=3, help="evaluations of each single-record fit (default 3)"
+    )
     pi.add_argument("--starts", type=int, default=8, help="Sobol points of the global search (default 8)")
     pi.add_argument("--workers", type=int, default=2, help="processes for the replays (default 2)")
     pi.set_defaults(func=_cmd_identify)
