@@ -9,7 +9,7 @@ import scipy.signal
 
 from flexarm.errors import ConfigError
 from flexarm.hardware import Drive, Hardware, Sensors, quanser_sensors
-from flexarm.presets import identified_values, preset_hardware
+from flexarm.presets import identified_values, preset_hardware, rig_values
 
 
 def test_velocity_filter_is_tustin_of_the_continuous_filter():
@@ -33,7 +33,7 @@ def test_velocity_filter_is_tustin_of_the_continuous_filter():
 def test_presets_carry_their_hardware():
     plain, ident = preset_hardware("quanser-2dsfl"), preset_hardware("quanser-2dsfl-identified")
     assert [d.ktg for d in plain.drives] == [8.925, 0.87] and plain.sensors == quanser_sensors()
-    v = identified_values()["values"]
+    v = rig_values(identified_values()["values"], "lqr")  # the 2022 rig's values
     assert [d.viscous_friction for d in ident.drives] == [
         v["hub1_viscous_friction"],
         v["hub2_viscous_friction"],

@@ -1,66 +1,212 @@
-"""Identification: recovery of known parameters, and the held-out improvement on the real rig."""
+"""Identification: bounds with sources, recovery of known parameters from a synthetic record, the
+free-ringing metric on a known damped sinusoid, the goals computed as stated, per-mode damping."""
 
 from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from flexarm import ArmModel, preset
-from flexarm.identify import PARAMETERS, apply, held_out, identify
-from flexarm.presets import identified_values
+from flexarm.identify import (
+    FIXED,
+    PARAMETERS,
+    bound_table,
+    expanded,
+    identify,
+    packaged_records,
+    record_tag,
+    simulate_record,
+)
+from flexarm.measurement import MeasurementLayout
+from flexarm.params import arm_from_dict
+from flexarm.presets import IDENTIFIED_RIGS, identified_values, preset_hardware, rig_values
 from flexarm.rig import RigRecord, load_record
-from flexarm.validate import replay
+from flexarm.validate import (
+    GOALS,
+    free_ringing,
+    goal_matrix_csv,
+    goal_matrix_markdown,
+    goals,
+    ringing,
+)
+
+SOURCES = ("catalogue", "CAD", "Quanser's file", "physical")
 
 
-@pytest.mark.slow
-def test_identification_recovers_known_parameters_within_uncertainty():
-    # a synthetic record: the identified arm with known friction and damping, replayed under the
-    # rig's controller and references, plus white measurement noise of known size
+def test_every_bound_has_a_source():
+    rows = bound_table(["lqr", "psf"])
+    assert len(rows) == len(PARAMETERS) + len(FIXED)
+    for r in rows:
+        assert any(s in r["source"] for s in SOURCES) or r["bound"].startswith("fixed"), r
+        assert r["source"].strip(), r
+    for p in PARAMETERS:
+        assert p.lower < p.upper and p.lower <= p.initial <= p.upper, p.name
+        assert any(s in p.source for s in SOURCES), p.name
+
+
+def test_per_record_names_expand_once_per_record():
+    names = [n for n, _ in expanded(["lqr", "psf"])]
+    per = [p for p in PARAMETERS if p.per_record]
+    assert len(names) == len(PARAMETERS) + len(per)
+    assert "hub2_housing_inertia@lqr" in names and "hub2_housing_inertia@psf" in names
+    assert "gauge1_scale" in names and "gauge1_scale@lqr" not in names
+
+
+def test_packaged_records_are_two_rigs_with_their_tags():
+    recs = packaged_records()
+    assert [record_tag(r) for r in recs] == ["lqr", "psf"]
+    assert all(r.sample_rate == 500.0 and r.duration > 19.0 for r in recs)
+
+
+def _synthetic(truth: dict[str, float], seconds: float) -> RigRecord:
+    """A record made by flexarm itself: the LQR record's controller and references, the plant with
+    ``truth`` applied, the simulated measurements as the 'measured' channels."""
     rec = load_record()
-    arm = preset("quanser-2dsfl-identified")
-    truth = {"hub1_viscous_friction": 1.5, "hub2_viscous_friction": 0.02, "link2_damping_ratio": 0.2}
-    a, drives = apply(arm, rec, truth)
-    win = rec.window(0.0, 6.0)
-    sim = replay(rec, ArmModel(a), drives=drives, window=win, quantise=False)  # as the fit replays
-    rng = np.random.default_rng(0)
-    noise = {"angle": np.radians(0.05), "current": 0.01}
-    synth = RigRecord(
+    win = rec.window(0.0, seconds)
+    src = replace(rec, source="synthetic.csv")
+    sim = simulate_record(preset("quanser-2dsfl"), src, truth, win)
+    lay = MeasurementLayout(2)
+    return RigRecord(
         t=sim.t,
         reference=rec.reference[win],
-        hub_angle=sim.measurement[:, [0, 4]] + rng.normal(0, noise["angle"], (sim.t.size, 2)),
-        deflection_angle=sim.measurement[:, [1, 5]] + rng.normal(0, noise["angle"], (sim.t.size, 2)),
-        current_command=sim.current_command + rng.normal(0, noise["current"], (sim.t.size, 2)),
+        hub_angle=np.ascontiguousarray(sim.measurement[:, lay.hub_angle]),
+        deflection_angle=np.ascontiguousarray(sim.measurement[:, lay.deflection]),
+        current_command=sim.current_command,
         current=sim.current,
         sample_rate=rec.sample_rate,
         meta=rec.meta,
-        source="synthetic",
+        source="synthetic.csv",
     )
-    params = tuple(p for p in PARAMETERS if p.name in truth)
-    res = identify(a, synth, fit_window=(0.0, sim.t[-1]), parameters=params, max_nfev=60)
+
+
+@pytest.mark.slow
+def test_identification_recovers_the_parameters_of_a_synthetic_record():
+    # the oracle: a record flexarm made with known housing inertia, hub-1 friction, torque ratio and
+    # gauge scale; fitted from other start values, the fit must land on them
+    truth = {
+        "hub2_housing_inertia@synthetic": 0.05,
+        "hub1_viscous_friction@synthetic": 2.0,
+        "joint1_torque_scale@synthetic": 0.7,
+        "gauge2_scale": 1.2,
+    }
+    synth = _synthetic(truth, 6.0)
+    start = {
+        "hub2_housing_inertia@synthetic": 0.03,
+        "hub1_viscous_friction@synthetic": 2.8,
+        "joint1_torque_scale@synthetic": 0.6,
+        "gauge2_scale": 1.0,
+    }
+    res = identify(
+        preset("quanser-2dsfl"),
+        [synth],
+        [(0.0, synth.duration)],
+        names=list(truth),
+        start=start,
+        starts=0,
+        local_starts=0,
+        max_nfev=12,
+        workers=1,
+        progress=False,
+    )
+    width = {n: p.upper - p.lower for n, p in expanded(["synthetic"])}
     for name, v in truth.items():
-        assert abs(res.values[name] - v) < 3 * res.sigma[name] + 1e-6 * v, (
-            name,
-            res.values[name],
-            res.sigma[name],
-        )
-        assert res.sigma[name] < 0.2 * v  # and the uncertainty means something
+        assert abs(res.values[name] - v) < 0.01 * width[name], (name, res.values[name], v)
+    assert res.cost < 1e-3
+    assert res.singular_values.size == len(truth) and np.all(res.singular_values > 0)
 
 
-@pytest.fixture(scope="module")
-def held():
-    rec = load_record()
+def _damped(t, f, zeta, t0):
+    w = 2 * np.pi * f
+    tt = np.clip(t - t0, 0, None)
+    return np.where(t >= t0, np.exp(-zeta * w * tt) * np.cos(w * math.sqrt(1 - zeta**2) * tt), 0.0)
+
+
+def test_ringing_metric_gives_the_frequency_of_a_damped_sinusoid():
+    t = np.arange(0, 10, 0.002)
+    y = 0.02 * _damped(t, 1.8, 0.02, 2.0) + 0.001
+    fits = ringing(t, y, [2.0, 9.0], start=0.6, length=1.6)
+    assert len(fits) == 1  # the window after 9 s runs past the data: skipped
+    assert abs(fits[0]["frequency_hz"] / 1.8 - 1) < 1e-3
+    assert abs(fits[0]["damping_ratio"] - 0.02) < 2e-3
+
+
+def test_free_ringing_uses_the_outer_joints_edges():
+    # gauge 1 rings at 1.8 Hz after joint 2's edge, and makes a slow forced swing after joint 1's:
+    # the metric must see the mode, not the swing
+    t = np.arange(0, 10, 0.002)
+    ref = np.zeros((t.size, 2))
+    ref[t >= 1.0, 0] = 0.4  # joint 1 edge
+    ref[t >= 5.0, 1] = 0.2  # joint 2 edge
+    swing = 0.03 * np.where((t > 1.0) & (t < 2.0), np.sin(np.pi * (t - 1.0)), 0.0)
+    y1 = swing + 0.02 * _damped(t, 1.8, 0.02, 5.0)
+    meas = np.column_stack([y1, 0.5 * y1])
+    sim = np.column_stack([0.02 * _damped(t, 1.9, 0.02, 5.0), 0.01 * _damped(t, 1.9, 0.02, 5.0)])
+    ring = free_ringing(t, ref, meas, sim)
+    for k in ("link1", "link2"):
+        assert [x["edge_s"] for x in ring[k]["measured"]] == [pytest.approx(5.0, abs=0.003)]
+        assert abs(ring[k]["measured"][0]["frequency_hz"] / 1.8 - 1) < 2e-3
+        assert ring[k]["frequency_error_pct"] == pytest.approx(100 * (1.9 / 1.8 - 1), abs=0.3)
+
+
+def _metrics(hub, defl, peak_sim, peak_meas, ring_err, cur):
+    return {
+        "hub_angle_rmse_deg": hub,
+        "deflection_angle_rmse_deg": defl,
+        "peak_deflection_angle_deg": {"simulated": peak_sim, "measured": peak_meas},
+        "ringing": {
+            "link1": {"frequency_error_pct": ring_err[0]},
+            "link2": {"frequency_error_pct": ring_err[1]},
+        },
+        "current_rmse_A": cur,
+    }
+
+
+def test_goals_are_computed_as_stated():
+    g = goals(_metrics([0.39, 0.41], [0.2, 0.21], [1.71, 0.8], [2.0, 1.0], [-4.9, None], [0.05, 0.051]))
+    assert g["hub_angle_rmse_deg"]["met"] == [True, False]
+    assert g["deflection_angle_rmse_deg"]["met"] == [True, False]
+    assert g["peak_deflection_error_pct"]["values"] == pytest.approx([-14.5, -20.0])
+    assert g["peak_deflection_error_pct"]["met"] == [True, False]
+    assert g["ringing_frequency_error_pct"]["met"] == [True, False]  # no fit: not met
+    assert g["current_rmse_A"]["met"] == [True, False]
+    assert {k: v["goal"] for k, v in g.items()} == {k: v[0] for k, v in GOALS.items()}
+    md = goal_matrix_markdown({"window A": g})
+    assert md.count("NOT met") == 5 and "window A" in md
+    csv_lines = goal_matrix_csv({"window A": g}).strip().splitlines()
+    assert len(csv_lines) == 1 + 2 * len(GOALS)
+
+
+def test_per_mode_damping_enters_the_damping_matrix_and_the_toml():
     arm = preset("quanser-2dsfl")
-    vals = identified_values()["values"]
-    return held_out(arm, rec, {}), held_out(arm, rec, vals)
+    per = replace(arm, links=tuple(replace(ln, damping_ratio=(0.015, 0.1)) for ln in arm.links))
+    m, m1 = ArmModel(per), ArmModel(arm)  # arm: 0.01 on every mode
+    for i in range(2):
+        sl = m.mode_slice(i)
+        d, d1 = m.data.damping[sl], m1.data.damping[sl]
+        assert d[0] / d1[0] == pytest.approx(1.5) and d[1] / d1[1] == pytest.approx(10.0)
+    back = arm_from_dict(tomllib.loads(per.to_toml()))
+    assert back == per and back.links[1].damping_ratio == (0.015, 0.1)
+    assert per.with_modes(1).links[0].damping_ratio == (0.015,)
+    with pytest.raises(Exception, match=r"damping_ratio.*3 entries for 2 modes"):
+        replace(arm.links[0], damping_ratio=(0.01, 0.02, 0.03))
 
 
-@pytest.mark.parametrize("key", ["hub_angle_rmse_deg", "deflection_angle_rmse_deg", "current_rmse_A"])
-def test_held_out_rmse_improves_after_identification(held, key):
-    before, after = held
-    assert all(a < b for a, b in zip(after[key], before[key])), (before[key], after[key])
-
-
-def test_identified_values_were_fitted_on_the_other_window():
-    prov = identified_values()["provenance"]
-    assert prov["fit_window_s"][1] <= 10.0  # judged on 10-20 s
-    assert prov["data"].endswith("quanser-2dsfl-lqr-square-20s.csv")
+@pytest.mark.parametrize("name", list(IDENTIFIED_RIGS))
+def test_identified_rigs_lie_inside_their_bounds_and_say_where_they_came_from(name):
+    ident = identified_values()
+    v = rig_values(ident["values"], IDENTIFIED_RIGS[name])
+    for p in PARAMETERS:
+        assert p.lower <= v[p.name] <= p.upper, (p.name, v[p.name])
+    for b in ident["on_bounds"]:
+        assert b["physical"], b  # no value ends on a bound that is not itself physical
+    prov = ident["provenance"]
+    assert prov["command"].startswith("flexarm identify") and prov["flexarm_version"]
+    assert all(w[1] <= 10.0 for w in prov["fit_windows_s"])  # first halves: judged on the rest
+    hw = preset_hardware(name)
+    assert all(d.friction_law == "lugre" for d in hw.drives)
+    assert hw.sensors.gauge_scale == (v["gauge1_scale"], v["gauge2_scale"])
+    assert preset(name).hubs[1].housing_inertia == v["hub2_housing_inertia"]

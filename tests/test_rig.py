@@ -93,7 +93,20 @@ def test_validate_command_writes_summary(tmp_path, capsys):
     s = json.loads((tmp_path / "summary.json").read_text())
     assert (tmp_path / "validation.png").stat().st_size > 10_000
     assert len(s["hub_angle_rmse_deg"]) == 2 and all(np.isfinite(s["hub_angle_rmse_deg"]))
-    assert "hub angle RMSE" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "hub angle RMSE" in out and "NOT met" in out  # the plain preset misses goals
+    # both packaged records, each with its overlay and residual spectra, in one report
+    assert sorted(s["records"]) == [
+        "flexarm/data/quanser-2dsfl-lqr-square-20s.csv",
+        "flexarm/data/quanser-2dsfl-psf-square-2011.csv",
+    ]
+    for stem in ("quanser-2dsfl-lqr-square-20s", "quanser-2dsfl-psf-square-2011"):
+        assert (tmp_path / f"spectra-{stem}.png").stat().st_size > 10_000
+        assert (tmp_path / f"validation-{stem}.png").stat().st_size > 10_000
+    goals_md = (tmp_path / "goals.md").read_text()
+    assert goals_md.count("(whole record)") == 2
+    html = (tmp_path / "report.html").read_text()
+    assert "Goals" in html and html.count("data:image/png") == 4
     assert preset("quanser-2dsfl").n_links == 2
 
 

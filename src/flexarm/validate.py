@@ -462,7 +462,8 @@ def validate_records(
     """Replay each (record, plant, drives, sensors) case and write its overlay, spectra and the report.
 
     Written to ``out_dir``: ``summary.json`` (the :func:`compare` metrics and
-    :func:`goals` of each record, keyed by record source), ``goals.md`` and
+    :func:`goals` of the first record at the top level, and of every record
+    under ``records``, keyed by record source), ``goals.md`` and
     ``goals.csv`` (the goal matrix, one row per record), ``validation.png``
     (first record) and ``validation-<record>.png`` (overlays of rig and model),
     ``spectra-<record>.png`` (:func:`residual_spectra`), and ``report.html``
@@ -493,7 +494,9 @@ def validate_records(
             (out / names[0], f"rig and model, {stem}"),
             (out / names[1], f"Welch PSD of model - rig, {stem}"),
         ]
-    write_text(out / "summary.json", json.dumps(summaries, indent=2, default=_json_default))
+    first = next(iter(summaries.values()))  # at the top level as before; every record under "records"
+    doc = {**first, "records": summaries}
+    write_text(out / "summary.json", json.dumps(doc, indent=2, default=_json_default))
     write_text(out / "goals.md", goal_matrix_markdown(goal_rows))
     write_text(out / "goals.csv", goal_matrix_csv(goal_rows))
     sections = [
