@@ -116,17 +116,19 @@ PARAMETERS: tuple[Parameter, ...] = (
         "-",
         0.015,
         0.002,
-        0.2,
-        "physical limit: 0.002, a steel strip's material damping; 0.2: both records ring freely for many "
-        "cycles (the PSF rig at 1-2 %)",
+        0.05,
+        "physical limit: structural damping of a steel strip with a bolted root, 0.2-5 % (the PSF "
+        "rig's free ringing says 1-2 %)",
+        upper_physical=True,
     ),
     Parameter(
         "link2_first_mode_damping",
         "-",
         0.015,
         0.002,
-        0.2,
-        "physical limit: 0.002, a steel strip's material damping; 0.2: link 2 rings freely for many cycles",
+        0.05,
+        "physical limit: structural damping of a steel strip with a bolted root, 0.2-5 %",
+        upper_physical=True,
     ),
     Parameter("gauge1_scale", "-", 1.0, 0.6, 1.6, "Quanser's file: strain-gauge calibrations 'estimated'"),
     Parameter("gauge2_scale", "-", 1.0, 0.6, 1.6, "Quanser's file: strain-gauge calibrations 'estimated'"),
@@ -270,30 +272,6 @@ FIXED: tuple[tuple[str, float, str, str], ...] = (
 )
 
 _BY_NAME = {p.name: p for p in PARAMETERS}
-
-#: Start values per packaged record from each record's hub equation (least squares of
-#: Ktg i = J theta'' + b theta' + F_c sgn(theta') on the whole record, J over the catalogue + CAD hub
-#: inertia giving the torque scale, b and F_c times it): the LQR (2022) and PSF (2011) rigs.
-PACKAGED_STARTS: dict[str, dict[str, float]] = {
-    "lqr": {
-        "hub2_housing_inertia": 0.02,
-        "joint1_torque_scale": 0.42,
-        "joint2_torque_scale": 0.78,
-        "hub1_viscous_friction": 1.43,
-        "hub2_viscous_friction": 0.12,
-        "hub1_coulomb_friction": 0.46,
-        "hub2_coulomb_friction": 0.035,
-    },
-    "psf": {
-        "hub2_housing_inertia": 0.065,
-        "joint1_torque_scale": 0.6,
-        "joint2_torque_scale": 0.59,
-        "hub1_viscous_friction": 1.38,
-        "hub2_viscous_friction": 0.34,
-        "hub1_coulomb_friction": 0.42,
-        "hub2_coulomb_friction": 0.027,
-    },
-}
 
 #: The half of the packaged LQR record the identification never fits on, s (judged there).
 HELD_OUT_WINDOW_S = (10.0, 19.998)

@@ -165,7 +165,6 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
 
     from .. import __version__
     from ..identify import (
-        PACKAGED_STARTS,
         bound_table,
         expanded,
         format_table,
@@ -186,10 +185,7 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
     print(format_table(bound_table(tags)), flush=True)
     halves = [(0.0, r.duration / 2) for r in records]
     print(f"\nfitting on the first halves of {', '.join(r.source for r in records)} ...", flush=True)
-    start = {f"{k}@{t}": v for t in tags for k, v in PACKAGED_STARTS.get(t, {}).items()}
-    res = identify(
-        arm, records, halves, start=start, starts=args.starts, max_nfev=args.max_nfev, workers=args.workers
-    )
+    res = identify(arm, records, halves, starts=args.starts, max_nfev=args.max_nfev, workers=args.workers)
     print(format_table(res.table()))
     for b in res.on_bounds:
         print(
