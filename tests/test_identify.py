@@ -83,20 +83,21 @@ def _synthetic(truth: dict[str, float], seconds: float) -> RigRecord:
     )
 
 
-@pytest.mark.slow
 def test_identification_recovers_the_parameters_of_a_synthetic_record():
-    # the oracle: a record flexarm made with known housing inertia, hub-1 friction, torque ratio and
-    # gauge scale; fitted from other start values, the fit must land on them
+    # the oracle: a record flexarm made with known housing inertia, first-mode damping, torque ratio and
+    # gauge scale; fitted from other start values, the fit must land on them. (Hub viscous friction is
+    # left at its value: with the torque ratio it is nearly one direction in such a record, the
+    # correlation the real fit reports.)
     truth = {
         "hub2_housing_inertia@synthetic": 0.05,
-        "hub1_viscous_friction@synthetic": 2.0,
+        "link1_first_mode_damping": 0.03,
         "joint1_torque_scale@synthetic": 0.7,
         "gauge2_scale": 1.2,
     }
     synth = _synthetic(truth, 6.0)
     start = {
         "hub2_housing_inertia@synthetic": 0.03,
-        "hub1_viscous_friction@synthetic": 2.8,
+        "link1_first_mode_damping": 0.015,
         "joint1_torque_scale@synthetic": 0.6,
         "gauge2_scale": 1.0,
     }
