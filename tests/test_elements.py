@@ -95,7 +95,10 @@ def test_scenario_sensors_section_sets_the_gauge_scale():
     from flexarm.scenario import load_scenario
 
     sc = load_scenario("paper")
-    assert sc.build().sensors.gauge_scale == ()
+    from flexarm.presets import preset_sensors
+
+    # by default, the plant preset's own (the identified rig's gauge scales)
+    assert sc.build().sensors.gauge_scale == preset_sensors(sc.data["plant"]["preset"]).gauge_scale
     assert sc.with_values("sensors", gauge_scale=[0.9, 1.1]).build().sensors.gauge_scale == (0.9, 1.1)
     with pytest.raises(ConfigError, match=r"sensors.gauge_scale = \[0.9, -1\]: must be numbers > 0"):
         sc.with_values("sensors", gauge_scale=[0.9, -1])

@@ -128,8 +128,16 @@ def test_accelerations_series_equals_pointwise(paper):
     tau = run.result.torque[k] + run.result.disturbance[k]
     w = run.result.qd[k, :2]
     dr = paper.setup.drives
-    tau = tau - np.array([d.viscous_friction for d in dr]) * w
-    tau = tau - np.array([d.coulomb_friction for d in dr]) * np.tanh(w / 0.01)
+    z = run.result.friction_state[k] if run.result.friction_state.size else np.zeros(2)
+    for i, d in enumerate(dr):  # the hub friction of the drive's law (the identified hubs: LuGre)
+        if d.friction_law == "lugre":
+            g = d.coulomb_friction + (d.static_friction - d.coulomb_friction) * np.exp(
+                -((w[i] / d.stribeck_velocity) ** 2)
+            )
+            dz = w[i] - d.bristle_stiffness * abs(w[i]) * z[i] / g
+            tau[i] -= d.bristle_stiffness * z[i] + d.bristle_damping * dz + d.viscous_friction * w[i]
+        else:
+            tau[i] -= d.viscous_friction * w[i] + d.coulomb_friction * np.tanh(w[i] / d.coulomb_velocity)
     np.testing.assert_allclose(
         run.signals["qdd"][k],
         model.accelerations(run.result.q[k], run.result.qd[k], tau),

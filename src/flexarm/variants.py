@@ -127,6 +127,12 @@ def vary(
             coulomb_friction=val("coulomb_friction", dr.coulomb_friction)
             if "coulomb_friction" in values
             else dr.coulomb_friction,
+            # a LuGre hub keeps its stiction excess F_s - F_c over the varied Coulomb level
+            static_friction=dr.static_friction
+            - dr.coulomb_friction
+            + val("coulomb_friction", dr.coulomb_friction)
+            if "coulomb_friction" in values and dr.friction_law == "lugre"
+            else dr.static_friction,
         )
         for dr in drives
     )
