@@ -113,7 +113,9 @@ def vary(
                     assert ln.youngs_modulus is not None  # EI is given one way or the other
                     ln = replace(ln, youngs_modulus=ln.youngs_modulus * val("stiffness", ln.EI) / ln.EI)
             if "damping" in values:
-                ln = replace(ln, damping_ratio=val("damping", ln.damping_ratio))
+                z = ln.damping_ratio  # one ratio, or one per mode
+                zv = tuple(val("damping", zj) for zj in z) if isinstance(z, tuple) else val("damping", z)
+                ln = replace(ln, damping_ratio=zv)
             links.append(ln)
         arm = replace(arm, links=tuple(links))
     varied = tuple(
@@ -125,6 +127,12 @@ def vary(
             coulomb_friction=val("coulomb_friction", dr.coulomb_friction)
             if "coulomb_friction" in values
             else dr.coulomb_friction,
+            # a LuGre hub keeps its stiction excess F_s - F_c over the varied Coulomb level
+            static_friction=dr.static_friction
+            - dr.coulomb_friction
+            + val("coulomb_friction", dr.coulomb_friction)
+            if "coulomb_friction" in values and dr.friction_law == "lugre"
+            else dr.static_friction,
         )
         for dr in drives
     )
