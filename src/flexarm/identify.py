@@ -80,6 +80,7 @@ PACKAGED_RECORDS = {
 }
 #: Bootstrap segment length, s, and the number of resamples.
 SEGMENT_S = 2.5
+#: The number of bootstrap resamples (of SEGMENT_S-long segments).
 BOOTSTRAP_RESAMPLES = 200
 #: Residual scales per channel: the validation goals, rad, rad, A.
 SCALES = (

@@ -112,6 +112,7 @@ IDENTIFIED_FILE = "quanser-2dsfl-identified.json"
 IDENTIFIED_RIGS = {"quanser-2dsfl-identified": "lqr", "quanser-2dsfl-identified-2011": "psf"}
 #: What the identification holds fixed (flexarm.identify.FIXED gives each one's source).
 SECOND_MODE_DAMPING = 0.1
+#: The LuGre hub parameters the identification holds fixed (a pair: hubs 1 and 2).
 LUGRE_FIXED = {
     "stribeck_velocity": 0.01,  # rad/s
     "bristle_stiffness": (1e4, 300.0),  # N m/rad, hubs 1 and 2
