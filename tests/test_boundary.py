@@ -561,7 +561,12 @@ def test_a_column_that_diverges_on_a_rerun_leaves_no_old_files_beside_the_new_me
     short = tmp_path / "short.toml"
     text = scenario_file.read_text()
     assert "frequency_hz = 0.1 " in text
-    short.write_text(text.replace("frequency_hz = 0.1 ", "frequency_hz = 2.0 "))
+    # the rig's 0.94 A: the identified plant's light hubs diverge under unlimited SFC current at 2 Hz
+    short.write_text(
+        text.replace("frequency_hz = 0.1 ", "frequency_hz = 2.0 ").replace(
+            "current_limit_a = inf", "current_limit_a = 0.94"
+        )
+    )
     assert main(["simulate", str(short), "--out", str(out), *both]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert list(metrics["failed_columns"]) == ["SFC+SMO"]

@@ -348,6 +348,9 @@ def short_paper_doc() -> dict[str, Any]:
     doc = paper_doc()
     doc["scenario"].update(periods=1, sample_rate_hz=200.0)
     doc["reference"]["frequency_hz"] = 2.0
+    doc["plant"]["current_limit_a"] = (
+        0.94  # the rig's: unlimited, the identified plant's SFC diverges at 2 Hz
+    )
     doc["observers"] = {"ESO": doc["observers"]["ESO"], "SMO": doc["observers"]["SMO"]}
     return doc
 

@@ -175,7 +175,10 @@ def test_a_diverging_scenario_fails_in_one_line_and_short_runs_work(tmp_path, ca
     text = (ROOT / "src" / "flexarm" / "data" / "scenarios" / "paper.toml").read_text()
     short = tmp_path / "short.toml"
     short.write_text(
-        text.replace("frequency_hz = 0.1 ", "frequency_hz = 2.0 ").replace("periods = 2 ", "periods = 1 ")
+        text.replace("frequency_hz = 0.1 ", "frequency_hz = 2.0 ")
+        .replace("periods = 2 ", "periods = 1 ")
+        # the rig's 0.94 A: the identified plant's light hubs diverge under unlimited SFC current at 2 Hz
+        .replace("current_limit_a = inf", "current_limit_a = 0.94")
     )
     # 0.5 s at 2 Hz: the SFC completes; the SMO column diverges there (t = 0.3 s), and is reported
     # while the rest is written
