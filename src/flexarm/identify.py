@@ -53,7 +53,13 @@ from .hardware import Drive, Sensors
 from .measurement import MeasurementLayout
 from .model import ArmModel
 from .params import Arm
-from .presets import LUGRE_FIXED, SECOND_MODE_DAMPING, apply_identified
+from .presets import (
+    BRISTLE_DAMPING,
+    BRISTLE_STIFFNESS,
+    SECOND_MODE_DAMPING,
+    STRIBECK_VELOCITY,
+    apply_identified,
+)
 from .rig import RigRecord, load_record
 from .validate import GOALS, compare, goals, replay, rig_drives, rig_sensors
 
@@ -245,29 +251,29 @@ FIXED: tuple[tuple[str, float, str, str], ...] = (
     ("second_mode_damping", SECOND_MODE_DAMPING, "-", "above the 0.05 the sampled LQR loop needs at 65 Hz"),
     (
         "hub1_bristle_stiffness",
-        LUGRE_FIXED["bristle_stiffness"][0],
+        BRISTLE_STIFFNESS[0],
         "N m/rad",
         "hold windows: hub 1 holds +-0.7 N m with 2-4 encoder counts",
     ),
     (
         "hub2_bristle_stiffness",
-        LUGRE_FIXED["bristle_stiffness"][1],
+        BRISTLE_STIFFNESS[1],
         "N m/rad",
         "hold windows: hub 2 presliding 100-400 N m/rad",
     ),
     (
         "hub1_bristle_damping",
-        LUGRE_FIXED["bristle_damping"][0],
+        BRISTLE_DAMPING[0],
         "N m s/rad",
         "LuGre sigma1, passive below 4 g(v)/|v| at the hold rates",
     ),
     (
         "hub2_bristle_damping",
-        LUGRE_FIXED["bristle_damping"][1],
+        BRISTLE_DAMPING[1],
         "N m s/rad",
         "LuGre sigma1, as hub 1 scaled by the bristle stiffness",
     ),
-    ("stribeck_velocity", LUGRE_FIXED["stribeck_velocity"], "rad/s", "LuGre v_s, the hold phases' hub rates"),
+    ("stribeck_velocity", STRIBECK_VELOCITY, "rad/s", "LuGre v_s, the hold phases' hub rates"),
     ("current_gain", 1.0, "-", "measured current = command one sample later, gain 0.94-1.00 (into Ktg)"),
 )
 

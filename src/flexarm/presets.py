@@ -112,11 +112,9 @@ IDENTIFIED_FILE = "quanser-2dsfl-identified.json"
 IDENTIFIED_RIGS = {"quanser-2dsfl-identified": "lqr", "quanser-2dsfl-identified-2011": "psf"}
 #: What the identification holds fixed (flexarm.identify.FIXED gives each one's source).
 SECOND_MODE_DAMPING = 0.1
-LUGRE_FIXED = {
-    "stribeck_velocity": 0.01,  # rad/s
-    "bristle_stiffness": (1e4, 300.0),  # N m/rad, hubs 1 and 2
-    "bristle_damping": (5.0, 0.3),  # N m s/rad
-}
+STRIBECK_VELOCITY = 0.01  # rad/s, both LuGre hubs
+BRISTLE_STIFFNESS = (1e4, 300.0)  # N m/rad, hubs 1 and 2
+BRISTLE_DAMPING = (5.0, 0.3)  # N m s/rad, hubs 1 and 2
 
 
 def identified_values() -> dict[str, Any]:
@@ -146,7 +144,8 @@ def apply_identified(
     Hub-2 housing inertia (kg m^2), first-mode damping per link (second modes
     :data:`SECOND_MODE_DAMPING`), Ktg times each joint's torque scale, LuGre hubs
     (viscous sigma2 N m s/rad, F_c and F_s = F_c + stiction excess N m, the
-    fixed :data:`LUGRE_FIXED`), and a gauge scale per link.
+    fixed :data:`STRIBECK_VELOCITY`, :data:`BRISTLE_STIFFNESS`, :data:`BRISTLE_DAMPING`), and
+    a gauge scale per link.
     """
     h1, h2 = arm.hubs
     arm = replace(
@@ -170,9 +169,9 @@ def apply_identified(
             viscous_friction=v[f"hub{j + 1}_viscous_friction"],
             coulomb_friction=v[f"hub{j + 1}_coulomb_friction"],
             static_friction=v[f"hub{j + 1}_coulomb_friction"] + v[f"hub{j + 1}_stiction_excess"],
-            stribeck_velocity=LUGRE_FIXED["stribeck_velocity"],
-            bristle_stiffness=LUGRE_FIXED["bristle_stiffness"][j],
-            bristle_damping=LUGRE_FIXED["bristle_damping"][j],
+            stribeck_velocity=STRIBECK_VELOCITY,
+            bristle_stiffness=BRISTLE_STIFFNESS[j],
+            bristle_damping=BRISTLE_DAMPING[j],
         )
         for j, d in enumerate(drives)
     )
