@@ -112,12 +112,12 @@ IDENTIFIED_FILE = "quanser-2dsfl-identified.json"
 IDENTIFIED_RIGS = {"quanser-2dsfl-identified": "lqr", "quanser-2dsfl-identified-2011": "psf"}
 #: What the identification holds fixed (flexarm.identify.FIXED gives each one's source).
 SECOND_MODE_DAMPING = 0.1
-#: The LuGre hub parameters the identification holds fixed (a pair: hubs 1 and 2).
-LUGRE_FIXED = {
-    "stribeck_velocity": 0.01,  # rad/s
-    "bristle_stiffness": (1e4, 300.0),  # N m/rad, hubs 1 and 2
-    "bristle_damping": (5.0, 0.3),  # N m s/rad
-}
+#: The LuGre Stribeck velocity the identification holds fixed, rad/s (both hubs).
+STRIBECK_VELOCITY = 0.01  # rad/s, both LuGre hubs
+#: The LuGre bristle stiffness the identification holds fixed, N m/rad (hubs 1 and 2).
+BRISTLE_STIFFNESS = (1e4, 300.0)  # N m/rad, hubs 1 and 2
+#: The LuGre bristle damping the identification holds fixed, N m s/rad (hubs 1 and 2).
+BRISTLE_DAMPING = (5.0, 0.3)  # N m s/rad, hubs 1 and 2
 
 
 def identified_values() -> dict[str, Any]:
@@ -147,7 +147,8 @@ def apply_identified(
     Hub-2 housing inertia (kg m^2), first-mode damping per link (second modes
     :data:`SECOND_MODE_DAMPING`), Ktg times each joint's torque scale, LuGre hubs
     (viscous sigma2 N m s/rad, F_c and F_s = F_c + stiction excess N m, the
-    fixed :data:`LUGRE_FIXED`), and a gauge scale per link.
+    fixed :data:`STRIBECK_VELOCITY`, :data:`BRISTLE_STIFFNESS`, :data:`BRISTLE_DAMPING`), and
+    a gauge scale per link.
     """
     h1, h2 = arm.hubs
     arm = replace(
@@ -171,9 +172,9 @@ def apply_identified(
             viscous_friction=v[f"hub{j + 1}_viscous_friction"],
             coulomb_friction=v[f"hub{j + 1}_coulomb_friction"],
             static_friction=v[f"hub{j + 1}_coulomb_friction"] + v[f"hub{j + 1}_stiction_excess"],
-            stribeck_velocity=LUGRE_FIXED["stribeck_velocity"],
-            bristle_stiffness=LUGRE_FIXED["bristle_stiffness"][j],
-            bristle_damping=LUGRE_FIXED["bristle_damping"][j],
+            stribeck_velocity=STRIBECK_VELOCITY,
+            bristle_stiffness=BRISTLE_STIFFNESS[j],
+            bristle_damping=BRISTLE_DAMPING[j],
         )
         for j, d in enumerate(drives)
     )
@@ -199,7 +200,6 @@ def identified_drives(name: str = "quanser-2dsfl-identified") -> tuple[Drive, ..
     return _identified(name).drives
 
 
-#: Every preset by name: a function that builds its :class:`~flexarm.params.Arm`.
 PRESETS: dict[str, Callable[[], Arm]] = {
     "quanser-2dsfl": _quanser_2dsfl,
     "quanser-2dsfl-identified": lambda: _identified_arm("quanser-2dsfl-identified"),
