@@ -23,8 +23,8 @@ pytestmark = pytest.mark.slow
 
 DATA = resources.files("flexarm") / "data"
 #: the file-size limit of the second run, bytes: below every figure and time series the commands
-#: write (each over 20 kB), above the small files (manifest, metrics)
-LIMIT = 16 * 1024
+#: write (the smallest, the animation, about 16 kB), above the manifest
+LIMIT = 8 * 1024
 
 
 def _short_scenario(d: Path) -> Path:
