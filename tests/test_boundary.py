@@ -431,6 +431,7 @@ def test_two_runs_at_once_into_one_folder_each_leave_it_whole(tmp_path):
     assert _leftovers(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_sigterm_to_a_long_command_exits_143_in_one_line_and_leaves_nothing_temporary(tmp_path):
     out = tmp_path / "results"
     with output_dir(out) as d:
@@ -458,6 +459,7 @@ def test_sigterm_to_a_long_command_exits_143_in_one_line_and_leaves_nothing_temp
     assert _leftovers(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_a_closed_stdout_pipe_ends_quietly_with_141():
     script = textwrap.dedent(
         """
@@ -601,6 +603,7 @@ def test_two_simulate_runs_at_once_into_one_folder_leave_one_whole_run(scenario_
     assert _leftovers(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_params_into_a_closed_pipe_ends_quietly():
     p = subprocess.Popen([*_FLEXARM, "params"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     p.stdout.close()  # the reader is gone before flexarm writes (as `| head -1` after its line)

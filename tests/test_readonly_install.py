@@ -138,6 +138,7 @@ def _installed(*argv: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=600)
 
 
+@pytest.mark.slow
 def test_a_writable_install_is_left_to_numba_and_prints_nothing():
     r = _installed("--version")
     assert r.returncode == 0 and r.stderr == ""

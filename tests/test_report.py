@@ -99,6 +99,7 @@ def test_reproduce_report_in_headless_chromium(reproduced, tmp_path):
     assert [r[head.index("paper SFC+SMO")] for r in rows][:2] == ["1.022", "1.125"]
 
 
+@pytest.mark.slow
 def test_the_browser_check_catches_a_console_error_and_a_broken_image(tmp_path):
     # the harness itself: a page with a script error and an undecodable image must be caught
     page = tmp_path / "bad.html"

@@ -415,6 +415,7 @@ def test_a_sweep_above_the_row_budget_is_refused_with_its_size_unless_the_file_a
         parse_sweep(big.replace("seed = 3", "seed = 3\nmax_rows = 0"), "s.toml")
 
 
+@pytest.mark.slow
 def test_a_sweep_with_error_rows_says_how_many_cases_it_holds_and_exits_1(tmp_path, capsys):
     # EI = 0 for every second case: the model refuses it, so each of those cases is error rows
     text = SWEEP.format(cases=2).replace(
