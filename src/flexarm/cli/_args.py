@@ -27,10 +27,12 @@ def add_arm_source(p: argparse.ArgumentParser) -> None:
 
 
 def add_rig_source(p: argparse.ArgumentParser, out_help: str) -> None:
+    """``--data`` (repeatable), ``--arm``/``--preset`` and ``--out``: the rig records a command replays."""
     p.add_argument(
         "--data",
         metavar="FILE.csv",
-        help="a rig record with its .json sidecar (default: the packaged Quanser run)",
+        action="append",
+        help="a rig record with its .json sidecar; repeat for several (default: both packaged records)",
     )
     p.add_argument("--arm", dest="config", metavar="CONFIG.toml", help="an arm as a TOML file")
     p.add_argument(

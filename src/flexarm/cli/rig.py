@@ -11,7 +11,7 @@ import numpy as np
 from .._outdir import output_dir
 from ..errors import ConfigError
 from ..presets import preset_drives
-from ._args import arm_from_args, not_a_folder
+from ._args import add_rig_source, arm_from_args, not_a_folder
 
 _RECORD = "a rig record (FILE.csv with its .json sidecar)"
 
@@ -259,17 +259,7 @@ def add_parsers(sub: Any) -> None:
         "compare with the measurement: RMSE of hub angles (deg), gauge deflection angles (deg) "
         "and currents (A), peak deflections, ringing frequency (Hz) and damping after each step.",
     )
-    pv.add_argument(
-        "--data",
-        metavar="FILE.csv",
-        action="append",
-        help="a rig record with its .json sidecar; repeat for several (default: both packaged records)",
-    )
-    pv.add_argument("--arm", dest="config", metavar="CONFIG.toml", help="an arm as a TOML file")
-    pv.add_argument("--preset", metavar="NAME", help="a named arm (default quanser-2dsfl)")
-    pv.add_argument(
-        "--out", required=True, metavar="DIR", help="folder for summary.json, goals, figures, report"
-    )
+    add_rig_source(pv, "folder for summary.json, goals, figures, report")
     pv.set_defaults(func=_cmd_validate)
 
     pi = sub.add_parser(
@@ -280,17 +270,7 @@ def add_parsers(sub: Any) -> None:
         "of the records together, judged on their second halves and across records (fit on one "
         "alone, predict the other); bounds from physics, multi-start search, bootstrap uncertainty.",
     )
-    pi.add_argument(
-        "--data",
-        metavar="FILE.csv",
-        action="append",
-        help="a rig record with its .json sidecar; repeat for several (default: both packaged records)",
-    )
-    pi.add_argument("--arm", dest="config", metavar="CONFIG.toml", help="an arm as a TOML file")
-    pi.add_argument("--preset", metavar="NAME", help="a named arm (default quanser-2dsfl)")
-    pi.add_argument(
-        "--out", required=True, metavar="DIR", help="folder for identified.json, bounds.md, goals"
-    )
+    add_rig_source(pi, "folder for identified.json, bounds.md, goals")
     pi.add_argument("--max-nfev", type=int, default=8, help="local least-squares evaluations (default 8)")
     pi.add_argument(
         "--cross-nfev", type=int, default=3, help="evaluations of each single-record fit (default 3)"
