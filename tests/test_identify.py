@@ -53,7 +53,8 @@ def test_per_record_names_expand_once_per_record():
     per = [p for p in PARAMETERS if p.per_record]
     assert len(names) == len(PARAMETERS) + len(per)
     assert "hub2_housing_inertia@lqr" in names and "hub2_housing_inertia@psf" in names
-    assert "gauge1_scale" in names and "gauge1_scale@lqr" not in names
+    assert "link1_first_mode_damping" in names and "link1_first_mode_damping@lqr" not in names
+    assert "gauge1_scale@lqr" in names and "gauge1_scale" not in names  # each rig its own gauges
 
 
 def test_packaged_records_are_two_rigs_with_their_tags():
@@ -92,14 +93,14 @@ def test_identification_recovers_the_parameters_of_a_synthetic_record():
         "hub2_housing_inertia@synthetic": 0.05,
         "link1_first_mode_damping": 0.03,
         "joint1_torque_scale@synthetic": 0.7,
-        "gauge2_scale": 1.2,
+        "gauge2_scale@synthetic": 1.2,
     }
     synth = _synthetic(truth, 6.0)
     start = {
         "hub2_housing_inertia@synthetic": 0.03,
         "link1_first_mode_damping": 0.015,
         "joint1_torque_scale@synthetic": 0.6,
-        "gauge2_scale": 1.0,
+        "gauge2_scale@synthetic": 1.0,
     }
     res = identify(
         preset("quanser-2dsfl"),
@@ -111,6 +112,8 @@ def test_identification_recovers_the_parameters_of_a_synthetic_record():
         local_starts=0,
         max_nfev=12,
         workers=1,
+        bootstrap=3,
+        bootstrap_nfev=1,
         progress=False,
     )
     width = {n: p.upper - p.lower for n, p in expanded(["synthetic"])}
@@ -118,6 +121,37 @@ def test_identification_recovers_the_parameters_of_a_synthetic_record():
         assert abs(res.values[name] - v) < 0.01 * width[name], (name, res.values[name], v)
     assert res.cost < 1e-3
     assert res.singular_values.size == len(truth) and np.all(res.singular_values > 0)
+    # three bootstrap refits, started at the optimum of a noise-free record: they stay near it
+    assert res.provenance["bootstrap_refits"] == 3
+    for name in truth:
+        assert 0 <= res.sigma[name] < 0.01 * width[name]
+
+
+def test_a_passed_deadline_stops_the_fit_at_its_best_point_and_says_so():
+    # the time budget: with the deadline already past, no least-squares step is taken, the result is
+    # the best point evaluated (the start, the only one), and the provenance says where it stopped
+    import time
+
+    truth = {"link1_first_mode_damping": 0.03}
+    synth = _synthetic(truth, 1.0)
+    res = identify(
+        preset("quanser-2dsfl"),
+        [synth],
+        [(0.0, synth.duration)],
+        names=list(truth),
+        start={"link1_first_mode_damping": 0.015},
+        starts=0,
+        local_starts=0,
+        workers=1,
+        bootstrap=2,
+        deadline=time.monotonic(),
+        progress=False,
+    )
+    prov = res.provenance
+    assert res.values == {"link1_first_mode_damping": 0.015}
+    assert prov["stopped_by_deadline"] == ["fit", "bootstrap"] and not prov["converged"]
+    assert prov["bootstrap_refits"] == 0 and math.isnan(res.sigma["link1_first_mode_damping"])
+    assert res.singular_values.size == 1 and res.singular_values[0] > 0  # the Jacobian at the point
 
 
 def _damped(t, f, zeta, t0):

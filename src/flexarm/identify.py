@@ -10,9 +10,12 @@ packaged Quanser records):
   link fitted, the second modes fixed at :data:`SECOND_MODE_DAMPING` (with one
   ratio for both modes the sampled LQR loop is unstable at link 2's second
   mode whenever that ratio is below ~0.03);
-* a gauge scale per link (:class:`flexarm.hardware.Sensors`), shared by the
-  records (Quanser's calibrations are "estimated");
-* per record (the records are likely two rigs): the hub-2 housing inertia,
+* per record (the records are likely two rigs): a gauge scale per link
+  (:class:`flexarm.hardware.Sensors`; Quanser's calibrations are "estimated",
+  and each rig has its own gauges and bridge amplifiers: in the PSF record's
+  free ringing gauge 2 reads 1.39-1.43 x gauge 1, in phase, where the
+  model's locked-joint mode gives 0.5-0.6 at the housing inertia that puts
+  the mode at the measured frequency), the hub-2 housing inertia,
   the torque-to-inertia ratio of each joint as a scale on Ktg (the hub inertia
   scale is fixed at 1: Ktg scale and hub inertia are 0.94-0.99 correlated in
   these records, only their ratio is determined) and the friction of each hub.
@@ -28,9 +31,13 @@ process pool, then short bounded least-squares runs from the best points)
 before the local bounded least squares (trf). Identifiability: singular values
 of the Jacobian on bound-scaled parameters and the parameter correlations.
 Uncertainty: a bootstrap over segments (each record's fitted window cut into
-:data:`SEGMENT_S` pieces, resampled with replacement; for each resample one
-Gauss-Newton step from the optimum on the resampled residuals, i.e. a
-linearised bootstrap, :data:`BOOTSTRAP_RESAMPLES` resamples).
+:data:`SEGMENT_S` pieces, resampled with replacement; each resample refitted
+by a bounded least squares started at the optimum, with fresh replays and
+Jacobians, on the residuals weighted by how often each segment was drawn;
+:data:`BOOTSTRAP_RESAMPLES` resamples of at most :data:`BOOTSTRAP_NFEV`
+iterations each). A time budget (``deadline``) bounds the whole: the final
+fit stops at the best point so far, the bootstrap at the resamples done, and
+the provenance says which.
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import os
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
@@ -86,8 +94,10 @@ PACKAGED_RECORDS = {
 }
 #: Bootstrap segment length, s, and the number of resamples.
 SEGMENT_S = 2.5
-#: The number of bootstrap resamples (of SEGMENT_S-long segments).
-BOOTSTRAP_RESAMPLES = 200
+#: The number of bootstrap resamples (of SEGMENT_S-long segments), each refitted.
+BOOTSTRAP_RESAMPLES = 40
+#: Least-squares iterations (each a replay and a Jacobian) of each bootstrap refit.
+BOOTSTRAP_NFEV = 3
 #: Residual scales per channel: the validation goals, rad, rad, A.
 SCALES = (
     math.radians(GOALS["hub_angle_rmse_deg"][0]),
@@ -138,8 +148,26 @@ PARAMETERS: tuple[Parameter, ...] = (
         "physical limit: structural damping of a steel strip with a bolted root, 0.2-5 %",
         upper_physical=True,
     ),
-    Parameter("gauge1_scale", "-", 1.0, 0.6, 1.6, "Quanser's file: strain-gauge calibrations 'estimated'"),
-    Parameter("gauge2_scale", "-", 1.0, 0.6, 1.6, "Quanser's file: strain-gauge calibrations 'estimated'"),
+    Parameter(
+        "gauge1_scale",
+        "-",
+        1.0,
+        0.6,
+        1.6,
+        "Quanser's file: strain-gauge calibrations 'estimated'; per rig (each has its own gauges and "
+        "bridge amplifiers)",
+        per_record=True,
+    ),
+    Parameter(
+        "gauge2_scale",
+        "-",
+        1.0,
+        0.6,
+        1.6,
+        "Quanser's file: strain-gauge calibrations 'estimated'; per rig (each has its own gauges and "
+        "bridge amplifiers)",
+        per_record=True,
+    ),
     Parameter(
         "hub2_housing_inertia",
         "kg m^2",
@@ -509,6 +537,10 @@ def _strongest_correlations(names: list[str], corr: FloatArray, k: int = 8) -> l
     return sorted(pairs, key=lambda x: -abs(x[2]))[:k]
 
 
+class _OutOfTime(Exception):
+    """Raised inside the fit when :func:`identify`'s deadline has passed."""
+
+
 def identify(
     arm: Arm,
     records: Sequence[RigRecord],
@@ -521,6 +553,9 @@ def identify(
     search_nfev: int = 3,
     max_nfev: int = 10,
     workers: int = 2,
+    bootstrap: int = BOOTSTRAP_RESAMPLES,
+    bootstrap_nfev: int = BOOTSTRAP_NFEV,
+    deadline: float | None = None,
     progress: bool = True,
     seed: int = 0,
 ) -> IdentificationResult:
@@ -544,6 +579,14 @@ def identify(
         Evaluations of the final local least squares.
     workers : int
         Processes for the replays (2: the two cores).
+    bootstrap : int
+        Bootstrap resamples over segments, each refitted (0: no uncertainty; sigma is then NaN).
+    bootstrap_nfev : int
+        Least-squares iterations of each bootstrap refit, from the optimum.
+    deadline : float, optional
+        A :func:`time.monotonic` time, s, by which to stop: the final fit then
+        ends at the best point it has evaluated and the bootstrap at the
+        resamples done (``provenance["stopped_by_deadline"]`` says where).
     progress : bool
         A tqdm progress bar on stderr.
     """
@@ -575,8 +618,9 @@ def identify(
         return v
 
     ev = _Evaluator(arm, records, windows, workers)
+    p = len(fnames)
     bar = tqdm(
-        total=starts + (local_starts * search_nfev + max_nfev) * (len(fnames) + 1),
+        total=starts + (local_starts * search_nfev + max_nfev + bootstrap * bootstrap_nfev) * (p + 1),
         desc="identify",
         unit="eval",
         disable=not progress,
@@ -584,6 +628,15 @@ def identify(
     )
 
     last: dict[str, Any] = {}
+    best: dict[str, Any] = {"cost": math.inf}
+    weight: dict[str, FloatArray | None] = {"w": None}  # the bootstrap's sqrt(segment counts)
+    stopped: list[str] = []
+    clock: dict[str, Any] = {"on": True, "phase": "fit"}  # off for the Jacobian the identifiability needs
+
+    def check_time() -> None:
+        if clock["on"] and deadline is not None and time.monotonic() > deadline:
+            stopped.append(clock["phase"])
+            raise _OutOfTime(clock["phase"])
 
     def fun_blocks(x: FloatArray) -> list[FloatArray]:
         if "x" in last and np.array_equal(last["x"], x):
@@ -593,17 +646,25 @@ def identify(
         return b
 
     def fun(x: FloatArray) -> FloatArray:
+        check_time()
         out = np.concatenate(fun_blocks(x))
         bar.update(1)
-        return out
+        w = weight["w"]
+        if w is None:
+            c = 0.5 * float(out @ out)
+            if c < best["cost"]:
+                best.update(cost=c, x=np.array(x, copy=True))
+            return out
+        return w * out
 
     def jac(x: FloatArray, *_: Any) -> FloatArray:
+        check_time()
         r0 = fun_blocks(x)
         sizes = [b.size for b in r0]
         offs = np.concatenate([[0], np.cumsum(sizes)])
         steps = []
         jobs = []
-        for k in range(len(fnames)):
+        for k in range(p):
             h = 1e-2 * width[k]
             if x[k] + h > hi[k]:
                 h = -h
@@ -613,74 +674,85 @@ def identify(
             vk = values_of(xk)
             jobs += [(i, vk) for i in touches[k]]
         res = ev.blocks(jobs)
-        J = np.zeros((offs[-1], len(fnames)))
+        J = np.zeros((offs[-1], p))
         it = iter(res)
-        for k in range(len(fnames)):
+        for k in range(p):
             for i in touches[k]:
                 J[offs[i] : offs[i + 1], k] = (next(it) - r0[i]) / steps[k]
-        bar.update(len(fnames))
-        return J
+        bar.update(p)
+        w = weight["w"]
+        return J if w is None else J * w[:, None]
 
-    x_init = np.clip(np.array([base[n] for n in fnames]), lo, hi)
-    try:
-        # global search: Sobol points over the box, scored in the pool, plus the start point
-        cand = [x_init]
-        if starts > 0:
-            sob = qmc.Sobol(len(fnames), scramble=True, seed=seed).random(starts)
-            cand += list(lo + sob * width)
-        jobs = [(i, values_of(x)) for x in cand for i in range(len(records))]
-        blocks = ev.blocks(jobs)
-        costs = [
-            0.5 * sum(float(b @ b) for b in blocks[k * len(records) : (k + 1) * len(records)])
-            for k in range(len(cand))
-        ]
-        bar.update(len(cand))
-        order = np.argsort(costs)
-        best_x, best_cost = cand[order[0]], costs[order[0]]
-        search = []
-        for k in order[:local_starts]:
-            s = least_squares(fun, cand[k], jac=jac, bounds=(lo, hi), x_scale=width, max_nfev=search_nfev)
-            search.append({"start_cost": costs[k], "cost": float(s.cost)})
-            if s.cost < best_cost:
-                best_x, best_cost = s.x, float(s.cost)
-        sol = least_squares(fun, best_x, jac=jac, bounds=(lo, hi), x_scale=width, max_nfev=max_nfev)
-        x = sol.x
-        J = jac(x)
-        r = fun(x)
-    finally:
-        bar.close()
-        ev.close()
-    # identifiability on bound-scaled parameters
-    Js = J * width
-    sv = np.linalg.svd(Js, compute_uv=False)
-    m, p = J.shape
-    s2 = float(r @ r) / max(m - p, 1)
-    cov = s2 * np.linalg.pinv(J.T @ J)
-    sd = np.sqrt(np.clip(np.diag(cov), 0, None))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(sd, sd)
-    # bootstrap over segments: one Gauss-Newton step per resample of the segments
+    def lsq(x0: FloatArray, nfev: int) -> Any:
+        return least_squares(fun, x0, jac=jac, bounds=(lo, hi), x_scale=width, max_nfev=nfev)
+
+    # the bootstrap's segments: each record's fitted window cut into SEGMENT_S pieces
     seg_of = []
     for i, (rec, w) in enumerate(zip(records, windows)):
         K = w.stop - w.start
         nseg = max(1, int(round(K / rec.sample_rate / SEGMENT_S)))
         seg = np.minimum((np.arange(K) * nseg) // K, nseg - 1)
-        seg_of.append((i, np.repeat(seg, 6), nseg))
-    labels = np.concatenate([np.full(s.size, 1000 * i) + s for i, s, _ in seg_of])
+        seg_of.append(np.repeat(seg, 6) + 1000 * i)
+    labels = np.concatenate(seg_of)
     all_segs = np.unique(labels)
     rng = np.random.default_rng(seed)
-    draws = []
-    for _ in range(BOOTSTRAP_RESAMPLES):
-        pick = rng.choice(all_segs, size=all_segs.size, replace=True)
-        cnt = {s: 0 for s in all_segs}
-        for s in pick:
-            cnt[s] += 1
-        wgt = np.array([cnt[s] for s in labels], dtype=float)
-        A = J.T @ (J * wgt[:, None])
-        g = J.T @ (wgt * r)
-        dx = -np.linalg.lstsq(A, g, rcond=None)[0]
-        draws.append(np.clip(x + dx, lo, hi))
-    sigma = np.std(np.array(draws), axis=0, ddof=1)
+
+    x_init = np.clip(np.array([base[n] for n in fnames]), lo, hi)
+    status, nfev, converged = "", 0, False
+    draws: list[FloatArray] = []
+    search: list[dict[str, float]] = []
+    costs: list[float] = [math.inf]
+    try:
+        try:
+            # global search: Sobol points over the box, scored in the pool, plus the start point
+            cand = [x_init]
+            if starts > 0:
+                sob = qmc.Sobol(p, scramble=True, seed=seed).random(starts)
+                cand += list(lo + sob * width)
+            jobs = [(i, values_of(x)) for x in cand for i in range(len(records))]
+            blocks = ev.blocks(jobs)
+            costs = [
+                0.5 * sum(float(b @ b) for b in blocks[k * len(records) : (k + 1) * len(records)])
+                for k in range(len(cand))
+            ]
+            bar.update(len(cand))
+            order = np.argsort(costs)
+            best.update(cost=costs[order[0]], x=cand[order[0]])
+            for k in order[:local_starts]:
+                s = lsq(cand[k], search_nfev)
+                search.append({"start_cost": costs[k], "cost": float(s.cost)})
+            sol = lsq(best["x"], max_nfev)
+            status, nfev, converged = sol.message, int(sol.nfev), bool(sol.status > 0)
+        except _OutOfTime:
+            status = "stopped by the time budget at the best point evaluated"
+        x = np.array(best["x"], copy=True)
+        clock["on"] = False
+        J = jac(x)
+        r = np.concatenate(fun_blocks(x))
+        clock.update(on=True, phase="bootstrap")
+        # bootstrap over segments: each resample refitted from the optimum on its weighted residuals
+        for _ in range(bootstrap):
+            pick = rng.choice(all_segs, size=all_segs.size, replace=True)
+            counts = dict(zip(*np.unique(pick, return_counts=True)))
+            weight["w"] = np.sqrt(np.array([counts.get(s, 0) for s in labels], dtype=float))
+            try:
+                draws.append(lsq(x, bootstrap_nfev).x)
+            except _OutOfTime:
+                break
+    finally:
+        weight["w"] = None
+        bar.close()
+        ev.close()
+    # identifiability on bound-scaled parameters
+    Js = J * width
+    sv = np.linalg.svd(Js, compute_uv=False)
+    m = J.shape[0]
+    s2 = float(r @ r) / max(m - p, 1)
+    cov = s2 * np.linalg.pinv(J.T @ J)
+    sd = np.sqrt(np.clip(np.diag(cov), 0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd, sd)
+    sigma = np.std(np.array(draws), axis=0, ddof=1) if len(draws) > 1 else np.full(p, np.nan)
     on_bounds = []
     for k, (n, prm) in enumerate(fitted):
         for side, b, phys in (("lower", lo[k], prm.lower_physical), ("upper", hi[k], prm.upper_physical)):
@@ -690,25 +762,29 @@ def identify(
     prov = {
         "data": [r.source for r in records],
         "fit_windows_s": [list(map(float, w)) for w in fit_windows],
-        "cost": float(sol.cost),
+        "cost": float(best["cost"]),
+        "converged": converged,
+        "stopped_by_deadline": stopped,
+        "bootstrap_refits": len(draws),
         "search": {"sobol_points": starts, "best_sobol_cost": float(min(costs)), "short_runs": search},
-        "nfev": int(sol.nfev),
+        "nfev": nfev,
         "replays": ev.calls,
-        "status": sol.message,
+        "status": status,
         "date": _dt.date.today().isoformat(),
         "workers": workers,
         "strongest_correlations": _strongest_correlations(fnames, corr),
         "method": "multi-start (scrambled Sobol points scored, short bounded least squares from the best) "
         "then scipy.optimize.least_squares (trf, bounds, forward-difference Jacobian in a process pool); "
         "residuals scaled per channel by 0.4 deg, 0.2 deg, 0.05 A and 1/sqrt(K); "
-        f"uncertainty: linearised bootstrap over {SEGMENT_S:g} s segments, {BOOTSTRAP_RESAMPLES} resamples",
+        f"uncertainty: bootstrap over {SEGMENT_S:g} s segments, {len(draws)} resamples, each refitted from "
+        f"the optimum (at most {bootstrap_nfev} trust-region iterations, fresh replays and Jacobians)",
     }
     return IdentificationResult(
         values=values,
         sigma=dict(zip(fnames, map(float, sigma))),
         correlation=corr,
         singular_values=sv,
-        cost=float(sol.cost),
+        cost=float(best["cost"]),
         on_bounds=on_bounds,
         provenance=prov,
     )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from typing import Any
 
 import numpy as np
@@ -124,6 +125,12 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     for flag, v in (("--max-nfev", args.max_nfev), ("--workers", args.workers)):
         if v < 1:
             raise ConfigError(f"{flag} {v}: must be a whole number >= 1")
+    if args.bootstrap < 0 or args.bootstrap == 1:
+        raise ConfigError(
+            f"--bootstrap {args.bootstrap}: must be 0 (none) or a whole number >= 2 (resamples)"
+        )
+    if not (math.isfinite(args.budget) and args.budget > 0):
+        raise ConfigError(f"--budget {args.budget}: must be a finite number > 0 (seconds)")
     if args.starts < 0:
         raise ConfigError(f"--starts {args.starts}: must be a whole number >= 0 (Sobol points)")
     for p in args.data or []:
@@ -185,7 +192,29 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
     print(format_table(bound_table(tags)), flush=True)
     halves = [(0.0, r.duration / 2) for r in records]
     print(f"\nfitting on the first halves of {', '.join(r.source for r in records)} ...", flush=True)
-    res = identify(arm, records, halves, starts=args.starts, max_nfev=args.max_nfev, workers=args.workers)
+    # the time budget: the joint fit (search, local fit, bootstrap) gets 70 %, the single-record fits
+    # of the cross-record judgement share the next 25 %, the judging replays the rest
+    start_clock = time.monotonic()
+    res = identify(
+        arm,
+        records,
+        halves,
+        starts=args.starts,
+        max_nfev=args.max_nfev,
+        workers=args.workers,
+        bootstrap=args.bootstrap,
+        deadline=start_clock + 0.70 * args.budget,
+    )
+    prov = res.provenance
+    print(
+        f"  local fit: {prov['status']} ({'converged' if prov['converged'] else 'NOT converged'}); "
+        f"bootstrap: {prov['bootstrap_refits']} refits"
+        + (
+            f"; stopped by the --budget in: {', '.join(prov['stopped_by_deadline'])}"
+            if prov["stopped_by_deadline"]
+            else ""
+        )
+    )
     print(format_table(res.table()))
     for b in res.on_bounds:
         print(
@@ -223,6 +252,8 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
                 local_starts=0,
                 max_nfev=args.cross_nfev,
                 workers=args.workers,
+                bootstrap=0,
+                deadline=start_clock + (0.70 + 0.25 * (len(cross) + 1) / len(records)) * args.budget,
             )
             va = per_record_values(alone.values, ta)
             cross[ta] = {"values": alone.values, "cost": alone.cost}
@@ -271,10 +302,29 @@ def add_parsers(sub: Any) -> None:
         "alone, predict the other); bounds from physics, multi-start search, bootstrap uncertainty.",
     )
     add_rig_source(pi, "folder for identified.json, bounds.md, goals")
-    pi.add_argument("--max-nfev", type=int, default=8, help="local least-squares evaluations (default 8)")
+    pi.add_argument(
+        "--max-nfev",
+        type=int,
+        default=40,
+        help="iterations of the local least squares (default 40; the --budget may stop it first)",
+    )
     pi.add_argument(
         "--cross-nfev", type=int, default=3, help="evaluations of each single-record fit (default 3)"
     )
     pi.add_argument("--starts", type=int, default=8, help="Sobol points of the global search (default 8)")
     pi.add_argument("--workers", type=int, default=2, help="processes for the replays (default 2)")
+    pi.add_argument(
+        "--bootstrap",
+        type=int,
+        default=40,
+        help="bootstrap resamples over 2.5 s segments, each refitted (default 40; 0: none)",
+    )
+    pi.add_argument(
+        "--budget",
+        type=float,
+        default=600.0,
+        metavar="SECONDS",
+        help="wall-time budget of the whole identification, s (default 600): the fits stop at their best "
+        "point so far and say so",
+    )
     pi.set_defaults(func=_cmd_identify)
