@@ -9,7 +9,8 @@ packaged Quanser records):
 * per-mode modal damping (:class:`flexarm.params.Link`): the first mode of each
   link fitted, the second modes fixed at :data:`SECOND_MODE_DAMPING` (with one
   ratio for both modes the sampled LQR loop is unstable at link 2's second
-  mode whenever that ratio is below ~0.03);
+  mode whenever that ratio is below ~0.03, and at 0.1 whenever the gauge-2
+  scale is above 1.2; the records do not see the second modes);
 * per record (the records are likely two rigs): a gauge scale per link
   (:class:`flexarm.hardware.Sensors`; Quanser's calibrations are "estimated",
   and each rig has its own gauges and bridge amplifiers: in the PSF record's
@@ -278,7 +279,14 @@ FIXED: tuple[tuple[str, float, str, str], ...] = (
         "-",
         "catalogue rotor Kg^2 Jm + CAD J2fix; only torque/inertia is identified",
     ),
-    ("second_mode_damping", SECOND_MODE_DAMPING, "-", "above the 0.05 the sampled LQR loop needs at 65 Hz"),
+    (
+        "second_mode_damping",
+        SECOND_MODE_DAMPING,
+        "-",
+        "not seen by the records (no gauge content above 30 Hz); the LQR rig's replayed loop is unstable "
+        "at link 2's second mode (71 Hz) with gauge-2 scale above 1.2 at 0.1, stable to 1.5 at 0.3; 0.3 "
+        "and 0.6 replay the same to 0.01 deg",
+    ),
     (
         "hub1_bristle_stiffness",
         BRISTLE_STIFFNESS[0],

@@ -111,7 +111,7 @@ IDENTIFIED_FILE = "quanser-2dsfl-identified.json"
 #: The identified rigs: preset name -> record tag in the identification (``name@tag`` values).
 IDENTIFIED_RIGS = {"quanser-2dsfl-identified": "lqr", "quanser-2dsfl-identified-2011": "psf"}
 #: What the identification holds fixed (flexarm.identify.FIXED gives each one's source).
-SECOND_MODE_DAMPING = 0.1
+SECOND_MODE_DAMPING = 0.3
 #: The LuGre Stribeck velocity the identification holds fixed, rad/s (both hubs).
 STRIBECK_VELOCITY = 0.01  # rad/s, both LuGre hubs
 #: The LuGre bristle stiffness the identification holds fixed, N m/rad (hubs 1 and 2).
