@@ -25,10 +25,12 @@ the bristles, sigma0 z^2 / 2); then, when a hub has the LuGre law, the bristle
 deflection z (rad) of every joint (N; 0 and constant on a tanh hub):
 then, when a drive is compliant (a rotor behind a torsional spring), the rotor
 angles phi (rad) and rates phi' (rad/s) of every joint (N each; constant on a
-rigid drive): x = [q; q'; W_act; W_diss; z; phi; phi']. All are integrated by
-the same RK4 steps, so the energy balance holds to the integrator's accuracy
-(with compliant drives the energy includes the rotors' kinetic energy and the
-springs' potential energy).
+rigid drive): x = [q; q'; W_act; W_diss; z; phi; phi']. All but z are
+integrated by the same RK4 steps, so the energy balance holds to the
+integrator's accuracy (with compliant drives the energy includes the rotors'
+kinetic energy and the springs' potential energy); z, whose rate is stiff,
+takes its exact solution for a frozen hub rate inside those steps
+(:func:`_advance_bristles`).
 """
 
 from __future__ import annotations
@@ -213,17 +215,45 @@ def _rhs(d, x, tau_m, dtau, lag, tau_dist, fric, tau, mws, dx):
     dx[2 * n + 1] = p_diss
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def bristle(fc, fs, inv_vs, s0, v, z0, t):
+    """Bristle deflection (rad) after t s of dz/dt = v - a(v) z from z0 (rad), the hub rate v (rad/s) frozen.
+
+    a(v) = sigma0 |v| / g(v) (1/s; :func:`lugre_friction` for g and the
+    parameters), so exactly z(t) = z_ss + (z0 - z_ss) exp(-a t) with
+    z_ss = g(v) sgn(v) / sigma0, written z0 + (v - a z0) t phi1(a t),
+    phi1(x) = (1 - exp(-x)) / x = -expm1(-x) / x: no cancellation when a t is
+    small (phi1 -> 1, z0 + v t at a = 0) and z_ss when a t is large, for any t >= 0.
+    """
+    r = v * inv_vs
+    g = fc + (fs - fc) * math.exp(-r * r)
+    a = s0 * abs(v) / g
+    x = a * t
+    phi = -math.expm1(-x) / x if x > 0.0 else 1.0
+    return z0 + (v - a * z0) * t * phi
+
+
+#: ``fric[3, i]`` of a LuGre hub whose bristle is integrated inside the RK4 state (the scheme before
+#: the frozen-rate one, kept only as the reference the tests converge to; 1 is a LuGre hub).
+LUGRE_IN_RK4 = 2.0
+
+
 @njit(cache=True, error_model="numpy")
 def advance(d, x, tau_m, dtau, lag, dist, h, substeps, fric, ws):
-    """Integrate x (2n + 2,) over one sample by ``substeps`` RK4 steps of ``h`` s, in place.
+    """Integrate x (module docstring) over one sample by ``substeps`` RK4 steps of ``h`` s, in place.
 
     ``dist`` (2 substeps + 1, N) holds the disturbance torque on the half-step
     grid of the sample, ``lag`` (2 substeps + 1, N) the current amplifier's
     exp(-t / T) there: the motor torque is tau_m + dtau * lag (N m, see
-    :func:`_rhs`; dtau = 0 holds tau_m). Returns the number of right-hand-side
+    :func:`_rhs`; dtau = 0 holds tau_m). With LuGre hubs (bristle states in x)
+    the step is :func:`_advance_bristles`. Returns the number of right-hand-side
     evaluations.
     """
     m = x.shape[0]
+    N = tau_m.shape[0]
+    extra = m - 2 * ws.model.q.shape[0] - 2
+    if extra == N or extra == 3 * N:
+        return _advance_bristles(d, x, tau_m, dtau, lag, dist, h, substeps, fric, ws)
     kk, xt = ws.k, ws.xt
     tau, mws = ws.tau, ws.model  # unpacked once: tuple fields inside hot loops are slow
     hh = 0.5 * h
@@ -241,6 +271,76 @@ def advance(d, x, tau_m, dtau, lag, dist, h, substeps, fric, ws):
             _rhs(d, xt, tau_m, dtau, lag[g], dist[g], fric, tau, mws, kk[stage])
         for r in range(m):
             x[r] += h6 * (kk[0, r] + 2.0 * kk[1, r] + 2.0 * kk[2, r] + kk[3, r])
+    return 4 * substeps
+
+
+@njit(cache=True, error_model="numpy")
+def _advance_bristles(d, x, tau_m, dtau, lag, dist, h, substeps, fric, ws):
+    """:func:`advance` with LuGre bristles: RK4 on the rest of x, each bristle by its frozen-rate solution.
+
+    The bristle rate a(v) = sigma0 |v| / g(v) is stiff (sigma0 = 1e4 N m/rad,
+    g ~ 0.4 N m: 2.5e4 1/s at 1 rad/s), so z does not take RK4 stages. Over
+    one RK4 step of h from (theta0, z0), every z the step needs -- a stage's at
+    its time offset c (0, h/2, h/2, h) and the step's end at c = h -- is the
+    exact solution (:func:`bristle`) of dz/dt = v - a(v) z from z0 with the
+    hub rate frozen at the mean rate over [0, c] that the stage's hub angle
+    implies, v = (theta_c - theta0) / c (the previous stage's hub rate; at the
+    end, delta theta / h, the RK4-weighted stage rates (k1 + 2 k2 + 2 k3 + k4) / 6).
+    Each stage's friction torque (:func:`lugre_friction`) is then that z with
+    the stage's own hub rate, so the hub, the recorded joint torque and the
+    energy accumulators see one consistent law.
+
+    Why this form, and its order: (1) with a constant hub rate it is exact, at
+    any a h; (2) while the bristle is stiff (a h >> 1, sliding) z is its steady
+    state z_ss(v) = g(v) sgn(v) / sigma0 at the step's mean rate: an error of
+    order h |dz_ss/dv| |dv/dt|, which does not accumulate (z forgets its start at
+    the rate a) and is small because dz_ss/dv = g'(v) / sigma0; (3) in presliding
+    (a c << 1) z - theta is constant to O(a c), and at a = 0 the scheme is
+    exactly RK4 on z (z_c - z0 = theta_c - theta0 at every stage), so the hub on
+    its bristle spring (sqrt(sigma0 / J), which :func:`flexarm.simulate.default_substeps`
+    still counts) keeps RK4's fourth order; (4) between the two (a h ~ 1) freezing a
+    rate that moves by O(h) over the step costs O(h^3) per step with weights
+    that do not cancel: second order overall, the order the tests measure.
+    Taking each stage's own hub rate for its z instead breaks (3): the stage's
+    z and angle then disagree by O(h^2) and the presliding mode loses accuracy.
+
+    Energy: W_diss (x[2n + 1]) is still RK4's quadrature of F v over the
+    stages, with F the stage's friction, so the balance W_act - W_diss = the
+    change of the arm's energy holds to RK4's accuracy as before, and W_diss
+    includes the bristles' stored sigma0 z^2 / 2 (which they can give back)
+    evaluated with the frozen-rate z. Joints with ``fric[3, i]`` =
+    :data:`LUGRE_IN_RK4` take z through the RK4 stages as before (tests only).
+    """
+    m = x.shape[0]
+    N = tau_m.shape[0]
+    zo = 2 * ws.model.q.shape[0] + 2
+    kk, xt = ws.k, ws.xt
+    tau, mws = ws.tau, ws.model
+    hh = 0.5 * h
+    h6 = h * (1.0 / 6.0)
+    for s in range(substeps):
+        for stage in range(4):
+            j = stage - 1 if stage > 0 else 0
+            cc = (h if stage == 3 else hh) if stage > 0 else 0.0
+            for r in range(m):
+                xt[r] = x[r] + cc * kk[j, r]
+            if stage > 0:
+                for i in range(N):
+                    if fric[3, i] == 1.0:  # the mean rate over [0, cc] is the previous stage's hub rate
+                        xt[zo + i] = bristle(
+                            fric[1, i], fric[4, i], fric[5, i], fric[6, i], kk[j, i], x[zo + i], cc
+                        )
+            g = 2 * s + (stage + 1) // 2
+            _rhs(d, xt, tau_m, dtau, lag[g], dist[g], fric, tau, mws, kk[stage])
+        for i in range(N):
+            if fric[3, i] == 1.0:  # delta theta / h of the RK4 update below
+                v = (kk[0, i] + 2.0 * kk[1, i] + 2.0 * kk[2, i] + kk[3, i]) * (1.0 / 6.0)
+                kk[0, zo + i] = bristle(fric[1, i], fric[4, i], fric[5, i], fric[6, i], v, x[zo + i], h)
+        for r in range(m):
+            x[r] += h6 * (kk[0, r] + 2.0 * kk[1, r] + 2.0 * kk[2, r] + kk[3, r])
+        for i in range(N):
+            if fric[3, i] == 1.0:
+                x[zo + i] = kk[0, zo + i]
     return 4 * substeps
 
 
