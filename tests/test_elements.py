@@ -235,7 +235,8 @@ def _g(v, fc=0.3, fs=0.45, vs=0.02):
     return fc + (fs - fc) * np.exp(-((v / vs) ** 2))
 
 
-def test_lugre_steady_state_at_constant_velocity_is_the_stribeck_curve():
+@pytest.mark.parametrize("substeps", [4, None])  # None: simulate's default (flexarm.simulate.default_substeps)
+def test_lugre_steady_state_at_constant_velocity_is_the_stribeck_curve(substeps):
     # a hub of J = 1e6 kg m^2 (the largest an arm may have) launched at v0 nearly keeps its rate:
     # |dv/dt| <= F_max / J = 5e-7 rad/s^2 with F_max = F_s + sigma2 0.5 < 0.5 N m, so v moves by
     # < 1.5e-6 rad/s in 3 s. The bristle settles at rate sigma0 |v| / g >= 11 /s (after 3 s the start
@@ -257,7 +258,7 @@ def test_lugre_steady_state_at_constant_velocity_is_the_stribeck_curve():
             sensors=Sensors.ideal(1),
             duration=3.0,
             qd0=[v0],
-            substeps=4,
+            substeps=substeps,
         )
         v = res.qd[-1, 0]
         assert abs(v - v0) < 0.5 / J * 3.0
@@ -266,7 +267,8 @@ def test_lugre_steady_state_at_constant_velocity_is_the_stribeck_curve():
         assert res.friction_state[-1, 0] == pytest.approx(_g(v) * np.sign(v) / 1e3, abs=z_lag)
 
 
-def test_lugre_presliding_is_a_spring_of_stiffness_sigma0():
+@pytest.mark.parametrize("substeps", [4, None])
+def test_lugre_presliding_is_a_spring_of_stiffness_sigma0(substeps):
     # a torque tau below breakaway, ramped slowly onto a hub at rest and held: the hub comes to rest
     # deflected, held by the bristles alone (F = sigma0 z = tau). For monotone loading at |v| << v_s,
     # dz/dtheta = 1 - sigma0 z / F_s, so theta = -(F_s / sigma0) ln(1 - tau / F_s): sigma0 theta -> tau
@@ -282,7 +284,7 @@ def test_lugre_presliding_is_a_spring_of_stiffness_sigma0():
             sensors=Sensors.ideal(1),
             duration=6.0,
             disturbance=[lambda t, tau=tau: tau * np.clip(t / 4.0, 0.0, 1.0)],
-            substeps=4,
+            substeps=substeps,
         )
         theta = res.q[-1, 0]
         expected = -(0.45 / 1e3) * np.log(1 - tau / 0.45)
@@ -294,7 +296,8 @@ def test_lugre_presliding_is_a_spring_of_stiffness_sigma0():
     assert 1e3 * expected / tau > 1.5  # near breakaway the spring softens: not a linear law
 
 
-def test_lugre_holds_a_torque_between_coulomb_and_static_friction_where_tanh_slides():
+@pytest.mark.parametrize("substeps", [4, None])
+def test_lugre_holds_a_torque_between_coulomb_and_static_friction_where_tanh_slides(substeps):
     # 0.4 N m, ramped on over 1 s and held, on a hub with F_c = 0.3, F_s = 0.45 N m: LuGre sticks
     # (presliding only: about -(F_s / sigma0) ln(1 - 0.4 / F_s) = 1e-3 rad, a little more because g dips
     # below F_s while the hub creeps during the ramp), the tanh-Coulomb hub (same F_c)
@@ -305,7 +308,7 @@ def test_lugre_holds_a_torque_between_coulomb_and_static_friction_where_tanh_sli
         sensors=Sensors.ideal(1),
         duration=3.0,
         disturbance=[lambda t: 0.4 * np.clip(t, 0.0, 1.0)],
-        substeps=4,
+        substeps=substeps,
     )
     stick = simulate(RIGID, drives=(Drive(ktg=1.0, **LUGRE),), **kw)
     slide = simulate(RIGID, drives=(Drive(ktg=1.0, viscous_friction=0.05, coulomb_friction=0.3),), **kw)
@@ -315,7 +318,8 @@ def test_lugre_holds_a_torque_between_coulomb_and_static_friction_where_tanh_sli
     assert slide.q[-1, 0] > 1.0
 
 
-def test_lugre_friction_never_does_positive_work_over_a_cycle():
+@pytest.mark.parametrize("substeps", [8, None])
+def test_lugre_friction_never_does_positive_work_over_a_cycle(substeps):
     # stick-slip under 1 Hz pulses of current, +-0.5 N m while |sin| > 0.9, else 0 (the hub slides, then
     # is stopped and held by friction at zero torque), on a LuGre hub: the energy balance holds
     # (work in - work against friction = kinetic energy gained), and when sigma1 |v| <= 4 g(v)
@@ -326,14 +330,24 @@ def test_lugre_friction_never_does_positive_work_over_a_cycle():
     sn = np.sin(2 * np.pi * np.arange(2001) / 500)
     u = (0.5 * np.sign(sn) * (np.abs(sn) > 0.9))[:, None]
     res = simulate(RIGID, controller=open_loop(1), drives=(drive,), sensors=Sensors.ideal(1), reference=u,
-                   duration=4.0, substeps=8)  # fmt: skip
+                   duration=4.0, substeps=substeps)  # fmt: skip
     v = res.qd[:, 0]
     assert 1.0 * np.abs(v).max() <= 4 * 0.3  # the passivity condition holds on this run
     stuck = np.abs(v) < 1e-3
     assert 0.1 < stuck.mean() < 0.9  # it sticks and slips
     E = 0.5 * RIGID_JT * v**2
     balance = res.work[:, 0] - res.work[:, 1] - (E - E[0])
-    assert np.abs(balance).max() < 1e-7 * res.work[-1, 1]
+    if substeps is not None:
+        assert np.abs(balance).max() < 1e-7 * res.work[-1, 1]
+    else:
+        # at the default step (h = 2 ms here: 1 substep) the balance is off by RK4's truncation error on
+        # the hub, not by the bristle accounting: that error falls as h^4 (2^4 = 16-fold per halving,
+        # order > 3.5 asserted) where a bias in how the bristles' work is counted would not fall at all
+        half = simulate(RIGID, controller=open_loop(1), drives=(drive,), sensors=Sensors.ideal(1),
+                        reference=u, duration=4.0, substeps=2 * res.substeps)  # fmt: skip
+        Eh = 0.5 * RIGID_JT * half.qd[:, 0] ** 2
+        finer = np.abs(half.work[:, 0] - half.work[:, 1] - (Eh - Eh[0])).max()
+        assert np.abs(balance).max() > 2**3.5 * finer
     dissipated = res.work[:, 1] - 0.5 * 1e3 * res.friction_state[:, 0] ** 2
     assert np.diff(dissipated).min() > -1e-12 * res.work[-1, 1]
     per_cycle = res.work[::500, 1]

@@ -36,11 +36,14 @@ Hub friction has two laws (``Drive.friction_law``):
   limit cycle. The law is passive (friction does no positive work over a
   cycle) when sigma1 |v| <= 4 g(v): F v - d/dt(sigma0 z^2 / 2) =
   (|v| / g) a^2 - sigma1 (|v| v / g) a + (sigma1 + sigma2) v^2 with
-  a = sigma0 z, a quadratic form in a that is >= 0 exactly then. Its stiffness
-  needs RK4 steps short against sigma0 |v| / F_c and sqrt(sigma0 / J):
-  :func:`flexarm.simulate.default_substeps` counts the presliding frequency and
-  the bristle rate at :data:`flexarm.simulate.LUGRE_RATE_SCALE`; pass
-  ``substeps`` for faster hubs.
+  a = sigma0 z, a quadratic form in a that is >= 0 exactly then. The bristle's
+  rate sigma0 |v| / g(v) is stiff (2.5e4 1/s at 1 rad/s on the identified rig's
+  hub 1), so the simulator does not put z through RK4: within each RK4 step z
+  takes its exact solution for the hub rate frozen over the step
+  (:func:`flexarm._simkernel._advance_bristles`), and that rate does not limit
+  the step. What does is the hub on its bristle spring, the presliding
+  frequency sqrt(sigma0 / J) and sigma1 / J, which
+  :func:`flexarm.simulate.default_substeps` counts.
 """
 
 from __future__ import annotations

@@ -373,21 +373,16 @@ def apply(
 
 
 def substeps_for(record: RigRecord, model: ArmModel, drives: Sequence[Drive], window: slice) -> int:
-    """RK4 steps per sample for a LuGre replay: h times the bristle rate sigma0 |v| / F_c at the record's
-    fastest hub rate (times 1.5) at most 2.5 (inside RK4's real-axis limit 2.78), and the plant's own."""
+    """RK4 steps per sample for a replay of ``record``: the plant's default
+    (:func:`flexarm.simulate.default_substeps` with ``drives``, the LuGre hubs' presliding rates included).
+
+    The bristle rate sigma0 |v| / g(v) at the record's hub rates needs no steps of its own: the kernel
+    advances the bristles by their frozen-rate solution. ``window`` (samples) is not needed for that
+    any more and is kept for callers.
+    """
     from .simulate import default_substeps
 
-    fs = record.sample_rate
-    vmax = np.abs(np.diff(record.hub_angle[window], axis=0)).max(axis=0) * fs * 1.5
-    rate = max(
-        (
-            d.bristle_stiffness * float(v) / d.coulomb_friction
-            for d, v in zip(drives, vmax)
-            if d.friction_law == "lugre"
-        ),
-        default=0.0,
-    )
-    return max(default_substeps(model, fs), math.ceil(rate / fs / 2.5))
+    return default_substeps(model, record.sample_rate, drives=drives)
 
 
 def simulate_record(

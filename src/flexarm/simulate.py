@@ -121,10 +121,6 @@ def _sample_array(name: str, spec: Any, t: FloatArray, N: int) -> FloatArray:
     return _signal_on(name, spec, t, N)
 
 
-#: Hub rate (rad/s) at which :func:`default_substeps` counts a LuGre hub's bristle rate sigma0 |v| / F_c.
-LUGRE_RATE_SCALE = 1.0
-
-
 def default_substeps(
     model: ArmModel,
     sample_rate: float,
@@ -136,12 +132,14 @@ def default_substeps(
     |lambda_max| is the largest eigenvalue magnitude of the linearised plant
     (rad/s). At h |lambda| = 1, RK4's phase error on that mode is about
     (h w)^5 / 120 < 1e-2 rad per step and its stability limit (2.78) is far.
-    A LuGre hub (:class:`~flexarm.hardware.Drive`) adds its own rates: the
-    presliding frequency sqrt(sigma0 / J) and sigma1 / J on the hub inertia J
-    (the mass matrix's diagonal entry, kg m^2), and the bristle rate
-    sigma0 |v| / F_c at |v| = :data:`LUGRE_RATE_SCALE` (pass ``substeps`` when
-    the hubs turn faster). tanh hubs are not counted (as before). A compliant
-    drive adds its two-inertia frequency sqrt(k (1/J_r + 1/J)) and c (1/J_r + 1/J).
+    A LuGre hub (:class:`~flexarm.hardware.Drive`) adds the rates of the hub
+    on its bristle spring: the presliding frequency sqrt(sigma0 / J) and
+    sigma1 / J on the hub inertia J (the mass matrix's diagonal entry, kg m^2).
+    The bristle's own rate sigma0 |v| / g(v) (1/s) is not counted: the kernel
+    advances z by its exact solution for a frozen hub rate
+    (:func:`flexarm._simkernel._advance_bristles`), so its stiffness does not
+    limit h. tanh hubs are not counted (as before). A compliant drive adds its
+    two-inertia frequency sqrt(k (1/J_r + 1/J)) and c (1/J_r + 1/J).
     """
     A, _, _, _ = model.linear_matrices(theta)
     lam = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
@@ -153,12 +151,7 @@ def default_substeps(
         M = model.mass_matrix(th)
         for i, d in lugre:
             J = float(M[i, i])
-            rates = (
-                math.sqrt(d.bristle_stiffness / J),
-                d.bristle_damping / J,
-                d.bristle_stiffness * LUGRE_RATE_SCALE / d.coulomb_friction,
-            )
-            lam = max(lam, *rates)
+            lam = max(lam, math.sqrt(d.bristle_stiffness / J), d.bristle_damping / J)
     for i, d in enumerate(drives):
         if d.compliant:  # the two-inertia mode on the hub's inertia, and the damper on the rotor
             J = float(model.mass_matrix(np.zeros(model.n_coordinates))[i, i])
