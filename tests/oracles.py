@@ -20,16 +20,24 @@ chain) and the rates of the symbolic kinematics: the same modelling choice as
 the kernels (docs/design.md, section 2), by another route (slope values at
 the quadrature points, symbolic differentiation, no tension polynomials or
 modal integrals).
+
+:func:`lugre_bristles_in_rk4` runs the simulator with the LuGre bristle
+states taken through the RK4 stages like the rest of the state (the scheme
+before the kernel's frozen-rate bristle step): at many substeps, the reference
+that step converges to.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import importlib
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 import numpy as np
 import sympy as sp
 
 from flexarm import ArmModel
+from flexarm._simkernel import LUGRE_IN_RK4
 
 Oracle = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
@@ -234,3 +242,23 @@ def rayleigh_ritz_frequencies(
     M += tip_inertia / length**2 * np.outer(tip_slope, tip_slope)
     mu = np.linalg.eigvalsh(M)[::-1]  # largest mu: lowest frequency
     return np.sqrt(EI / length**3 / mu)
+
+
+@contextmanager
+def lugre_bristles_in_rk4() -> Iterator[None]:
+    """Within: every simulation takes its LuGre bristles z through the RK4 stages (dz/dt = v - a(v) z as
+    one more state), the scheme before ``flexarm._simkernel._advance_bristles``; stable and accurate only
+    with h a(v) well inside RK4's limit (2.78), a(v) = sigma0 |v| / g(v) (1/s), so at many substeps."""
+    sim = importlib.import_module("flexarm.simulate")  # the module; flexarm.simulate is its function
+    own = sim.friction_parameters
+
+    def marked(drives):  # noqa: ANN001, ANN202
+        fric = own(drives).copy()
+        fric[3][fric[3] == 1.0] = LUGRE_IN_RK4  # row 3: the friction law of each joint
+        return fric
+
+    sim.friction_parameters = marked
+    try:
+        yield
+    finally:
+        sim.friction_parameters = own

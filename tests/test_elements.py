@@ -17,9 +17,11 @@ import numpy as np
 import pytest
 
 from flexarm import Arm, ArmModel, ConfigError, Hub, Link, Payload, simulate
+from flexarm import preset as preset_arm
 from flexarm.control import open_loop
 from flexarm.hardware import Drive, Hardware, Sensors
 from flexarm.measurement import MeasurementLayout
+from flexarm.simulate import default_substeps
 
 
 def one_link(modes=1):
@@ -235,7 +237,8 @@ def _g(v, fc=0.3, fs=0.45, vs=0.02):
     return fc + (fs - fc) * np.exp(-((v / vs) ** 2))
 
 
-@pytest.mark.parametrize("substeps", [4, None])  # None: simulate's default (flexarm.simulate.default_substeps)
+# substeps None: simulate's default (flexarm.simulate.default_substeps), here and below
+@pytest.mark.parametrize("substeps", [4, None])
 def test_lugre_steady_state_at_constant_velocity_is_the_stribeck_curve(substeps):
     # a hub of J = 1e6 kg m^2 (the largest an arm may have) launched at v0 nearly keeps its rate:
     # |dv/dt| <= F_max / J = 5e-7 rad/s^2 with F_max = F_s + sigma2 0.5 < 0.5 N m, so v moves by
@@ -352,6 +355,79 @@ def test_lugre_friction_never_does_positive_work_over_a_cycle(substeps):
     assert np.diff(dissipated).min() > -1e-12 * res.work[-1, 1]
     per_cycle = res.work[::500, 1]
     assert np.all(np.diff(per_cycle) > 0)
+
+
+def test_lugre_breaks_away_at_the_static_friction_on_a_slow_ramp_where_tanh_slides_at_coulomb():
+    # a torque ramped at tau' = 0.01 N m/s onto a hub at rest, at the default substeps. Quasi-statically
+    # (J theta'', sigma1 z', sigma2 v neglected) the hub is held on its bristles, tau = sigma0 z, and
+    # z' = tau' / sigma0 = v (1 - tau / g(v)), i.e. tau = g(v) (1 - tau' / (sigma0 v)): a branch that exists
+    # only up to its fold tau* = max_v g(v) (1 - tau' / (sigma0 v)) (-> F_s as tau' -> 0). So the hub
+    # sticks below tau* (creeping at |v| << v_s) and breaks away between tau* and F_s (bristles at most
+    # g / sigma0 <= F_s / sigma0 cannot hold more); the tanh hub (same F_c) slides before F_c
+    rate, fc, fs, vs, s0 = 0.01, 0.3, 0.45, 0.02, 1e3
+    u = np.linspace(1e-3, 1.0, 200_001)  # v / v_s
+    g = fc + (fs - fc) * np.exp(-(u**2))
+    fold = np.max(g * (1 - rate / (s0 * vs * u)))
+    assert 0.99 * fs < fold < fs
+    kw = dict(
+        controller=open_loop(1), sensors=Sensors.ideal(1), duration=50.0, disturbance=[lambda t: rate * t]
+    )
+    lugre = simulate(RIGID, drives=(Drive(ktg=1.0, **LUGRE),), **kw)
+    tanh = simulate(RIGID, drives=(Drive(ktg=1.0, viscous_friction=0.05, coulomb_friction=fc),), **kw)
+    assert lugre.substeps == default_substeps(ArmModel(RIGID), 500.0, drives=(Drive(ktg=1.0, **LUGRE),))
+    tau = rate * lugre.t
+    v = lugre.qd[:, 0]
+    slid = np.argmax(v > vs)  # the first sample sliding
+    assert fold <= tau[slid] <= fs
+    assert np.abs(v[tau < fold]).max() < 0.1 * vs  # stuck: creeping on the bristles
+    assert np.abs(lugre.q[tau < fold, 0]).max() < -(fs / s0) * np.log(1 - fold / fs)  # presliding only
+    assert lugre.q[-1, 0] > 1.0
+    assert tau[np.argmax(tanh.qd[:, 0] > vs)] < fc
+
+
+def test_lugre_replay_at_the_default_substeps_converges_to_the_bristles_in_rk4():
+    # the packaged rig records' first 5 s replayed in closed loop (unquantised, as identification does) on
+    # the identified rig at flexarm.identify.substeps_for's substeps n, against the bristles taken through
+    # RK4 at 200 substeps (tests/oracles.py; h a(v) <= 0.5 there; measured: 400 substeps move it by
+    # < 4e-11 rad, < 1e-8 A). The frozen-rate step's error at n is estimated from n against 2n: if it
+    # falls as h^p, error(n) = |x_n - x_2n| 2^p / (2^p - 1) <= 2 |x_n - x_2n| for any order p >= 1, per
+    # channel and joint, in RMS and max. (Measured at n = 1: RMS errors <= 7e-6 rad, 3.1e-6 rad and
+    # 3.9e-4 A on the 2022 record; tanh drives at n = 1 err by ~1e-3 rad there, the plant's own step.)
+    from flexarm.identify import apply, packaged_records, record_tag, simulate_record, substeps_for
+    from flexarm.presets import identified_values
+    from flexarm.validate import replay
+    from oracles import lugre_bristles_in_rk4
+
+    nominal, values = preset_arm("quanser-2dsfl"), identified_values()["values"]
+    lay = MeasurementLayout(2)
+
+    def rms(d):
+        return np.sqrt(np.mean(d**2, axis=0))
+
+    def channels(res):
+        y = res.measurement
+        return {"theta": y[:, lay.hub_angle], "alpha": y[:, lay.deflection], "current": res.current_command}
+
+    for rec in packaged_records():
+        win = rec.window(0.0, 5.0)
+        arm, drives, sensors = apply(nominal, rec, values, quantise=False)
+        model = ArmModel(arm)
+        n = substeps_for(rec, model, drives, win)
+        assert n == default_substeps(model, rec.sample_rate, drives=drives)
+        new = simulate_record(nominal, rec, values, win)
+        assert new.substeps == n and new.success
+        kw = dict(drives=drives, sensors=sensors, window=win)
+        fine = replay(rec, model, substeps=2 * n, **kw)
+        with lugre_bristles_in_rk4():
+            ref = replay(rec, model, substeps=200, **kw)
+        a, b, r = channels(new), channels(fine), channels(ref)
+        for name in a:
+            err, est = a[name] - r[name], a[name] - b[name]
+            assert np.all(rms(err) <= 2 * rms(est)), (record_tag(rec), name, rms(err), rms(est))
+            assert np.all(np.abs(err).max(0) <= 2 * np.abs(est).max(0)), (record_tag(rec), name)
+        # and below what the rig's encoders resolve (its quanta, rad), in RMS
+        enc = np.array(rec.meta["rig_parameters_recorded_with_the_run"]["encoder_rad_per_count_at_load"])
+        assert np.all(rms(a["theta"] - r["theta"]) < enc)
 
 
 def test_lugre_fields_are_validated_in_one_line():
