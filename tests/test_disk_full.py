@@ -28,10 +28,17 @@ LIMIT = 8 * 1024
 
 
 def _short_scenario(d: Path) -> Path:
-    """The paper's scenario cut to one period of a 5 Hz reference (0.2 s)."""
+    """The paper's scenario cut to one period of a 5 Hz reference (0.2 s) of 10 deg.
+
+    (At the paper's 20 deg, 5 Hz drives link 1's first mode past the deflection limit at 0.186 s under
+    SFC once the LuGre hubs are integrated accurately; it ran through only while their bristles took
+    RK4 steps beyond RK4's stability limit at those hub rates.)
+    """
     text = (DATA / "scenarios" / "paper.toml").read_text()
-    text = text.replace("periods = 2 ", "periods = 1 ", 1).replace(
-        "frequency_hz = 0.1 ", "frequency_hz = 5.0 ", 1
+    text = (
+        text.replace("periods = 2 ", "periods = 1 ", 1)
+        .replace("frequency_hz = 0.1 ", "frequency_hz = 5.0 ", 1)
+        .replace("amplitude_deg = 20.0 ", "amplitude_deg = 10.0 ", 1)
     )
     p = d / "short.toml"
     p.write_text(text)
