@@ -300,9 +300,12 @@ def _advance_bristles(d, x, tau_m, dtau, lag, dist, h, substeps, fric, ws):
     its bristle spring (sqrt(sigma0 / J), which :func:`flexarm.simulate.default_substeps`
     still counts) keeps RK4's fourth order; (4) between the two (a h ~ 1) freezing a
     rate that moves by O(h) over the step costs O(h^3) per step with weights
-    that do not cancel: second order overall, the order the tests measure.
-    Taking each stage's own hub rate for its z instead breaks (3): the stage's
-    z and angle then disagree by O(h^2) and the presliding mode loses accuracy.
+    that do not cancel: second order overall. Measured on the identified rig's
+    replays (tests/test_elements.py, against z in RK4 at 200 substeps): errors
+    fall 4-6x per halving of h, and at 1 substep (the default there) stay below
+    7e-6 rad RMS in the hub angles. Taking each stage's own hub rate for its z
+    instead breaks (3) (the stage's z and angle then disagree by O(h^2)): 5-11x
+    larger errors on the same replays, so not that.
 
     Energy: W_diss (x[2n + 1]) is still RK4's quadrature of F v over the
     stages, with F the stage's friction, so the balance W_act - W_diss = the
