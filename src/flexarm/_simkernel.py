@@ -311,8 +311,12 @@ def _advance_bristles(d, x, tau_m, dtau, lag, dist, h, substeps, fric, ws):
     stages, with F the stage's friction, so the balance W_act - W_diss = the
     change of the arm's energy holds to RK4's accuracy as before, and W_diss
     includes the bristles' stored sigma0 z^2 / 2 (which they can give back)
-    evaluated with the frozen-rate z. Joints with ``fric[3, i]`` =
-    :data:`LUGRE_IN_RK4` take z through the RK4 stages as before (tests only).
+    evaluated with the frozen-rate z; W_diss minus that, the energy dissipated,
+    is not monotone by construction but does not decrease on the tests'
+    stick-slip run at the default step, and the balance's error falls as h^4.
+    Each z relaxes towards z_ss, so |z| <= max(|z0|, F_s / sigma0): the bristles
+    never hold more than F_s. Joints with ``fric[3, i]`` = :data:`LUGRE_IN_RK4`
+    take z through the RK4 stages as before (tests only).
     """
     m = x.shape[0]
     N = tau_m.shape[0]
