@@ -26,7 +26,9 @@ bound, the bound's source); :data:`FIXED` lists what is held and why.
 
 The fit (:func:`identify`): residuals of hub angles, gauge deflection angles
 and current commands scaled per channel by the validation goals
-(:data:`flexarm.validate.GOALS`: 0.4 deg, 0.2 deg, 0.05 A) and by 1/sqrt(K);
+(:data:`flexarm.validate.GOALS`: 0.4 deg, 0.2 deg, 0.05 A) and by 1/sqrt(K),
+and of the gauges' amplitude spectra (phase-blind: they keep the fit from
+buying a smaller RMSE with less ringing, :func:`residual_block`);
 a multi-start search (a scrambled Sobol sample of the bounded box scored in a
 process pool, then short bounded least-squares runs from the best points)
 before the local bounded least squares (trf). Identifiability: singular values
@@ -105,6 +107,27 @@ SCALES = (
     math.radians(GOALS["deflection_angle_rmse_deg"][0]),
     GOALS["current_rmse_A"][0],
 )
+#: The band of the gauges' amplitude spectra in the fit, Hz (the forced swings, the locked-joint
+#: ringing at 1.7-2.2 Hz and link 2's own mode at 5.4 Hz).
+SPECTRUM_BAND_HZ = (0.3, 8.0)
+#: Scale of the spectral residuals: the peak-deflection goal (15 %) of each gauge's largest amplitude.
+SPECTRUM_SCALE = GOALS["peak_deflection_error_pct"][0] / 100.0
+
+
+def spectrum_bins(n_samples: int, sample_rate: float) -> FloatArray:
+    """The frequencies (Hz) of the fit's spectral residuals for a window of ``n_samples``."""
+    f = np.fft.rfftfreq(n_samples, 1.0 / sample_rate)
+    return f[(f >= SPECTRUM_BAND_HZ[0]) & (f <= SPECTRUM_BAND_HZ[1])]
+
+
+def amplitude_spectrum(x: FloatArray, sample_rate: float) -> FloatArray:
+    """Hann-windowed amplitude spectrum (rad) of each column of ``x`` (K, m) on :func:`spectrum_bins`."""
+    K = x.shape[0]
+    f = np.fft.rfftfreq(K, 1.0 / sample_rate)
+    keep = (f >= SPECTRUM_BAND_HZ[0]) & (f <= SPECTRUM_BAND_HZ[1])
+    w = np.hanning(K)[:, None]
+    X = np.fft.rfft((x - x.mean(axis=0)) * w, axis=0)
+    return np.abs(X[keep]) * (2.0 / w.sum())
 
 
 @dataclass(frozen=True)
@@ -432,18 +455,35 @@ def simulate_record(
 
 
 def residual_block(arm: Arm, record: RigRecord, values: dict[str, float], window: slice) -> FloatArray:
-    """Scaled residuals of one replay: (K x 6,) hub angles, deflection angles, currents, sample-major."""
+    """Scaled residuals of one replay: time part, then spectral part.
+
+    The time part, (K x 6,) sample-major: hub angles, gauge deflection angles and
+    current commands, each divided by its goal (:data:`SCALES`) and by sqrt(K).
+    The spectral part, (2 x F,): the difference of the gauges' Hann-windowed
+    amplitude spectra (:func:`amplitude_spectrum`, on :func:`spectrum_bins`),
+    divided by :data:`SPECTRUM_SCALE` times the measured spectrum's largest
+    value and by sqrt(F). The time residuals alone reward a model that rings
+    less than the rig whenever its ringing drifts out of phase (the cheapest
+    answer to a phase error is a smaller amplitude); the spectra do not see
+    phase, so they hold the amplitude and the frequency of the ringing.
+    """
     res = simulate_record(arm, record, values, window)
     n = res.t.size
     K = window.stop - window.start
     lay = MeasurementLayout(res.n_joints)
+    meas = record.deflection_angle[window]
     th = (res.measurement[:, lay.hub_angle] - record.hub_angle[window][:n]) / SCALES[0]
-    al = (res.measurement[:, lay.deflection] - record.deflection_angle[window][:n]) / SCALES[1]
+    al = (res.measurement[:, lay.deflection] - meas[:n]) / SCALES[1]
     cu = (res.current_command - record.current_command[window][:n]) / SCALES[2]
     r = np.column_stack([th, al, cu])
-    if n < K:  # diverged: a large constant residual on the missing samples
+    A_meas = amplitude_spectrum(meas, record.sample_rate)
+    if n < K:  # diverged: a large constant residual on the missing samples and on the spectra
         r = np.vstack([r, np.full((K - n, 6), 100.0)])
-    return r.ravel() / math.sqrt(K)
+        spec = np.full(A_meas.size, 100.0)
+    else:
+        A_sim = amplitude_spectrum(res.measurement[:, lay.deflection], record.sample_rate)
+        spec = ((A_sim - A_meas) / (SPECTRUM_SCALE * A_meas.max(axis=0))).T.ravel()
+    return np.concatenate([r.ravel() / math.sqrt(K), spec / math.sqrt(A_meas.shape[0])])
 
 
 # ---------------------------------------------------------------- process pool
@@ -695,9 +735,10 @@ def identify(
         K = w.stop - w.start
         nseg = max(1, int(round(K / rec.sample_rate / SEGMENT_S)))
         seg = np.minimum((np.arange(K) * nseg) // K, nseg - 1)
-        seg_of.append(np.repeat(seg, 6) + 1000 * i)
+        n_spec = 2 * spectrum_bins(K, rec.sample_rate).size  # the spectra: in every resample
+        seg_of.append(np.concatenate([np.repeat(seg, 6) + 1000 * i, np.full(n_spec, -1)]))
     labels = np.concatenate(seg_of)
-    all_segs = np.unique(labels)
+    all_segs = np.unique(labels[labels >= 0])
     rng = np.random.default_rng(seed)
 
     x_init = np.clip(np.array([base[n] for n in fnames]), lo, hi)
@@ -737,6 +778,7 @@ def identify(
         for _ in range(bootstrap):
             pick = rng.choice(all_segs, size=all_segs.size, replace=True)
             counts = dict(zip(*np.unique(pick, return_counts=True)))
+            counts[-1] = 1
             weight["w"] = np.sqrt(np.array([counts.get(s, 0) for s in labels], dtype=float))
             try:
                 draws.append(lsq(x, bootstrap_nfev).x)
@@ -778,7 +820,9 @@ def identify(
         "strongest_correlations": _strongest_correlations(fnames, corr),
         "method": "multi-start (scrambled Sobol points scored, short bounded least squares from the best) "
         "then scipy.optimize.least_squares (trf, bounds, forward-difference Jacobian in a process pool); "
-        "residuals scaled per channel by 0.4 deg, 0.2 deg, 0.05 A and 1/sqrt(K); "
+        "residuals scaled per channel by 0.4 deg, 0.2 deg, 0.05 A and 1/sqrt(K), and the gauges' "
+        f"amplitude spectra over {SPECTRUM_BAND_HZ[0]:g}-{SPECTRUM_BAND_HZ[1]:g} Hz scaled by "
+        f"{SPECTRUM_SCALE:g} of their measured peak and 1/sqrt(F); "
         f"uncertainty: bootstrap over {SEGMENT_S:g} s segments, {len(draws)} resamples, each refitted from "
         f"the optimum (at most {bootstrap_nfev} trust-region iterations, fresh replays and Jacobians)",
     }
