@@ -154,6 +154,26 @@ def test_a_passed_deadline_stops_the_fit_at_its_best_point_and_says_so():
     assert res.singular_values.size == 1 and res.singular_values[0] > 0  # the Jacobian at the point
 
 
+def test_the_spectral_residuals_see_amplitude_and_frequency_but_not_phase():
+    from flexarm.identify import amplitude_spectrum, spectrum_bins
+
+    fs, K = 500.0, 5000  # 10 s: bins every 0.1 Hz
+    t = np.arange(K) / fs
+    f = spectrum_bins(K, fs)
+    x = 0.01 * np.cos(2 * np.pi * 2.0 * t)  # 2.0 Hz sits on a bin
+    A = amplitude_spectrum(np.column_stack([x, 0.5 * x]), fs)
+    k = int(np.argmin(abs(f - 2.0)))
+    # the Hann window's coherent gain is corrected: a bin-centred cosine of amplitude a gives a, to the
+    # O(1/K^2) = 4e-8 by which the symmetric window (np.hanning) differs from the periodic one
+    assert A[k, 0] == pytest.approx(0.01, rel=1e-6) and A[k, 1] == pytest.approx(0.005, rel=1e-6)
+    shifted = 0.01 * np.cos(2 * np.pi * 2.0 * t + 1.3)
+    # a phase shift moves only the window's leakage into far bins (and the removed mean), ~1e-6 of a
+    assert np.allclose(amplitude_spectrum(shifted[:, None], fs)[:, 0], A[:, 0], atol=3e-6 * 0.01)
+    detuned = amplitude_spectrum((0.01 * np.cos(2 * np.pi * 2.1 * t))[:, None], fs)[:, 0]
+    assert detuned[k] < 0.6 * A[k, 0]  # 5 % off in frequency: half the bin's amplitude is gone
+    assert f.min() >= 0.3 and f.max() <= 8.0
+
+
 def _damped(t, f, zeta, t0):
     w = 2 * np.pi * f
     tt = np.clip(t - t0, 0, None)
