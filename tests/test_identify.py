@@ -110,7 +110,7 @@ def test_identification_recovers_the_parameters_of_a_synthetic_record():
         start=start,
         starts=0,
         local_starts=0,
-        max_nfev=12,
+        max_nfev=25,
         workers=1,
         bootstrap=3,
         bootstrap_nfev=1,

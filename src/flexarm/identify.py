@@ -98,9 +98,11 @@ PACKAGED_RECORDS = {
 #: Bootstrap segment length, s, and the number of resamples.
 SEGMENT_S = 2.5
 #: The number of bootstrap resamples (of SEGMENT_S-long segments), each refitted.
-BOOTSTRAP_RESAMPLES = 40
+BOOTSTRAP_RESAMPLES = 30
+#: Central-difference step of the Jacobian, as a fraction of each parameter's bound width.
+JACOBIAN_STEP = 5e-3
 #: Least-squares iterations (each a replay and a Jacobian) of each bootstrap refit.
-BOOTSTRAP_NFEV = 3
+BOOTSTRAP_NFEV = 2
 #: Residual scales per channel: the validation goals, rad, rad, A.
 SCALES = (
     math.radians(GOALS["hub_angle_rmse_deg"][0]),
@@ -663,7 +665,7 @@ def identify(
     ev = _Evaluator(arm, records, windows, workers)
     p = len(fnames)
     bar = tqdm(
-        total=starts + (local_starts * search_nfev + max_nfev + bootstrap * bootstrap_nfev) * (p + 1),
+        total=starts + (local_starts * search_nfev + max_nfev + bootstrap * bootstrap_nfev) * (2 * p + 1),
         desc="identify",
         unit="eval",
         disable=not progress,
@@ -701,28 +703,35 @@ def identify(
         return w * out
 
     def jac(x: FloatArray, *_: Any) -> FloatArray:
+        # central differences (one-sided at a bound), step JACOBIAN_STEP of each bound width: the
+        # spectra's magnitudes curve enough that forward differences stalled the fit short of the
+        # optimum of a noise-free synthetic record (xtol at cost 6e-4 instead of 0)
         check_time()
         r0 = fun_blocks(x)
         sizes = [b.size for b in r0]
         offs = np.concatenate([[0], np.cumsum(sizes)])
-        steps = []
+        pairs = []
         jobs = []
         for k in range(p):
-            h = 1e-2 * width[k]
-            if x[k] + h > hi[k]:
-                h = -h
-            steps.append(h)
-            xk = x.copy()
-            xk[k] += h
-            vk = values_of(xk)
-            jobs += [(i, vk) for i in touches[k]]
+            h = JACOBIAN_STEP * width[k]
+            up, down = min(x[k] + h, hi[k]), max(x[k] - h, lo[k])
+            pairs.append((up, down))
+            for xv in (up, down):
+                if xv != x[k]:
+                    xk = x.copy()
+                    xk[k] = xv
+                    vk = values_of(xk)
+                    jobs += [(i, vk) for i in touches[k]]
         res = ev.blocks(jobs)
         J = np.zeros((offs[-1], p))
         it = iter(res)
         for k in range(p):
+            up, down = pairs[k]
+            ru = {i: next(it) for i in touches[k]} if up != x[k] else {i: r0[i] for i in touches[k]}
+            rd = {i: next(it) for i in touches[k]} if down != x[k] else {i: r0[i] for i in touches[k]}
             for i in touches[k]:
-                J[offs[i] : offs[i + 1], k] = (next(it) - r0[i]) / steps[k]
-        bar.update(p)
+                J[offs[i] : offs[i + 1], k] = (ru[i] - rd[i]) / (up - down)
+        bar.update(2 * p)
         w = weight["w"]
         return J if w is None else J * w[:, None]
 
@@ -819,7 +828,7 @@ def identify(
         "workers": workers,
         "strongest_correlations": _strongest_correlations(fnames, corr),
         "method": "multi-start (scrambled Sobol points scored, short bounded least squares from the best) "
-        "then scipy.optimize.least_squares (trf, bounds, forward-difference Jacobian in a process pool); "
+        "then scipy.optimize.least_squares (trf, bounds, central-difference Jacobian in a process pool); "
         "residuals scaled per channel by 0.4 deg, 0.2 deg, 0.05 A and 1/sqrt(K), and the gauges' "
         f"amplitude spectra over {SPECTRUM_BAND_HZ[0]:g}-{SPECTRUM_BAND_HZ[1]:g} Hz scaled by "
         f"{SPECTRUM_SCALE:g} of their measured peak and 1/sqrt(F); "

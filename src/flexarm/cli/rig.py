@@ -316,8 +316,8 @@ def add_parsers(sub: Any) -> None:
     pi.add_argument(
         "--bootstrap",
         type=int,
-        default=40,
-        help="bootstrap resamples over 2.5 s segments, each refitted (default 40; 0: none)",
+        default=30,
+        help="bootstrap resamples over 2.5 s segments, each refitted (default 30; 0: none)",
     )
     pi.add_argument(
         "--budget",
