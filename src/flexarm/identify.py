@@ -118,7 +118,7 @@ SPECTRUM_SCALE = GOALS["peak_deflection_error_pct"][0] / 100.0
 
 def spectrum_bins(n_samples: int, sample_rate: float) -> FloatArray:
     """The frequencies (Hz) of the fit's spectral residuals for a window of ``n_samples``."""
-    f = np.fft.rfftfreq(n_samples, 1.0 / sample_rate)
+    f = np.asarray(np.fft.rfftfreq(n_samples, 1.0 / sample_rate), dtype=np.float64)
     return f[(f >= SPECTRUM_BAND_HZ[0]) & (f <= SPECTRUM_BAND_HZ[1])]
 
 
