@@ -12,6 +12,9 @@ from flexarm.hardware import Drive, Sensors
 from flexarm.presets import identified_drives
 from flexarm.rig import load_record
 
+# the sampled loop is a matrix exponential and its eigenvalues (LAPACK)
+pytestmark = pytest.mark.blas
+
 GAINS = [load_record().meta["controller"]["K1"], load_record().meta["controller"]["K2"]]
 IDEAL = Sensors(encoder_resolution=(0.0, 0.0), gauge_noise=(0.0, 0.0))
 

@@ -92,6 +92,7 @@ def sort_complex(z):
     return z[np.lexsort((np.round(z.imag, 9), np.round(z.real, 9)))]
 
 
+@pytest.mark.blas
 def test_lqg_closed_loop_is_stable_and_separates(lqg):
     plant_d, ctrl_sys, E_reg, E_est = lqg
     # the loop closed by python-control: u = C_ctrl y (positive feedback, the sign is in Cc, Dc)
@@ -107,6 +108,7 @@ def test_lqg_closed_loop_is_stable_and_separates(lqg):
     assert np.abs(np.linalg.eigvals(Acl)).max() < 1.0
 
 
+@pytest.mark.blas
 def test_lqg_tracks_on_the_nonlinear_sampled_plant_compiled_equals_python(lqg):
     _, ctrl_sys, _, _ = lqg
     ctrl = LinearController.from_statespace(ctrl_sys, FS, name="lqg")
@@ -175,6 +177,7 @@ def test_from_statespace_refuses_a_wrong_sample_time_or_shape(lqg):
         LinearController.from_statespace(np.eye(2), FS)
 
 
+@pytest.mark.blas
 def test_lqr_reports_riccati_solution_and_closed_loop_eigenvalues():
     design = ArmModel(preset("quanser-2dsfl").with_modes(1))
     drives = quanser_drives()

@@ -41,6 +41,7 @@ def elastic_state(model: ArmModel, rng: np.random.Generator) -> tuple[np.ndarray
     return q, qd
 
 
+@pytest.mark.blas
 def test_mass_matrix_symmetric_positive_definite(model):
     # the classical model's M is the kinetic energy of its kinematics: positive definite in any state
     model = ArmModel(model.arm, geometric_stiffening=False)
@@ -52,6 +53,7 @@ def test_mass_matrix_symmetric_positive_definite(model):
         assert np.linalg.eigvalsh(M).min() > 0
 
 
+@pytest.mark.blas
 def test_mass_matrix_positive_definite_with_stiffening_in_the_elastic_range(model):
     # with stiffening M = M_classical - H, H = d^2 V_g / dq'^2 of second order in the deflections
     # (the kinetic energy lost to foreshortening): positive definite while the slopes are small
@@ -175,6 +177,7 @@ def test_rigid_limit_equals_textbook_two_link_arm():
         np.testing.assert_allclose(model.bias(q, qd), c_ref, rtol=1e-12, atol=1e-14)
 
 
+@pytest.mark.blas
 def test_reduced_hub_dynamics_reproduce_the_joint_accelerations(model):
     rng = np.random.default_rng(7)
     q, qd = elastic_state(model, rng)  # M22 positive definite (see elastic_state)
@@ -187,6 +190,7 @@ def test_reduced_hub_dynamics_reproduce_the_joint_accelerations(model):
     assert np.linalg.eigvalsh(P).min() > 0
 
 
+@pytest.mark.blas
 def test_linearisation_equals_finite_differences(model):
     rng = np.random.default_rng(8)
     theta = rng.uniform(-np.pi, np.pi, model.n_links)
@@ -209,6 +213,7 @@ def test_linearisation_equals_finite_differences(model):
     np.testing.assert_allclose(B, B_fd, rtol=0, atol=1e-8 * np.abs(B).max())
 
 
+@pytest.mark.blas
 def test_python_control_poles_equal_modal_analysis(model):
     theta = np.linspace(0.2, -0.7, model.n_links)
     sys = model.linearize(theta)
@@ -240,6 +245,7 @@ def test_linearize_is_the_named_statespace_of_linear_matrices():
     assert model.state_space == model.linearize  # the alias is the same method
 
 
+@pytest.mark.blas
 def test_free_joint_frequencies_are_undamped_poles():
     from dataclasses import replace
 

@@ -9,6 +9,9 @@ from scipy.optimize import brentq
 from flexarm import frequency_roots, link_modes
 from oracles import rayleigh_ritz_frequencies
 
+# every mode's roots and shape come from LAPACK (determinants and SVDs of the boundary matrix)
+pytestmark = pytest.mark.blas
+
 # Roots of 1 + cos(x) cosh(x) = 0 (clamped-free), to 10 digits (Blevins, Table 8-1).
 CLAMPED_FREE = [1.8751040687, 4.6940911330, 7.8547574382]
 

@@ -38,6 +38,7 @@ def test_smo_reaches_sliding_within_tf_and_tracks_the_disturbance():
     assert np.abs(est[after] - d[after]).max() < 0.01
 
 
+@pytest.mark.blas
 def test_eso_error_decays_at_its_bandwidth():
     # constant disturbance, exact hub angle of P0 theta'' = d: the estimation error of an ESO
     # with all poles at -w0 settles in a time proportional to 1 / w0
@@ -60,6 +61,7 @@ def test_eso_error_decays_at_its_bandwidth():
     assert settle[0] / settle[1] == pytest.approx(2.0, rel=0.05)
 
 
+@pytest.mark.blas
 def test_paper_eso_betas_stability_verdict():
     # s^3 + b1 s^2 + b2 s + b3 is Hurwitz iff all b > 0 and b1 b2 > b3 (Routh)
     betas = np.array([[5.0, 120.0], [1000.0, 1000.0], [10.0, 10.0]])

@@ -98,6 +98,7 @@ def test_agrees_with_dop853_under_continuous_feedback():
     np.testing.assert_allclose(res.qd, sol.y[3:].T, rtol=0, atol=1e-8)
 
 
+@pytest.mark.blas
 def test_zero_order_hold_exact_on_a_linear_plant():
     # rigid link with viscous friction: J theta'' = ktg u - b theta' is linear; the held input
     # must give exactly the exact discretisation expm([[A, B], [0, 0]] Ts).

@@ -118,6 +118,7 @@ def _one_link(modes: int, tip_mass: float = 0.05, tip_inertia: float = 1e-4, **k
     )
 
 
+@pytest.mark.blas
 def test_oracle_reproduces_the_southwell_coefficient():
     # Uniform clamped-free beam, zero hub radius: omega^2 = omega_0^2 + (K_S - 1) Omega^2 in plane,
     # K_S = 1.193 for the first mode (the flapwise Southwell coefficient; e.g. Wright, Smith,
@@ -135,6 +136,7 @@ def test_oracle_reproduces_the_southwell_coefficient():
     assert abs(k_s - 1.193) < 1e-3
 
 
+@pytest.mark.blas
 @pytest.mark.parametrize(("rate_ratio", "tol"), [(0.3, 1e-7), (1.0, 1e-6), (3.0, 1e-4)])
 def test_spinning_beam_with_tip_mass_matches_the_rotating_beam_eigenproblem(rate_ratio, tol):
     # The first three frequencies of the model (one link, hub driven at Omega) against the
@@ -155,6 +157,7 @@ def test_spinning_beam_with_tip_mass_matches_the_rotating_beam_eigenproblem(rate
     assert got[0] > model.modes[0].frequencies_hz[0] * (1 + 1e-2 * rate_ratio**2)
 
 
+@pytest.mark.blas
 @pytest.mark.parametrize("hub_radius", [0.1, 0.5])
 def test_beam_on_a_spinning_rigid_link_matches_the_hub_radius_eigenproblem(hub_radius):
     # Link 1 rigid (no modes) of length R, joint 2 locked: link 2 is a beam clamped at radius R
@@ -180,6 +183,7 @@ def test_beam_on_a_spinning_rigid_link_matches_the_hub_radius_eigenproblem(hub_r
     assert got[0] > no_pull * (1 + 0.5 * hub_radius)
 
 
+@pytest.mark.blas
 def test_classical_model_softens_with_spin():
     # the trap stiffening removes: without it the in-plane first frequency falls as
     # omega^2 = omega_0^2 - Omega^2 (the -rho Omega^2 W term alone, exactly for one mode)
@@ -189,6 +193,7 @@ def test_classical_model_softens_with_spin():
     np.testing.assert_allclose(2 * np.pi * f, np.sqrt(w0**2 - (0.5 * w0) ** 2), rtol=1e-9)
 
 
+@pytest.mark.blas
 @pytest.mark.parametrize("name", ["quanser-2dsfl", "three-link"])
 def test_rest_case_unchanged(name):
     # at rest and undeflected, V_g and its derivatives vanish: the same M, the same linearisation
@@ -206,6 +211,7 @@ def test_rest_case_unchanged(name):
     np.testing.assert_array_equal(spin_frequencies(on, 0.0), spin_frequencies(off, 0.0))
 
 
+@pytest.mark.blas
 @pytest.mark.parametrize("modes", [1, 2, 3])
 def test_quanser_first_frequency_rises_with_spin_as_the_ancf_model(modes):
     # Hub 1 spun at 4 rad/s, joint 2 locked. The ANCF model gives 2.7540 -> 2.7731 Hz (+0.69 %).

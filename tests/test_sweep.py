@@ -38,6 +38,12 @@ columns = ["SFC", "SFC+SMO"]
 [override.scenario]
 periods = 1
 
+# one period of a 0.5 Hz reference: each column runs 2 s, not the paper's 10 s period. What these
+# tests check (which cases are stored, once each, after kills and resumes; the same numbers from
+# local processes and from Dask; divergence recorded) does not depend on the run's length.
+[override.reference]
+frequency_hz = 0.5
+
 [vary.payload_mass]
 distribution = "uniform"
 low = 0.5
