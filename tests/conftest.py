@@ -1,6 +1,10 @@
-"""Shared fixtures: a few arms that exercise the model's structure."""
+"""Shared fixtures: a few arms that exercise the model's structure; the paper's study, run once."""
 
 from __future__ import annotations
+
+import contextlib
+import io
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -49,3 +53,19 @@ def random_state(model: ArmModel, rng: np.random.Generator) -> tuple[np.ndarray,
     q = np.concatenate([rng.uniform(-np.pi, np.pi, N), rng.normal(0, 0.02, n - N)])
     qd = np.concatenate([rng.normal(0, 2.0, N), rng.normal(0, 0.3, n - N)])
     return q, qd
+
+
+@pytest.fixture(scope="session")
+def reproduced(tmp_path_factory) -> tuple[Path, str]:
+    """``flexarm reproduce --out DIR`` run once for the session: (DIR, what it printed on stdout).
+
+    The study takes ~15 s; the tests that only read its files and its printed table share one run
+    (tests/test_cli.py, tests/test_report.py). Nothing may write into DIR.
+    """
+    from flexarm.cli import main
+
+    out = tmp_path_factory.mktemp("reproduce") / "results"
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main(["reproduce", "--out", str(out)]) == 0
+    return out, printed.getvalue()

@@ -493,13 +493,18 @@ _DONE = "interrupted; nothing half-written was left"
 
 @pytest.fixture(scope="module")
 def scenario_file(tmp_path_factory) -> Path:
-    """The paper's scenario, one period (10 s) long: a short run for the command-line tests."""
+    """The paper's scenario, one period of a 0.5 Hz reference (2 s): a short run for the command-line
+    tests, which check exit statuses, lines and folders, none of them the run's length."""
     from importlib import resources
 
     text = (resources.files("flexarm") / "data" / "scenarios" / "paper.toml").read_text()
-    assert "\nperiods = 2 " in text
+    assert "\nperiods = 2 " in text and "frequency_hz = 0.1 " in text
     p = tmp_path_factory.mktemp("cli") / "a.toml"
-    p.write_text(text.replace("\nperiods = 2 ", "\nperiods = 1 ", 1))
+    p.write_text(
+        text.replace("\nperiods = 2 ", "\nperiods = 1 ", 1).replace(
+            "frequency_hz = 0.1 ", "frequency_hz = 0.5 ", 1
+        )
+    )
     return p
 
 
@@ -566,10 +571,10 @@ def test_a_column_that_diverges_on_a_rerun_leaves_no_old_files_beside_the_new_me
     # 2 Hz for 0.5 s: the SFC completes, the SMO column diverges (as in test_runs)
     short = tmp_path / "short.toml"
     text = scenario_file.read_text()
-    assert "frequency_hz = 0.1 " in text
+    assert "frequency_hz = 0.5 " in text
     # the rig's 0.94 A: the identified plant's light hubs diverge under unlimited SFC current at 2 Hz
     short.write_text(
-        text.replace("frequency_hz = 0.1 ", "frequency_hz = 2.0 ").replace(
+        text.replace("frequency_hz = 0.5 ", "frequency_hz = 2.0 ").replace(
             "current_limit_a = inf", "current_limit_a = 0.94"
         )
     )

@@ -62,12 +62,10 @@ def test_bad_usage_exit_2(capsys):
 
 
 @pytest.mark.slow
-def test_reproduce_writes_the_study_consistently(tmp_path, capsys):
+def test_reproduce_writes_the_study_consistently(reproduced):
     import csv
 
-    out = tmp_path / "results"
-    assert main(["reproduce", "--out", str(out)]) == 0
-    printed = capsys.readouterr().out
+    out, printed = reproduced  # conftest.py: `flexarm reproduce --out DIR`, run once for the session
     names = {p.name for p in out.iterdir()}
     figs = {
         f"fig{k}_{s}.png"

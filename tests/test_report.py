@@ -60,19 +60,13 @@ def _console(driver, *, wait: float = 1.0, until=None) -> list[dict]:
         time.sleep(0.1)
 
 
-@pytest.fixture(scope="module")
-def reproduced(tmp_path_factory):
-    out = tmp_path_factory.mktemp("reproduce")
-    assert main(["reproduce", "--out", str(out)]) == 0
-    return out
-
-
 @pytest.mark.slow
 def test_reproduce_report_in_headless_chromium(reproduced, tmp_path):
-    summary = json.loads((reproduced / "summary.json").read_text())
+    out, _ = reproduced  # conftest.py: one `flexarm reproduce` for the session
+    summary = json.loads((out / "summary.json").read_text())
     driver = _driver(tmp_path)
     try:
-        driver.get((reproduced / "report.html").as_uri())
+        driver.get((out / "report.html").as_uri())
         assert "paper's simulation study" in driver.title
         errors = [e for e in _console(driver) if e["level"] in ("SEVERE", "WARNING")]
         assert errors == []
