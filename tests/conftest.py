@@ -30,6 +30,12 @@ def three_link_arm() -> Arm:
     )
 
 
+def pytest_collection_modifyitems(session, config, items) -> None:
+    """The documentation build first: one ~3 min subprocess, the longest test by far. Started first,
+    it runs beside the rest on two workers (pytest-xdist) instead of after them."""
+    items.sort(key=lambda item: item.path.name != "test_docs.py")
+
+
 ARMS = {
     "quanser-2dsfl": lambda: preset("quanser-2dsfl"),
     "quanser-3modes": lambda: preset("quanser-2dsfl").with_modes(3),
