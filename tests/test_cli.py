@@ -62,6 +62,7 @@ def test_bad_usage_exit_2(capsys):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("reproduce")  # on one worker: one session fixture, one run
 def test_reproduce_writes_the_study_consistently(reproduced):
     import csv
 

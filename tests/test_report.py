@@ -61,6 +61,7 @@ def _console(driver, *, wait: float = 1.0, until=None) -> list[dict]:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("reproduce")  # on one worker: one session fixture, one run
 def test_reproduce_report_in_headless_chromium(reproduced, tmp_path):
     out, _ = reproduced  # conftest.py: one `flexarm reproduce` for the session
     summary = json.loads((out / "summary.json").read_text())
