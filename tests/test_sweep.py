@@ -79,10 +79,21 @@ def _metrics_by_key(rows: list[tuple]) -> dict[tuple[int, str], tuple]:
 
 
 def _local_cluster(n_workers: int):
-    """A dask.distributed LocalCluster on loopback: single-threaded worker processes, no dashboard."""
+    """A dask.distributed LocalCluster on loopback: single-threaded worker processes, no dashboard.
+
+    The scheduler's HTTP server (its /health and /metrics routes) starts even without a dashboard,
+    on port 8787 unless told otherwise; when another cluster holds 8787 (a test or a docs build on
+    the other pytest-xdist worker, anyone's on this machine) Dask warns and moves, and the warning
+    is an error here. A free loopback port chosen by the system instead.
+    """
     distributed = pytest.importorskip("distributed")
     return distributed.LocalCluster(
-        n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        n_workers=n_workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
     )
 
 
