@@ -568,16 +568,12 @@ def test_a_column_that_diverges_on_a_rerun_leaves_no_old_files_beside_the_new_me
     both = ["--column", "SFC", "--column", "SFC+SMO"]
     assert main(["simulate", str(scenario_file), "--out", str(out), *both]) == 0
     assert (out / "SFC+SMO.npz").exists()
-    # 2 Hz for 0.5 s: the SFC completes, the SMO column diverges (as in test_runs)
+    # 1 Hz for 1 s with the scenario's unlimited current: the SFC completes, the SMO column diverges
+    # (as in test_runs)
     short = tmp_path / "short.toml"
     text = scenario_file.read_text()
-    assert "frequency_hz = 0.5 " in text
-    # the rig's 0.94 A: the identified plant's light hubs diverge under unlimited SFC current at 2 Hz
-    short.write_text(
-        text.replace("frequency_hz = 0.5 ", "frequency_hz = 2.0 ").replace(
-            "current_limit_a = inf", "current_limit_a = 0.94"
-        )
-    )
+    assert "frequency_hz = 0.5 " in text and "current_limit_a = inf" in text
+    short.write_text(text.replace("frequency_hz = 0.5 ", "frequency_hz = 1.0 "))
     assert main(["simulate", str(short), "--out", str(out), *both]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert list(metrics["failed_columns"]) == ["SFC+SMO"]

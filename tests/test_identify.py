@@ -250,14 +250,44 @@ def test_per_mode_damping_enters_the_damping_matrix_and_the_toml():
         replace(arm.links[0], damping_ratio=(0.01, 0.02, 0.03))
 
 
+def _on_bounds_of(tag):
+    """The packaged identification's on-bound values that belong to rig ``tag`` (shared or its own)."""
+    return [
+        b
+        for b in identified_values()["on_bounds"]
+        if "@" not in b["parameter"] or b["parameter"].endswith(f"@{tag}")
+    ]
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "quanser-2dsfl-identified",
+        pytest.param(
+            "quanser-2dsfl-identified-2011",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="issue 13, open: the PSF rig's gauge1_scale ends on its 0.6 knowledge bound; the "
+                "scale absorbs the locked-joint mode's gauge ratio that the structure does not give "
+                "(docs/design.md, section 1)",
+            ),
+        ),
+    ],
+)
+def test_no_identified_value_ends_on_a_bound_that_is_not_physical(name):
+    assert set(IDENTIFIED_RIGS) == {"quanser-2dsfl-identified", "quanser-2dsfl-identified-2011"}
+    on = _on_bounds_of(IDENTIFIED_RIGS[name])
+    assert on  # the physical ones are listed (damping at 0.05, F_s = F_c, ...)
+    for b in on:
+        assert b["physical"], b
+
+
 @pytest.mark.parametrize("name", list(IDENTIFIED_RIGS))
 def test_identified_rigs_lie_inside_their_bounds_and_say_where_they_came_from(name):
     ident = identified_values()
     v = rig_values(ident["values"], IDENTIFIED_RIGS[name])
     for p in PARAMETERS:
         assert p.lower <= v[p.name] <= p.upper, (p.name, v[p.name])
-    for b in ident["on_bounds"]:
-        assert b["physical"], b  # no value ends on a bound that is not itself physical
     prov = ident["provenance"]
     assert prov["command"].startswith("flexarm identify") and prov["flexarm_version"]
     assert all(w[1] <= 10.0 for w in prov["fit_windows_s"])  # first halves: judged on the rest

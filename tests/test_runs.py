@@ -174,14 +174,13 @@ def test_a_diverging_scenario_fails_in_one_line_and_short_runs_work(tmp_path, ca
     assert err[-1].startswith("flexarm simulate: failed: every column diverged (SFC: diverged at t = ")
     text = (ROOT / "src" / "flexarm" / "data" / "scenarios" / "paper.toml").read_text()
     short = tmp_path / "short.toml"
+    assert "current_limit_a = inf" in text
     short.write_text(
-        text.replace("frequency_hz = 0.1 ", "frequency_hz = 2.0 ")
-        .replace("periods = 2 ", "periods = 1 ")
-        # the rig's 0.94 A: the identified plant's light hubs diverge under unlimited SFC current at 2 Hz
-        .replace("current_limit_a = inf", "current_limit_a = 0.94")
+        text.replace("frequency_hz = 0.1 ", "frequency_hz = 1.0 ").replace("periods = 2 ", "periods = 1 ")
     )
-    # 0.5 s at 2 Hz: the SFC completes; the SMO column diverges there (t = 0.3 s), and is reported
-    # while the rest is written
+    # 1 s at 1 Hz with the scenario's unlimited current: the SFC completes; the SMO column (the paper's
+    # gains) diverges there (t = 0.43 s on quanser-2dsfl-identified; from 1.5 Hz the SFC diverges too,
+    # and at the rig's 0.94 A neither does), and is reported while the rest is written
     args = ["simulate", str(short), "--out", str(tmp_path / "s"), "--column", "SFC", "--column", "SFC+SMO"]
     assert main(args) == 0
     m = json.loads((tmp_path / "s" / "metrics.json").read_text())
