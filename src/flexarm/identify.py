@@ -174,25 +174,18 @@ PARAMETERS: tuple[Parameter, ...] = (
         "physical limit: structural damping of a steel strip with a bolted root, 0.2-5 %",
         upper_physical=True,
     ),
-    Parameter(
-        "gauge1_scale",
-        "-",
-        1.0,
-        0.6,
-        1.6,
-        "Quanser's file: strain-gauge calibrations 'estimated'; per rig (each has its own gauges and "
-        "bridge amplifiers)",
-        per_record=True,
-    ),
-    Parameter(
-        "gauge2_scale",
-        "-",
-        1.0,
-        0.6,
-        1.6,
-        "Quanser's file: strain-gauge calibrations 'estimated'; per rig (each has its own gauges and "
-        "bridge amplifiers)",
-        per_record=True,
+    *(
+        Parameter(
+            f"gauge{i}_scale",
+            "-",
+            1.0,
+            0.6,
+            1.6,
+            "Quanser's file: strain-gauge calibrations 'estimated'; per rig (each has its own gauges and "
+            "bridge amplifiers)",
+            per_record=True,
+        )
+        for i in (1, 2)
     ),
     Parameter(
         "hub2_housing_inertia",
