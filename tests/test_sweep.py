@@ -414,9 +414,15 @@ def test_changed_sweep_file_under_existing_results_is_refused(tmp_path):
 
 @pytest.mark.slow
 def test_diverging_case_is_recorded_and_the_sweep_goes_on(tmp_path):
-    text = SWEEP.format(cases=4).replace(
-        '[vary.disturbance]\ndistribution = "list"\nvalues = [0.5, 1.0]',
-        '[vary.stiffness]\ndistribution = "list"\nvalues = [1.0, 1e-4]',
+    # the paper's 10 s period here: links 1e4 times softer leave their deflection limits within it,
+    # not within the 2 s of SWEEP's 0.5 Hz reference (measured on quanser-2dsfl-identified)
+    text = (
+        SWEEP.format(cases=4)
+        .replace(
+            '[vary.disturbance]\ndistribution = "list"\nvalues = [0.5, 1.0]',
+            '[vary.stiffness]\ndistribution = "list"\nvalues = [1.0, 1e-4]',
+        )
+        .replace("frequency_hz = 0.5", "frequency_hz = 0.1")
     )
     spec = parse_sweep(text, str(tmp_path / "s.toml"))
     store = ResultsStore(tmp_path / "r.sqlite", spec)
