@@ -111,11 +111,15 @@ def test_validate_command_writes_summary(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_validate_identified_preset_uses_its_drives(tmp_path):
+def test_validate_identified_preset_uses_its_drives(tmp_path, capsys):
     from flexarm.presets import identified_drives, preset_drives
 
     assert preset_drives("quanser-2dsfl-identified") == identified_drives()
-    assert main(["validate", "--preset", "quanser-2dsfl-identified", "--out", str(tmp_path / "id")]) == 0
+    # the default: each packaged record on its own rig's identification
+    assert main(["validate", "--out", str(tmp_path / "id")]) == 0
+    out = capsys.readouterr().out
+    assert "quanser-2dsfl-lqr-square-20s.csv: quanser-2dsfl-identified (" in out
+    assert "quanser-2dsfl-psf-square-2011.csv: quanser-2dsfl-identified-2011 (" in out
     assert main(["validate", "--preset", "quanser-2dsfl", "--out", str(tmp_path / "plain")]) == 0
     ident = json.loads((tmp_path / "id" / "summary.json").read_text())
     plain = json.loads((tmp_path / "plain" / "summary.json").read_text())

@@ -26,8 +26,12 @@ def add_arm_source(p: argparse.ArgumentParser) -> None:
     )
 
 
-def add_rig_source(p: argparse.ArgumentParser, out_help: str) -> None:
-    """``--data`` (repeatable), ``--arm``/``--preset`` and ``--out``: the rig records a command replays."""
+def add_rig_source(p: argparse.ArgumentParser, out_help: str, default_preset: str = DEFAULT_PRESET) -> None:
+    """``--data`` (repeatable), ``--arm``/``--preset`` and ``--out``: the rig records a command replays.
+
+    ``default_preset`` is only named in the help; the command applies it (:func:`arm_from_args`
+    falls back to :data:`DEFAULT_PRESET`).
+    """
     p.add_argument(
         "--data",
         metavar="FILE.csv",
@@ -36,7 +40,7 @@ def add_rig_source(p: argparse.ArgumentParser, out_help: str) -> None:
     )
     p.add_argument("--arm", dest="config", metavar="CONFIG.toml", help="an arm as a TOML file")
     p.add_argument(
-        "--preset", metavar="NAME", help=f"a named arm: {', '.join(PRESETS)} (default {DEFAULT_PRESET})"
+        "--preset", metavar="NAME", help=f"a named arm: {', '.join(PRESETS)} (default {default_preset})"
     )
     p.add_argument("--out", required=True, metavar="DIR", help=out_help)
 

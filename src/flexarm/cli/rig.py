@@ -17,6 +17,11 @@ from ._args import add_rig_source, arm_from_args, not_a_folder
 _RECORD = "a rig record (FILE.csv with its .json sidecar)"
 
 
+#: What ``flexarm validate`` replays without --arm or --preset: the identified rigs (each packaged record
+#: on its own rig's identification; another record on the 2022 LQR rig's).
+VALIDATE_PRESET = "quanser-2dsfl-identified"
+
+
 def _cmd_validate(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
@@ -26,6 +31,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
     for p in args.data or []:
         not_a_folder(p, _RECORD, "--data")
+    if not args.config and not args.preset:  # by default each record on its rig's identified model
+        args.preset = VALIDATE_PRESET
     with output_dir(args.out, command=args.command_line) as out:  # before any work: --out checked
         records = _records(args.data)
         arm, source = arm_from_args(args)
@@ -290,7 +297,7 @@ def add_parsers(sub: Any) -> None:
         "compare with the measurement: RMSE of hub angles (deg), gauge deflection angles (deg) "
         "and currents (A), peak deflections, ringing frequency (Hz) and damping after each step.",
     )
-    add_rig_source(pv, "folder for summary.json, goals, figures, report")
+    add_rig_source(pv, "folder for summary.json, goals, figures, report", default_preset=VALIDATE_PRESET)
     pv.set_defaults(func=_cmd_validate)
 
     pi = sub.add_parser(
