@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from flexarm import ArmModel, preset
+from flexarm.errors import ConfigError
 from flexarm.identify import (
     FIXED,
     PARAMETERS,
@@ -172,6 +173,15 @@ def test_the_spectral_residuals_see_amplitude_and_frequency_but_not_phase():
     detuned = amplitude_spectrum((0.01 * np.cos(2 * np.pi * 2.1 * t))[:, None], fs)[:, 0]
     assert detuned[k] < 0.6 * A[k, 0]  # 5 % off in frequency: half the bin's amplitude is gone
     assert f.min() >= 0.3 and f.max() <= 8.0
+
+
+def test_a_record_with_a_flat_gauge_is_refused_in_one_line_before_any_fit():
+    rec = load_record()
+    flat = replace(rec, deflection_angle=np.column_stack([rec.deflection_angle[:, 0], np.zeros(rec.t.size)]))
+    with pytest.raises(
+        ConfigError, match=r"gauge 2 is flat in the fit window: nothing to fit its deflection to$"
+    ):
+        identify(preset("quanser-2dsfl"), [flat], workers=1, progress=False)
 
 
 def _damped(t, f, zeta, t0):

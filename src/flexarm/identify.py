@@ -34,13 +34,17 @@ process pool, then short bounded least-squares runs from the best points)
 before the local bounded least squares (trf). Identifiability: singular values
 of the Jacobian on bound-scaled parameters and the parameter correlations.
 Uncertainty: a bootstrap over segments (each record's fitted window cut into
-:data:`SEGMENT_S` pieces, resampled with replacement; each resample refitted
-by a bounded least squares started at the optimum, with fresh replays and
-Jacobians, on the residuals weighted by how often each segment was drawn;
-:data:`BOOTSTRAP_RESAMPLES` resamples of at most :data:`BOOTSTRAP_NFEV`
-iterations each). A time budget (``deadline``) bounds the whole: the final
-fit stops at the best point so far, the bootstrap at the resamples done, and
-the provenance says which.
+:data:`SEGMENT_S` pieces, resampled with replacement within each record; each
+resample refitted by a bounded least squares started at the optimum, on the
+residuals weighted by how often each segment was drawn, with at most
+:data:`BOOTSTRAP_NFEV` evaluations: the weighted Jacobian at the optimum, then
+up to two trust-region steps with fresh replays and Jacobians;
+:data:`BOOTSTRAP_RESAMPLES` resamples). The spectral residuals keep weight 1
+in every resample, so their own sampling variability is not in the sigmas.
+A soft time budget (``deadline``, checked before each replay batch of the
+fit and the bootstrap, not inside the Sobol scoring, a Jacobian under way or
+the identifiability Jacobian): the final fit stops at the best point so far,
+the bootstrap at the resamples done, and the provenance says which.
 """
 
 from __future__ import annotations
@@ -101,8 +105,9 @@ SEGMENT_S = 2.5
 BOOTSTRAP_RESAMPLES = 30
 #: Central-difference step of the Jacobian, as a fraction of each parameter's bound width.
 JACOBIAN_STEP = 5e-3
-#: Least-squares iterations (each a replay and a Jacobian) of each bootstrap refit.
-BOOTSTRAP_NFEV = 2
+#: Least-squares evaluations of each bootstrap refit (scipy's max_nfev: the start, whose weighted
+#: Jacobian is the optimum's, counts as one; 3 allow two trust-region steps).
+BOOTSTRAP_NFEV = 3
 #: Residual scales per channel: the validation goals, rad, rad, A.
 SCALES = (
     math.radians(GOALS["hub_angle_rmse_deg"][0]),
@@ -535,7 +540,7 @@ class IdentificationResult:
         """Plain data for a JSON file."""
         return {
             "values": self.values,
-            "sigma": self.sigma,
+            "sigma": {k: (v if math.isfinite(v) else None) for k, v in self.sigma.items()},
             "cost": self.cost,
             "identifiability": {
                 "singular_values_bound_scaled": [float(x) for x in self.singular_values],
@@ -620,9 +625,10 @@ def identify(
     bootstrap : int
         Bootstrap resamples over segments, each refitted (0: no uncertainty; sigma is then NaN).
     bootstrap_nfev : int
-        Least-squares iterations of each bootstrap refit, from the optimum.
+        Least-squares evaluations (scipy's ``max_nfev``) of each bootstrap refit, from the optimum.
     deadline : float, optional
-        A :func:`time.monotonic` time, s, by which to stop: the final fit then
+        A :func:`time.monotonic` time, s, by which to stop (soft: checked before
+        each replay batch of the fit and the bootstrap): the final fit then
         ends at the best point it has evaluated and the bootstrap at the
         resamples done (``provenance["stopped_by_deadline"]`` says where).
     progress : bool
@@ -655,6 +661,24 @@ def identify(
         v.update(zip(fnames, map(float, x)))
         return v
 
+    for rec, w in zip(records, windows):
+        K = w.stop - w.start
+        if spectrum_bins(K, rec.sample_rate).size == 0:
+            raise ConfigError(
+                f"{rec.source}: a fit window of {K / rec.sample_rate:g} s has no spectral bin in "
+                f"{SPECTRUM_BAND_HZ[0]:g}-{SPECTRUM_BAND_HZ[1]:g} Hz; "
+                f"give at least {1 / SPECTRUM_BAND_HZ[1]:g} s"
+            )
+        flat = [
+            i + 1
+            for i, a in enumerate(amplitude_spectrum(rec.deflection_angle[w], rec.sample_rate).max(axis=0))
+            if not a > 0
+        ]
+        if flat:
+            raise ConfigError(
+                f"{rec.source}: gauge {', '.join(map(str, flat))} is flat in the fit window: "
+                "nothing to fit its deflection to"
+            )
     ev = _Evaluator(arm, records, windows, workers)
     p = len(fnames)
     bar = tqdm(
@@ -666,6 +690,7 @@ def identify(
     )
 
     last: dict[str, Any] = {}
+    at_opt: dict[str, Any] = {}  # x and the unweighted Jacobian at the optimum, for the bootstrap
     best: dict[str, Any] = {"cost": math.inf}
     weight: dict[str, FloatArray | None] = {"w": None}  # the bootstrap's sqrt(segment counts)
     stopped: list[str] = []
@@ -696,6 +721,10 @@ def identify(
         return w * out
 
     def jac(x: FloatArray, *_: Any) -> FloatArray:
+        w = weight["w"]
+        # (trf may move a value on a bound by an ulp into the box: the same point)
+        if w is not None and "J" in at_opt and np.all(np.abs(x - at_opt["x"]) <= 1e-9 * width):
+            return at_opt["J"] * w[:, None]  # a bootstrap refit's start: the optimum's Jacobian, weighted
         # central differences (one-sided at a bound), step JACOBIAN_STEP of each bound width: the
         # spectra's magnitudes curve enough that forward differences stalled the fit short of the
         # optimum of a noise-free synthetic record (xtol at cost 6e-4 instead of 0)
@@ -725,7 +754,6 @@ def identify(
             for i in touches[k]:
                 J[offs[i] : offs[i + 1], k] = (ru[i] - rd[i]) / (up - down)
         bar.update(2 * p)
-        w = weight["w"]
         return J if w is None else J * w[:, None]
 
     def lsq(x0: FloatArray, nfev: int) -> Any:
@@ -740,7 +768,7 @@ def identify(
         n_spec = 2 * spectrum_bins(K, rec.sample_rate).size  # the spectra: in every resample
         seg_of.append(np.concatenate([np.repeat(seg, 6) + 1000 * i, np.full(n_spec, -1)]))
     labels = np.concatenate(seg_of)
-    all_segs = np.unique(labels[labels >= 0])
+    segs_per_record = [np.unique(lb[lb >= 0]) for lb in seg_of]  # resampled within each record
     rng = np.random.default_rng(seed)
 
     x_init = np.clip(np.array([base[n] for n in fnames]), lo, hi)
@@ -774,11 +802,12 @@ def identify(
         x = np.array(best["x"], copy=True)
         clock["on"] = False
         J = jac(x)
+        at_opt.update(x=x, J=J)
         r = np.concatenate(fun_blocks(x))
         clock.update(on=True, phase="bootstrap")
         # bootstrap over segments: each resample refitted from the optimum on its weighted residuals
         for _ in range(bootstrap):
-            pick = rng.choice(all_segs, size=all_segs.size, replace=True)
+            pick = np.concatenate([rng.choice(sg, size=sg.size, replace=True) for sg in segs_per_record])
             counts = dict(zip(*np.unique(pick, return_counts=True)))
             counts[-1] = 1
             weight["w"] = np.sqrt(np.array([counts.get(s, 0) for s in labels], dtype=float))
@@ -826,7 +855,9 @@ def identify(
         f"amplitude spectra over {SPECTRUM_BAND_HZ[0]:g}-{SPECTRUM_BAND_HZ[1]:g} Hz scaled by "
         f"{SPECTRUM_SCALE:g} of their measured peak and 1/sqrt(F); "
         f"uncertainty: bootstrap over {SEGMENT_S:g} s segments, {len(draws)} resamples, each refitted from "
-        f"the optimum (at most {bootstrap_nfev} trust-region iterations, fresh replays and Jacobians)",
+        f"the optimum (at most {bootstrap_nfev} least-squares evaluations: the optimum's weighted Jacobian, "
+        "then trust-region steps with fresh replays and Jacobians), segments drawn within each record, the "
+        "spectral residuals at weight 1",
     }
     return IdentificationResult(
         values=values,

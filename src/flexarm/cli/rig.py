@@ -129,7 +129,11 @@ def _records(paths: list[str] | None) -> list[Any]:
 def _cmd_identify(args: argparse.Namespace) -> int:
     from .._io import write_text
 
-    for flag, v in (("--max-nfev", args.max_nfev), ("--workers", args.workers)):
+    for flag, v in (
+        ("--max-nfev", args.max_nfev),
+        ("--cross-nfev", args.cross_nfev),
+        ("--workers", args.workers),
+    ):
         if v < 1:
             raise ConfigError(f"{flag} {v}: must be a whole number >= 1")
     if args.bootstrap < 0 or args.bootstrap == 1:
@@ -263,7 +267,18 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
                 deadline=start_clock + (0.70 + 0.25 * (len(cross) + 1) / len(records)) * args.budget,
             )
             va = per_record_values(alone.values, ta)
-            cross[ta] = {"values": alone.values, "cost": alone.cost}
+            ap = alone.provenance
+            print(
+                f"  {ap['status']} ({'converged' if ap['converged'] else 'NOT converged'})"
+                + ("; stopped by the --budget" if ap["stopped_by_deadline"] else "")
+            )
+            cross[ta] = {
+                "values": alone.values,
+                "cost": alone.cost,
+                "status": ap["status"],
+                "converged": ap["converged"],
+                "stopped_by_deadline": ap["stopped_by_deadline"],
+            }
             for rb, tb in zip(records, tags):
                 if rb is ra:
                     continue
@@ -313,7 +328,8 @@ def add_parsers(sub: Any) -> None:
         "--max-nfev",
         type=int,
         default=40,
-        help="iterations of the local least squares (default 40; the --budget may stop it first)",
+        help="evaluations of the local least squares (scipy's max_nfev; default 40; the --budget may stop "
+        "it first)",
     )
     pi.add_argument(
         "--cross-nfev", type=int, default=3, help="evaluations of each single-record fit (default 3)"
@@ -331,7 +347,7 @@ def add_parsers(sub: Any) -> None:
         type=float,
         default=600.0,
         metavar="SECONDS",
-        help="wall-time budget of the whole identification, s (default 600): the fits stop at their best "
-        "point so far and say so",
+        help="soft wall-time budget of the whole identification, s (default 600; checked between replay "
+        "batches): the fits stop at their best point so far and say so",
     )
     pi.set_defaults(func=_cmd_identify)
