@@ -260,7 +260,8 @@ def preset_comments(name: str) -> dict[str, str]:
 
         def pm(key: str) -> str:
             k = key if key in v else f"{key}@{tag}"
-            return f"{v[k]:.4g} +- {sg.get(k, float('nan')):.2g} (bootstrap)"
+            s = sg.get(k)
+            return f"{v[k]:.4g} +- {s:.2g} (bootstrap)" if s is not None else f"{v[k]:.4g} (no bootstrap)"
 
         c = dict(_QUANSER_COMMENTS)
         c["hubs[1].housing_inertia"] = f"kg m^2, {pm('hub2_housing_inertia')}, rig '{tag}', {fit}"
