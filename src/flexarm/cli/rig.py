@@ -327,8 +327,8 @@ def add_parsers(sub: Any) -> None:
     pi.add_argument(
         "--max-nfev",
         type=int,
-        default=40,
-        help="evaluations of the local least squares (scipy's max_nfev; default 40; the --budget may stop "
+        default=60,
+        help="evaluations of the local least squares (scipy's max_nfev; default 60; the --budget may stop "
         "it first)",
     )
     pi.add_argument(
