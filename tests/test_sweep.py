@@ -348,7 +348,13 @@ def procs():
     for p in started:
         if p.poll() is None:
             p.kill()
-        p.communicate()
+        try:
+            p.communicate(timeout=60)
+        except subprocess.TimeoutExpired:  # orphaned pool workers still hold its pipes: stop reading
+            for f in (p.stdout, p.stderr):
+                if f is not None:
+                    f.close()
+            p.wait()
 
 
 def _start(procs: list[subprocess.Popen], sweep: Path, db: Path) -> subprocess.Popen:
