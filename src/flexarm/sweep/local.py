@@ -5,6 +5,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import signal
+import sys
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -168,6 +169,15 @@ def _worker_init() -> None:
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked by _no_sigint
     parent = os.getppid()
+    if sys.platform.startswith("linux"):  # the kernel kills us with the parent: no GIL needed (a
+        try:  # compiled case or a numba compile holds it for seconds, which starves the thread below)
+            import ctypes
+
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+            if os.getppid() != parent:
+                os._exit(1)
+        except (OSError, AttributeError):
+            pass
 
     def watch() -> None:
         while os.getppid() == parent:
