@@ -21,6 +21,12 @@ the kernels (docs/design.md, section 2), by another route (slope values at
 the quadrature points, symbolic differentiation, no tension polynomials or
 modal integrals).
 
+:func:`locked_chain_modes` computes the first modes of a two-link arm with
+both joints held by finite elements (Hermite cubic beams, the hub and payload
+as rigid bodies at the strips' ends): a route that shares nothing with
+:mod:`flexarm.modes` or ``flexarm._kernels`` (no assumed modes, no modal
+integrals), for the frequencies and the gauges' ratio in each mode.
+
 :func:`lugre_bristles_in_rk4` runs the simulator with the LuGre bristle
 states taken through the RK4 stages like the rest of the state (the scheme
 before the kernel's frozen-rate bristle step): at many substeps, the reference
@@ -242,6 +248,75 @@ def rayleigh_ritz_frequencies(
     M += tip_inertia / length**2 * np.outer(tip_slope, tip_slope)
     mu = np.linalg.eigvalsh(M)[::-1]  # largest mu: lowest frequency
     return np.sqrt(EI / length**3 / mu)
+
+
+def _hermite_beam(EI: float, mass: float, length: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Stiffness and consistent mass of a uniform beam in n Hermite elements, dofs (w_k, l phi_k) per node.
+
+    The rotations are carried as l phi (l the element length) so that both kinds of dof have the unit
+    of length and the matrices stay well scaled (no ill-conditioned Cholesky in the eigensolver).
+    """
+    l, rho = length / n, mass / length
+    k = EI / l**3 * np.array([[12, 6, -12, 6], [6, 4, -6, 2], [-12, -6, 12, -6], [6, 2, -6, 4]], float)
+    m = (
+        rho
+        * l
+        / 420
+        * np.array([[156, 22, 54, -13], [22, 4, 13, -3], [54, 13, 156, -22], [-13, -3, -22, 4]], float)
+    )
+    K, M = np.zeros((2 * n + 2, 2 * n + 2)), np.zeros((2 * n + 2, 2 * n + 2))
+    for e in range(n):
+        K[2 * e : 2 * e + 4, 2 * e : 2 * e + 4] += k
+        M[2 * e : 2 * e + 4, 2 * e : 2 * e + 4] += m
+    return K, M
+
+
+def locked_chain_modes(arm, n_modes: int = 2, elements: int = 24) -> list[tuple[float, float]]:
+    """(frequency Hz, gauge 2 / gauge 1) of the first ``n_modes`` modes of a straight two-link arm whose
+    joints are both held, by finite elements.
+
+    Link 1 is clamped at hub 1; at its tip sit hub 2's mass (translating with the tip) and its
+    inertia plus housing inertia (turning with the tip's slope: joint 2 is held); link 2 is clamped to
+    that tip's slope; the payload's mass and inertia sit at link 2's tip. Small transverse motion of
+    the straight chain, Euler-Bernoulli beams. The gauge reads (l / 3) w''(0) of each link, w measured
+    from the link's root tangent; the second derivative at the root is the first element's.
+    """
+    import scipy.linalg
+
+    (l1, l2), h2 = arm.links, arm.hubs[1]
+    ne = elements
+    K1, M1 = _hermite_beam(l1.EI, l1.mass, l1.length, ne)
+    K2, M2 = _hermite_beam(l2.EI, l2.mass, l2.length, ne)
+    e1, e2 = l1.length / ne, l2.length / ne
+    n1, n2 = K1.shape[0], K2.shape[0]
+    N = n1 + n2 - 2
+    T1 = np.zeros((n1, N))
+    T1[:, :n1] = np.eye(n1)
+    # link 2's root node: the tip's w, and its slope phi (dof l1 phi -> l2 phi: scale e2 / e1)
+    T2 = np.zeros((n2, N))
+    T2[0, n1 - 2], T2[1, n1 - 1] = 1.0, e2 / e1
+    T2[2:, n1:] = np.eye(n2 - 2)
+    K = T1.T @ K1 @ T1 + T2.T @ K2 @ T2
+    M = T1.T @ M1 @ T1 + T2.T @ M2 @ T2
+    tip1 = T1[n1 - 2 :]  # (w, e1 phi) of link 1's tip
+    M += tip1.T @ np.diag([h2.mass, (h2.inertia + h2.housing_inertia) / e1**2]) @ tip1
+    tip2 = T2[n2 - 2 :]
+    M += tip2.T @ np.diag([arm.payload.mass, arm.payload.inertia / e2**2]) @ tip2
+    free = np.arange(2, N)  # hub 1 clamped
+    lam, vec = scipy.linalg.eigh(K[np.ix_(free, free)], M[np.ix_(free, free)])
+    d2 = np.array([-6.0, -4.0, 6.0, -2.0])  # l^2 w''(0) of an element from (w0, l phi0, w1, l phi1)
+    out = []
+    for k in range(n_modes):
+        v = np.zeros(N)
+        v[free] = vec[:, k]
+        q1, q2 = T1 @ v, T2 @ v
+        # link 2 relative to its root tangent: subtract the rigid motion of its first element
+        w0, p0 = q2[0], q2[1]
+        rel2 = q2[:4] - np.array([w0, p0, w0 + p0, p0])
+        g1 = l1.length / 3 * (d2 @ q1[:4]) / e1**2
+        g2 = l2.length / 3 * (d2 @ rel2) / e2**2
+        out.append((float(np.sqrt(lam[k]) / (2 * np.pi)), float(g2 / g1)))
+    return out
 
 
 @contextmanager

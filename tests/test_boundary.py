@@ -565,19 +565,19 @@ def test_a_column_that_diverges_on_a_rerun_leaves_no_old_files_beside_the_new_me
     from flexarm.cli import main
 
     out = tmp_path / "run"
-    both = ["--column", "SFC", "--column", "SFC+SMO"]
+    both = ["--column", "SFC", "--column", "SFC+ESO"]
     assert main(["simulate", str(scenario_file), "--out", str(out), *both]) == 0
-    assert (out / "SFC+SMO.npz").exists()
-    # 1 Hz for 1 s with the scenario's unlimited current: the SFC completes, the SMO column diverges
-    # (as in test_runs)
+    assert (out / "SFC+ESO.npz").exists()
+    # the same run with the ESO at 2000 rad/s, beyond what its 500 Hz discretisation holds: the SFC
+    # completes, the ESO column diverges whatever the plant (as in test_runs)
     short = tmp_path / "short.toml"
     text = scenario_file.read_text()
-    assert "frequency_hz = 0.5 " in text and "current_limit_a = inf" in text
-    short.write_text(text.replace("frequency_hz = 0.5 ", "frequency_hz = 1.0 "))
+    assert "bandwidth = 30.0  # rad/s: beta" in text and "current_limit_a = inf" in text
+    short.write_text(text.replace("bandwidth = 30.0  # rad/s: beta", "bandwidth = 2000.0  # rad/s: beta"))
     assert main(["simulate", str(short), "--out", str(out), *both]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
-    assert list(metrics["failed_columns"]) == ["SFC+SMO"]
-    assert not any(p.name.startswith("SFC+SMO.") for p in out.iterdir())
+    assert list(metrics["failed_columns"]) == ["SFC+ESO"]
+    assert not any(p.name.startswith("SFC+ESO.") for p in out.iterdir())
     assert _leftovers(tmp_path) == []
 
 

@@ -309,3 +309,58 @@ def test_static_tip_load_gauge_reads_deflection_angle():
     assert abs(o["tip_deflection"][0] / (0.3**3 / (3 * 2.0)) - 1) < 2e-4
     # curvature converges slowly in modes (w'' of a point load): a few per cent with 8
     assert abs(o["gauge_deflection_angle"][0] / o["tip_deflection_angle"][0] - 1) < 0.03
+
+
+def _locked_modes_and_gauge_ratios(model: ArmModel, n: int = 2) -> list[tuple[float, float]]:
+    """(Hz, gauge 2 / gauge 1) of the model's first ``n`` modes with both joints held, straight arm."""
+    import scipy.linalg
+
+    M = model.mass_matrix(model.configuration([0.0, 0.0]))
+    K = model.stiffness_matrix()
+    N = model.n_links
+    lam, vec = scipy.linalg.eigh(K[N:, N:], M[N:, N:])
+    C, _ = model.output_matrix(("gauge_deflection_angle",))
+    out = []
+    for k in range(n):
+        v = np.zeros(model.n_coordinates)
+        v[N:] = vec[:, k]
+        g = C @ v
+        out.append((float(np.sqrt(lam[k]) / (2 * np.pi)), float(g[1] / g[0])))
+    return out
+
+
+@pytest.mark.blas
+@pytest.mark.parametrize("payload_mass", [0.157, 0.4])
+@pytest.mark.parametrize("housing", [0.0, 0.04])
+def test_locked_joint_modes_and_their_gauge_ratios_agree_with_finite_elements(payload_mass, housing):
+    # the oracle: the same arm in Hermite beam elements (tests/oracles.py, no assumed modes). What the
+    # identification reads from the rig's free ringing is each mode's frequency and the ratio of the two
+    # gauges in it (which no gauge scale changes between modes), so the model must get both: payload mass
+    # and hub-2 housing inertia each lower the first frequency, but a heavier payload raises that mode's
+    # gauge ratio and a heavier housing lowers it (docs/design.md, section 1)
+    from dataclasses import replace
+
+    from flexarm.params import Payload
+    from oracles import locked_chain_modes
+
+    arm = preset("quanser-2dsfl")
+    h1, h2 = arm.hubs
+    pl = arm.payload
+    arm = replace(
+        arm,
+        hubs=(h1, replace(h2, housing_inertia=housing)),
+        payload=Payload(mass=payload_mass, inertia=pl.inertia * payload_mass / pl.mass),
+    )
+    fe = locked_chain_modes(arm, n_modes=2)
+    four = replace(arm, links=tuple(replace(ln, modes=4, damping_ratio=0.01) for ln in arm.links))
+    for model, ratio_tol in ((ArmModel(arm), (0.01, 0.02)), (ArmModel(four), (0.005, 0.01))):
+        got = _locked_modes_and_gauge_ratios(model)
+        for (f, r), (f_fe, r_fe), tol in zip(got, fe, ratio_tol):
+            assert abs(f / f_fe - 1) < 2e-3, (f, f_fe)
+            assert abs(r / r_fe - 1) < tol, (r, r_fe)
+    # the directions that separate the two parameters, from the oracle alone
+    base = locked_chain_modes(preset("quanser-2dsfl"), n_modes=1)[0]
+    if payload_mass > 0.157 and housing == 0.0:
+        assert fe[0][0] < base[0] and fe[0][1] > base[1]
+    if housing > 0.0 and payload_mass == 0.157:
+        assert fe[0][0] < base[0] and fe[0][1] < base[1]

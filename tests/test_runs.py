@@ -174,18 +174,20 @@ def test_a_diverging_scenario_fails_in_one_line_and_short_runs_work(tmp_path, ca
     assert err[-1].startswith("flexarm simulate: failed: every column diverged (SFC: diverged at t = ")
     text = (ROOT / "src" / "flexarm" / "data" / "scenarios" / "paper.toml").read_text()
     short = tmp_path / "short.toml"
-    assert "current_limit_a = inf" in text
+    assert "current_limit_a = inf" in text and "bandwidth = 30.0  # rad/s: beta" in text
     short.write_text(
-        text.replace("frequency_hz = 0.1 ", "frequency_hz = 1.0 ").replace("periods = 2 ", "periods = 1 ")
+        text.replace("frequency_hz = 0.1 ", "frequency_hz = 0.5 ")
+        .replace("periods = 2 ", "periods = 1 ")
+        .replace("bandwidth = 30.0  # rad/s: beta", "bandwidth = 2000.0  # rad/s: beta")
     )
-    # 1 s at 1 Hz with the scenario's unlimited current: the SFC completes; the SMO column (the paper's
-    # gains) diverges there (t = 0.43 s on quanser-2dsfl-identified; from 1.5 Hz the SFC diverges too,
-    # and at the rig's 0.94 A neither does), and is reported while the rest is written
-    args = ["simulate", str(short), "--out", str(tmp_path / "s"), "--column", "SFC", "--column", "SFC+SMO"]
+    # 2 s with the scenario's unlimited current: the SFC completes; the ESO column, at a bandwidth of
+    # 2000 rad/s that its 500 Hz discretisation cannot hold (w0 h = 4), diverges whatever the plant,
+    # and is reported while the rest is written
+    args = ["simulate", str(short), "--out", str(tmp_path / "s"), "--column", "SFC", "--column", "SFC+ESO"]
     assert main(args) == 0
     m = json.loads((tmp_path / "s" / "metrics.json").read_text())
-    assert list(m["columns"]) == ["SFC"] and m["failed_columns"]["SFC+SMO"].startswith("diverged at t = ")
-    assert (tmp_path / "s" / "SFC.npz").exists() and not (tmp_path / "s" / "SFC+SMO.npz").exists()
+    assert list(m["columns"]) == ["SFC"] and m["failed_columns"]["SFC+ESO"].startswith("diverged at t = ")
+    assert (tmp_path / "s" / "SFC.npz").exists() and not (tmp_path / "s" / "SFC+ESO.npz").exists()
 
 
 def test_an_observer_column_may_not_replace_the_sfc_baseline(tmp_path):

@@ -13,16 +13,19 @@ packaged Quanser records):
   scale is above 1.2; the records do not see the second modes);
 * per record (the records are likely two rigs): a gauge scale per link
   (:class:`flexarm.hardware.Sensors`; Quanser's calibrations are "estimated",
-  and each rig has its own gauges and bridge amplifiers: in the PSF record's
-  free ringing gauge 2 reads 1.39-1.43 x gauge 1, in phase, where the
-  model's locked-joint mode gives 0.5-0.6 at the housing inertia that puts
-  the mode at the measured frequency), the hub-2 housing inertia,
+  and each rig has its own gauges and bridge amplifiers), the payload's mass
+  (the PSF record's free ringing has two locked-joint modes, 1.8 and 5.4 Hz,
+  whose gauge ratios +1.4 and -4.8 stand in a ratio no gauge scale changes;
+  with Quanser's 0.157 kg block no housing inertia gives both frequencies and
+  that ratio, a 0.37-0.40 kg end effector does: docs/design.md, section 1;
+  held at the block where the rig documents it, :data:`HELD`), the hub-2 housing inertia,
   the torque-to-inertia ratio of each joint as a scale on Ktg (the hub inertia
   scale is fixed at 1: Ktg scale and hub inertia are 0.94-0.99 correlated in
   these records, only their ratio is determined) and the friction of each hub.
 
 Every bound is taken from physics and named in :data:`PARAMETERS` (parameter,
-bound, the bound's source); :data:`FIXED` lists what is held and why.
+bound, the bound's source); :data:`FIXED` lists what is held and why, :data:`HELD` what one
+rig documents.
 
 The fit (:func:`identify`): residuals of hub angles, gauge deflection angles
 and current commands scaled per channel by the validation goals
@@ -71,6 +74,7 @@ from .params import Arm
 from .presets import (
     BRISTLE_DAMPING,
     BRISTLE_STIFFNESS,
+    M22_BLOCK,
     SECOND_MODE_DAMPING,
     STRIBECK_VELOCITY,
     apply_identified,
@@ -80,6 +84,7 @@ from .validate import GOALS, compare, goals, replay, rig_drives, rig_sensors
 
 __all__ = [
     "FIXED",
+    "HELD",
     "PACKAGED_RECORDS",
     "PARAMETERS",
     "IdentificationResult",
@@ -117,23 +122,31 @@ SCALES = (
 #: The band of the gauges' amplitude spectra in the fit, Hz (the forced swings, the locked-joint
 #: ringing at 1.7-2.2 Hz and link 2's own mode at 5.4 Hz).
 SPECTRUM_BAND_HZ = (0.3, 8.0)
-#: Scale of the spectral residuals: the peak-deflection goal (15 %) of each gauge's largest amplitude.
-SPECTRUM_SCALE = GOALS["peak_deflection_error_pct"][0] / 100.0
+#: Scale of the spectral residuals, as a fraction of each gauge's largest measured amplitude. At the
+#: peak-deflection goal (0.15) the time residuals' penalty on a ringing that drifts out of phase
+#: outweighed the spectra, and the fit bought RMSE with a 5-6 % slow, over-damped ringing; at 0.05
+#: a 5 % frequency error in the free ringing costs about what the deflection-RMSE goal does.
+SPECTRUM_SCALE = 0.05
+#: Zero padding of the spectra (transform length / window length): the bins of a 10 s window are
+#: 0.1 Hz apart, half of the 5 % ringing-frequency goal at 1.8 Hz; padded 4x they are 0.025 Hz apart.
+SPECTRUM_PADDING = 4
 
 
 def spectrum_bins(n_samples: int, sample_rate: float) -> FloatArray:
     """The frequencies (Hz) of the fit's spectral residuals for a window of ``n_samples``."""
-    f = np.asarray(np.fft.rfftfreq(n_samples, 1.0 / sample_rate), dtype=np.float64)
+    f = np.asarray(np.fft.rfftfreq(SPECTRUM_PADDING * n_samples, 1.0 / sample_rate), dtype=np.float64)
     return f[(f >= SPECTRUM_BAND_HZ[0]) & (f <= SPECTRUM_BAND_HZ[1])]
 
 
 def amplitude_spectrum(x: FloatArray, sample_rate: float) -> FloatArray:
-    """Hann-windowed amplitude spectrum (rad) of each column of ``x`` (K, m) on :func:`spectrum_bins`."""
+    """Hann-windowed amplitude spectrum (rad) of each column of ``x`` (K, m) on :func:`spectrum_bins`
+    (zero-padded to :data:`SPECTRUM_PADDING` times K)."""
     K = x.shape[0]
-    f = np.fft.rfftfreq(K, 1.0 / sample_rate)
+    n = SPECTRUM_PADDING * K
+    f = np.fft.rfftfreq(n, 1.0 / sample_rate)
     keep = (f >= SPECTRUM_BAND_HZ[0]) & (f <= SPECTRUM_BAND_HZ[1])
     w = np.hanning(K)[:, None]
-    X = np.fft.rfft((x - x.mean(axis=0)) * w, axis=0)
+    X = np.fft.rfft((x - x.mean(axis=0)) * w, n=n, axis=0)
     return np.abs(X[keep]) * (2.0 / w.sum())
 
 
@@ -200,6 +213,19 @@ PARAMETERS: tuple[Parameter, ...] = (
         0.089,
         "CAD: link 1 with all it carries is 0.180 kg m^2 about joint 1, the preset has 0.091 outboard; "
         "0 is physical",
+        per_record=True,
+        lower_physical=True,
+    ),
+    Parameter(
+        "payload_mass",
+        "kg",
+        M22_BLOCK,
+        M22_BLOCK,
+        0.6,
+        "Quanser's file: M22 = 0.157 kg, the measured end block, which every rig carries (physical "
+        "lower bound); what else a rig's end effector carries is not documented. The free ringing's two "
+        "locked-joint modes see it (their frequencies, and the ratio of their gauge ratios, which no "
+        "gauge scale changes): the PSF rig's 1.8 / 5.4 Hz, +1.4 / -4.8 ask for 0.37-0.40 kg",
         per_record=True,
         lower_physical=True,
     ),
@@ -340,6 +366,17 @@ FIXED: tuple[tuple[str, float, str, str], ...] = (
 
 _BY_NAME = {p.name: p for p in PARAMETERS}
 
+#: Per-record values a record's rig documents, held instead of fitted: name@tag -> (value, unit, source).
+HELD: dict[str, tuple[float, str, str]] = {
+    "payload_mass@lqr": (
+        M22_BLOCK,
+        "kg",
+        "the 2022 rig's end block is measured (Quanser's file: M22 = 0.157 kg, 0.0064 kg m^2 about "
+        "joint 2, 'measured block'); fitted free it drifts to 0.3 kg and its LQR loop then rings at "
+        "1.4 Hz where the rig rings at 2.0 Hz",
+    ),
+}
+
 #: The half of the packaged LQR record the identification never fits on, s (judged there).
 HELD_OUT_WINDOW_S = (10.0, 19.998)
 
@@ -393,6 +430,10 @@ def bound_table(tags: Sequence[str] = ("lqr", "psf")) -> list[dict[str, Any]]:
         rows.append(
             {"parameter": name, "unit": unit, "bound": f"fixed {v:g}", "physical bound": "-", "source": src}
         )
+    for name, (v, unit, src) in HELD.items():
+        if name.split("@")[1] in tags:
+            row = {"parameter": name, "unit": unit, "bound": f"held {v:g}", "physical bound": "-"}
+            rows.append(row | {"source": src})
     return rows
 
 
@@ -421,6 +462,8 @@ def apply(
     tag = record_tag(record)
 
     def v(name: str) -> float:
+        if f"{name}@{tag}" in HELD:
+            return HELD[f"{name}@{tag}"][0]
         if f"{name}@{tag}" in values:
             return float(values[f"{name}@{tag}"])
         if name in values:
@@ -648,7 +691,7 @@ def identify(
     allp = expanded(tags)
     base = {n: p.initial for n, p in allp}
     base.update(start or {})
-    fitted = [(n, p) for n, p in allp if names is None or n in names]
+    fitted = [(n, p) for n, p in allp if (n not in HELD if names is None else n in names)]
     fnames = [n for n, _ in fitted]
     lo = np.array([p.lower for _, p in fitted])
     hi = np.array([p.upper for _, p in fitted])

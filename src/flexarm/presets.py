@@ -144,15 +144,21 @@ def apply_identified(
 ) -> tuple[Arm, tuple[Drive, ...], Sensors]:
     """Arm, drives and sensors with one rig's identified values ``v`` (plain names of flexarm.identify).
 
-    Hub-2 housing inertia (kg m^2), first-mode damping per link (second modes
+    Hub-2 housing inertia (kg m^2), the payload's mass (kg; its inertia scaled
+    with it, as for the same block made heavier; absent from ``v``: unchanged),
+    first-mode damping per link (second modes
     :data:`SECOND_MODE_DAMPING`), Ktg times each joint's torque scale, LuGre hubs
     (viscous sigma2 N m s/rad, F_c and F_s = F_c + stiction excess N m, the
     fixed :data:`STRIBECK_VELOCITY`, :data:`BRISTLE_STIFFNESS`, :data:`BRISTLE_DAMPING`), and
     a gauge scale per link.
     """
     h1, h2 = arm.hubs
+    pl = arm.payload
+    if "payload_mass" in v and pl.mass > 0:  # the same block, heavier or lighter: inertia in proportion
+        pl = Payload(mass=v["payload_mass"], inertia=pl.inertia * v["payload_mass"] / pl.mass)
     arm = replace(
         arm,
+        payload=pl,
         hubs=(h1, replace(h2, housing_inertia=v["hub2_housing_inertia"])),
         links=tuple(
             replace(
@@ -265,6 +271,9 @@ def preset_comments(name: str) -> dict[str, str]:
 
         c = dict(_QUANSER_COMMENTS)
         c["hubs[1].housing_inertia"] = f"kg m^2, {pm('hub2_housing_inertia')}, rig '{tag}', {fit}"
+        if "payload_mass" in v or f"payload_mass@{tag}" in v:
+            c["payload.mass"] = f"kg, {pm('payload_mass')}, rig '{tag}', {fit}"
+            c["payload.inertia"] = "kg m^2, Quanser's block m_p (a^2 + b^2) / 12 scaled with the fitted mass"
         for i in (0, 1):
             c[f"links[{i}].damping_ratio"] = (
                 f"first mode {pm(f'link{i + 1}_first_mode_damping')}, second mode fixed "

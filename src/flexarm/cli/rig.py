@@ -183,6 +183,7 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
 
     from .. import __version__
     from ..identify import (
+        HELD,
         bound_table,
         expanded,
         format_table,
@@ -250,7 +251,7 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
     if len(records) > 1:
         shared = [n for n, p in expanded(tags) if not p.per_record]
         for ra, ta in zip(records, tags):
-            names = shared + [n for n, _ in expanded([ta]) if "@" in n]
+            names = shared + [n for n, _ in expanded([ta]) if "@" in n and n not in HELD]
             print(f"\nfitting on {ra.source} alone (whole record) ...", flush=True)
             alone = identify(
                 arm,
