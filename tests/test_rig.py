@@ -120,6 +120,9 @@ def test_validate_identified_preset_uses_its_drives(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "quanser-2dsfl-lqr-square-20s.csv: quanser-2dsfl-identified (" in out
     assert "quanser-2dsfl-psf-square-2011.csv: quanser-2dsfl-identified-2011 (" in out
+    # the parameter table: each rig's values, the payload fitted on the 2011 rig, held on the 2022 one
+    html = (tmp_path / "id" / "report.html").read_text()
+    assert html.count("payload_mass") == 2 and "held 0.157" in html
     assert main(["validate", "--preset", "quanser-2dsfl", "--out", str(tmp_path / "plain")]) == 0
     ident = json.loads((tmp_path / "id" / "summary.json").read_text())
     plain = json.loads((tmp_path / "plain" / "summary.json").read_text())

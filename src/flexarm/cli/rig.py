@@ -25,7 +25,7 @@ VALIDATE_PRESET = "quanser-2dsfl-identified"
 def _cmd_validate(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from ..identify import bound_table, record_tag
+    from ..identify import HELD, bound_table, record_tag
     from ..presets import IDENTIFIED_RIGS, identified_values, preset, preset_sensors, rig_values
     from ..validate import goal_matrix_markdown, rig_sensors, validate_records
 
@@ -76,6 +76,19 @@ def _cmd_validate(args: argparse.Namespace) -> int:
                             "source": b.get("source", ""),
                         }
                     )
+                for key, (x, unit, src) in HELD.items():  # what this rig documents, held in the fit
+                    if key.endswith(f"@{tag}"):
+                        params.append(
+                            {
+                                "rig": name,
+                                "parameter": key.split("@")[0],
+                                "value": x,
+                                "1-sigma (bootstrap)": None,
+                                "unit": unit,
+                                "bound": f"held {x:g}",
+                                "source": src,
+                            }
+                        )
         summaries = validate_records(cases, out, label=source, parameters=params)
     for lab, (record, *_rest) in zip(labels, cases):
         summary = summaries[record.source]
