@@ -573,6 +573,41 @@ def test_sweep_killed_outright_leaves_no_orphans_and_resumes(tmp_path, procs):
     assert before <= _every_case_once(db)
 
 
+@pytest.mark.slow
+def test_a_sweep_killed_while_its_workers_start_leaves_no_orphans(tmp_path, procs):
+    # kill -9 while the first worker is still importing (its process exists, its initializer has not
+    # run): before the pool passed its pid to the workers, that worker outlived the sweep for ever
+    sweep, db = _write(tmp_path, cases=40), tmp_path / "r.sqlite"
+    proc = _start(procs, sweep, db)
+    deadline = time.time() + 60
+    while not (workers := _children(proc.pid)) and time.time() < deadline:
+        time.sleep(0.01)
+    assert workers
+    time.sleep(0.2)  # inside the import of flexarm, which takes about a second
+    proc.kill()
+    proc.wait()
+    deadline = time.time() + 30
+    while (
+        any(Path(f"/proc/{w}").exists() and "Z" not in _state(w) for w in workers) and time.time() < deadline
+    ):
+        time.sleep(0.1)
+    assert not [w for w in workers if Path(f"/proc/{w}").exists() and "Z" not in _state(w)], (
+        "orphaned workers"
+    )
+
+
+def test_a_worker_whose_parent_is_already_gone_exits_at_once():
+    # the race behind an orphan seen on a fresh clone: a spawned worker still importing when the sweep
+    # is killed reaches its initializer with a new parent (init or a subreaper); told the pool's pid,
+    # it sees the difference and exits instead of waiting on that new parent for ever
+    code = "from flexarm.sweep.local import _worker_init; _worker_init(-1); print('alive')"
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 1 and "alive" not in p.stdout, (p.returncode, p.stdout, p.stderr)
+    code = f"from flexarm.sweep.local import _worker_init; _worker_init({os.getpid()}); print('alive')"
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and "alive" in p.stdout, (p.returncode, p.stdout, p.stderr)
+
+
 def _state(pid: int) -> str:
     try:
         return _stat(pid)[0]

@@ -109,10 +109,13 @@ def _stop(ex: Any) -> None:
 
 
 def _pool(n: int) -> Any:
+    import os
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context
 
-    return ProcessPoolExecutor(n, mp_context=get_context("spawn"), initializer=_worker_init)
+    return ProcessPoolExecutor(
+        n, mp_context=get_context("spawn"), initializer=_worker_init, initargs=(os.getpid(),)
+    )
 
 
 def _run_pool(
@@ -158,17 +161,23 @@ def _run_pool(
             finished(f.result())
 
 
-def _worker_init() -> None:
+def _worker_init(parent: int) -> None:
     """Worker initializer: Ctrl-C is the parent's to handle (it stores what finished and stops),
     and a worker whose parent died (killed with SIGKILL, so that nothing could stop its pool)
-    exits instead of lingering as an orphan."""
+    exits instead of lingering as an orphan.
+
+    ``parent`` is the pool's process id, passed in rather than read here: a spawned worker still
+    importing when its parent is killed would otherwise read its new parent (init or a subreaper)
+    and wait on it forever, blocked on a call queue whose other end it holds itself.
+    """
     import os
     import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked by _no_sigint
-    parent = os.getppid()
+    if os.getppid() != parent:  # the parent died before this worker got here
+        os._exit(1)
     if sys.platform.startswith("linux"):  # the kernel kills us with the parent: no GIL needed (a
         try:  # compiled case or a numba compile holds it for seconds, which starves the thread below)
             import ctypes
