@@ -568,8 +568,8 @@ def test_a_column_that_diverges_on_a_rerun_leaves_no_old_files_beside_the_new_me
     both = ["--column", "SFC", "--column", "SFC+ESO"]
     assert main(["simulate", str(scenario_file), "--out", str(out), *both]) == 0
     assert (out / "SFC+ESO.npz").exists()
-    # the same run with the ESO at 2000 rad/s, beyond what its 500 Hz discretisation holds: the SFC
-    # completes, the ESO column diverges whatever the plant (as in test_runs)
+    # the same run with the ESO at 2000 rad/s: the SFC completes, the ESO column's compensation
+    # destabilises the loop within 0.03 s (as in test_runs)
     short = tmp_path / "short.toml"
     text = scenario_file.read_text()
     assert "bandwidth = 30.0  # rad/s: beta" in text and "current_limit_a = inf" in text

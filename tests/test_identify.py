@@ -340,3 +340,18 @@ def test_a_held_value_is_held_whatever_the_values_say():
     held = [r for r in bound_table(["lqr", "psf"]) if r["bound"].startswith("held")]
     assert [r["parameter"] for r in held] == ["payload_mass@lqr"] and held[0]["bound"] == "held 0.157"
     assert not [r for r in bound_table(["psf"]) if r["bound"].startswith("held")]
+
+
+def test_the_payload_starts_from_the_arms_own_and_a_held_name_cannot_be_fitted():
+    # a custom arm's end effector is its own until fitted (not the Quanser block); on the packaged LQR
+    # record it is the held block whatever the arm says; asking to fit a held value is refused in one
+    # line; a user's file named like a packaged tag is not that rig
+    lqr, psf = packaged_records()
+    arm = preset("quanser-2dsfl")
+    heavy = replace(arm, payload=replace(arm.payload, mass=0.25))
+    assert apply(heavy, psf, {})[0].payload.mass == 0.25
+    assert apply(heavy, lqr, {})[0].payload.mass == HELD["payload_mass@lqr"][0]
+    with pytest.raises(ConfigError, match=r"^names: payload_mass@lqr is held at 0.157 kg .*leave it out$"):
+        identify(arm, [lqr, psf], names=["payload_mass@lqr"], workers=1, progress=False)
+    assert record_tag(replace(lqr, source="somewhere/lqr.csv")) == "lqr-file"
+    assert record_tag(replace(lqr, source="somewhere/my-run.csv")) == "my-run"

@@ -20,7 +20,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "flexarm"
 #: placed here
 ORDER: list[list[str]] = [
     ["errors"],
-    ["_io", "_checks", "_numba_cache", "_observer_abi", "_kernels", "measurement"],
+    ["_io", "_checks", "_numba_cache", "_observer_abi", "_orphans", "_kernels", "measurement"],
     ["report", "_boundary", "_outdir", "params", "modes", "signals", "sweep.fingerprint"],
     ["model", "hardware"],
     ["presets", "variants"],

@@ -331,7 +331,7 @@ def _locked_modes_and_gauge_ratios(model: ArmModel, n: int = 2) -> list[tuple[fl
 
 @pytest.mark.blas
 @pytest.mark.parametrize("payload_mass", [0.157, 0.4])
-@pytest.mark.parametrize("housing", [0.0, 0.04])
+@pytest.mark.parametrize("housing", [0.0, 0.04, 0.08])
 def test_locked_joint_modes_and_their_gauge_ratios_agree_with_finite_elements(payload_mass, housing):
     # the oracle: the same arm in Hermite beam elements (tests/oracles.py, no assumed modes). What the
     # identification reads from the rig's free ringing is each mode's frequency and the ratio of the two
@@ -353,10 +353,12 @@ def test_locked_joint_modes_and_their_gauge_ratios_agree_with_finite_elements(pa
     )
     fe = locked_chain_modes(arm, n_modes=2)
     four = replace(arm, links=tuple(replace(ln, modes=4, damping_ratio=0.01) for ln in arm.links))
-    for model, ratio_tol in ((ArmModel(arm), (0.01, 0.02)), (ArmModel(four), (0.005, 0.01))):
+    # measured: frequencies within 7e-6 (the assumed modes are the loaded links' own), gauge ratios
+    # within 0.4 % / 1.4 % (first / second mode) with the preset's 2 modes per link, 0.12 % with 4
+    for model, ratio_tol in ((ArmModel(arm), (0.005, 0.02)), (ArmModel(four), (0.002, 0.002))):
         got = _locked_modes_and_gauge_ratios(model)
         for (f, r), (f_fe, r_fe), tol in zip(got, fe, ratio_tol):
-            assert abs(f / f_fe - 1) < 2e-3, (f, f_fe)
+            assert abs(f / f_fe - 1) < 1e-4, (f, f_fe)
             assert abs(r / r_fe - 1) < tol, (r, r_fe)
     # the directions that separate the two parameters, from the oracle alone
     base = locked_chain_modes(preset("quanser-2dsfl"), n_modes=1)[0]

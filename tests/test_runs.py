@@ -180,9 +180,10 @@ def test_a_diverging_scenario_fails_in_one_line_and_short_runs_work(tmp_path, ca
         .replace("periods = 2 ", "periods = 1 ")
         .replace("bandwidth = 30.0  # rad/s: beta", "bandwidth = 2000.0  # rad/s: beta")
     )
-    # 2 s with the scenario's unlimited current: the SFC completes; the ESO column, at a bandwidth of
-    # 2000 rad/s that its 500 Hz discretisation cannot hold (w0 h = 4), diverges whatever the plant,
-    # and is reported while the rest is written
+    # 2 s with the scenario's unlimited current: the SFC completes; the ESO column at 2000 rad/s (its
+    # observer is discretised exactly and stable; the loop its compensation closes with the SFC on
+    # this plant diverges from about 600 rad/s, at 1.1 s, not at 300) diverges within 0.03 s, far
+    # from any edge that a refit of the plant could move, and is reported while the rest is written
     args = ["simulate", str(short), "--out", str(tmp_path / "s"), "--column", "SFC", "--column", "SFC+ESO"]
     assert main(args) == 0
     m = json.loads((tmp_path / "s" / "metrics.json").read_text())

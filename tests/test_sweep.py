@@ -602,7 +602,11 @@ def test_a_worker_whose_parent_is_already_gone_exits_at_once():
     # it sees the difference and exits instead of waiting on that new parent for ever
     code = "from flexarm.sweep.local import _worker_init; _worker_init(-1); print('alive')"
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert p.returncode == 1 and "alive" not in p.stdout, (p.returncode, p.stdout, p.stderr)
+    assert p.returncode == 1 and "alive" not in p.stdout and not p.stderr, (p.returncode, p.stdout, p.stderr)
+    # the identification's replay workers likewise
+    code = "from flexarm.identify import _pool_init; _pool_init(None, [], [], -1); print('alive')"
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 1 and "alive" not in p.stdout and not p.stderr, (p.returncode, p.stdout, p.stderr)
     code = f"from flexarm.sweep.local import _worker_init; _worker_init({os.getpid()}); print('alive')"
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0 and "alive" in p.stdout, (p.returncode, p.stdout, p.stderr)

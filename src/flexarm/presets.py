@@ -154,8 +154,9 @@ def apply_identified(
     """
     h1, h2 = arm.hubs
     pl = arm.payload
-    if "payload_mass" in v and pl.mass > 0:  # the same block, heavier or lighter: inertia in proportion
-        pl = Payload(mass=v["payload_mass"], inertia=pl.inertia * v["payload_mass"] / pl.mass)
+    if "payload_mass" in v:  # the same block, heavier or lighter: inertia in proportion
+        m = v["payload_mass"]
+        pl = Payload(mass=m, inertia=pl.inertia * m / pl.mass if pl.mass > 0 else 0.0)
     arm = replace(
         arm,
         payload=pl,

@@ -5,8 +5,6 @@ from __future__ import annotations
 import collections
 import contextlib
 import signal
-import sys
-import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -163,34 +161,12 @@ def _run_pool(
 
 def _worker_init(parent: int) -> None:
     """Worker initializer: Ctrl-C is the parent's to handle (it stores what finished and stops),
-    and a worker whose parent died (killed with SIGKILL, so that nothing could stop its pool)
-    exits instead of lingering as an orphan.
-
-    ``parent`` is the pool's process id, passed in rather than read here: a spawned worker still
-    importing when its parent is killed would otherwise read its new parent (init or a subreaper)
-    and wait on it forever, blocked on a call queue whose other end it holds itself.
+    and a worker whose parent ``parent`` (the pool's pid) died, killed with SIGKILL so that nothing
+    could stop its pool, exits instead of lingering as an orphan (:func:`flexarm._orphans.die_with_parent`).
     """
-    import os
-    import threading
+    from .._orphans import die_with_parent
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked by _no_sigint
-    if os.getppid() != parent:  # the parent died before this worker got here
-        os._exit(1)
-    if sys.platform.startswith("linux"):  # the kernel kills us with the parent: no GIL needed (a
-        try:  # compiled case or a numba compile holds it for seconds, which starves the thread below)
-            import ctypes
-
-            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-            if os.getppid() != parent:
-                os._exit(1)
-        except (OSError, AttributeError):
-            pass
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(1.0)
-        os._exit(1)
-
-    threading.Thread(target=watch, daemon=True, name="flexarm-parent-watch").start()
+    die_with_parent(parent)
