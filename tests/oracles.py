@@ -278,8 +278,9 @@ def locked_chain_modes(arm, n_modes: int = 2, elements: int = 24) -> list[tuple[
     Link 1 is clamped at hub 1; at its tip sit hub 2's mass (translating with the tip) and its
     inertia plus housing inertia (turning with the tip's slope: joint 2 is held); link 2 is clamped to
     that tip's slope; the payload's mass and inertia sit at link 2's tip. Small transverse motion of
-    the straight chain, Euler-Bernoulli beams. The gauge reads (l / 3) w''(0) of each link, w measured
-    from the link's root tangent; the second derivative at the root is the first element's.
+    the straight chain, Euler-Bernoulli beams. The gauge reads (l / 3) w''(0) of each link (the same
+    measured from the link's root tangent: a rigid motion has no curvature); the second derivative at
+    the root is the first element's.
     """
     import scipy.linalg
 
@@ -310,11 +311,9 @@ def locked_chain_modes(arm, n_modes: int = 2, elements: int = 24) -> list[tuple[
         v = np.zeros(N)
         v[free] = vec[:, k]
         q1, q2 = T1 @ v, T2 @ v
-        # link 2 relative to its root tangent: subtract the rigid motion of its first element
-        w0, p0 = q2[0], q2[1]
-        rel2 = q2[:4] - np.array([w0, p0, w0 + p0, p0])
+        # the curvature of a link's first element (a rigid motion of its root, link 2's, adds none)
         g1 = l1.length / 3 * (d2 @ q1[:4]) / e1**2
-        g2 = l2.length / 3 * (d2 @ rel2) / e2**2
+        g2 = l2.length / 3 * (d2 @ q2[:4]) / e2**2
         out.append((float(np.sqrt(lam[k]) / (2 * np.pi)), float(g2 / g1)))
     return out
 

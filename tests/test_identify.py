@@ -54,7 +54,8 @@ def test_every_bound_has_a_source():
 def test_per_record_names_expand_once_per_record():
     names = [n for n, _ in expanded(["lqr", "psf"])]
     per = [p for p in PARAMETERS if p.per_record]
-    assert len(names) == len(PARAMETERS) + len(per)
+    assert len(names) == len(PARAMETERS) + len(per) - len(HELD)  # a held value is not fitted
+    assert "payload_mass@psf" in names and "payload_mass@lqr" not in names
     assert "hub2_housing_inertia@lqr" in names and "hub2_housing_inertia@psf" in names
     assert "link1_first_mode_damping" in names and "link1_first_mode_damping@lqr" not in names
     assert "gauge1_scale@lqr" in names and "gauge1_scale" not in names  # each rig its own gauges

@@ -558,14 +558,7 @@ def test_sweep_killed_outright_leaves_no_orphans_and_resumes(tmp_path, procs):
     assert workers
     proc.kill()
     proc.wait()
-    deadline = time.time() + 10
-    while (
-        any(Path(f"/proc/{w}").exists() and "Z" not in _state(w) for w in workers) and time.time() < deadline
-    ):
-        time.sleep(0.1)
-    assert not [w for w in workers if Path(f"/proc/{w}").exists() and "Z" not in _state(w)], (
-        "orphaned workers"
-    )
+    assert not _alive_after(workers, 10.0), "orphaned workers"
     before = {(r[0], r[1]) for r in _rows(db)}
     proc = _start(procs, sweep, db)
     _, err = proc.communicate(timeout=300)
@@ -586,30 +579,39 @@ def test_a_sweep_killed_while_its_workers_start_leaves_no_orphans(tmp_path, proc
     time.sleep(0.2)  # inside the import of flexarm, which takes about a second
     proc.kill()
     proc.wait()
-    deadline = time.time() + 30
-    while (
-        any(Path(f"/proc/{w}").exists() and "Z" not in _state(w) for w in workers) and time.time() < deadline
-    ):
-        time.sleep(0.1)
-    assert not [w for w in workers if Path(f"/proc/{w}").exists() and "Z" not in _state(w)], (
-        "orphaned workers"
-    )
+    assert not _alive_after(workers, 30.0), "orphaned workers"
 
 
 def test_a_worker_whose_parent_is_already_gone_exits_at_once():
     # the race behind an orphan seen on a fresh clone: a spawned worker still importing when the sweep
     # is killed reaches its initializer with a new parent (init or a subreaper); told the pool's pid,
     # it sees the difference and exits instead of waiting on that new parent for ever
-    code = "from flexarm.sweep.local import _worker_init; _worker_init(-1); print('alive')"
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert p.returncode == 1 and "alive" not in p.stdout and not p.stderr, (p.returncode, p.stdout, p.stderr)
-    # the identification's replay workers likewise
-    code = "from flexarm.identify import _pool_init; _pool_init(None, [], [], -1); print('alive')"
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert p.returncode == 1 and "alive" not in p.stdout and not p.stderr, (p.returncode, p.stdout, p.stderr)
-    code = f"from flexarm.sweep.local import _worker_init; _worker_init({os.getpid()}); print('alive')"
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    def run(call: str) -> subprocess.CompletedProcess:
+        code = f"{call}; print('alive')"
+        return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+
+    for call in (
+        "from flexarm.sweep.local import _worker_init; _worker_init(-1)",
+        "from flexarm.identify import _pool_init; _pool_init(None, [], [], -1)",  # the identification's
+    ):
+        p = run(call)
+        assert p.returncode == 1 and "alive" not in p.stdout and not p.stderr, (
+            p.returncode,
+            p.stdout,
+            p.stderr,
+        )
+    p = run(f"from flexarm.sweep.local import _worker_init; _worker_init({os.getpid()})")
     assert p.returncode == 0 and "alive" in p.stdout, (p.returncode, p.stdout, p.stderr)
+
+
+def _alive_after(pids: list[int], timeout: float) -> list[int]:
+    """Which of ``pids`` are still running (not gone, not zombies) after waiting up to ``timeout`` s."""
+    deadline = time.time() + timeout
+    while True:
+        alive = [w for w in pids if Path(f"/proc/{w}").exists() and "Z" not in _state(w)]
+        if not alive or time.time() >= deadline:
+            return alive
+        time.sleep(0.1)
 
 
 def _state(pid: int) -> str:

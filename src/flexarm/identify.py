@@ -134,19 +134,24 @@ SPECTRUM_SCALE = 0.05
 SPECTRUM_PADDING = 4
 
 
+def _band(n_samples: int, sample_rate: float) -> tuple[int, FloatArray, NDArray[np.bool_]]:
+    """The padded transform length, its frequencies (Hz) and which of them are in the band."""
+    n = SPECTRUM_PADDING * n_samples
+    f = np.asarray(np.fft.rfftfreq(n, 1.0 / sample_rate), dtype=np.float64)
+    return n, f, (f >= SPECTRUM_BAND_HZ[0]) & (f <= SPECTRUM_BAND_HZ[1])
+
+
 def spectrum_bins(n_samples: int, sample_rate: float) -> FloatArray:
     """The frequencies (Hz) of the fit's spectral residuals for a window of ``n_samples``."""
-    f = np.asarray(np.fft.rfftfreq(SPECTRUM_PADDING * n_samples, 1.0 / sample_rate), dtype=np.float64)
-    return f[(f >= SPECTRUM_BAND_HZ[0]) & (f <= SPECTRUM_BAND_HZ[1])]
+    _, f, keep = _band(n_samples, sample_rate)
+    return f[keep]
 
 
 def amplitude_spectrum(x: FloatArray, sample_rate: float) -> FloatArray:
     """Hann-windowed amplitude spectrum (rad) of each column of ``x`` (K, m) on :func:`spectrum_bins`
     (zero-padded to :data:`SPECTRUM_PADDING` times K)."""
     K = x.shape[0]
-    n = SPECTRUM_PADDING * K
-    f = np.fft.rfftfreq(n, 1.0 / sample_rate)
-    keep = (f >= SPECTRUM_BAND_HZ[0]) & (f <= SPECTRUM_BAND_HZ[1])
+    n, _, keep = _band(K, sample_rate)
     w = np.hanning(K)[:, None]
     X = np.fft.rfft((x - x.mean(axis=0)) * w, n=n, axis=0)
     return np.abs(X[keep]) * (2.0 / w.sum())
@@ -171,6 +176,15 @@ class Parameter:
     per_record: bool = False
     lower_physical: bool = False
     upper_physical: bool = False
+    #: Where an arm has its own value (the payload's mass), that value, not ``initial``, is the start
+    #: and what a record's rig gets when the parameter is not fitted.
+    from_arm: Callable[[Arm], float] | None = None
+
+    def start(self, arm: Arm) -> float:
+        """The start value on ``arm``: its own (within the bounds) where it has one, else ``initial``."""
+        if self.from_arm is None:
+            return self.initial
+        return min(max(self.from_arm(arm), self.lower), self.upper)
 
 
 #: What :func:`identify` fits by default: each parameter's name, unit, initial value and bounds.
@@ -230,6 +244,7 @@ PARAMETERS: tuple[Parameter, ...] = (
         "its gauge ratio, where housing inertia lowers both (the PSF rig: 1.8 Hz, +1.4)",
         per_record=True,
         lower_physical=True,
+        from_arm=lambda arm: arm.payload.mass,
     ),
     Parameter(
         "joint1_torque_scale",
@@ -405,11 +420,12 @@ def packaged_records() -> list[RigRecord]:
 
 
 def expanded(tags: Sequence[str]) -> list[tuple[str, Parameter]]:
-    """The fitted names (shared ones plain, per-record ones ``name@tag``) with their parameter."""
+    """The fitted names (shared ones plain, per-record ones ``name@tag``) with their parameter;
+    a record's :data:`HELD` values are not among them."""
     out = []
     for p in PARAMETERS:
         if p.per_record:
-            out += [(f"{p.name}@{t}", p) for t in tags]
+            out += [(f"{p.name}@{t}", p) for t in tags if f"{p.name}@{t}" not in HELD]
         else:
             out.append((p.name, p))
     return out
@@ -473,9 +489,7 @@ def apply(
             return float(values[f"{name}@{tag}"])
         if name in values:
             return float(values[name])
-        if name == "payload_mass":  # not fitted: the arm's own
-            return arm.payload.mass
-        return _BY_NAME[name].initial
+        return _BY_NAME[name].start(arm)
 
     plain = {p.name: v(p.name) for p in PARAMETERS}
     return apply_identified(arm, rig_drives(record), rig_sensors(record, quantise=quantise), plain)
@@ -708,12 +722,9 @@ def identify(
             f"names: {', '.join(held)} is held at {HELD[held[0]][0]:g} {HELD[held[0]][1]} "
             "(flexarm.identify.HELD: that rig documents it); leave it out"
         )
-    base = {n: p.initial for n, p in allp}
-    for nm, par in allp:  # the end effector starts from the arm's own mass, within its bounds
-        if par.name == "payload_mass":
-            base[nm] = min(max(arm.payload.mass, par.lower), par.upper)
+    base = {n: p.start(arm) for n, p in allp}
     base.update(start or {})
-    fitted = [(n, p) for n, p in allp if (n not in HELD if names is None else n in names)]
+    fitted = [(n, p) for n, p in allp if names is None or n in names]
     fnames = [n for n, _ in fitted]
     lo = np.array([p.lower for _, p in fitted])
     hi = np.array([p.upper for _, p in fitted])

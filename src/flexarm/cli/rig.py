@@ -60,10 +60,12 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         if not args.config and source in IDENTIFIED_RIGS:
             ident = identified_values()
             for name, tag in IDENTIFIED_RIGS.items():
-                v = rig_values(ident["values"], tag)
+                # the fitted values, then what this rig documents and the fit held (its own bound row)
+                held = {k.split("@")[0]: h[0] for k, h in HELD.items() if k.endswith(f"@{tag}")}
+                v = rig_values(ident["values"], tag) | held
                 bounds = {r["parameter"].split(" (")[0]: r for r in bound_table([tag])}
                 for k, x in v.items():
-                    b = bounds.get(k, {})
+                    b = bounds.get(f"{k}@{tag}", bounds.get(k, {}))
                     sig = ident["sigma"].get(k, ident["sigma"].get(f"{k}@{tag}"))
                     params.append(
                         {
@@ -76,19 +78,6 @@ def _cmd_validate(args: argparse.Namespace) -> int:
                             "source": b.get("source", ""),
                         }
                     )
-                for key, (x, unit, src) in HELD.items():  # what this rig documents, held in the fit
-                    if key.endswith(f"@{tag}"):
-                        params.append(
-                            {
-                                "rig": name,
-                                "parameter": key.split("@")[0],
-                                "value": x,
-                                "1-sigma (bootstrap)": None,
-                                "unit": unit,
-                                "bound": f"held {x:g}",
-                                "source": src,
-                            }
-                        )
         summaries = validate_records(cases, out, label=source, parameters=params)
     for lab, (record, *_rest) in zip(labels, cases):
         summary = summaries[record.source]
@@ -196,7 +185,6 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
 
     from .. import __version__
     from ..identify import (
-        HELD,
         bound_table,
         expanded,
         format_table,
@@ -264,7 +252,7 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
     if len(records) > 1:
         shared = [n for n, p in expanded(tags) if not p.per_record]
         for ra, ta in zip(records, tags):
-            names = shared + [n for n, _ in expanded([ta]) if "@" in n and n not in HELD]
+            names = shared + [n for n, _ in expanded([ta]) if "@" in n]
             print(f"\nfitting on {ra.source} alone (whole record) ...", flush=True)
             alone = identify(
                 arm,
