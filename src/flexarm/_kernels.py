@@ -81,6 +81,20 @@ to 1e-5 (tests/test_stiffening.py). Being second order, -V_g can outweigh the
 kinetic energy it corrects only at slopes far beyond the elastic range (for
 the Quanser arm's first modes, tip slopes above 2 rad); there M stops being
 positive definite and :func:`cholesky_solve` returns NaN.
+
+Potential: the links' strain energy V = (1/2) delta^T K delta (K diagonal,
+m omega^2 per clamped-mass mode) and, optionally, a cable spring per hub:
+a torsional spring k_i from the fixed base to hub i's housing (a cable
+bundle running from the base to motor i; ``Hub.cable_stiffness``), whose
+angle is link i-1's tip-frame angle a . q (linear in q, like every angle
+here), relaxed at the rest angle r_i:
+
+    V_c = (1/2) k_i (a . q - r_i)^2,   dV_c/dq = k_i (a . q - r_i) a.
+
+It is the one term that bends a link at rest: the couple -k_i (a . q - r_i)
+acts on link i-1's tip, turning its joints and bending it through its tip
+slopes (tests/test_cable.py: the cantilever under a tip couple). Since a is
+constant, it adds k_i a a^T to K and the constant force -k_i r_i a.
 """
 
 from __future__ import annotations
@@ -124,6 +138,8 @@ class ArmData(NamedTuple):
     rotor_inertia: FloatArray  # (N,) kg m^2, on the relative joint angle theta_i
     payload_mass: float  # kg
     payload_inertia: float  # kg m^2
+    cable_stiffness: FloatArray  # (N,) base-to-housing torsional springs, N m/rad (0 for hub 0)
+    cable_rest: FloatArray  # (N,) the housings' absolute angles where they are relaxed, rad
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -475,12 +491,15 @@ def make_workspace(n_links: int, n: int) -> Workspace:
 def accelerations(
     d: ArmData, q: FloatArray, qd: FloatArray, tau: FloatArray, ws: Workspace, qdd: FloatArray
 ) -> None:
-    """q'' from M q'' = [tau; 0] - c - K q - D q' (the right-hand side of the model).
+    """q'' from M q'' = [tau; 0] - c - K q - D q' - f_cable (the right-hand side of the model).
 
-    ``tau`` (N,) are the joint torques, N m. ``qdd`` (n,) is written.
+    ``tau`` (N,) are the joint torques, N m. ``qdd`` (n,) is written. A cable
+    spring k_i on hub i's housing (i >= 1), whose absolute angle is the row
+    a = tip_angle_vec[i - 1] times q, adds f_cable = k_i (a . q - rest_i) a.
     """
     M, c, f = ws.M, ws.c, ws.f
-    mass_and_bias(d, q, qd, M, c, ws.tip_J, ws.tip_gamma, ws.tip_pos, ws.tip_angle_vec, ws.scratch)
+    tav = ws.tip_angle_vec
+    mass_and_bias(d, q, qd, M, c, ws.tip_J, ws.tip_gamma, ws.tip_pos, tav, ws.scratch)
     n = q.shape[0]
     N = tau.shape[0]
     stiff, damp = d.stiffness, d.damping
@@ -488,6 +507,15 @@ def accelerations(
         f[r] = -c[r] - stiff[r] * q[r] - damp[r] * qd[r]
     for r in range(N):
         f[r] += tau[r]
+    for i in range(1, N):
+        kc = d.cable_stiffness[i]
+        if kc > 0.0:
+            ang = 0.0
+            for r in range(n):
+                ang += tav[i - 1, r] * q[r]
+            g = kc * (ang - d.cable_rest[i])
+            for r in range(n):
+                f[r] -= g * tav[i - 1, r]
     cholesky_solve(M, f, ws.L, qdd)
 
 

@@ -247,6 +247,30 @@ PARAMETERS: tuple[Parameter, ...] = (
         from_arm=lambda arm: arm.payload.mass,
     ),
     Parameter(
+        "cable_stiffness",
+        "N m/rad",
+        0.1,
+        0.0,
+        1.0,
+        "0 is physical (no cable); the holds' static gauge-1 bend (-0.11..-0.17 deg at +25 deg, "
+        "+0.02..+0.12 at -25 deg, both records) asks for about 0.14 N m/rad on motor 2's housing; "
+        "1.0: a stiff cable bundle, 1/40 of link 1's 3 EI / l",
+        per_record=True,
+        lower_physical=True,
+        from_arm=lambda arm: arm.hubs[1].cable_stiffness,
+    ),
+    Parameter(
+        "cable_rest_angle",
+        "rad",
+        0.0,
+        -0.5,
+        0.5,
+        "the housing angle where the cable is relaxed: not documented; +-0.5 rad (+-29 deg) spans the "
+        "records' +-25 deg of link 1",
+        per_record=True,
+        from_arm=lambda arm: arm.hubs[1].cable_rest_angle,
+    ),
+    Parameter(
         "joint1_torque_scale",
         "-",
         0.6,

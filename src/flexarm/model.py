@@ -140,6 +140,14 @@ class ArmModel:
         ]
         self.data = self._build_data()
         self._ws = K_.make_workspace(self.n_links, self.n_coordinates)
+        ws = self._eval(None)  # the tip-frame angle rows are constant (the angles are linear in q)
+        d = self.data
+        #: (k N m/rad, a (n,), rest rad) of each hub's cable spring, its housing's angle a . q
+        self._cables: list[tuple[float, FloatArray, float]] = [
+            (float(d.cable_stiffness[i]), ws.tip_angle_vec[i - 1].copy(), float(d.cable_rest[i]))
+            for i in range(1, self.n_links)
+            if d.cable_stiffness[i] > 0.0
+        ]
 
     # ------------------------------------------------------------- sizes
     @property
@@ -227,6 +235,8 @@ class ArmModel:
             rotor_inertia=np.array([h.rotor_inertia for h in arm.hubs]),
             payload_mass=float(arm.payload.mass),
             payload_inertia=float(arm.payload.inertia),
+            cable_stiffness=np.array([h.cable_stiffness for h in arm.hubs]),
+            cable_rest=np.array([h.cable_rest_angle for h in arm.hubs]),
         )
 
     def _tension_polynomials(self) -> tuple[list[tuple[float, ...]], list[tuple[float, ...]]]:
@@ -309,8 +319,24 @@ class ArmModel:
         return C
 
     def stiffness_matrix(self) -> FloatArray:
-        """K, shape (n, n): diag(m omega^2) on the modes, 0 on the joints, N/m."""
-        return np.diag(self.data.stiffness)
+        """K, shape (n, n): diag(m omega^2) on the modes, 0 on the joints, N/m; plus the cables.
+
+        A cable spring k on hub i's housing (:class:`~flexarm.params.Hub`), whose
+        absolute angle is a . q, adds k a a^T (its rest angle adds the constant
+        force of :meth:`elastic_force`, not a stiffness).
+        """
+        K = np.diag(self.data.stiffness)
+        for k, a, _ in self._cables:
+            K += k * np.outer(a, a)
+        return K
+
+    def elastic_force(self, q: ArrayLike | None) -> FloatArray:
+        """K q minus the cables' rest terms, (n,): the generalised elastic force dV/dq at q."""
+        qv = self._q(q)
+        f = self.data.stiffness * qv
+        for k, a, rest in self._cables:
+            f = f + k * (a @ qv - rest) * a
+        return f
 
     def damping_matrix(self) -> FloatArray:
         """D, shape (n, n): diag(2 zeta omega m) on the modes, 0 on the joints, N s/m."""
@@ -355,11 +381,15 @@ class ArmModel:
         -V_g, the kinetic energy the arm loses to the foreshortening of its
         bent links (to second order in the deflections; docs/design.md,
         section 2, and :mod:`flexarm._kernels`). Potential = (1/2) sum int
-        EI w''^2 = (1/2) q^T K q.
+        EI w''^2 = (1/2) q^T K_links q, plus (1/2) k (a . q - rest)^2 for each
+        cable spring (:meth:`stiffness_matrix`).
         """
         qv, qdv = self._q(q), self._q(qd, "qd")
         M = self.mass_matrix(qv)
-        return 0.5 * float(qdv @ M @ qdv), 0.5 * float(np.sum(self.data.stiffness * qv**2))
+        pot = 0.5 * float(np.sum(self.data.stiffness * qv**2))
+        for k, a, rest in self._cables:
+            pot += 0.5 * k * float(a @ qv - rest) ** 2
+        return 0.5 * float(qdv @ M @ qdv), pot
 
     def reduced_hub_dynamics(
         self, q: ArrayLike | None, qd: ArrayLike | None = None
@@ -367,8 +397,9 @@ class ArmModel:
         """P(q) and h(q, q') of P theta'' + h = tau (paper eqs. 4-8), exactly.
 
         P = M11 - M12 M22^-1 M21 (Schur complement) and
-        h = c1 - M12 M22^-1 (c2 + K delta + D delta'), so that the joint
-        accelerations of the full model satisfy P theta'' + h = tau.
+        h = c1 + f1 - M12 M22^-1 (c2 + f2 + D delta'), f the elastic force
+        (:meth:`elastic_force`: K delta on the modes, and the cables' on both), so
+        that the joint accelerations of the full model satisfy P theta'' + h = tau.
 
         Returns
         -------
@@ -380,11 +411,12 @@ class ArmModel:
         N = self.n_links
         M, c = ws.M, ws.c
         M11, M12, M22 = M[:N, :N], M[:N, N:], M[N:, N:]
+        fe = self.elastic_force(qv)
         if self.n_modes == 0:
-            return M11.copy(), c[:N].copy()
-        g2 = c[N:] + self.data.stiffness[N:] * qv[N:] + self.data.damping[N:] * qdv[N:]
+            return M11.copy(), c[:N] + fe[:N]
+        g2 = c[N:] + fe[N:] + self.data.damping[N:] * qdv[N:]
         X = np.linalg.solve(M22, np.column_stack([M12.T, g2]))
-        return M11 - M12 @ X[:, :N], c[:N] - M12 @ X[:, N]
+        return M11 - M12 @ X[:, :N], c[:N] + fe[:N] - M12 @ X[:, N]
 
     # ------------------------------------------------------------- outputs
     def outputs(
@@ -496,6 +528,11 @@ class ArmModel:
         (c is quadratic in q') and so does the term of dM/dq, leaving::
 
             A = [[0, I], [-M^-1 K, -M^-1 D]],  B = [[0], [M^-1 [I; 0]]]
+
+        K is :meth:`stiffness_matrix`, cable springs included; a cable that is
+        not relaxed at ``theta`` also pushes with a constant force, which is not
+        part of (A, B): the matrices are then those of the motion about a point
+        held there by that force.
 
         Parameters
         ----------

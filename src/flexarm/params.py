@@ -30,6 +30,7 @@ the value and what is allowed.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
@@ -53,6 +54,7 @@ LIMITS: dict[str, tuple[float, float, str]] = {
     "thickness": (1e-7, 10.0, "m"),
     "damping_ratio": (1e-9, 10.0, "-"),  # a ratio of 1e-200 stalls LAPACK's eigensolver
     "inertia": (1e-15, 1e6, "kg m^2"),
+    "torsional_stiffness": (1e-12, 1e9, "N m/rad"),
 }
 #: the most links an arm may have
 MAX_LINKS = 16
@@ -207,18 +209,36 @@ class Hub:
         gyroscopic cross term Kg Jm w_housing theta_i' (a fraction 1/Kg of
         this) is neglected; with the joint locked the rotor adds only Jm, so
         it is not part of the previous link's tip load.
+    cable_stiffness : float
+        A torsional spring from the fixed base to this hub's housing, N m/rad
+        (>= 0; default 0, none): what a cable bundle running from the base to
+        the motor does. It pulls the housing's absolute angle (the previous
+        link's tip-frame angle, its joints plus its tip slopes) towards
+        ``cable_rest_angle`` with the moment -k (angle - rest), so it bends the
+        previous link at rest (docs/design.md, section 2). Must be 0 for hub 0,
+        whose housing is the base.
+    cable_rest_angle : float
+        The housing's absolute angle at which that spring is relaxed, rad
+        (default 0).
     """
 
     inertia: float
     mass: float = 0.0
     housing_inertia: float = 0.0
     rotor_inertia: float = 0.0
+    cable_stiffness: float = 0.0
+    cable_rest_angle: float = 0.0
 
     def __post_init__(self) -> None:
         _check_real("hub", "inertia", self.inertia, nonneg=True, limits="inertia")
         _check_real("hub", "mass", self.mass, nonneg=True, limits="mass")
         _check_real("hub", "housing_inertia", self.housing_inertia, nonneg=True, limits="inertia")
         _check_real("hub", "rotor_inertia", self.rotor_inertia, nonneg=True, limits="inertia")
+        _check_real("hub", "cable_stiffness", self.cable_stiffness, nonneg=True, limits="torsional_stiffness")
+        if abs(_check_real("hub", "cable_rest_angle", self.cable_rest_angle)) > 2 * math.pi:
+            raise ConfigError(
+                f"hub.cable_rest_angle = {self.cable_rest_angle!r}: must be between -2 pi and 2 pi (rad)"
+            )
 
 
 @dataclass(frozen=True)
@@ -291,6 +311,11 @@ class Arm:
         if self.hubs[0].housing_inertia != 0.0:
             raise ConfigError(
                 f"hubs[0].housing_inertia = {self.hubs[0].housing_inertia!r}: must be 0 "
+                "(hub 0's housing is the fixed base)"
+            )
+        if self.hubs[0].cable_stiffness != 0.0:
+            raise ConfigError(
+                f"hubs[0].cable_stiffness = {self.hubs[0].cable_stiffness!r}: must be 0 "
                 "(hub 0's housing is the fixed base)"
             )
         if not isinstance(self.payload, Payload):
@@ -394,6 +419,8 @@ class Arm:
             "inertia": "kg m^2",
             "housing_inertia": "kg m^2",
             "rotor_inertia": "kg m^2, on the relative joint angle",
+            "cable_stiffness": "N m/rad, base to this hub's housing",
+            "cable_rest_angle": "rad, the housing's absolute angle where the cable is relaxed",
         }
         d = self.to_dict()
         stiff = _toml_line(

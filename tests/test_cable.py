@@ -1,0 +1,133 @@
+"""A cable spring from the base to a hub's housing (params.Hub.cable_stiffness): physical facts.
+
+Oracles: the cantilever under a tip couple (Euler-Bernoulli, closed form), the
+textbook rigid two-link arm (its mass matrix, tests/oracles.py) and conservation
+of energy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from flexarm import ArmModel, ConfigError, Hub, preset
+from oracles import rigid_two_link
+
+
+def _with_cable(arm, k: float, rest: float = 0.0):
+    return replace(arm, hubs=(arm.hubs[0], replace(arm.hubs[1], cable_stiffness=k, cable_rest_angle=rest)))
+
+
+def _held_equilibrium(model: ArmModel, theta: np.ndarray) -> np.ndarray:
+    """q with the joints held at ``theta`` and the modes at rest: the modal rows of M q'' vanish.
+
+    The elastic force is read from the compiled kernel (M q'' at q' = 0, tau = 0:
+    -c - K q - f_cable with c = 0), which is affine in the modal coordinates, so
+    one linear solve finds the equilibrium.
+    """
+    N, n = model.n_links, model.n_coordinates
+
+    def force(q: np.ndarray) -> np.ndarray:
+        return model.mass_matrix(q) @ model.accelerations(q, np.zeros(n), np.zeros(N))
+
+    q0 = np.concatenate([theta, np.zeros(n - N)])
+    f0 = force(q0)[N:]
+    h = 1e-4  # m: small enough to keep M(q) positive definite; the force is affine, so exact
+    J = np.column_stack([(force(q0 + h * e)[N:] - f0) / h for e in np.eye(n)[N:]])
+    q = q0.copy()
+    q[N:] = np.linalg.solve(J, -f0)
+    return q
+
+
+@pytest.mark.parametrize("k", [0.1, 2.0, 40.0])
+def test_a_cable_bends_link_1_at_rest_as_a_tip_couple_bends_a_cantilever(k):
+    # Joints held at theta1, the cable pulls the housing (link 1's tip frame, at theta1 + w'(l)) back
+    # to its rest angle with the couple C = -k (theta1 + w'(l) - rest). A cantilever under a tip
+    # couple: w'' = C / EI uniform, so w'(l) = C l / EI and w(l) = C l^2 / (2 EI); eliminating C,
+    # w'(l) = -k (theta1 - rest) (l / EI) / (1 + k l / EI). Link 2 carries no load: straight.
+    arm = _with_cable(preset("quanser-2dsfl"), k, rest=0.1)
+    model = ArmModel(arm)
+    q = _held_equilibrium(model, np.array([0.3, -0.2]))
+    EI, ln = arm.links[0].EI, arm.links[0].length
+    slope = -k * (0.3 - 0.1) * (ln / EI) / (1 + k * ln / EI)
+    couple = slope * EI / ln
+    o = model.outputs(q)
+    # the clamped-mass modes hold a tip couple well: 2 modes leave 6e-6 (measured)
+    assert o["tip_deflection_angle"][0] == pytest.approx(couple * ln / (2 * EI), rel=1e-4)
+    model_slope = float(model.data.dphi_tip[0, :2] @ q[model.mode_slice(0)])
+    assert model_slope == pytest.approx(slope, rel=1e-4)
+    np.testing.assert_allclose(q[model.mode_slice(1)], 0.0, atol=1e-9 * np.abs(q[model.mode_slice(0)]).max())
+
+
+def test_a_cable_at_its_rest_angle_does_nothing_and_zero_stiffness_is_the_old_model():
+    base = ArmModel(preset("quanser-2dsfl"))
+    relaxed = ArmModel(_with_cable(preset("quanser-2dsfl"), 5.0, rest=0.3))
+    rng = np.random.default_rng(3)
+    qd = rng.normal(0, 0.5, base.n_coordinates)
+    q = base.configuration([0.3, 0.7])  # housing angle theta1 = rest, links straight
+    np.testing.assert_array_equal(
+        relaxed.accelerations(q, qd, [0.2, -0.1]), base.accelerations(q, qd, [0.2, -0.1])
+    )
+    assert relaxed.energy(q, qd)[1] == 0.0
+    off = ArmModel(_with_cable(preset("quanser-2dsfl"), 0.0, rest=0.3))
+    q2 = q + rng.normal(0, 1e-3, q.size)
+    np.testing.assert_array_equal(
+        off.accelerations(q2, qd, [0.2, -0.1]), base.accelerations(q2, qd, [0.2, -0.1])
+    )
+
+
+def test_rigid_arm_on_a_cable_swings_at_the_textbook_frequency():
+    # Rigid links (no modes): the cable acts on theta1 alone, so about theta2 the free arm
+    # swings at omega^2 = k / (M11 - M12^2 / M22), M from the textbook two-link arm.
+    arm = _with_cable(preset("quanser-2dsfl").with_modes(0), 0.14)
+    model = ArmModel(arm)
+    theta2 = 0.4
+    A, _, _, _ = model.linear_matrices([0.0, theta2])
+    M, _ = rigid_two_link(arm, theta2, np.zeros(2))
+    w2 = 0.14 / (M[0, 0] - M[0, 1] ** 2 / M[1, 1])
+    ev = np.linalg.eigvals(A)
+    swing = ev[np.abs(ev) > 1e-9]
+    np.testing.assert_allclose(np.sort(swing.imag), [-np.sqrt(w2), np.sqrt(w2)], rtol=1e-12)
+    np.testing.assert_allclose(swing.real, 0.0, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_energy_with_a_cable_is_conserved_without_damping_or_torque():
+    arm = _with_cable(preset("quanser-2dsfl"), 3.0, rest=-0.4)
+    arm = replace(arm, links=tuple(replace(ln, damping_ratio=0.0) for ln in arm.links))
+    model = ArmModel(arm)
+    n = model.n_coordinates
+    x0 = np.concatenate([model.configuration([0.5, -0.3]), np.zeros(n)])
+    x0[n] = 1.5  # swinging about joint 1 through the cable's rest angle
+
+    def energy(x):
+        return sum(model.energy(x[:n], x[n:]))
+
+    sol = solve_ivp(
+        lambda t, x: model.state_derivative(x),
+        (0.0, 2.0),
+        x0,
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-12,
+        t_eval=np.linspace(0, 2, 41),
+    )
+    assert sol.success
+    E = np.array([energy(sol.y[:, j]) for j in range(sol.y.shape[1])])
+    assert np.abs(E - E[0]).max() / E[0] < 1e-8
+    pot = np.array([model.energy(sol.y[:n, j], sol.y[n:, j])[1] for j in range(sol.y.shape[1])])
+    assert np.ptp(pot) > 0.1 * E[0]  # the cable really stored and returned energy
+
+
+def test_a_cable_on_the_base_hub_is_refused_in_one_line():
+    arm = preset("quanser-2dsfl")
+    with pytest.raises(
+        ConfigError,
+        match=r"^hubs\[0\]\.cable_stiffness = 0\.1: must be 0 \(hub 0's housing is the fixed base\)$",
+    ):
+        replace(arm, hubs=(replace(arm.hubs[0], cable_stiffness=0.1), arm.hubs[1]))
+    with pytest.raises(ConfigError, match=r"^hub\.cable_stiffness = -1: must be >= 0$"):
+        Hub(inertia=0.01, cable_stiffness=-1)
