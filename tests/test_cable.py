@@ -17,8 +17,8 @@ from flexarm import ArmModel, ConfigError, Hub, preset
 from oracles import rigid_two_link
 
 
-def _with_cable(arm, k: float, rest: float = 0.0):
-    return replace(arm, hubs=(arm.hubs[0], replace(arm.hubs[1], cable_stiffness=k, cable_rest_angle=rest)))
+def _with_cable(arm, k: float, preload: float = 0.0):
+    return replace(arm, hubs=(arm.hubs[0], replace(arm.hubs[1], cable_stiffness=k, cable_preload=preload)))
 
 
 def _held_equilibrium(model: ArmModel, theta: np.ndarray) -> np.ndarray:
@@ -42,17 +42,17 @@ def _held_equilibrium(model: ArmModel, theta: np.ndarray) -> np.ndarray:
     return q
 
 
-@pytest.mark.parametrize("k", [0.1, 2.0, 40.0])
-def test_a_cable_bends_link_1_at_rest_as_a_tip_couple_bends_a_cantilever(k):
-    # Joints held at theta1, the cable pulls the housing (link 1's tip frame, at theta1 + w'(l)) back
-    # to its rest angle with the couple C = -k (theta1 + w'(l) - rest). A cantilever under a tip
-    # couple: w'' = C / EI uniform, so w'(l) = C l / EI and w(l) = C l^2 / (2 EI); eliminating C,
-    # w'(l) = -k (theta1 - rest) (l / EI) / (1 + k l / EI). Link 2 carries no load: straight.
-    arm = _with_cable(preset("quanser-2dsfl"), k, rest=0.1)
+@pytest.mark.parametrize(("k", "preload"), [(0.0, 0.05), (0.1, 0.02), (2.0, 0.2), (40.0, 4.0)])
+def test_a_cable_bends_link_1_at_rest_as_a_tip_couple_bends_a_cantilever(k, preload):
+    # Joints held at theta1, the cable puts the couple C = M0 - k (theta1 + w'(l)) on the housing
+    # (link 1's tip frame). A cantilever under a tip couple: w'' = C / EI uniform, so
+    # w'(l) = C l / EI and w(l) = C l^2 / (2 EI); eliminating C,
+    # w'(l) = (M0 - k theta1) (l / EI) / (1 + k l / EI). Link 2 carries no load: straight.
+    arm = _with_cable(preset("quanser-2dsfl"), k, preload)
     model = ArmModel(arm)
     q = _held_equilibrium(model, np.array([0.3, -0.2]))
     EI, ln = arm.links[0].EI, arm.links[0].length
-    slope = -k * (0.3 - 0.1) * (ln / EI) / (1 + k * ln / EI)
+    slope = (preload - k * 0.3) * (ln / EI) / (1 + k * ln / EI)
     couple = slope * EI / ln
     o = model.outputs(q)
     # the clamped-mass modes hold a tip couple well: 2 modes leave 6e-6 (measured)
@@ -62,21 +62,18 @@ def test_a_cable_bends_link_1_at_rest_as_a_tip_couple_bends_a_cantilever(k):
     np.testing.assert_allclose(q[model.mode_slice(1)], 0.0, atol=1e-9 * np.abs(q[model.mode_slice(0)]).max())
 
 
-def test_a_cable_at_its_rest_angle_does_nothing_and_zero_stiffness_is_the_old_model():
+def test_a_relaxed_cable_does_nothing_and_no_cable_is_the_old_model():
     base = ArmModel(preset("quanser-2dsfl"))
-    relaxed = ArmModel(_with_cable(preset("quanser-2dsfl"), 5.0, rest=0.3))
+    relaxed = ArmModel(_with_cable(preset("quanser-2dsfl"), 5.0, 1.5))  # relaxed at M0 / k = 0.3 rad
     rng = np.random.default_rng(3)
     qd = rng.normal(0, 0.5, base.n_coordinates)
-    q = base.configuration([0.3, 0.7])  # housing angle theta1 = rest, links straight
-    np.testing.assert_array_equal(
-        relaxed.accelerations(q, qd, [0.2, -0.1]), base.accelerations(q, qd, [0.2, -0.1])
-    )
-    assert relaxed.energy(q, qd)[1] == 0.0
-    off = ArmModel(_with_cable(preset("quanser-2dsfl"), 0.0, rest=0.3))
+    q = base.configuration([0.3, 0.7])  # housing angle theta1 = 0.3, links straight
+    tau = [0.2, -0.1]
+    np.testing.assert_array_equal(relaxed.accelerations(q, qd, tau), base.accelerations(q, qd, tau))
+    assert relaxed.energy(q, qd)[1] == pytest.approx(-(1.5**2) / (2 * 5.0), rel=1e-14)  # V's minimum
+    off = ArmModel(_with_cable(preset("quanser-2dsfl"), 0.0, 0.0))
     q2 = q + rng.normal(0, 1e-3, q.size)
-    np.testing.assert_array_equal(
-        off.accelerations(q2, qd, [0.2, -0.1]), base.accelerations(q2, qd, [0.2, -0.1])
-    )
+    np.testing.assert_array_equal(off.accelerations(q2, qd, tau), base.accelerations(q2, qd, tau))
 
 
 def test_rigid_arm_on_a_cable_swings_at_the_textbook_frequency():
@@ -96,12 +93,12 @@ def test_rigid_arm_on_a_cable_swings_at_the_textbook_frequency():
 
 @pytest.mark.slow
 def test_energy_with_a_cable_is_conserved_without_damping_or_torque():
-    arm = _with_cable(preset("quanser-2dsfl"), 3.0, rest=-0.4)
+    arm = _with_cable(preset("quanser-2dsfl"), 3.0, -1.2)  # relaxed at -0.4 rad
     arm = replace(arm, links=tuple(replace(ln, damping_ratio=0.0) for ln in arm.links))
     model = ArmModel(arm)
     n = model.n_coordinates
     x0 = np.concatenate([model.configuration([0.5, -0.3]), np.zeros(n)])
-    x0[n] = 1.5  # swinging about joint 1 through the cable's rest angle
+    x0[n] = 1.5  # swinging about joint 1 through the cable's relaxed angle
 
     def energy(x):
         return sum(model.energy(x[:n], x[n:]))
@@ -129,5 +126,10 @@ def test_a_cable_on_the_base_hub_is_refused_in_one_line():
         match=r"^hubs\[0\]\.cable_stiffness = 0\.1: must be 0 \(hub 0's housing is the fixed base\)$",
     ):
         replace(arm, hubs=(replace(arm.hubs[0], cable_stiffness=0.1), arm.hubs[1]))
+    with pytest.raises(
+        ConfigError,
+        match=r"^hubs\[0\]\.cable_preload = -0\.1: must be 0 \(hub 0's housing is the fixed base\)$",
+    ):
+        replace(arm, hubs=(replace(arm.hubs[0], cable_preload=-0.1), arm.hubs[1]))
     with pytest.raises(ConfigError, match=r"^hub\.cable_stiffness = -1: must be >= 0$"):
         Hub(inertia=0.01, cable_stiffness=-1)

@@ -83,18 +83,18 @@ the Quanser arm's first modes, tip slopes above 2 rad); there M stops being
 positive definite and :func:`cholesky_solve` returns NaN.
 
 Potential: the links' strain energy V = (1/2) delta^T K delta (K diagonal,
-m omega^2 per clamped-mass mode) and, optionally, a cable spring per hub:
-a torsional spring k_i from the fixed base to hub i's housing (a cable
-bundle running from the base to motor i; ``Hub.cable_stiffness``), whose
-angle is link i-1's tip-frame angle a . q (linear in q, like every angle
-here), relaxed at the rest angle r_i:
+m omega^2 per clamped-mass mode) and, optionally, a cable per hub: a
+torsional spring k_i from the fixed base to hub i's housing with a preload
+M0_i (a cable bundle running from the base to motor i; ``Hub.cable_stiffness``,
+``Hub.cable_preload``), acting on the housing's angle phi = a . q, link
+i-1's tip-frame angle (linear in q, like every angle here):
 
-    V_c = (1/2) k_i (a . q - r_i)^2,   dV_c/dq = k_i (a . q - r_i) a.
+    V_c = (1/2) k_i phi^2 - M0_i phi,   dV_c/dq = (k_i phi - M0_i) a.
 
-It is the one term that bends a link at rest: the couple -k_i (a . q - r_i)
-acts on link i-1's tip, turning its joints and bending it through its tip
-slopes (tests/test_cable.py: the cantilever under a tip couple). Since a is
-constant, it adds k_i a a^T to K and the constant force -k_i r_i a.
+It is the one term that bends a link at rest: the couple M0_i - k_i phi acts
+on link i-1's tip, turning its joints and bending it through its tip slopes
+(tests/test_cable.py: the cantilever under a tip couple). Since a is
+constant, it adds k_i a a^T to K and the constant force -M0_i a.
 """
 
 from __future__ import annotations
@@ -138,8 +138,8 @@ class ArmData(NamedTuple):
     rotor_inertia: FloatArray  # (N,) kg m^2, on the relative joint angle theta_i
     payload_mass: float  # kg
     payload_inertia: float  # kg m^2
-    cable_stiffness: FloatArray  # (N,) base-to-housing torsional springs, N m/rad (0 for hub 0)
-    cable_rest: FloatArray  # (N,) the housings' absolute angles where they are relaxed, rad
+    cable_stiffness: FloatArray  # (N,) base-to-housing torsional springs k, N m/rad (0 for hub 0)
+    cable_preload: FloatArray  # (N,) their moments M0 on the housings at angle 0, N m
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -494,8 +494,8 @@ def accelerations(
     """q'' from M q'' = [tau; 0] - c - K q - D q' - f_cable (the right-hand side of the model).
 
     ``tau`` (N,) are the joint torques, N m. ``qdd`` (n,) is written. A cable
-    spring k_i on hub i's housing (i >= 1), whose absolute angle is the row
-    a = tip_angle_vec[i - 1] times q, adds f_cable = k_i (a . q - rest_i) a.
+    on hub i's housing (i >= 1), whose absolute angle is the row
+    a = tip_angle_vec[i - 1] times q, adds f_cable = (k_i a . q - M0_i) a.
     """
     M, c, f = ws.M, ws.c, ws.f
     tav = ws.tip_angle_vec
@@ -509,11 +509,12 @@ def accelerations(
         f[r] += tau[r]
     for i in range(1, N):
         kc = d.cable_stiffness[i]
-        if kc > 0.0:
+        m0 = d.cable_preload[i]
+        if kc != 0.0 or m0 != 0.0:
             ang = 0.0
             for r in range(n):
                 ang += tav[i - 1, r] * q[r]
-            g = kc * (ang - d.cable_rest[i])
+            g = kc * ang - m0
             for r in range(n):
                 f[r] -= g * tav[i - 1, r]
     cholesky_solve(M, f, ws.L, qdd)

@@ -260,15 +260,15 @@ PARAMETERS: tuple[Parameter, ...] = (
         from_arm=lambda arm: arm.hubs[1].cable_stiffness,
     ),
     Parameter(
-        "cable_rest_angle",
-        "rad",
+        "cable_preload",
+        "N m",
         0.0,
-        -0.5,
-        0.5,
-        "the housing angle where the cable is relaxed: not documented; +-0.5 rad (+-29 deg) spans the "
-        "records' +-25 deg of link 1",
+        -0.2,
+        0.2,
+        "the cable's moment on motor 2's housing with link 1 at 0: not documented; +-0.2 N m, four times "
+        "the 0.05 N m that the holds' static bend asks for",
         per_record=True,
-        from_arm=lambda arm: arm.hubs[1].cable_rest_angle,
+        from_arm=lambda arm: arm.hubs[1].cable_preload,
     ),
     Parameter(
         "joint1_torque_scale",

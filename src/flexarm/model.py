@@ -142,11 +142,11 @@ class ArmModel:
         self._ws = K_.make_workspace(self.n_links, self.n_coordinates)
         ws = self._eval(None)  # the tip-frame angle rows are constant (the angles are linear in q)
         d = self.data
-        #: (k N m/rad, a (n,), rest rad) of each hub's cable spring, its housing's angle a . q
+        #: (k N m/rad, a (n,), M0 N m) of each hub's cable, its housing's angle a . q
         self._cables: list[tuple[float, FloatArray, float]] = [
-            (float(d.cable_stiffness[i]), ws.tip_angle_vec[i - 1].copy(), float(d.cable_rest[i]))
+            (float(d.cable_stiffness[i]), ws.tip_angle_vec[i - 1].copy(), float(d.cable_preload[i]))
             for i in range(1, self.n_links)
-            if d.cable_stiffness[i] > 0.0
+            if d.cable_stiffness[i] != 0.0 or d.cable_preload[i] != 0.0
         ]
 
     # ------------------------------------------------------------- sizes
@@ -236,7 +236,7 @@ class ArmModel:
             payload_mass=float(arm.payload.mass),
             payload_inertia=float(arm.payload.inertia),
             cable_stiffness=np.array([h.cable_stiffness for h in arm.hubs]),
-            cable_rest=np.array([h.cable_rest_angle for h in arm.hubs]),
+            cable_preload=np.array([h.cable_preload for h in arm.hubs]),
         )
 
     def _tension_polynomials(self) -> tuple[list[tuple[float, ...]], list[tuple[float, ...]]]:
@@ -322,7 +322,7 @@ class ArmModel:
         """K, shape (n, n): diag(m omega^2) on the modes, 0 on the joints, N/m; plus the cables.
 
         A cable spring k on hub i's housing (:class:`~flexarm.params.Hub`), whose
-        absolute angle is a . q, adds k a a^T (its rest angle adds the constant
+        absolute angle is a . q, adds k a a^T (its preload adds the constant
         force of :meth:`elastic_force`, not a stiffness).
         """
         K = np.diag(self.data.stiffness)
@@ -331,11 +331,11 @@ class ArmModel:
         return K
 
     def elastic_force(self, q: ArrayLike | None) -> FloatArray:
-        """K q minus the cables' rest terms, (n,): the generalised elastic force dV/dq at q."""
+        """dV/dq at q, (n,): K q minus the cables' preloads M0 a, the generalised elastic force."""
         qv = self._q(q)
         f = self.data.stiffness * qv
-        for k, a, rest in self._cables:
-            f = f + k * (a @ qv - rest) * a
+        for k, a, m0 in self._cables:
+            f = f + (k * (a @ qv) - m0) * a
         return f
 
     def damping_matrix(self) -> FloatArray:
@@ -381,14 +381,15 @@ class ArmModel:
         -V_g, the kinetic energy the arm loses to the foreshortening of its
         bent links (to second order in the deflections; docs/design.md,
         section 2, and :mod:`flexarm._kernels`). Potential = (1/2) sum int
-        EI w''^2 = (1/2) q^T K_links q, plus (1/2) k (a . q - rest)^2 for each
-        cable spring (:meth:`stiffness_matrix`).
+        EI w''^2 = (1/2) q^T K_links q, plus (1/2) k phi^2 - M0 phi for each
+        cable (phi = a . q its housing's angle; :meth:`stiffness_matrix`).
         """
         qv, qdv = self._q(q), self._q(qd, "qd")
         M = self.mass_matrix(qv)
         pot = 0.5 * float(np.sum(self.data.stiffness * qv**2))
-        for k, a, rest in self._cables:
-            pot += 0.5 * k * float(a @ qv - rest) ** 2
+        for k, a, m0 in self._cables:
+            phi = float(a @ qv)
+            pot += 0.5 * k * phi**2 - m0 * phi
         return 0.5 * float(qdv @ M @ qdv), pot
 
     def reduced_hub_dynamics(

@@ -30,7 +30,6 @@ the value and what is allowed.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
@@ -210,16 +209,16 @@ class Hub:
         this) is neglected; with the joint locked the rotor adds only Jm, so
         it is not part of the previous link's tip load.
     cable_stiffness : float
-        A torsional spring from the fixed base to this hub's housing, N m/rad
+        A torsional spring k from the fixed base to this hub's housing, N m/rad
         (>= 0; default 0, none): what a cable bundle running from the base to
-        the motor does. It pulls the housing's absolute angle (the previous
-        link's tip-frame angle, its joints plus its tip slopes) towards
-        ``cable_rest_angle`` with the moment -k (angle - rest), so it bends the
-        previous link at rest (docs/design.md, section 2). Must be 0 for hub 0,
-        whose housing is the base.
-    cable_rest_angle : float
-        The housing's absolute angle at which that spring is relaxed, rad
-        (default 0).
+        the motor does. With the housing at absolute angle phi (the previous
+        link's tip-frame angle, its joints plus its tip slopes) the cable puts
+        the moment M0 - k phi on it, so it bends the previous link at rest
+        (docs/design.md, section 2). Must be 0 for hub 0, whose housing is the
+        base.
+    cable_preload : float
+        M0, the cable's moment on the housing at phi = 0, N m (default 0; the
+        cable is relaxed at phi = M0 / k). Must be 0 for hub 0.
     """
 
     inertia: float
@@ -227,7 +226,7 @@ class Hub:
     housing_inertia: float = 0.0
     rotor_inertia: float = 0.0
     cable_stiffness: float = 0.0
-    cable_rest_angle: float = 0.0
+    cable_preload: float = 0.0
 
     def __post_init__(self) -> None:
         _check_real("hub", "inertia", self.inertia, nonneg=True, limits="inertia")
@@ -235,10 +234,7 @@ class Hub:
         _check_real("hub", "housing_inertia", self.housing_inertia, nonneg=True, limits="inertia")
         _check_real("hub", "rotor_inertia", self.rotor_inertia, nonneg=True, limits="inertia")
         _check_real("hub", "cable_stiffness", self.cable_stiffness, nonneg=True, limits="torsional_stiffness")
-        if abs(_check_real("hub", "cable_rest_angle", self.cable_rest_angle)) > 2 * math.pi:
-            raise ConfigError(
-                f"hub.cable_rest_angle = {self.cable_rest_angle!r}: must be between -2 pi and 2 pi (rad)"
-            )
+        _check_real("hub", "cable_preload", self.cable_preload)
 
 
 @dataclass(frozen=True)
@@ -313,11 +309,12 @@ class Arm:
                 f"hubs[0].housing_inertia = {self.hubs[0].housing_inertia!r}: must be 0 "
                 "(hub 0's housing is the fixed base)"
             )
-        if self.hubs[0].cable_stiffness != 0.0:
-            raise ConfigError(
-                f"hubs[0].cable_stiffness = {self.hubs[0].cable_stiffness!r}: must be 0 "
-                "(hub 0's housing is the fixed base)"
-            )
+        for name in ("cable_stiffness", "cable_preload"):
+            if getattr(self.hubs[0], name) != 0.0:
+                raise ConfigError(
+                    f"hubs[0].{name} = {getattr(self.hubs[0], name)!r}: must be 0 "
+                    "(hub 0's housing is the fixed base)"
+                )
         if not isinstance(self.payload, Payload):
             raise ConfigError(f"arm.payload = {shown(self.payload)}: must be a Payload")
         if not isinstance(self.geometric_stiffening, bool):
@@ -420,7 +417,7 @@ class Arm:
             "housing_inertia": "kg m^2",
             "rotor_inertia": "kg m^2, on the relative joint angle",
             "cable_stiffness": "N m/rad, base to this hub's housing",
-            "cable_rest_angle": "rad, the housing's absolute angle where the cable is relaxed",
+            "cable_preload": "N m, the cable's moment on the housing at angle 0",
         }
         d = self.to_dict()
         stiff = _toml_line(

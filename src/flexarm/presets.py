@@ -103,7 +103,7 @@ _QUANSER_COMMENTS = {
     "hubs[1].mass": "kg, Quanser M12 - m2 - m_p = 1.578 - 0.0535 - 0.157",
     "hubs[1].housing_inertia": "kg m^2, not given by the rig: identified from rig data later",
     "hubs[1].cable_stiffness": "N m/rad, none in Quanser's models: identified from rig data later",
-    "hubs[1].cable_rest_angle": "rad, with the cable",
+    "hubs[1].cable_preload": "N m, with the cable",
     "payload": "end-effector block at link 2's tip (Quanser M22)",
     "payload.mass": "kg, Quanser M22",
     "payload.inertia": "kg m^2, m_p (a^2 + b^2)/12, a x b = 44.5 x 22.4 mm",
@@ -148,7 +148,7 @@ def apply_identified(
 
     Hub-2 housing inertia (kg m^2), the payload's mass (kg; its inertia scaled
     with it, as for the same block made heavier; absent from ``v``: unchanged),
-    the cable spring on hub 2's housing (N m/rad and rest angle rad; absent: unchanged),
+    the cable on hub 2's housing (stiffness N m/rad and preload N m; absent: unchanged),
     first-mode damping per link (second modes
     :data:`SECOND_MODE_DAMPING`), Ktg times each joint's torque scale, LuGre hubs
     (viscous sigma2 N m s/rad, F_c and F_s = F_c + stiction excess N m, the
@@ -161,9 +161,7 @@ def apply_identified(
         m = v["payload_mass"]
         pl = Payload(mass=m, inertia=pl.inertia * m / pl.mass if pl.mass > 0 else 0.0)
     if "cable_stiffness" in v:  # absent (an older fit): the arm's own cable, if any
-        h2 = replace(
-            h2, cable_stiffness=v["cable_stiffness"], cable_rest_angle=v.get("cable_rest_angle", 0.0)
-        )
+        h2 = replace(h2, cable_stiffness=v["cable_stiffness"], cable_preload=v.get("cable_preload", 0.0))
     arm = replace(
         arm,
         payload=pl,
@@ -284,7 +282,7 @@ def preset_comments(name: str) -> dict[str, str]:
             c["payload.inertia"] = "kg m^2, Quanser's block m_p (a^2 + b^2) / 12 scaled with the fitted mass"
         if "cable_stiffness" in v or f"cable_stiffness@{tag}" in v:
             c["hubs[1].cable_stiffness"] = f"N m/rad, {pm('cable_stiffness')}, rig '{tag}', {fit}"
-            c["hubs[1].cable_rest_angle"] = f"rad, {pm('cable_rest_angle')}, rig '{tag}', {fit}"
+            c["hubs[1].cable_preload"] = f"N m, {pm('cable_preload')}, rig '{tag}', {fit}"
         for i in (0, 1):
             c[f"links[{i}].damping_ratio"] = (
                 f"first mode {pm(f'link{i + 1}_first_mode_damping')}, second mode fixed "
