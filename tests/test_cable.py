@@ -133,3 +133,5 @@ def test_a_cable_on_the_base_hub_is_refused_in_one_line():
         replace(arm, hubs=(replace(arm.hubs[0], cable_preload=-0.1), arm.hubs[1]))
     with pytest.raises(ConfigError, match=r"^hub\.cable_stiffness = -1: must be >= 0$"):
         Hub(inertia=0.01, cable_stiffness=-1)
+    # an optimiser stepping off its 0 bound lands on tiny springs (2e-15 once): harmless, accepted
+    assert Hub(inertia=0.01, cable_stiffness=2e-15).cable_stiffness == 2e-15

@@ -158,3 +158,36 @@ def test_a_temporary_cache_directory_others_could_write_is_refused(tmp_path, mon
     assert _numba_cache._private_temporary() is None
     target.unlink() if target.is_symlink() else target.rmdir()
     assert _numba_cache._private_temporary() == str(target)  # made afresh: ours, 0o700
+
+
+def test_a_kernel_is_recompiled_when_any_kernel_source_changes(tmp_path):
+    # numba stamps a cached kernel with its own file only, so run_loop (in _simkernel.py), which
+    # inlines _kernels.accelerations, kept a stale compiled body after only _kernels.py changed.
+    # flexarm's kernels are stamped with a digest of every source that defines compiled code.
+    from flexarm import _kernels, _simkernel
+
+    for f in (_kernels.accelerations, _simkernel.run_loop):
+        loc = f._cache._impl.locator
+        assert type(loc).__name__.startswith("Flexarm")
+        assert loc.get_source_stamp()[1] == _numba_cache.kernel_digest()
+    root = tmp_path / "pkg"
+    root.mkdir()
+    (root / "a.py").write_text("from numba import njit\n@njit(cache=True)\ndef f(x):\n    return x + 1\n")
+    (root / "b.py").write_text("X = 1\n")
+    d0 = _numba_cache.kernel_digest(root)
+    (root / "b.py").write_text("X = 2\n")  # no compiled code in it: no recompilation
+    assert _numba_cache.kernel_digest(root) == d0
+    (root / "a.py").write_text("from numba import njit\n@njit(cache=True)\ndef f(x):\n    return x + 2\n")
+    assert _numba_cache.kernel_digest(root) != d0
+
+
+def test_numba_code_outside_flexarm_keeps_numbas_own_cache_stamp(tmp_path, monkeypatch):
+    import importlib
+
+    (tmp_path / "elsewhere_kernel.py").write_text(
+        "from numba import njit\n@njit(cache=True)\ndef g(x):\n    return 2 * x\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    mod = importlib.import_module("elsewhere_kernel")
+    assert mod.g(2) == 4
+    assert not type(mod.g._cache._impl.locator).__name__.startswith("Flexarm")

@@ -20,10 +20,20 @@ not writable, lets the kernels compile without a cache (each process then
 compiles them again, ~30-60 s). Either way one line on stderr says so.
 numba has one cache setting per process, so other numba code in the same
 process caches in that directory too.
+
+Freshness. numba stamps a cached kernel with its own source file only
+(a content hash in numba 0.68), so a kernel that calls or inlines one from
+another file (``_simkernel.run_loop`` inlines ``_kernels.accelerations``)
+kept its old compiled body after only the other file changed: a stale
+kernel, silently simulating the model as it was (found when a field of
+``_kernels.ArmData`` was renamed). :func:`stamp_with_kernel_sources` makes
+the stamp of every flexarm kernel include a digest of all flexarm sources
+that define compiled code, so an edit to any of them recompiles all.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import stat
 import sys
@@ -128,6 +138,59 @@ def configure() -> str | None:
     return f"flexarm: cannot write {where}: caching compiled code in {directory}"
 
 
+def kernel_digest(root: Path = _PACKAGE) -> str:
+    """sha256 over every ``.py`` file under ``root`` that defines compiled code (mentions ``njit`` or
+    ``cfunc``), with its path relative to ``root``: what a compiled flexarm kernel may depend on."""
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        text = path.read_bytes()
+        if b"njit" in text or b"cfunc" in text:
+            h.update(path.relative_to(root).as_posix().encode() + b"\0" + text + b"\0")
+    return h.hexdigest()
+
+
+def stamp_with_kernel_sources() -> bool:
+    """Put :func:`kernel_digest` into the cache stamp of flexarm's kernels (module docstring).
+
+    Adds, in front of numba's cache locators, a subclass of each file-backed one
+    (numba's own cache directory choices unchanged) that takes only files of this
+    package and stamps them with (numba's stamp, the digest). Returns False, and
+    leaves numba as it is, if this numba lacks the locators (their names are
+    numba 0.59-0.68's).
+    """
+    try:
+        from numba.core import caching
+    except ImportError:  # pragma: no cover - numba always has it today
+        return False
+    impl = getattr(caching, "CacheImpl", getattr(caching, "_CacheImpl", None))  # _CacheImpl in older numba
+    bases = [
+        getattr(caching, n, None)
+        for n in ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")
+    ]
+    if impl is None or not isinstance(getattr(impl, "_locator_classes", None), list) or None in bases:
+        return False
+    digest = kernel_digest()
+    root = str(_PACKAGE) + os.sep
+
+    def ours(base: Any) -> Any:
+        class Locator(base):
+            @classmethod
+            def from_function(cls, py_func: Any, py_file: str) -> Any:
+                if not os.path.abspath(py_file).startswith(root):
+                    return None
+                return super().from_function(py_func, py_file)
+
+            def get_source_stamp(self) -> Any:
+                return (super().get_source_stamp(), digest)
+
+        Locator.__name__ = Locator.__qualname__ = f"Flexarm{base.__name__}"
+        return Locator
+
+    impl._locator_classes[:0] = [ours(b) for b in bases]
+    return True
+
+
 _note = configure()
 if _note:
     print(_note, file=sys.stderr)
+stamp_with_kernel_sources()

@@ -249,12 +249,12 @@ PARAMETERS: tuple[Parameter, ...] = (
     Parameter(
         "cable_stiffness",
         "N m/rad",
-        0.1,
+        0.14,
         0.0,
         1.0,
         "0 is physical (no cable); the holds' static gauge-1 bend (-0.11..-0.17 deg at +25 deg, "
-        "+0.02..+0.12 at -25 deg, both records) asks for about 0.14 N m/rad on motor 2's housing; "
-        "1.0: a stiff cable bundle, 1/40 of link 1's 3 EI / l",
+        "+0.02..+0.12 at -25 deg, both records) asks for about 0.14 N m/rad on motor 2's housing (the "
+        "start); 1.0: a stiff cable bundle, 1/40 of link 1's 3 EI / l",
         per_record=True,
         lower_physical=True,
         from_arm=lambda arm: arm.hubs[1].cable_stiffness,
@@ -262,11 +262,12 @@ PARAMETERS: tuple[Parameter, ...] = (
     Parameter(
         "cable_preload",
         "N m",
-        0.0,
+        -0.03,
         -0.2,
         0.2,
         "the cable's moment on motor 2's housing with link 1 at 0: not documented; +-0.2 N m, four times "
-        "the 0.05 N m that the holds' static bend asks for",
+        "the 0.05 N m that the holds' static bend asks for (its mean over the holds, -0.04 deg of gauge 1, "
+        "is -0.03 N m at link 1's 3 EI / l: the start)",
         per_record=True,
         from_arm=lambda arm: arm.hubs[1].cable_preload,
     ),

@@ -53,7 +53,7 @@ LIMITS: dict[str, tuple[float, float, str]] = {
     "thickness": (1e-7, 10.0, "m"),
     "damping_ratio": (1e-9, 10.0, "-"),  # a ratio of 1e-200 stalls LAPACK's eigensolver
     "inertia": (1e-15, 1e6, "kg m^2"),
-    "torsional_stiffness": (1e-12, 1e9, "N m/rad"),
+    "torsional_stiffness": (0.0, 1e9, "N m/rad"),  # no floor: a tiny spring is harmless (no division)
 }
 #: the most links an arm may have
 MAX_LINKS = 16
