@@ -240,3 +240,38 @@ def test_nan_rows_are_refused_not_written_into_the_summary(tmp_path, capsys):
         "(10 row(s) hold NaN or inf)\n"
     )
     assert not (tmp_path / "o" / "summary.json").exists()
+
+
+def test_the_2011_rigs_cable_gives_the_static_bend_of_its_held_out_holds():
+    # In every hold with link 1 at +25 deg, the PSF record's gauge 1 reads a static bend (-0.13 to
+    # -0.17 deg over the hold's last second); nothing else in the model bends a link at rest. The
+    # identified cable (fitted on the first half) must give the second half's two such holds within
+    # 0.05 deg; without it the same rig reads -0.03 and +0.05 deg there (measured).
+    from dataclasses import replace
+
+    from flexarm import ArmModel, preset
+    from flexarm.identify import apply, packaged_records, record_tag
+    from flexarm.measurement import MeasurementLayout
+    from flexarm.presets import identified_values
+    from flexarm.validate import replay
+
+    (rec,) = [r for r in packaged_records() if record_tag(r) == "psf"]
+    arm, drives, sensors = apply(preset("quanser-2dsfl"), rec, identified_values()["values"])
+    assert arm.hubs[1].cable_stiffness > 0 and arm.hubs[1].cable_preload < 0
+    assert replace(arm, name="quanser-2dsfl-identified-2011") == preset("quanser-2dsfl-identified-2011")
+    bare = replace(arm, hubs=(arm.hubs[0], replace(arm.hubs[1], cable_stiffness=0.0, cable_preload=0.0)))
+    gauge1 = MeasurementLayout(2).deflection[0]
+    fs = rec.sample_rate
+    ends = [17.5, 19.64]  # s: the +25 deg holds after the fit window (0-9.82 s)
+    assert all(abs(np.degrees(rec.reference[int(e * fs) - 2, 0]) - 25.0) < 1e-9 for e in ends)
+    runs = {
+        k: replay(rec, ArmModel(a), drives=drives, sensors=sensors)
+        for k, a in (("cable", arm), ("bare", bare))
+    }
+    for e in ends:
+        w = slice(int((e - 1.0) * fs), int(e * fs) - 1)
+        rig = np.degrees(rec.deflection_angle[w, 0].mean())
+        assert -0.17 < rig < -0.12
+        with_cable = np.degrees(runs["cable"].measurement[w, gauge1].mean())
+        without = np.degrees(runs["bare"].measurement[w, gauge1].mean())
+        assert abs(with_cable - rig) < 0.05 < abs(without - rig), (e, rig, with_cable, without)

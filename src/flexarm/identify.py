@@ -22,7 +22,10 @@ packaged Quanser records):
   where the rig documents it, :data:`HELD`), the hub-2 housing inertia,
   the torque-to-inertia ratio of each joint as a scale on Ktg (the hub inertia
   scale is fixed at 1: Ktg scale and hub inertia are 0.94-0.99 correlated in
-  these records, only their ratio is determined) and the friction of each hub.
+  these records, only their ratio is determined), the friction of each hub,
+  and a cable on motor 2's housing (:class:`flexarm.params.Hub`
+  ``cable_stiffness`` and ``cable_preload``: gauge 1 reads a static bend in
+  every hold, which only a load from outside the arm gives).
 
 Every bound is taken from physics and named in :data:`PARAMETERS` (parameter,
 bound, the bound's source); :data:`FIXED` lists what is held and why, :data:`HELD` what one
@@ -265,9 +268,9 @@ PARAMETERS: tuple[Parameter, ...] = (
         -0.03,
         -0.2,
         0.2,
-        "the cable's moment on motor 2's housing with link 1 at 0: not documented; +-0.2 N m, four times "
-        "the 0.05 N m that the holds' static bend asks for (its mean over the holds, -0.04 deg of gauge 1, "
-        "is -0.03 N m at link 1's 3 EI / l: the start)",
+        "physical limit: the cable's moment on motor 2's housing with link 1 at 0 is not documented, but "
+        "0.2 N m would bend link 1 by 0.29 deg at rest (M0 l / 3 EI), more than any hold of either record "
+        "shows (0.17 deg); the holds' mean bend, -0.04 deg of gauge 1, is -0.03 N m (the start)",
         per_record=True,
         from_arm=lambda arm: arm.hubs[1].cable_preload,
     ),
