@@ -295,8 +295,9 @@ def _on_bounds_of(tag):
             "quanser-2dsfl-identified-2011",
             marks=pytest.mark.xfail(
                 strict=True,
-                reason="issue 13, open: the PSF rig's hub-2 Coulomb friction and stiction excess end on their "
-                "0.3 N m upper bounds (above the 0.2-0.25 N m breakaway of its hold phases), not physical ones",
+                reason="issue 13, open: the PSF rig's hub-2 Coulomb friction and stiction excess end on "
+                "their 0.3 N m upper bounds (above the 0.2-0.25 N m breakaway of its hold phases), not "
+                "physical ones",
             ),
         ),
     ],
