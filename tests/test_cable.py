@@ -60,6 +60,11 @@ def test_a_cable_bends_link_1_at_rest_as_a_tip_couple_bends_a_cantilever(k, prel
     model_slope = float(model.data.dphi_tip[0, :2] @ q[model.mode_slice(0)])
     assert model_slope == pytest.approx(slope, rel=1e-4)
     np.testing.assert_allclose(q[model.mode_slice(1)], 0.0, atol=1e-9 * np.abs(q[model.mode_slice(0)]).max())
+    # the replay's initial state (validate.replay starts a record at rest): the same equilibrium
+    scale = np.abs(q[model.mode_slice(0)]).max()
+    np.testing.assert_allclose(model.rest_configuration([0.3, -0.2]), q, rtol=1e-9, atol=1e-9 * scale)
+    plain = ArmModel(preset("quanser-2dsfl"))
+    np.testing.assert_array_equal(plain.rest_configuration([0.3, -0.2]), plain.configuration([0.3, -0.2]))
 
 
 def test_a_relaxed_cable_does_nothing_and_no_cable_is_the_old_model():
@@ -89,6 +94,53 @@ def test_rigid_arm_on_a_cable_swings_at_the_textbook_frequency():
     swing = ev[np.abs(ev) > 1e-9]
     np.testing.assert_allclose(np.sort(swing.imag), [-np.sqrt(w2), np.sqrt(w2)], rtol=1e-12)
     np.testing.assert_allclose(swing.real, 0.0, atol=1e-12)
+
+
+def test_the_cables_force_stiffness_and_potential_are_one_field_in_every_method():
+    # The compiled right-hand side, elastic_force, the potential of energy() and stiffness_matrix
+    # are four statements of one conservative field: f = dV/dq, K = df/dq, and the kernel's
+    # M q'' = [tau; 0] - c - f - D q'; reduced_hub_dynamics stays exact with it.
+    arm = _with_cable(preset("quanser-2dsfl"), 0.7, -0.3)
+    model = ArmModel(arm)
+    rng = np.random.default_rng(11)
+    n, N = model.n_coordinates, model.n_links
+    q = np.concatenate([[0.4, -0.9], rng.normal(0, 2e-3, n - N)])
+    qd = rng.normal(0, 0.3, n)
+    tau = np.array([0.3, -0.05])
+    f = model.elastic_force(q)
+    c = model.bias(q, qd)
+    rhs = np.concatenate([tau, np.zeros(n - N)]) - c - f - model.damping_matrix() @ qd
+    lhs = model.mass_matrix(q) @ model.accelerations(q, qd, tau)
+    np.testing.assert_allclose(lhs, rhs, rtol=0, atol=1e-12 * np.abs(rhs).max())
+    h = 1e-6
+    grad = [(model.energy(q + h * e, qd)[1] - model.energy(q - h * e, qd)[1]) / (2 * h) for e in np.eye(n)]
+    np.testing.assert_allclose(grad, f, rtol=0, atol=1e-7 * np.abs(f).max())
+    jac = np.column_stack(
+        [(model.elastic_force(q + h * e) - model.elastic_force(q - h * e)) / (2 * h) for e in np.eye(n)]
+    )
+    K = model.stiffness_matrix()
+    np.testing.assert_allclose(jac, K, rtol=0, atol=1e-8 * np.abs(K).max())
+    assert np.abs(K[:N, N:]).max() > 0  # the cable couples joint 1 to link 1's modes
+    P, hh = model.reduced_hub_dynamics(q, qd)
+    qdd = model.accelerations(q, qd, tau)
+    np.testing.assert_allclose(P @ qdd[:N] + hh, tau, rtol=0, atol=1e-9)
+
+
+def test_modal_analysis_counts_the_swing_on_a_cable_as_a_mode():
+    # Without a cable the free arm has N rigid-body zeros; a cable on hub 2's housing turns one
+    # into a swing of the whole arm about joint 1 (rigid arm: the textbook frequency above), listed
+    # with the flexible modes and with its own (zero) damping ratio, in order.
+    arm = _with_cable(preset("quanser-2dsfl").with_modes(0), 0.14)
+    M, _ = rigid_two_link(arm, 0.4, np.zeros(2))
+    ma = ArmModel(arm).modal_analysis([0.0, 0.4])
+    w = np.sqrt(0.14 / (M[0, 0] - M[0, 1] ** 2 / M[1, 1]))
+    np.testing.assert_allclose(ma.free_joints_hz, [w / (2 * np.pi)], rtol=1e-10)
+    np.testing.assert_allclose(ma.damping_ratios, [0.0], atol=1e-12)
+    flex = ArmModel(_with_cable(preset("quanser-2dsfl"), 0.14)).modal_analysis([0.0, 0.4])
+    plain = ArmModel(preset("quanser-2dsfl")).modal_analysis([0.0, 0.4])
+    assert flex.free_joints_hz.size == flex.damping_ratios.size == plain.free_joints_hz.size + 1
+    assert flex.free_joints_hz[0] < 0.2 < plain.free_joints_hz[0]  # the swing, then the flexible modes
+    np.testing.assert_allclose(flex.free_joints_hz[1:], plain.free_joints_hz, rtol=1e-2)
 
 
 @pytest.mark.slow
@@ -133,5 +185,9 @@ def test_a_cable_on_the_base_hub_is_refused_in_one_line():
         replace(arm, hubs=(replace(arm.hubs[0], cable_preload=-0.1), arm.hubs[1]))
     with pytest.raises(ConfigError, match=r"^hub\.cable_stiffness = -1: must be >= 0$"):
         Hub(inertia=0.01, cable_stiffness=-1)
+    with pytest.raises(
+        ConfigError, match=r"^hub\.cable_preload = 1e\+300: must be between -1e6 and 1e6 N m$"
+    ):
+        Hub(inertia=0.01, cable_preload=1e300)
     # an optimiser stepping off its 0 bound lands on tiny springs (2e-15 once): harmless, accepted
     assert Hub(inertia=0.01, cable_stiffness=2e-15).cable_stiffness == 2e-15

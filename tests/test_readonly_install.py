@@ -191,3 +191,49 @@ def test_numba_code_outside_flexarm_keeps_numbas_own_cache_stamp(tmp_path, monke
     mod = importlib.import_module("elsewhere_kernel")
     assert mod.g(2) == 4
     assert not type(mod.g._cache._impl.locator).__name__.startswith("Flexarm")
+
+
+E2E = (
+    "import sys\n"
+    "import flexarm\n"
+    "assert flexarm.__file__.startswith(sys.argv[1]), flexarm.__file__\n"
+    "from flexarm import Arm, Hub, Link, simulate\n"
+    "from flexarm.control import open_loop\n"
+    "from flexarm.hardware import Drive\n"
+    "from flexarm.signals import Sinusoid\n"
+    "link = Link(length=0.3, mass=0.1, flexural_rigidity=2.0, modes=1)\n"
+    "arm = Arm(links=(link,), hubs=(Hub(inertia=0.01),))\n"
+    "res = simulate(arm, controller=open_loop(1), drives=(Drive(ktg=1.0),), duration=0.02,\n"
+    "               disturbance=[Sinusoid(0.1, 1.0)])\n"
+    "print(repr(float(res.q[-1, 0])))\n"
+)
+
+
+@pytest.mark.slow
+def test_an_edit_to_the_model_kernel_reaches_the_cached_simulator_loop(tmp_path):
+    # The regression itself, end to end (two compilations, about 75 s): a copy of the package runs a
+    # simulation (its kernels compiled and cached in its own __pycache__), then _kernels.py is edited
+    # so that the joint torque counts twice, and the same simulation must see it, although
+    # _simkernel.py, whose cached loop inlines the edited function, did not change.
+    site = tmp_path / "site"
+    shutil.copytree(
+        Path(flexarm.__file__).parent, site / "flexarm", ignore=shutil.ignore_patterns("__pycache__")
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "PYTHONPATH")}
+    env["PYTHONPATH"] = str(site)
+
+    def run() -> float:
+        out = subprocess.run(
+            [sys.executable, "-c", E2E, str(site)], env=env, capture_output=True, text=True, timeout=600
+        )
+        assert out.returncode == 0, out.stderr
+        return float(out.stdout)
+
+    before = run()
+    kernels = site / "flexarm" / "_kernels.py"
+    text = kernels.read_text()
+    assert text.count("        f[r] += tau[r]\n") == 1
+    kernels.write_text(text.replace("        f[r] += tau[r]\n", "        f[r] += 2.0 * tau[r]\n"))
+    assert list((site / "flexarm" / "__pycache__").glob("_simkernel.run_loop-*.nbi"))  # it was cached
+    # a small displacement from rest, linear in the torque to 1e-10 (measured): the stale loop gives 1x
+    assert run() == pytest.approx(2.0 * before, rel=1e-6)

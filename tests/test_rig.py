@@ -271,7 +271,7 @@ def test_the_2011_rigs_cable_gives_the_static_bend_of_its_held_out_holds():
     for e in ends:
         w = slice(int((e - 1.0) * fs), int(e * fs) - 1)
         rig = np.degrees(rec.deflection_angle[w, 0].mean())
-        assert -0.17 < rig < -0.12
+        assert -0.18 < rig < -0.12  # measured -0.169 and -0.128
         with_cable = np.degrees(runs["cable"].measurement[w, gauge1].mean())
         without = np.degrees(runs["bare"].measurement[w, gauge1].mean())
         assert abs(with_cable - rig) < 0.05 < abs(without - rig), (e, rig, with_cable, without)

@@ -28,7 +28,7 @@ kept its old compiled body after only the other file changed: a stale
 kernel, silently simulating the model as it was (found when a field of
 ``_kernels.ArmData`` was renamed). :func:`stamp_with_kernel_sources` makes
 the stamp of every flexarm kernel include a digest of all flexarm sources
-that define compiled code, so an edit to any of them recompiles all.
+that mention numba, so an edit to any of them recompiles all.
 """
 
 from __future__ import annotations
@@ -139,14 +139,20 @@ def configure() -> str | None:
 
 
 def kernel_digest(root: Path = _PACKAGE) -> str:
-    """sha256 over every ``.py`` file under ``root`` that defines compiled code (mentions ``njit`` or
-    ``cfunc``), with its path relative to ``root``: what a compiled flexarm kernel may depend on."""
+    """sha256 over every ``.py`` file under ``root`` that mentions numba, with its path relative to
+    ``root``: everything a compiled flexarm kernel may call, inline or freeze as a constant."""
     h = hashlib.sha256()
     for path in sorted(root.rglob("*.py")):
         text = path.read_bytes()
-        if b"njit" in text or b"cfunc" in text:
+        if b"numba" in text:
             h.update(path.relative_to(root).as_posix().encode() + b"\0" + text + b"\0")
     return h.hexdigest()
+
+
+def _in_package(py_file: str) -> bool:
+    """Whether ``py_file`` lies in this package, through symlinks and (on Windows) any case."""
+    real = os.path.normcase(os.path.realpath(py_file))
+    return real.startswith(os.path.normcase(str(_PACKAGE)) + os.sep)
 
 
 def stamp_with_kernel_sources() -> bool:
@@ -155,42 +161,50 @@ def stamp_with_kernel_sources() -> bool:
     Adds, in front of numba's cache locators, a subclass of each file-backed one
     (numba's own cache directory choices unchanged) that takes only files of this
     package and stamps them with (numba's stamp, the digest). Returns False, and
-    leaves numba as it is, if this numba lacks the locators (their names are
-    numba 0.59-0.68's).
+    leaves numba as it is, if this numba's locators are not where numba 0.59-0.68
+    keep them (``_UserProvidedCacheLocator`` up to 0.61, ``UserProvidedCacheLocator``
+    from 0.62, ...); the caller then says so on stderr. Adds them once per process.
     """
     try:
         from numba.core import caching
     except ImportError:  # pragma: no cover - numba always has it today
         return False
-    impl = getattr(caching, "CacheImpl", getattr(caching, "_CacheImpl", None))  # _CacheImpl in older numba
-    bases = [
-        getattr(caching, n, None)
-        for n in ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")
-    ]
-    if impl is None or not isinstance(getattr(impl, "_locator_classes", None), list) or None in bases:
+    impl = getattr(caching, "CacheImpl", getattr(caching, "_CacheImpl", None))
+    names = ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")
+    bases = [getattr(caching, n, getattr(caching, "_" + n, None)) for n in names]
+    classes = getattr(impl, "_locator_classes", None)
+    if not isinstance(classes, list) or None in bases:
         return False
+    if any(getattr(c, "_flexarm", False) for c in classes):
+        return True
     digest = kernel_digest()
-    root = str(_PACKAGE) + os.sep
 
     def ours(base: Any) -> Any:
         class Locator(base):
+            _flexarm = True
+
             @classmethod
             def from_function(cls, py_func: Any, py_file: str) -> Any:
-                if not os.path.abspath(py_file).startswith(root):
+                if not _in_package(py_file):
                     return None
                 return super().from_function(py_func, py_file)
 
             def get_source_stamp(self) -> Any:
                 return (super().get_source_stamp(), digest)
 
-        Locator.__name__ = Locator.__qualname__ = f"Flexarm{base.__name__}"
+        Locator.__name__ = Locator.__qualname__ = f"Flexarm{base.__name__.lstrip('_')}"
         return Locator
 
-    impl._locator_classes[:0] = [ours(b) for b in bases]
+    classes[:0] = [ours(b) for b in bases]
     return True
 
 
 _note = configure()
 if _note:
     print(_note, file=sys.stderr)
-stamp_with_kernel_sources()
+if not stamp_with_kernel_sources():
+    print(
+        "flexarm: this numba's cache locators are not the ones flexarm knows: after editing a kernel "
+        "source, delete the __pycache__ folders, or a kernel may run its old compiled code",
+        file=sys.stderr,
+    )

@@ -75,10 +75,12 @@ class ModalAnalysis:
     ----------
     locked_joints_hz : (n_modes,)
         Undamped frequencies with the hub angles held, Hz.
-    free_joints_hz : (n_modes,)
-        Undamped frequencies with zero joint torque (the N rigid-body zeros
-        left out), Hz.
-    free_joints_shapes : (n, n_modes)
+    free_joints_hz : (m,)
+        Undamped frequencies with zero joint torque, Hz: the n_modes flexible
+        modes and, with cables (:class:`~flexarm.params.Hub`
+        ``cable_stiffness``), the arm's slow swings on them; the rigid-body
+        zeros (frequencies below 1e-6 of the highest) left out.
+    free_joints_shapes : (n, m)
         Mode shapes over q for the free-joint frequencies (M-orthonormal).
     eigenvalues : (2n,)
         Eigenvalues of the damped free arm (1/s), from the quadratic
@@ -122,6 +124,9 @@ class ArmModel:
     data : flexarm._kernels.ArmData
         The flat arrays the compiled kernels take.
     """
+
+    #: A free-joint mode whose frequency is below this fraction of the highest is a rigid-body zero.
+    RIGID = 1e-6
 
     def __init__(self, arm: Arm, *, geometric_stiffening: bool | None = None) -> None:
         if not isinstance(arm, Arm):
@@ -519,6 +524,20 @@ class ArmModel:
         q[: self.n_links] = _as_vector("theta", theta, self.n_links)
         return q
 
+    def rest_configuration(self, theta: ArrayLike | None = None) -> FloatArray:
+        """q (n,) at rest with the joints held at ``theta`` (N,) rad: links bent only by the cables.
+
+        The modal rows of the elastic force vanish: K22 delta = -f2(theta, 0)
+        (:meth:`elastic_force` is affine in q). Without cables the links are
+        straight and this is :meth:`configuration` exactly.
+        """
+        q = self.configuration(theta)
+        N = self.n_links
+        if self._cables and self.n_modes:
+            K = self.stiffness_matrix()
+            q[N:] = np.linalg.solve(K[N:, N:], -self.elastic_force(q)[N:])
+        return q
+
     def linear_matrices(
         self, theta: ArrayLike | None = None, outputs: Sequence[str] = ("hub_angle", "tip_deflection_angle")
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -646,14 +665,17 @@ class ArmModel:
                 f"precision (condition number {cond:.1e}); bring its masses and inertias "
                 "within a few decades of each other"
             ) from None
-        # the N rigid-body modes have lambda = 0 exactly (K is zero on the joints)
+        # rigid-body modes: lambda = 0 to round-off (N of them without cables; a cable turns one into
+        # a slow swing); "zero" is a frequency below RIGID of the highest, in both problems below
         order = np.argsort(lam)
-        lam, vec = lam[order][N:], vec[:, order][:, N:]
+        lam, vec = lam[order], vec[:, order]
+        flexible = lam > self.RIGID**2 * max(float(lam[-1]), 0.0)
+        lam, vec = lam[flexible], vec[:, flexible]
         Z, I_ = np.zeros((n, n)), np.eye(n)
         ev = scipy.linalg.eig(np.block([[Z, I_], [-Kf, -Df]]), np.block([[I_, Z], [Z, M]]), right=False)
         ev = ev[np.argsort(ev.imag, kind="stable")]
-        # flexible modes: upper half-plane, sorted by frequency
-        upper = ev[ev.imag > 1e-9 * max(1.0, float(np.max(np.abs(ev))))]
+        # oscillating modes: upper half-plane, sorted by frequency
+        upper = ev[ev.imag > self.RIGID * max(1e-300, float(np.max(np.abs(ev))))]
         upper = upper[np.argsort(np.abs(upper))]
         zeta = -upper.real / np.abs(upper) if upper.size else np.zeros(0)
         return ModalAnalysis(

@@ -234,7 +234,8 @@ class Hub:
         _check_real("hub", "housing_inertia", self.housing_inertia, nonneg=True, limits="inertia")
         _check_real("hub", "rotor_inertia", self.rotor_inertia, nonneg=True, limits="inertia")
         _check_real("hub", "cable_stiffness", self.cable_stiffness, nonneg=True, limits="torsional_stiffness")
-        _check_real("hub", "cable_preload", self.cable_preload)
+        if abs(_check_real("hub", "cable_preload", self.cable_preload)) > 1e6:
+            raise ConfigError(f"hub.cable_preload = {self.cable_preload!r}: must be between -1e6 and 1e6 N m")
 
 
 @dataclass(frozen=True)

@@ -161,7 +161,9 @@ def apply_identified(
         m = v["payload_mass"]
         pl = Payload(mass=m, inertia=pl.inertia * m / pl.mass if pl.mass > 0 else 0.0)
     if "cable_stiffness" in v:  # absent (an older fit): the arm's own cable, if any
-        h2 = replace(h2, cable_stiffness=v["cable_stiffness"], cable_preload=v.get("cable_preload", 0.0))
+        h2 = replace(
+            h2, cable_stiffness=v["cable_stiffness"], cable_preload=v.get("cable_preload", h2.cable_preload)
+        )
     arm = replace(
         arm,
         payload=pl,

@@ -119,8 +119,8 @@ def replay(
     model = plant if isinstance(plant, ArmModel) else ArmModel(plant)
     sl = window or slice(0, record.t.size)
     ref = record.reference[sl]
-    q0 = np.zeros(model.n_coordinates)
-    q0[:2] = record.hub_angle[sl.start or 0]
+    # the record starts at rest: links straight, or bent by the cables (ArmModel.rest_configuration)
+    q0 = model.rest_configuration(record.hub_angle[sl.start or 0])
     return simulate(
         model,
         controller=record.controller(),
