@@ -53,6 +53,26 @@ def model(request) -> ArmModel:
     return ArmModel(ARMS[request.param]())
 
 
+def free_motion(model: ArmModel, x0: np.ndarray, duration: float, samples: int = 21, tol: float = 1e-12):
+    """The unforced arm from x0 = [q; q'] over ``duration`` s (DOP853, rtol = atol = ``tol``): the
+    states (samples, 2n) and the total energy kinetic + potential (samples,) J at them."""
+    from scipy.integrate import solve_ivp
+
+    n = model.n_coordinates
+    sol = solve_ivp(
+        lambda t, x: model.state_derivative(x),
+        (0.0, duration),
+        x0,
+        method="DOP853",
+        rtol=tol,
+        atol=tol,
+        t_eval=np.linspace(0.0, duration, samples),
+    )
+    assert sol.success, sol.message
+    X = sol.y.T
+    return X, np.array([sum(model.energy(x[:n], x[n:])) for x in X])
+
+
 def random_state(model: ArmModel, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """A random configuration (angles within +-pi, deflections of a few cm) and velocity."""
     N, n = model.n_links, model.n_coordinates

@@ -11,8 +11,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
+from conftest import free_motion
 from flexarm import ArmModel, ConfigError, Hub, preset
 from oracles import rigid_two_link
 
@@ -42,6 +42,7 @@ def _held_equilibrium(model: ArmModel, theta: np.ndarray) -> np.ndarray:
     return q
 
 
+@pytest.mark.blas
 @pytest.mark.parametrize(("k", "preload"), [(0.0, 0.05), (0.1, 0.02), (2.0, 0.2), (40.0, 4.0)])
 def test_a_cable_bends_link_1_at_rest_as_a_tip_couple_bends_a_cantilever(k, preload):
     # Joints held at theta1, the cable puts the couple C = M0 - k (theta1 + w'(l)) on the housing
@@ -81,6 +82,7 @@ def test_a_relaxed_cable_does_nothing_and_no_cable_is_the_old_model():
     np.testing.assert_array_equal(off.accelerations(q2, qd, tau), base.accelerations(q2, qd, tau))
 
 
+@pytest.mark.blas
 def test_rigid_arm_on_a_cable_swings_at_the_textbook_frequency():
     # Rigid links (no modes): the cable acts on theta1 alone, so about theta2 the free arm
     # swings at omega^2 = k / (M11 - M12^2 / M22), M from the textbook two-link arm.
@@ -126,6 +128,7 @@ def test_the_cables_force_stiffness_and_potential_are_one_field_in_every_method(
     np.testing.assert_allclose(P @ qdd[:N] + hh, tau, rtol=0, atol=1e-9)
 
 
+@pytest.mark.blas
 def test_modal_analysis_counts_the_swing_on_a_cable_as_a_mode():
     # Without a cable the free arm has N rigid-body zeros; a cable on hub 2's housing turns one
     # into a swing of the whole arm about joint 1 (rigid arm: the textbook frequency above), listed
@@ -152,22 +155,9 @@ def test_energy_with_a_cable_is_conserved_without_damping_or_torque():
     x0 = np.concatenate([model.configuration([0.5, -0.3]), np.zeros(n)])
     x0[n] = 1.5  # swinging about joint 1 through the cable's relaxed angle
 
-    def energy(x):
-        return sum(model.energy(x[:n], x[n:]))
-
-    sol = solve_ivp(
-        lambda t, x: model.state_derivative(x),
-        (0.0, 2.0),
-        x0,
-        method="DOP853",
-        rtol=1e-12,
-        atol=1e-12,
-        t_eval=np.linspace(0, 2, 41),
-    )
-    assert sol.success
-    E = np.array([energy(sol.y[:, j]) for j in range(sol.y.shape[1])])
+    X, E = free_motion(model, x0, 2.0, samples=41)
     assert np.abs(E - E[0]).max() / E[0] < 1e-8
-    pot = np.array([model.energy(sol.y[:n, j], sol.y[n:, j])[1] for j in range(sol.y.shape[1])])
+    pot = np.array([model.energy(x[:n], x[n:])[1] for x in X])
     assert np.ptp(pot) > 0.1 * E[0]  # the cable really stored and returned energy
 
 

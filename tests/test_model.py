@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
-from conftest import ARMS, random_state
+from conftest import ARMS, free_motion, random_state
 from flexarm import ArmModel, preset
 from oracles import rigid_two_link, symbolic_lagrange
 
@@ -110,28 +109,10 @@ def test_energy_conserved_without_damping_or_torque():
     assert model.data.stiffening  # the default model: T includes -V_g (geometric stiffening)
     rng = np.random.default_rng(4)
     q0, qd0 = random_state(model, rng)
-    x0 = np.concatenate([q0, qd0])
-    n = model.n_coordinates
-
-    def energy(x):
-        kin, pot = model.energy(x[:n], x[n:])
-        return kin + pot
-
-    sol = solve_ivp(
-        lambda t, x: model.state_derivative(x),
-        (0.0, 1.0),
-        x0,
-        method="DOP853",
-        rtol=1e-13,
-        atol=1e-13,
-        dense_output=False,
-        t_eval=np.linspace(0, 1, 21),
-    )
-    assert sol.success
-    E = np.array([energy(sol.y[:, k]) for k in range(sol.y.shape[1])])
+    X, E = free_motion(model, np.concatenate([q0, qd0]), 1.0, tol=1e-13)
     assert np.abs(E - E[0]).max() / E[0] < 1e-8
     # and the arm really moved: the flexible coordinates exchanged energy
-    assert np.ptp(sol.y[n, :]) > 0.1
+    assert np.ptp(X[:, model.n_coordinates]) > 0.1
 
 
 def test_damping_dissipates_at_the_modal_rate():

@@ -14,8 +14,9 @@ import pickle
 import numpy as np
 import pytest
 import scipy.linalg
-from scipy.integrate import quad, solve_ivp
+from scipy.integrate import quad
 
+from conftest import free_motion
 from flexarm import Arm, ArmModel, ConfigError, Hub, Link, Payload, arm_from_dict, load_arm, preset
 
 # the ANCF (absolute nodal coordinate) model of the Quanser arm, converged in its
@@ -245,18 +246,8 @@ def test_energy_with_stiffening_conserved_on_a_fast_spin():
     n = model.n_coordinates
     q0 = np.array([0.0, 0.4, 4e-3, -5e-4, 3e-3, 2e-4])
     qd0 = np.array([12.0, -3.0, 0.1, 0.0, -0.2, 0.0])
-    sol = solve_ivp(
-        lambda t, x: model.state_derivative(x),
-        (0.0, 1.0),
-        np.concatenate([q0, qd0]),
-        method="DOP853",
-        rtol=1e-12,
-        atol=1e-12,
-        t_eval=np.linspace(0, 1, 21),
-    )
-    assert sol.success
-    E = np.array([sum(model.energy(x[:n], x[n:])) for x in sol.y.T])
-    E_classical = np.array([sum(classical.energy(x[:n], x[n:])) for x in sol.y.T])
+    X, E = free_motion(model, np.concatenate([q0, qd0]), 1.0)
+    E_classical = np.array([sum(classical.energy(x[:n], x[n:])) for x in X])
     assert np.ptp(E) / E[0] < 1e-9
     assert np.ptp(E_classical) / E[0] > 1e-6
 
