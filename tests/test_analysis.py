@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -21,8 +23,12 @@ IDEAL = Sensors(encoder_resolution=(0.0, 0.0), gauge_noise=(0.0, 0.0))
 
 @pytest.mark.parametrize("name", ["quanser-2dsfl", "quanser-2dsfl-identified"])
 def test_sampled_loop_predicts_the_simulator(name):
-    # a tiny perturbation stays linear: the simulator's samples equal the discrete loop's powers
-    model = ArmModel(preset(name).with_modes(1))
+    # a tiny perturbation stays linear: the simulator's samples equal the discrete loop's powers.
+    # About q = 0 as an equilibrium: the identified rig's cable preload (a constant force, which
+    # moves the equilibrium) is taken off; its stiffness stays in the linearisation.
+    arm = preset(name).with_modes(1)
+    arm = replace(arm, hubs=tuple(replace(h, cable_preload=0.0) for h in arm.hubs))
+    model = ArmModel(arm)
     drives = tuple(
         Drive(ktg=d.ktg, current_limit=1e9, viscous_friction=d.viscous_friction)
         for d in (identified_drives() if "identified" in name else (Drive(8.925), Drive(0.87)))

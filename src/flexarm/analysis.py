@@ -67,7 +67,10 @@ def sampled_loop(
     Parameters
     ----------
     model : ArmModel
-        The plant, linearised about joint angles ``theta`` (rad).
+        The plant, linearised about joint angles ``theta`` (rad). A cable's
+        preload (:class:`~flexarm.params.Hub` ``cable_preload``) is a constant
+        force, not part of the linearisation: it moves the loop's equilibrium,
+        not its stability.
     gains : (N, 4) per-link rows or (N, 4N), A/rad and A s/rad
     drives : one Drive per joint (Ktg, viscous friction used)
     sensors : Sensors (the velocity filter used)
