@@ -19,6 +19,7 @@ from flexarm.identify import (
     apply,
     bound_table,
     expanded,
+    held_values,
     identify,
     packaged_records,
     record_tag,
@@ -295,9 +296,8 @@ def _on_bounds_of(tag):
             "quanser-2dsfl-identified-2011",
             marks=pytest.mark.xfail(
                 strict=True,
-                reason="issue 13, open: the PSF rig's hub-2 Coulomb friction and stiction excess end on "
-                "their 0.3 N m upper bounds (above the 0.2-0.25 N m breakaway of its hold phases), not "
-                "physical ones",
+                reason="issue 13, open: the PSF rig's hub-2 Coulomb friction ends on its 0.3 N m upper "
+                "bound (above the 0.2-0.25 N m breakaway of its hold phases), not a physical one",
             ),
         ),
     ],
@@ -315,7 +315,7 @@ def test_identified_rigs_lie_inside_their_bounds_and_say_where_they_came_from(na
     ident = identified_values()
     tag = IDENTIFIED_RIGS[name]
     v = rig_values(ident["values"], tag)
-    v |= {k.split("@")[0]: h[0] for k, h in HELD.items() if k.endswith(f"@{tag}")}
+    v |= held_values(tag)
     for p in PARAMETERS:
         assert p.lower <= v[p.name] <= p.upper, (p.name, v[p.name])
     assert preset(name).payload.mass == v["payload_mass"]

@@ -95,6 +95,7 @@ __all__ = [
     "Parameter",
     "apply",
     "bound_table",
+    "held_values",
     "identify",
     "judge",
     "packaged_records",
@@ -421,6 +422,12 @@ HELD: dict[str, tuple[float, str, str]] = {
         "and the replay's ringing error grows from -6 / -9 % to -29 / -33 %",
     ),
 }
+
+
+def held_values(tag: str) -> dict[str, float]:
+    """What record ``tag``'s rig documents and the fit holds (:data:`HELD`), plain names."""
+    return {k.split("@")[0]: h[0] for k, h in HELD.items() if k.endswith(f"@{tag}")}
+
 
 #: The half of the packaged LQR record the identification never fits on, s (judged there).
 HELD_OUT_WINDOW_S = (10.0, 19.998)

@@ -25,7 +25,7 @@ VALIDATE_PRESET = "quanser-2dsfl-identified"
 def _cmd_validate(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from ..identify import HELD, bound_table, record_tag
+    from ..identify import bound_table, held_values, record_tag
     from ..presets import IDENTIFIED_RIGS, identified_values, preset, preset_sensors, rig_values
     from ..validate import goal_matrix_markdown, rig_sensors, validate_records
 
@@ -61,8 +61,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             ident = identified_values()
             for name, tag in IDENTIFIED_RIGS.items():
                 # the fitted values, then what this rig documents and the fit held (its own bound row)
-                held = {k.split("@")[0]: h[0] for k, h in HELD.items() if k.endswith(f"@{tag}")}
-                v = rig_values(ident["values"], tag) | held
+                v = rig_values(ident["values"], tag) | held_values(tag)
                 bounds = {r["parameter"].split(" (")[0]: r for r in bound_table([tag])}
                 for k, x in v.items():
                     b = bounds.get(f"{k}@{tag}", bounds.get(k, {}))
