@@ -33,7 +33,7 @@ def test_modes_table(capsys):
 def test_params_prints_loadable_toml(tmp_path, capsys):
     assert main(["params", "--preset", "quanser-2dsfl"]) == 0
     text = capsys.readouterr().out
-    assert "Kg1^2 Jm1 + J1" in text  # the derivation is beside the value
+    assert "Kg1^2 Jm1 = 100^2 * 6.28e-6" in text  # the derivation is beside the value
     p = tmp_path / "arm.toml"
     p.write_text(text)
     assert load_arm(p) == preset("quanser-2dsfl")

@@ -40,6 +40,15 @@ def elastic_state(model: ArmModel, rng: np.random.Generator) -> tuple[np.ndarray
     return q, qd
 
 
+def max_slope(model: ArmModel, q: np.ndarray) -> float:
+    """The largest deflection slope |w_i'(x)| along any link in configuration q, rad."""
+    out = 0.0
+    for i, md in enumerate(model.modes):
+        x = np.linspace(0.0, md.length, 201)
+        out = max(out, float(np.abs(md.shape(x, 1) @ q[model.mode_slice(i)]).max()))
+    return out
+
+
 @pytest.mark.blas
 def test_mass_matrix_symmetric_positive_definite(model):
     # the classical model's M is the kinetic energy of its kinematics: positive definite in any state
@@ -55,12 +64,15 @@ def test_mass_matrix_symmetric_positive_definite(model):
 @pytest.mark.blas
 def test_mass_matrix_positive_definite_with_stiffening_in_the_elastic_range(model):
     # with stiffening M = M_classical - H, H = d^2 V_g / dq'^2 of second order in the deflections
-    # (the kinetic energy lost to foreshortening): positive definite while the slopes are small
+    # (the kinetic energy lost to foreshortening): positive definite while the slopes are small,
+    # here below 0.25 rad (the catalogue Quanser arm keeps it to 0.37 rad, its identified ones to
+    # 0.92: _kernels' docstring; at 0.25 rad link 2's root strain is about 0.1 %, mild steel's yield)
     assert model.arm.geometric_stiffening
     classical = ArmModel(model.arm, geometric_stiffening=False)
     rng = np.random.default_rng(1)
     for _ in range(50):
         q, _ = elastic_state(model, rng)
+        q[model.n_links :] *= min(1.0, 0.25 / max_slope(model, q))
         M = model.mass_matrix(q)
         np.testing.assert_allclose(M, M.T, rtol=0, atol=1e-15 * np.abs(M).max())
         assert np.linalg.eigvalsh(M).min() > 0

@@ -15,8 +15,10 @@ def test_preset_matches_design_section_1():
     arm = preset("quanser-2dsfl")
     assert arm.links[0].EI == pytest.approx(2.6905, rel=1e-4)
     assert arm.links[1].EI == pytest.approx(0.46141, rel=1e-4)
-    assert arm.hubs[0].inertia == pytest.approx(0.0635, rel=1e-3)
-    assert arm.hubs[1].inertia == pytest.approx(0.00302, rel=1e-3)
+    # the reflected rotors Kg^2 Jm on the joint angles, the output fixtures on the links'
+    assert arm.hubs[0].inertia + arm.hubs[0].rotor_inertia == pytest.approx(0.0635, rel=1e-3)
+    assert arm.hubs[1].inertia + arm.hubs[1].rotor_inertia == pytest.approx(0.00302, rel=1e-3)
+    assert arm.hubs[1].rotor_inertia == pytest.approx(50**2 * 1.03e-6, rel=1e-12)
     assert arm.hubs[1].mass == pytest.approx(1.3675, rel=1e-9)
     assert arm.payload.inertia == pytest.approx(3.25e-5, rel=1e-2)
     # what link 1 carries: all of stage 2 (Quanser's M12 = 1.578 kg)

@@ -26,6 +26,20 @@ ANCF_SPIN_HZ = 2.7731
 ANCF_RATE = 4.0  # rad/s
 
 
+def ancf_arm(modes: int = 2) -> Arm:
+    """The Quanser arm as the ANCF check modelled it: each hub one rigid body of Kg^2 Jm + J.
+
+    The preset now puts the reflected rotors on the relative joint angles
+    (``Hub.rotor_inertia``), so with joint 2 locked the rotor no longer adds to
+    link 1's tip load; the ANCF numbers were computed with it there.
+    """
+    from dataclasses import replace
+
+    arm = preset("quanser-2dsfl").with_modes(modes)
+    hubs = tuple(replace(h, inertia=h.inertia + h.rotor_inertia, rotor_inertia=0.0) for h in arm.hubs)
+    return replace(arm, hubs=hubs)
+
+
 def spin_frequencies(model: ArmModel, rate: float) -> np.ndarray:
     """Undamped frequencies (Hz) of the links about a steady spin of hub 1 at ``rate`` (rad/s).
 
@@ -219,7 +233,7 @@ def test_quanser_first_frequency_rises_with_spin_as_the_ancf_model(modes):
     # Model (this code): 1 mode/link 2.75664 -> 2.77517 Hz; 2 modes 2.75401 -> 2.77314; 3 modes
     # 2.75401 -> 2.77312. The tension of link 2 from the centripetal pull on its root (link 1
     # turning) matters here: without it the 2-mode model gives 2.7685 Hz.
-    arm = preset("quanser-2dsfl").with_modes(modes)
+    arm = ancf_arm(modes)
     rest = spin_frequencies(ArmModel(arm), 0.0)[0]
     spin = spin_frequencies(ArmModel(arm), ANCF_RATE)[0]
     classical = spin_frequencies(ArmModel(arm, geometric_stiffening=False), ANCF_RATE)[0]

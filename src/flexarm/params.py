@@ -15,7 +15,8 @@ Arms load from and save to TOML (:func:`load_arm`, :meth:`Arm.to_toml`)::
     damping_ratio = 0.01
 
     [[hubs]]
-    inertia = 0.0635            # kg m^2
+    inertia = 7.361e-4          # kg m^2, turns with link 1
+    rotor_inertia = 0.0628      # kg m^2, Kg^2 Jm, turns with the joint angle
     mass = 0.0                  # kg
     housing_inertia = 0.0       # kg m^2
 
@@ -193,7 +194,10 @@ class Hub:
     ----------
     inertia : float
         Everything that turns with the link's root (the link's own absolute
-        angle), reflected rotor included (Kg^2 Jm + drive), kg m^2.
+        angle): the drive's output fixture, kg m^2. A geared motor's rotor
+        belongs in ``rotor_inertia``; counted here instead it would also turn
+        with the previous link's tip (harmless for hub 0, whose housing is the
+        base; on a later hub it adds Kg^2 Jm to that tip's rotary load).
     mass : float
         Mass of the hub, sitting at the tip of the previous link, kg. Default 0
         (hub 0 sits at the fixed base, where its mass does not move).
@@ -203,8 +207,7 @@ class Hub:
     rotor_inertia : float
         Reflected rotor inertia Kg^2 Jm that turns with the joint's *relative*
         angle theta_i (the rotor spins relative to its housing through the
-        gear), kg m^2; kinetic energy (1/2) J_r theta_i'^2. Default 0 (then,
-        as in docs/design.md, section 2, the rotor is counted in ``inertia``). The
+        gear), kg m^2; kinetic energy (1/2) J_r theta_i'^2. Default 0. The
         gyroscopic cross term Kg Jm w_housing theta_i' (a fraction 1/Kg of
         this) is neglected; with the joint locked the rotor adds only Jm, so
         it is not part of the previous link's tip load.

@@ -70,8 +70,15 @@ def _quanser_2dsfl() -> Arm:
             ),
         ),
         hubs=(
-            Hub(inertia=KG1**2 * JM1 + J1_DRIVE, mass=0.0, housing_inertia=0.0),
-            Hub(inertia=KG2**2 * JM2 + J2_DRIVE, mass=M12_STAGE2 - M_LINK2 - M22_BLOCK, housing_inertia=0.0),
+            # the reflected rotor Kg^2 Jm spins with the relative joint angle, the output fixture
+            # with the link (for hub 2 they differ when link 1's tip turns: docs/design.md, section 1)
+            Hub(inertia=J1_DRIVE, rotor_inertia=KG1**2 * JM1, mass=0.0, housing_inertia=0.0),
+            Hub(
+                inertia=J2_DRIVE,
+                rotor_inertia=KG2**2 * JM2,
+                mass=M12_STAGE2 - M_LINK2 - M22_BLOCK,
+                housing_inertia=0.0,
+            ),
         ),
         payload=Payload(mass=M22_BLOCK, inertia=_JP),
     )
@@ -95,11 +102,13 @@ _QUANSER_COMMENTS = {
     "links[1].modes": "assumed modes",
     "links[1].damping_ratio": "placeholder: the rig does not tell; identified from rig data later",
     "hubs[0]": "drive 1 at the base",
-    "hubs[0].inertia": "kg m^2, Kg1^2 Jm1 + J1 = 100^2 * 6.28e-6 + 7.361e-4",
+    "hubs[0].inertia": "kg m^2, the output fixture J1 = 7.361e-4 (CAD)",
+    "hubs[0].rotor_inertia": "kg m^2, the reflected rotor Kg1^2 Jm1 = 100^2 * 6.28e-6, on the joint angle",
     "hubs[0].mass": "kg, at the fixed base: does not move",
     "hubs[0].housing_inertia": "kg m^2, the base",
     "hubs[1]": "drive 2, bolted to link 1's tip",
-    "hubs[1].inertia": "kg m^2, Kg2^2 Jm2 + J2 = 50^2 * 1.03e-6 + 4.4455e-4",
+    "hubs[1].inertia": "kg m^2, the output fixture J2 = 4.4455e-4 (CAD)",
+    "hubs[1].rotor_inertia": "kg m^2, reflected rotor Kg2^2 Jm2 = 50^2 * 1.03e-6, on the joint angle",
     "hubs[1].mass": "kg, Quanser M12 - m2 - m_p = 1.578 - 0.0535 - 0.157",
     "hubs[1].housing_inertia": "kg m^2, not given by the rig: identified from rig data later",
     "hubs[1].cable_stiffness": "N m/rad, none in Quanser's models: identified from rig data later",
