@@ -430,6 +430,43 @@ def test_lugre_replay_at_the_default_substeps_converges_to_the_bristles_in_rk4()
         assert np.all(rms(a["theta"] - r["theta"]) < enc)
 
 
+def test_default_substeps_see_the_hub_alone_when_its_rotor_is_behind_a_spring():
+    # The identified PSF rig with joint 1's rotor moved from the hub (Hub.rotor_inertia) into a
+    # compliant drive (k = 100 N m/rad, c = 1 N m s/rad). A spring or damper on one coordinate alone
+    # has the exact rate sigma (M^-1)_ii: the hub's coordinate then has J = 1 / (M^-1)_11 = 7.9e-4
+    # kg m^2 (fixture and link root) where M_11 = 0.17 counts link 1 and stage 2 as rigidly attached,
+    # so the LuGre bristle damper's rate sigma1 / J is 6300 1/s. Counted on M_11 the default was 2
+    # substeps, and the replay diverged at t = 0.004 s; now it completes and agrees with twice the
+    # steps (measured: 7e-8 rad, 1.5e-5 A over 2 s)
+    from dataclasses import replace
+
+    from flexarm.identify import apply, packaged_records, record_tag
+    from flexarm.presets import identified_values
+    from flexarm.validate import replay
+
+    (rec,) = [r for r in packaged_records() if record_tag(r) == "psf"]
+    arm, drives, sensors = apply(
+        preset_arm("quanser-2dsfl"), rec, identified_values()["values"], quantise=False
+    )
+    h1 = arm.hubs[0]
+    arm = replace(arm, hubs=(replace(h1, rotor_inertia=0.0), *arm.hubs[1:]))
+    drives = (
+        replace(drives[0], drive_stiffness=100.0, drive_damping=1.0, rotor_inertia=h1.rotor_inertia),
+        drives[1],
+    )
+    model = ArmModel(arm)
+    M = model.mass_matrix(np.zeros(model.n_coordinates))
+    J = 1.0 / np.linalg.inv(M)[0, 0]
+    assert M[0, 0] > 100 * J
+    n = default_substeps(model, rec.sample_rate, drives=drives)
+    assert n * rec.sample_rate >= drives[0].bristle_damping / J
+    kw = dict(drives=drives, sensors=sensors, window=rec.window(0.0, 2.0))
+    res, fine = replay(rec, model, **kw), replay(rec, model, substeps=2 * n, **kw)
+    assert res.success and res.substeps == n
+    assert np.abs(res.q - fine.q).max() < 1e-6  # rad
+    assert np.abs(res.current_command - fine.current_command).max() < 1e-3  # A
+
+
 def test_lugre_fields_are_validated_in_one_line():
     for kw, msg in (
         ({"friction_law": "stribeck"}, r"^unknown drive.friction_law 'stribeck'; valid: lugre, tanh$"),

@@ -134,29 +134,31 @@ def default_substeps(
     (h w)^5 / 120 < 1e-2 rad per step and its stability limit (2.78) is far.
     A LuGre hub (:class:`~flexarm.hardware.Drive`) adds the rates of the hub
     on its bristle spring: the presliding frequency sqrt(sigma0 / J) and
-    sigma1 / J on the hub inertia J (the mass matrix's diagonal entry, kg m^2).
+    sigma1 / J on the hub's effective inertia J = 1 / (M^-1)_ii (kg m^2), the
+    inertia its coordinate has with every other coordinate free, for which
+    these are the exact rates of a spring or damper on that one coordinate.
+    (The diagonal entry M_ii, used before, counts the links as rigidly
+    attached: with a compliant drive, whose rotor is not on the hub, M_ii was
+    240 times J on the identified rigs' joint 1 and the default steps diverged.)
     The bristle's own rate sigma0 |v| / g(v) (1/s) is not counted: the kernel
     advances z by its exact solution for a frozen hub rate
     (:func:`flexarm._simkernel._advance_bristles`), so its stiffness does not
     limit h. tanh hubs are not counted (as before). A compliant drive adds its
-    two-inertia frequency sqrt(k (1/J_r + 1/J)) and c (1/J_r + 1/J).
+    two-inertia frequency sqrt(k (1/J_r + 1/J)) and c (1/J_r + 1/J), J as above.
     """
     A, _, _, _ = model.linear_matrices(theta)
     lam = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
-    lugre = [(i, d) for i, d in enumerate(drives) if d.friction_law == "lugre"]
-    if lugre:
+    if any(d.friction_law == "lugre" or d.compliant for d in drives):
         th = np.zeros(model.n_coordinates)
         if theta is not None:
             th[: model.n_links] = np.asarray(theta, dtype=float)
-        M = model.mass_matrix(th)
-        for i, d in lugre:
-            J = float(M[i, i])
-            lam = max(lam, math.sqrt(d.bristle_stiffness / J), d.bristle_damping / J)
-    for i, d in enumerate(drives):
-        if d.compliant:  # the two-inertia mode on the hub's inertia, and the damper on the rotor
-            J = float(model.mass_matrix(np.zeros(model.n_coordinates))[i, i])
-            w2 = d.drive_stiffness * (1.0 / d.rotor_inertia + 1.0 / J)
-            lam = max(lam, math.sqrt(w2), d.drive_damping * (1.0 / d.rotor_inertia + 1.0 / J))
+        inv_J = np.diag(np.linalg.inv(model.mass_matrix(th)))  # 1 / J of each coordinate, 1/(kg m^2)
+        for i, d in enumerate(drives):
+            if d.friction_law == "lugre":
+                lam = max(lam, math.sqrt(d.bristle_stiffness * inv_J[i]), d.bristle_damping * inv_J[i])
+            if d.compliant:  # the two-inertia mode on the hub's inertia, and the damper on the rotor
+                s = 1.0 / d.rotor_inertia + inv_J[i]
+                lam = max(lam, math.sqrt(d.drive_stiffness * s), d.drive_damping * s)
     return max(1, math.ceil(lam / sample_rate / 1.0))
 
 
