@@ -442,7 +442,7 @@ def test_default_substeps_see_the_hub_alone_when_its_rotor_is_behind_a_spring():
 
     from flexarm.identify import apply, packaged_records, record_tag
     from flexarm.presets import identified_values
-    from flexarm.validate import replay
+    from flexarm.validate import compare, free_ringing, replay
 
     (rec,) = [r for r in packaged_records() if record_tag(r) == "psf"]
     arm, drives, sensors = apply(
@@ -465,6 +465,21 @@ def test_default_substeps_see_the_hub_alone_when_its_rotor_is_behind_a_spring():
     assert res.success and res.substeps == n
     assert np.abs(res.q - fine.q).max() < 1e-6  # rad
     assert np.abs(res.current_command - fine.current_command).max() < 1e-3  # A
+    # too few steps still diverge, and the comparison with the rig says so instead of raising
+    short = replay(rec, model, substeps=2, **kw)
+    assert not short.success and short.t.size < 10
+    m = compare(rec, short, kw["window"])
+    assert m["simulation"]["success"] is False and m["simulation"]["message"].startswith("diverged at t = ")
+    assert m["ringing"]["link1"]["frequency_error_pct"] is None
+    # a replay that diverged within its first step keeps one sample (seen from 9.82 s on this
+    # record): no reference edge to look for ringing after, where a numpy error was raised
+    one = free_ringing(
+        short.t[:1],
+        rec.reference[:1],
+        rec.deflection_angle[:1],
+        short.measurement[:1, MeasurementLayout(2).deflection],
+    )
+    assert one["link1"] == {"measured": [], "simulated": [], "frequency_error_pct": None}
 
 
 def test_lugre_fields_are_validated_in_one_line():

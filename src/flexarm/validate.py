@@ -182,7 +182,9 @@ def ringing(
 
 def _edges(t: FloatArray, ref: FloatArray) -> list[float]:
     d = np.abs(np.diff(ref))
-    idx = np.flatnonzero(d > 0.5 * d.max()) if d.max() > 0 else np.array([], dtype=int)
+    if d.size == 0 or d.max() <= 0:  # a replay that diverged at its first step has one sample
+        return []
+    idx = np.flatnonzero(d > 0.5 * d.max())
     starts = [int(i) for k, i in enumerate(idx) if k == 0 or i - idx[k - 1] > 10]
     return [float(t[i]) for i in starts]
 
