@@ -586,6 +586,21 @@ def test_compliant_drive_fields_are_validated_in_one_line():
     assert not Drive(ktg=1.0).compliant and Drive(ktg=1.0, **COMPLIANT).compliant
 
 
+def test_a_compliant_drive_on_a_hub_that_counts_its_rotor_is_refused_in_one_line():
+    # the Quanser preset puts each reflected rotor on its joint (Hub.rotor_inertia); a compliant
+    # drive carries the rotor itself, so both at once would count it twice
+    arm = preset_arm("quanser-2dsfl")
+    drives = (Drive(ktg=8.925, **COMPLIANT), Drive(ktg=0.87))
+    kw = dict(controller=open_loop(2), sensors=Sensors.ideal(2), duration=0.01)
+    msg = r"^drives\[0\] is compliant and carries its rotor \(rotor_inertia = 0.0628 kg m\^2\), but hubs\[0\]"
+    with pytest.raises(
+        ConfigError, match=msg + r".rotor_inertia = 0.0628 counts it on the joint too: set one to 0$"
+    ):
+        simulate(arm, drives=drives, **kw)
+    hubs = (dataclasses.replace(arm.hubs[0], rotor_inertia=0.0), arm.hubs[1])
+    assert simulate(dataclasses.replace(arm, hubs=hubs), drives=drives, **kw).success
+
+
 def test_python_loop_equals_the_compiled_loop_with_a_compliant_drive():
     rng = np.random.default_rng(4)
     u = rng.uniform(-0.5, 0.5, (201, 1))

@@ -77,16 +77,18 @@ links' own rotation relative to link i (they count as co-rotating, as in the
 tip load of the modes), and deflection corrections to the tension. At a steady
 spin of hub 1 with the other joints locked, all three vanish or are of higher
 order; there the model agrees with a converged ANCF model of the Quanser arm
-to 1e-5 (tests/test_stiffening.py). Being second order, -V_g can outweigh the
+(each hub one rigid body, as that check had it) to 1e-5
+(tests/test_stiffening.py). Being second order, -V_g can outweigh the
 kinetic energy it corrects at large slopes, most easily in directions where a
 link's root frame turns while its deflection holds its outboard mass in place
 (little but the rotary inertia on that root's rate resists them). Measured
-over 200 random deflection directions: the catalogue Quanser arm (only the
-output fixture, 4.4e-4 kg m^2, on link 2's root rate) keeps M positive
-definite up to link slopes of 0.37 rad (3-4 modes; 0.46 with 2), the
-identified arms (a motor housing of 0.03-0.05 kg m^2) up to 0.92 rad; the
-rig's deflections stay below 0.05 rad. Beyond, M stops being positive
-definite and :func:`cholesky_solve` returns NaN.
+(the smallest largest-link-slope at which M loses definiteness, over 200
+random deflection directions; a minimisation over directions finds about 5 %
+less): the catalogue Quanser arm (only the output fixture, 4.4e-4 kg m^2, on
+link 2's root rate) 0.37 rad with 3-4 modes per link, 0.46 with 2; the
+identified 2011 rig (0.41 kg payload) 0.57 / 0.74 rad; the 2022 rig 0.92 /
+1.10 rad. The rigs' deflections stay below 0.05 rad. Beyond, M stops being
+positive definite and :func:`cholesky_solve` returns NaN.
 
 Potential: the links' strain energy V = (1/2) delta^T K delta (K diagonal,
 m omega^2 per clamped-mass mode) and, optionally, a cable per hub: a

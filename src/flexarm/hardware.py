@@ -108,7 +108,9 @@ class Drive:
         body of its own: J_r phi'' = tau_m - k (phi - theta) - c (phi' - theta')
         and the hub gets k (phi - theta) + c (phi' - theta') instead of the
         motor torque; so J_r must then not also be counted in the arm's
-        :class:`~flexarm.params.Hub` (``inertia`` or ``rotor_inertia``). The
+        :class:`~flexarm.params.Hub` (``inertia`` or ``rotor_inertia``; a
+        hub with ``rotor_inertia`` > 0 behind a compliant drive is refused by
+        :func:`flexarm.simulate`, and the Quanser presets have one). The
         rotor starts at the hub's angle and rate; the encoder stays on the hub,
         friction acts on the hub's rate, and the rotor's gyroscopic coupling to
         a moving housing is neglected (as for ``Hub.rotor_inertia``).

@@ -207,10 +207,13 @@ class Hub:
     rotor_inertia : float
         Reflected rotor inertia Kg^2 Jm that turns with the joint's *relative*
         angle theta_i (the rotor spins relative to its housing through the
-        gear), kg m^2; kinetic energy (1/2) J_r theta_i'^2. Default 0. The
-        gyroscopic cross term Kg Jm w_housing theta_i' (a fraction 1/Kg of
-        this) is neglected; with the joint locked the rotor adds only Jm, so
-        it is not part of the previous link's tip load.
+        gear), kg m^2; kinetic energy (1/2) J_r theta_i'^2. Default 0. Of the
+        rotor's exact energy (1/2) Jm (w_housing + Kg theta_i')^2 the
+        coupling term Kg Jm w_housing theta_i' (1/Kg of J_r) and the rotor's
+        own (1/2) Jm w_housing^2 (1/Kg^2) are neglected, so with the joint
+        locked the rotor adds nothing: it is not part of the previous link's
+        tip load. A compliant drive (:class:`flexarm.hardware.Drive`) carries
+        its rotor itself; this must then be 0.
     cable_stiffness : float
         A torsional spring k from the fixed base to this hub's housing, N m/rad
         (>= 0; default 0, none): what a cable bundle running from the base to

@@ -274,6 +274,13 @@ def simulate(
             f"drives: give {N} Drive objects (one per joint); got {len(drives)} "
             "(a preset's: flexarm.presets.preset_hardware(name).drives)"
         )
+    for j, (d, hub) in enumerate(zip(drives, model.arm.hubs)):
+        if d.compliant and hub.rotor_inertia > 0:
+            raise ConfigError(
+                f"drives[{j}] is compliant and carries its rotor (rotor_inertia = {d.rotor_inertia:g} "
+                f"kg m^2), but hubs[{j}].rotor_inertia = {hub.rotor_inertia:g} counts it on the joint "
+                "too: set one to 0"
+            )
     sensors = sensors or Sensors.ideal(N)
     if len(sensors.encoder_resolution) != N or len(sensors.gauge_noise) != N:
         raise ConfigError(f"sensors: encoder_resolution and gauge_noise need {N} entries each")
