@@ -229,6 +229,35 @@ def test_free_ringing_uses_the_outer_joints_edges():
         assert ring[k]["frequency_error_pct"] == pytest.approx(100 * (1.9 / 1.8 - 1), abs=0.3)
 
 
+def test_the_fits_ringing_residuals_are_the_judged_ringing_errors_on_the_fit_window():
+    # the ringing channel of residual_block is, per free-ringing window and gauge, the model's over the
+    # rig's damped-sine frequency minus 1 over the 5 % goal (and 1/sqrt(R)): the same fits
+    # validate.free_ringing judges on that window (the model's started from the rig's), so the fit
+    # sees the goal it is judged by
+    from flexarm.identify import RINGING_SCALE, residual_block, ringing_windows
+
+    nominal, values = preset("quanser-2dsfl"), identified_values()["values"]
+    lay = MeasurementLayout(2)
+    for rec in packaged_records():
+        tag = record_tag(rec)
+        w = rec.window(0.0, rec.duration / 2)
+        v = {k.split("@")[0]: x for k, x in values.items() if k.endswith("@" + tag) or "@" not in k}
+        R = len(ringing_windows(rec, w))
+        assert R >= 1
+        ring = residual_block(nominal, rec, v | held_values(tag), w)[-2 * R :] * RINGING_SCALE * math.sqrt(R)
+        res = simulate_record(nominal, rec, v | held_values(tag), w)
+        judged = free_ringing(
+            res.t, rec.reference[w], rec.deflection_angle[w], res.measurement[:, lay.deflection]
+        )
+        for j in (0, 1):
+            m, s = judged[f"link{j + 1}"]["measured"], judged[f"link{j + 1}"]["simulated"]
+            assert len(m) == len(s) == R
+            want = [b["frequency_hz"] / a["frequency_hz"] - 1 for a, b in zip(m, s)]
+            # the warm-started fit ends where the four-phase one does to the least squares' own
+            # tolerance (measured: 9e-5 at most, 0.2 % of the goal)
+            np.testing.assert_allclose(ring[j::2], want, rtol=0, atol=2e-4)
+
+
 def _metrics(hub, defl, peak_sim, peak_meas, ring_err, cur):
     return {
         "hub_angle_rmse_deg": hub,
@@ -292,14 +321,7 @@ def _on_bounds_of(tag):
                 "bound, a bound from the PSF rig's hold offsets and the hub equation, not a physical one",
             ),
         ),
-        pytest.param(
-            "quanser-2dsfl-identified-2011",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="issue 13, open: the PSF rig's hub-2 Coulomb friction ends on its 0.3 N m upper "
-                "bound (above the 0.2-0.25 N m breakaway of its hold phases), not a physical one",
-            ),
-        ),
+        "quanser-2dsfl-identified-2011",
     ],
 )
 def test_no_identified_value_ends_on_a_bound_that_is_not_physical(name):

@@ -35,7 +35,10 @@ The fit (:func:`identify`): residuals of hub angles, gauge deflection angles
 and current commands scaled per channel by the validation goals
 (:data:`flexarm.validate.GOALS`: 0.4 deg, 0.2 deg, 0.05 A) and by 1/sqrt(K),
 and of the gauges' amplitude spectra (phase-blind: they keep the fit from
-buying a smaller RMSE with less ringing, :func:`residual_block`);
+buying a smaller RMSE with less ringing, :func:`residual_block`), and each
+gauge's free-ringing frequency relative to the rig's, scaled by the 5 % goal
+(the damped-sine fits :func:`flexarm.validate.free_ringing` judges, in the
+windows of :func:`ringing_windows`);
 a multi-start search (a scrambled Sobol sample of the bounded box scored in a
 process pool, then short bounded least-squares runs from the best points)
 before the local bounded least squares (trf). Identifiability: singular values
@@ -47,7 +50,8 @@ residuals weighted by how often each segment was drawn, with at most
 :data:`BOOTSTRAP_NFEV` evaluations: the weighted Jacobian at the optimum, then
 up to two trust-region steps with fresh replays and Jacobians;
 :data:`BOOTSTRAP_RESAMPLES` resamples). The spectral residuals keep weight 1
-in every resample, so their own sampling variability is not in the sigmas.
+in every resample, as do the ringing residuals, so their own sampling
+variability is not in the sigmas.
 A soft time budget (``deadline``, checked before each replay batch of the
 fit and the bootstrap, not inside the Sobol scoring, a Jacobian under way or
 the identifiability Jacobian): the final fit stops at the best point so far,
@@ -84,7 +88,18 @@ from .presets import (
     apply_identified,
 )
 from .rig import RigRecord, load_record
-from .validate import GOALS, compare, goals, replay, rig_drives, rig_sensors
+from .validate import (
+    GOALS,
+    RINGING_LENGTH_S,
+    RINGING_START_S,
+    _edges,
+    compare,
+    damped_sine_fit,
+    goals,
+    replay,
+    rig_drives,
+    rig_sensors,
+)
 
 __all__ = [
     "FIXED",
@@ -136,6 +151,8 @@ SPECTRUM_SCALE = 0.05
 #: Zero padding of the spectra (transform length / window length): the bins of a 10 s window are
 #: 0.1 Hz apart, half of the 5 % ringing-frequency goal at 1.8 Hz; padded 4x they are 0.025 Hz apart.
 SPECTRUM_PADDING = 4
+#: Scale of the ringing-frequency residuals: the validation goal (5 %), as for the other channels.
+RINGING_SCALE = GOALS["ringing_frequency_error_pct"][0] / 100.0
 
 
 def _band(n_samples: int, sample_rate: float) -> tuple[int, FloatArray, NDArray[np.bool_]]:
@@ -553,6 +570,43 @@ def simulate_record(
     return replay(record, model, drives=drives, sensors=sensors, window=window, substeps=n)
 
 
+def ringing_windows(record: RigRecord, window: slice) -> list[slice]:
+    """The free-ringing windows inside ``window`` (sample slices relative to its start).
+
+    As :func:`flexarm.validate.free_ringing` judges them: from
+    :data:`~flexarm.validate.RINGING_START_S` to that plus
+    :data:`~flexarm.validate.RINGING_LENGTH_S` after each of the outermost
+    joint's reference edges, where the window holds the whole of it.
+    """
+    t = record.t[window] - record.t[window.start or 0]
+    fs = record.sample_rate
+    out = []
+    for te in _edges(t, record.reference[window][:, -1]):
+        a = int(round((te + RINGING_START_S) * fs))
+        b = a + int(round(RINGING_LENGTH_S * fs))
+        if b <= t.size:
+            out.append(slice(a, b))
+    return out
+
+
+_MEASURED_RINGING: dict[tuple[str, int, int], list[FloatArray | None]] = {}
+
+
+def measured_ringing(record: RigRecord, window: slice, gauge: int, ring: slice) -> FloatArray | None:
+    """The rig's damped-sine fit (:func:`flexarm.validate.damped_sine_fit`) of one gauge in one
+    free-ringing window (``ring`` within ``window``), computed once per process."""
+    key = (record.source, window.start or 0, window.stop)
+    if key not in _MEASURED_RINGING:
+        meas = record.deflection_angle[window]
+        t = record.t[window] - record.t[window.start or 0]
+        _MEASURED_RINGING[key] = [
+            damped_sine_fit(t[w] - t[w][0], meas[w, j])
+            for w in ringing_windows(record, window)
+            for j in (0, 1)
+        ]
+    return _MEASURED_RINGING[key][2 * ringing_windows(record, window).index(ring) + gauge]
+
+
 def residual_block(arm: Arm, record: RigRecord, values: dict[str, float], window: slice) -> FloatArray:
     """Scaled residuals of one replay: time part, then spectral part.
 
@@ -565,6 +619,12 @@ def residual_block(arm: Arm, record: RigRecord, values: dict[str, float], window
     less than the rig whenever its ringing drifts out of phase (the cheapest
     answer to a phase error is a smaller amplitude); the spectra do not see
     phase, so they hold the amplitude and the frequency of the ringing.
+    Then the ringing part, (2 x R,): in each of the R free-ringing windows
+    (:func:`ringing_windows`) each gauge's simulated over measured ringing
+    frequency minus 1 (the damped-sine fits that :func:`flexarm.validate.free_ringing`
+    judges, the model's started from the rig's), divided by
+    :data:`RINGING_SCALE` and by sqrt(R): the ringing-frequency goal as a
+    channel of its own, scaled by its goal as the others are.
     """
     res = simulate_record(arm, record, values, window)
     n = res.t.size
@@ -576,13 +636,30 @@ def residual_block(arm: Arm, record: RigRecord, values: dict[str, float], window
     cu = (res.current_command - record.current_command[window][:n]) / SCALES[2]
     r = np.column_stack([th, al, cu])
     A_meas = amplitude_spectrum(meas, record.sample_rate)
-    if n < K:  # diverged: a large constant residual on the missing samples and on the spectra
+    rings = ringing_windows(record, window)
+    if n < K:  # diverged: a large constant residual on the missing samples, spectra and ringing
         r = np.vstack([r, np.full((K - n, 6), 100.0)])
         spec = np.full(A_meas.size, 100.0)
+        ring = np.full(2 * len(rings), 100.0)
     else:
-        A_sim = amplitude_spectrum(res.measurement[:, lay.deflection], record.sample_rate)
+        sim = res.measurement[:, lay.deflection]
+        A_sim = amplitude_spectrum(sim, record.sample_rate)
         spec = ((A_sim - A_meas) / (SPECTRUM_SCALE * A_meas.max(axis=0))).T.ravel()
-    return np.concatenate([r.ravel() / math.sqrt(K), spec / math.sqrt(A_meas.shape[0])])
+        t = res.t
+        errs = []
+        for w in rings:
+            for j in (0, 1):
+                pm = measured_ringing(record, window, j, w)
+                tt, yy = t[w] - t[w][0], sim[w, j]
+                ps = damped_sine_fit(tt, yy, pm) if pm is not None else None
+                if pm is not None and ps is None:  # the warm start failed: the four-phase search
+                    ps = damped_sine_fit(tt, yy)
+                # no fit of the rig (not ringing): nothing to compare; none of the model: 10 goals
+                errs.append(
+                    0.0 if pm is None else 10.0 * RINGING_SCALE if ps is None else ps[2] / pm[2] - 1.0
+                )
+        ring = np.array(errs) / (RINGING_SCALE * math.sqrt(max(len(rings), 1)))
+    return np.concatenate([r.ravel() / math.sqrt(K), spec / math.sqrt(A_meas.shape[0]), ring])
 
 
 # ---------------------------------------------------------------- process pool
@@ -876,7 +953,8 @@ def identify(
         K = w.stop - w.start
         nseg = max(1, int(round(K / rec.sample_rate / SEGMENT_S)))
         seg = np.minimum((np.arange(K) * nseg) // K, nseg - 1)
-        n_spec = 2 * spectrum_bins(K, rec.sample_rate).size  # the spectra: in every resample
+        # the spectra and the ringing frequencies: in every resample
+        n_spec = 2 * spectrum_bins(K, rec.sample_rate).size + 2 * len(ringing_windows(rec, w))
         seg_of.append(np.concatenate([np.repeat(seg, 6) + 1000 * i, np.full(n_spec, -1)]))
     labels = np.concatenate(seg_of)
     segs_per_record = [np.unique(lb[lb >= 0]) for lb in seg_of]  # resampled within each record
@@ -964,11 +1042,13 @@ def identify(
         "then scipy.optimize.least_squares (trf, bounds, central-difference Jacobian in a process pool); "
         "residuals scaled per channel by 0.4 deg, 0.2 deg, 0.05 A and 1/sqrt(K), and the gauges' "
         f"amplitude spectra over {SPECTRUM_BAND_HZ[0]:g}-{SPECTRUM_BAND_HZ[1]:g} Hz scaled by "
-        f"{SPECTRUM_SCALE:g} of their measured peak and 1/sqrt(F); "
+        f"{SPECTRUM_SCALE:g} of their measured peak and 1/sqrt(F), and each gauge's free-ringing "
+        "frequency after each outer-joint edge (damped-sine fits) relative to the rig's, scaled by "
+        f"{RINGING_SCALE:g} and 1/sqrt(R); "
         f"uncertainty: bootstrap over {SEGMENT_S:g} s segments, {len(draws)} resamples, each refitted from "
         f"the optimum (at most {bootstrap_nfev} least-squares evaluations: the optimum's weighted Jacobian, "
         "then trust-region steps with fresh replays and Jacobians), segments drawn within each record, the "
-        "spectral residuals at weight 1",
+        "spectral and ringing residuals at weight 1",
     }
     return IdentificationResult(
         values=values,

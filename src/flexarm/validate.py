@@ -145,39 +145,55 @@ def ringing(
     squares on [edge + start, edge + start + length); a window that runs past
     the data, or a fit that fails, is skipped.
     """
-    from scipy.optimize import least_squares
-
     out = []
     for te in edges:
         m = (t >= te + start) & (t < te + start + length)
         if m.sum() < 50 or te + start + length > t[-1]:
             continue
-        tt, yy = t[m] - t[m][0], y[m]
-        yy0 = yy - yy.mean()
-        spec = np.abs(np.fft.rfft(yy0 * np.hanning(yy0.size), 8 * yy0.size))
-        freqs = np.fft.rfftfreq(8 * yy0.size, tt[1] - tt[0])
-        f0 = float(freqs[1:][np.argmax(spec[1:])])
-
-        def res(p: FloatArray, tt: FloatArray = tt, yy: FloatArray = yy) -> FloatArray:
-            c, a, f, z, ph = p
-            w = 2 * np.pi * f
-            return c + a * np.exp(-z * w * tt) * np.cos(w * math.sqrt(max(1 - z * z, 1e-12)) * tt + ph) - yy
-
-        best = None
-        for ph in np.linspace(0, 2 * np.pi, 4, endpoint=False):
-            r = least_squares(
-                res,
-                [yy.mean(), np.ptp(yy) / 2, f0, 0.05, ph],
-                bounds=([-np.inf, 0, 0.2 * f0, 0, -10], [np.inf, np.inf, 5 * f0, 0.9, 20]),
-            )
-            if best is None or r.cost < best.cost:
-                best = r
-        on_bound = best is not None and not (0.21 * f0 < best.x[2] < 4.9 * f0)
-        if best is not None and best.success and not on_bound:  # a fit on its frequency bound is no result
-            out.append(
-                {"edge_s": float(te), "frequency_hz": float(best.x[2]), "damping_ratio": float(best.x[3])}
-            )
+        p = damped_sine_fit(t[m] - t[m][0], y[m])
+        if p is not None:
+            out.append({"edge_s": float(te), "frequency_hz": float(p[2]), "damping_ratio": float(p[3])})
     return out
+
+
+def damped_sine_fit(
+    tt: FloatArray, yy: FloatArray, start: Sequence[float] | FloatArray | None = None
+) -> FloatArray | None:
+    """Least-squares fit of yy ~ c + A exp(-zeta w t) cos(w sqrt(1 - zeta^2) t + phi), w = 2 pi f.
+
+    Returns [c, A, f (Hz), zeta, phi], or None when the fit fails or ends on
+    its frequency bounds (0.2-5 times the window's spectral peak f0). Started
+    from four phases at f0, zeta 0.05 (the best kept), or only from ``start``.
+    """
+    from scipy.optimize import least_squares
+
+    yy0 = yy - yy.mean()
+    spec = np.abs(np.fft.rfft(yy0 * np.hanning(yy0.size), 8 * yy0.size))
+    freqs = np.fft.rfftfreq(8 * yy0.size, tt[1] - tt[0])
+    f0 = float(freqs[1:][np.argmax(spec[1:])])
+
+    def res(p: FloatArray) -> FloatArray:
+        c, a, f, z, ph = p
+        w = 2 * np.pi * f
+        return c + a * np.exp(-z * w * tt) * np.cos(w * math.sqrt(max(1 - z * z, 1e-12)) * tt + ph) - yy
+
+    lo, hi = [-np.inf, 0, 0.2 * f0, 0, -10], [np.inf, np.inf, 5 * f0, 0.9, 20]
+    starts = (
+        [np.clip(start, np.array(lo) + 1e-12, np.array(hi) - 1e-12)]
+        if start is not None
+        else [
+            [yy.mean(), np.ptp(yy) / 2, f0, 0.05, ph] for ph in np.linspace(0, 2 * np.pi, 4, endpoint=False)
+        ]
+    )
+    best = None
+    for p0 in starts:
+        r = least_squares(res, p0, bounds=(lo, hi))
+        if best is None or r.cost < best.cost:
+            best = r
+    on_bound = best is not None and not (0.21 * f0 < best.x[2] < 4.9 * f0)
+    if best is None or not best.success or on_bound:  # a fit on its frequency bound is no result
+        return None
+    return np.asarray(best.x, dtype=float)
 
 
 def _edges(t: FloatArray, ref: FloatArray) -> list[float]:
