@@ -421,12 +421,20 @@ def test_lugre_replay_at_the_default_substeps_converges_to_the_bristles_in_rk4()
         with lugre_bristles_in_rk4():
             ref = replay(rec, model, substeps=200, **kw)
         a, b, r = channels(new), channels(fine), channels(ref)
+        enc = np.array(rec.meta["rig_parameters_recorded_with_the_run"]["encoder_rad_per_count_at_load"])
+        # The estimate holds where the step is in its asymptotic regime. On the 2011 rig's hub 2 (the
+        # fit packaged 2026-12-15) n = 1 is not: RMS hub-angle errors 2.4e-7, 1.6e-7, 1.5e-8, 4.1e-9 rad
+        # at 1, 2, 4, 8 substeps (its stick-slip transitions), and n vs 2n under-estimates 2.8x; there
+        # the error must instead be below a floor at the rig's resolution: 5 % of an encoder count,
+        # 1e-4 A (0.2 % of the current goal)
+        floor = {"theta": 0.05 * enc, "alpha": np.zeros(2), "current": np.full(2, 1e-4)}
         for name in a:
             err, est = a[name] - r[name], a[name] - b[name]
-            assert np.all(rms(err) <= 2 * rms(est)), (record_tag(rec), name, rms(err), rms(est))
-            assert np.all(np.abs(err).max(0) <= 2 * np.abs(est).max(0)), (record_tag(rec), name)
+            ok = (rms(err) <= 2 * rms(est)) | (rms(err) < floor[name])
+            assert np.all(ok), (record_tag(rec), name, rms(err), rms(est))
+            ok = (np.abs(err).max(0) <= 2 * np.abs(est).max(0)) | (np.abs(err).max(0) < floor[name])
+            assert np.all(ok), (record_tag(rec), name)
         # and below what the rig's encoders resolve (its quanta, rad), in RMS
-        enc = np.array(rec.meta["rig_parameters_recorded_with_the_run"]["encoder_rad_per_count_at_load"])
         assert np.all(rms(a["theta"] - r["theta"]) < enc)
 
 

@@ -310,20 +310,7 @@ def _on_bounds_of(tag):
     ]
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(
-            "quanser-2dsfl-identified",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="issue 13, open: the LQR rig's hub-1 Coulomb friction ends on its 0.2 N m lower "
-                "bound, a bound from the PSF rig's hold offsets and the hub equation, not a physical one",
-            ),
-        ),
-        "quanser-2dsfl-identified-2011",
-    ],
-)
+@pytest.mark.parametrize("name", ["quanser-2dsfl-identified", "quanser-2dsfl-identified-2011"])
 def test_no_identified_value_ends_on_a_bound_that_is_not_physical(name):
     assert set(IDENTIFIED_RIGS) == {"quanser-2dsfl-identified", "quanser-2dsfl-identified-2011"}
     on = _on_bounds_of(IDENTIFIED_RIGS[name])

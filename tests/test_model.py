@@ -66,7 +66,7 @@ def test_mass_matrix_positive_definite_with_stiffening_in_the_elastic_range(mode
     # with stiffening M = M_classical - H, H = d^2 V_g / dq'^2 of second order in the deflections
     # (the kinetic energy lost to foreshortening): positive definite while the slopes are small,
     # here below 0.25 rad (the catalogue Quanser arm keeps it to about 0.35 rad, the identified rigs
-    # to 0.55-0.9: _kernels' docstring; at 0.25 rad link 2's root strain is about 0.1 %, mild steel's
+    # to 0.6-0.9: _kernels' docstring; at 0.25 rad link 2's root strain is about 0.1 %, mild steel's
     # yield)
     assert model.arm.geometric_stiffening
     classical = ArmModel(model.arm, geometric_stiffening=False)

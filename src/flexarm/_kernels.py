@@ -86,8 +86,8 @@ link's root frame turns while its deflection holds its outboard mass in place
 random deflection directions; a minimisation over directions finds about 5 %
 less): the catalogue Quanser arm (only the output fixture, 4.4e-4 kg m^2, on
 link 2's root rate) 0.37 rad with 3-4 modes per link, 0.46 with 2; the
-identified 2011 rig (0.41 kg payload) 0.57 / 0.74 rad; the 2022 rig 0.92 /
-1.10 rad. The rigs' deflections stay below 0.05 rad. Beyond, M stops being
+identified 2011 rig (0.38 kg payload) 0.60 / 0.77 rad; the 2022 rig 0.91 /
+1.09 rad. The rigs' deflections stay below 0.05 rad. Beyond, M stops being
 positive definite and :func:`cholesky_solve` returns NaN.
 
 Potential: the links' strain energy V = (1/2) delta^T K delta (K diagonal,

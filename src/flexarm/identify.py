@@ -61,6 +61,7 @@ the bootstrap at the resamples done, and the provenance says which.
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
 import math
 import os
 import time
@@ -573,31 +574,29 @@ def simulate_record(
 def ringing_windows(record: RigRecord, window: slice) -> list[slice]:
     """The free-ringing windows inside ``window`` (sample slices relative to its start).
 
-    As :func:`flexarm.validate.free_ringing` judges them: from
-    :data:`~flexarm.validate.RINGING_START_S` to that plus
-    :data:`~flexarm.validate.RINGING_LENGTH_S` after each of the outermost
-    joint's reference edges, where the window holds the whole of it.
+    Exactly those :func:`flexarm.validate.free_ringing` judges on that window:
+    the samples from :data:`~flexarm.validate.RINGING_START_S` after each of
+    the outermost joint's reference edges to before that plus
+    :data:`~flexarm.validate.RINGING_LENGTH_S`, where the window holds the whole of it.
     """
     t = record.t[window] - record.t[window.start or 0]
-    fs = record.sample_rate
     out = []
     for te in _edges(t, record.reference[window][:, -1]):
-        a = int(round((te + RINGING_START_S) * fs))
-        b = a + int(round(RINGING_LENGTH_S * fs))
-        if b <= t.size:
-            out.append(slice(a, b))
+        m = np.flatnonzero((t >= te + RINGING_START_S) & (t < te + RINGING_START_S + RINGING_LENGTH_S))
+        if m.size >= 50 and te + RINGING_START_S + RINGING_LENGTH_S <= t[-1]:
+            out.append(slice(int(m[0]), int(m[-1]) + 1))
     return out
 
 
-_MEASURED_RINGING: dict[tuple[str, int, int], list[FloatArray | None]] = {}
+_MEASURED_RINGING: dict[tuple[str, int, int, str], list[FloatArray | None]] = {}
 
 
 def measured_ringing(record: RigRecord, window: slice, gauge: int, ring: slice) -> FloatArray | None:
     """The rig's damped-sine fit (:func:`flexarm.validate.damped_sine_fit`) of one gauge in one
-    free-ringing window (``ring`` within ``window``), computed once per process."""
-    key = (record.source, window.start or 0, window.stop)
+    free-ringing window (``ring`` within ``window``), computed once per process and record data."""
+    meas = record.deflection_angle[window]
+    key = (record.source, window.start or 0, window.stop, hashlib.blake2b(meas.tobytes()).hexdigest())
     if key not in _MEASURED_RINGING:
-        meas = record.deflection_angle[window]
         t = record.t[window] - record.t[window.start or 0]
         _MEASURED_RINGING[key] = [
             damped_sine_fit(t[w] - t[w][0], meas[w, j])
@@ -608,7 +607,7 @@ def measured_ringing(record: RigRecord, window: slice, gauge: int, ring: slice) 
 
 
 def residual_block(arm: Arm, record: RigRecord, values: dict[str, float], window: slice) -> FloatArray:
-    """Scaled residuals of one replay: time part, then spectral part.
+    """Scaled residuals of one replay: time part, spectral part, then ringing part.
 
     The time part, (K x 6,) sample-major: hub angles, gauge deflection angles and
     current commands, each divided by its goal (:data:`SCALES`) and by sqrt(K).
