@@ -139,7 +139,7 @@ def default_substeps(
     these are the exact rates of a spring or damper on that one coordinate.
     (The diagonal entry M_ii, used before, counts the links as rigidly
     attached: with a compliant drive, whose rotor is not on the hub, M_ii was
-    240 times J on the identified rigs' joint 1 and the default steps diverged.)
+    220 times J on the identified rigs' joint 1 and the default steps diverged.)
     The bristle's own rate sigma0 |v| / g(v) (1/s) is not counted: the kernel
     advances z by its exact solution for a frozen hub rate
     (:func:`flexarm._simkernel._advance_bristles`), so its stiffness does not
