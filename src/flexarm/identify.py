@@ -91,11 +91,9 @@ from .presets import (
 from .rig import RigRecord, load_record
 from .validate import (
     GOALS,
-    RINGING_LENGTH_S,
-    RINGING_START_S,
-    _edges,
     compare,
     damped_sine_fit,
+    free_ringing_windows,
     goals,
     replay,
     rig_drives,
@@ -574,36 +572,42 @@ def simulate_record(
 def ringing_windows(record: RigRecord, window: slice) -> list[slice]:
     """The free-ringing windows inside ``window`` (sample slices relative to its start).
 
-    Exactly those :func:`flexarm.validate.free_ringing` judges on that window:
-    the samples from :data:`~flexarm.validate.RINGING_START_S` after each of
-    the outermost joint's reference edges to before that plus
-    :data:`~flexarm.validate.RINGING_LENGTH_S`, where the window holds the whole of it.
+    Exactly those :func:`flexarm.validate.free_ringing` judges on it
+    (:func:`flexarm.validate.free_ringing_windows`).
     """
-    t = record.t[window] - record.t[window.start or 0]
-    out = []
-    for te in _edges(t, record.reference[window][:, -1]):
-        m = np.flatnonzero((t >= te + RINGING_START_S) & (t < te + RINGING_START_S + RINGING_LENGTH_S))
-        if m.size >= 50 and te + RINGING_START_S + RINGING_LENGTH_S <= t[-1]:
-            out.append(slice(int(m[0]), int(m[-1]) + 1))
-    return out
+    return free_ringing_windows(record.t[window] - record.t[window.start or 0], record.reference[window])
 
 
-_MEASURED_RINGING: dict[tuple[str, int, int, str], list[FloatArray | None]] = {}
+_RIG_RINGING: dict[tuple[str, int, int, str], list[tuple[slice, tuple[FloatArray | None, ...]]]] = {}
 
 
-def measured_ringing(record: RigRecord, window: slice, gauge: int, ring: slice) -> FloatArray | None:
-    """The rig's damped-sine fit (:func:`flexarm.validate.damped_sine_fit`) of one gauge in one
-    free-ringing window (``ring`` within ``window``), computed once per process and record data."""
+def rig_ringing(record: RigRecord, window: slice) -> list[tuple[slice, tuple[FloatArray | None, ...]]]:
+    """Each free-ringing window in ``window`` (:func:`ringing_windows`) with the rig's damped-sine
+    fit of each gauge there (:func:`flexarm.validate.damped_sine_fit`; None: no ringing fit),
+    computed once per process and record data."""
     meas = record.deflection_angle[window]
     key = (record.source, window.start or 0, window.stop, hashlib.blake2b(meas.tobytes()).hexdigest())
-    if key not in _MEASURED_RINGING:
+    if key not in _RIG_RINGING:
         t = record.t[window] - record.t[window.start or 0]
-        _MEASURED_RINGING[key] = [
-            damped_sine_fit(t[w] - t[w][0], meas[w, j])
+        _RIG_RINGING[key] = [
+            (w, tuple(damped_sine_fit(t[w] - t[w][0], meas[w, j]) for j in range(meas.shape[1])))
             for w in ringing_windows(record, window)
-            for j in (0, 1)
         ]
-    return _MEASURED_RINGING[key][2 * ringing_windows(record, window).index(ring) + gauge]
+    return _RIG_RINGING[key]
+
+
+def _ringing_error(rig: FloatArray | None, tt: FloatArray, yy: FloatArray) -> float:
+    """The model's over the rig's ringing frequency minus 1 in one window (``rig``: the rig's fit).
+
+    0 where the rig has no ringing fit (nothing to compare); 10 goals where the
+    model has none, from the rig's fit as start nor from the four-phase search.
+    """
+    if rig is None:
+        return 0.0
+    fit = damped_sine_fit(tt, yy, rig)
+    if fit is None:  # the warm start failed: the four-phase search
+        fit = damped_sine_fit(tt, yy)
+    return 10.0 * RINGING_SCALE if fit is None else float(fit[2] / rig[2] - 1.0)
 
 
 def residual_block(arm: Arm, record: RigRecord, values: dict[str, float], window: slice) -> FloatArray:
@@ -635,28 +639,19 @@ def residual_block(arm: Arm, record: RigRecord, values: dict[str, float], window
     cu = (res.current_command - record.current_command[window][:n]) / SCALES[2]
     r = np.column_stack([th, al, cu])
     A_meas = amplitude_spectrum(meas, record.sample_rate)
-    rings = ringing_windows(record, window)
+    rings = rig_ringing(record, window)
     if n < K:  # diverged: a large constant residual on the missing samples, spectra and ringing
         r = np.vstack([r, np.full((K - n, 6), 100.0)])
         spec = np.full(A_meas.size, 100.0)
-        ring = np.full(2 * len(rings), 100.0)
+        ring = np.full(sum(len(fits) for _, fits in rings), 100.0)
     else:
         sim = res.measurement[:, lay.deflection]
         A_sim = amplitude_spectrum(sim, record.sample_rate)
         spec = ((A_sim - A_meas) / (SPECTRUM_SCALE * A_meas.max(axis=0))).T.ravel()
         t = res.t
-        errs = []
-        for w in rings:
-            for j in (0, 1):
-                pm = measured_ringing(record, window, j, w)
-                tt, yy = t[w] - t[w][0], sim[w, j]
-                ps = damped_sine_fit(tt, yy, pm) if pm is not None else None
-                if pm is not None and ps is None:  # the warm start failed: the four-phase search
-                    ps = damped_sine_fit(tt, yy)
-                # no fit of the rig (not ringing): nothing to compare; none of the model: 10 goals
-                errs.append(
-                    0.0 if pm is None else 10.0 * RINGING_SCALE if ps is None else ps[2] / pm[2] - 1.0
-                )
+        errs = [
+            _ringing_error(rig, t[w] - t[w][0], sim[w, j]) for w, fits in rings for j, rig in enumerate(fits)
+        ]
         ring = np.array(errs) / (RINGING_SCALE * math.sqrt(max(len(rings), 1)))
     return np.concatenate([r.ravel() / math.sqrt(K), spec / math.sqrt(A_meas.shape[0]), ring])
 

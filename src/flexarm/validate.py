@@ -146,14 +146,33 @@ def ringing(
     the data, or a fit that fails, is skipped.
     """
     out = []
-    for te in edges:
-        m = (t >= te + start) & (t < te + start + length)
-        if m.sum() < 50 or te + start + length > t[-1]:
-            continue
-        p = damped_sine_fit(t[m] - t[m][0], y[m])
+    for te, w in ringing_slices(t, edges, start=start, length=length):
+        p = damped_sine_fit(t[w] - t[w][0], y[w])
         if p is not None:
             out.append({"edge_s": float(te), "frequency_hz": float(p[2]), "damping_ratio": float(p[3])})
     return out
+
+
+def ringing_slices(
+    t: FloatArray, edges: Sequence[float], *, start: float = 0.15, length: float = 1.5
+) -> list[tuple[float, slice]]:
+    """(edge s, samples) of the ringing window [edge + start, edge + start + length) after each edge.
+
+    ``t`` increasing, s. A window with fewer than 50 samples, or that runs past
+    the data, is skipped.
+    """
+    out = []
+    for te in edges:
+        m = np.flatnonzero((t >= te + start) & (t < te + start + length))
+        if m.size >= 50 and te + start + length <= t[-1]:
+            out.append((float(te), slice(int(m[0]), int(m[-1]) + 1)))
+    return out
+
+
+def free_ringing_windows(t: FloatArray, reference: FloatArray) -> list[slice]:
+    """The samples of each window :func:`free_ringing` fits: after the outermost joint's edges."""
+    edges = _edges(t, reference[:, -1])
+    return [w for _, w in ringing_slices(t, edges, start=RINGING_START_S, length=RINGING_LENGTH_S)]
 
 
 def damped_sine_fit(
