@@ -24,6 +24,7 @@ import pytest
 from flexarm._boundary import Terminated, run_command, terminate_as_interrupt
 from flexarm._outdir import MANIFEST, output_dir
 from flexarm.errors import ConfigError, SimulationError
+from processes import default_sigint
 
 
 def _raiser(exc: BaseException):
@@ -519,19 +520,14 @@ def _wait_for_stderr_line(p: subprocess.Popen, start: str) -> list[str]:
 
 
 def _interrupt(argv: list[str], after: str) -> tuple[int, list[str]]:
-    """Run the command, send SIGINT (Ctrl-C) once stderr shows a line starting with ``after``.
-
-    SIGINT back to its default in the child, as in tests/test_sweep.py: a shell that starts the
-    suite as a background job without job control ignores SIGINT in it, the child inherits that,
-    and Python then installs no KeyboardInterrupt handler (found running the README's test command
-    from such a job: both tests here saw the command finish with 0).
-    """
+    """Run the command (SIGINT at its default, :func:`processes.default_sigint`), send SIGINT
+    (Ctrl-C) once stderr shows a line starting with ``after``."""
     p = subprocess.Popen(
         [*_FLEXARM, *argv],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        preexec_fn=default_sigint,
     )
     lines = _wait_for_stderr_line(p, after)
     assert lines and lines[-1].startswith(after), lines

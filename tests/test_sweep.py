@@ -26,6 +26,7 @@ from flexarm.sweep import (
     run_sweep,
 )
 from flexarm.sweep.cluster import _worker_facts
+from processes import children, default_sigint, pause_workers, resume, resume_when_terminated
 
 SWEEP = """
 [sweep]
@@ -307,7 +308,7 @@ def _cli(sweep: Path, db: Path, *extra: str) -> subprocess.Popen:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        preexec_fn=default_sigint,
     )
 
 
@@ -317,27 +318,6 @@ def _wait_for(db: Path, n: int, proc: subprocess.Popen, timeout: float = 120) ->
         assert proc.poll() is None, proc.communicate()
         assert time.time() - t0 < timeout
         time.sleep(0.05)
-
-
-def _stat(pid: int) -> list[str]:
-    """The fields of /proc/PID/stat after the command name (state first, then the parent pid)."""
-    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-
-
-def _children(pid: int) -> list[int]:
-    """The pool's worker processes of ``pid`` (from /proc: full command lines, no ps formatting)."""
-    out = []
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            ppid = int(_stat(int(d.name))[1])
-            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except (OSError, IndexError, ValueError):
-            continue
-        if ppid == pid and "spawn_main" in cmd:
-            out.append(int(d.name))
-    return out
 
 
 @pytest.fixture
@@ -364,12 +344,19 @@ def _start(procs: list[subprocess.Popen], sweep: Path, db: Path) -> subprocess.P
     return proc
 
 
-def _under_way(tmp_path: Path, procs: list[subprocess.Popen]) -> tuple[Path, Path, subprocess.Popen]:
-    """A 40-case sweep started, with 3 cases stored: (sweep file, results file, its process)."""
+def _under_way(
+    tmp_path: Path, procs: list[subprocess.Popen]
+) -> tuple[Path, Path, subprocess.Popen, list[int]]:
+    """A 40-case sweep started, with 3 cases stored and its workers paused (:mod:`processes`).
+
+    Returns (sweep file, results file, its process, its paused workers); the test resumes them.
+    """
     sweep, db = _write(tmp_path, cases=40), tmp_path / "r.sqlite"
     proc = _start(procs, sweep, db)
     _wait_for(db, 3, proc)
-    return sweep, db, proc
+    workers = pause_workers(proc.pid)
+    assert workers and _stored_cases(db) < 40, "the sweep finished before its workers were paused"
+    return sweep, db, proc, workers
 
 
 def _every_case_once(db: Path) -> set[tuple[int, str]]:
@@ -381,10 +368,9 @@ def _every_case_once(db: Path) -> set[tuple[int, str]]:
 
 @pytest.mark.slow
 def test_local_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path, procs):
-    sweep, db, proc = _under_way(tmp_path, procs)
-    workers = _children(proc.pid)
-    assert workers
+    sweep, db, proc, workers = _under_way(tmp_path, procs)
     os.kill(workers[0], signal.SIGKILL)
+    resume(workers[1:])
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     _every_case_once(db)
@@ -392,8 +378,9 @@ def test_local_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path, pr
 
 @pytest.mark.slow
 def test_interrupted_sweep_resumes_with_no_loss_and_no_duplicates(tmp_path, procs):
-    sweep, db, proc = _under_way(tmp_path, procs)
+    sweep, db, proc, workers = _under_way(tmp_path, procs)
     proc.send_signal(signal.SIGINT)  # Ctrl-C
+    resume_when_terminated(workers)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "run the same command again to resume" in err
@@ -553,11 +540,10 @@ def test_error_rows_are_retried_on_resume_but_diverged_ones_are_kept(tmp_path):
 @pytest.mark.slow
 def test_sweep_killed_outright_leaves_no_orphans_and_resumes(tmp_path, procs):
     # kill -9 of the sweep itself (a crash): its workers exit, and a re-run completes every case once
-    sweep, db, proc = _under_way(tmp_path, procs)
-    workers = _children(proc.pid)
-    assert workers
+    sweep, db, proc, workers = _under_way(tmp_path, procs)
     proc.kill()
     proc.wait()
+    resume(workers)
     assert not _alive_after(workers, 10.0), "orphaned workers"
     before = {(r[0], r[1]) for r in _rows(db)}
     proc = _start(procs, sweep, db)
@@ -573,7 +559,7 @@ def test_a_sweep_killed_while_its_workers_start_leaves_no_orphans(tmp_path, proc
     sweep, db = _write(tmp_path, cases=40), tmp_path / "r.sqlite"
     proc = _start(procs, sweep, db)
     deadline = time.time() + 60
-    while not (workers := _children(proc.pid)) and time.time() < deadline:
+    while not (workers := children(proc.pid)) and time.time() < deadline:
         time.sleep(0.01)
     assert workers
     time.sleep(0.2)  # inside the import of flexarm, which takes about a second
@@ -616,6 +602,6 @@ def _alive_after(pids: list[int], timeout: float) -> list[int]:
 
 def _state(pid: int) -> str:
     try:
-        return _stat(pid)[0]
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
     except OSError:
         return "Z"

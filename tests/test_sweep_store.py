@@ -21,6 +21,8 @@ import pytest
 from flexarm import ConfigError, SimulationError
 from flexarm.cli import main
 from flexarm.sweep import ResultsStore, parse_sweep
+from processes import children as children_of
+from processes import default_sigint, pause_workers, resume_when_terminated
 
 SWEEP = """
 [sweep]
@@ -225,14 +227,12 @@ def test_sweep_report_reads_a_file_it_cannot_write_and_changes_nothing(shared_di
 def _cli(sweep: Path, db: Path, *extra: str, session: bool = False) -> subprocess.Popen:
     """``flexarm sweep`` in a child process; ``session``: in a process group of its own, as a
     terminal's job (a Ctrl-C there reaches every process of the group)."""
-    # SIGINT back to its default in the child: a shell that starts a job in the background
-    # (CI may) makes it ignored, and Python then installs no KeyboardInterrupt handler
     return subprocess.Popen(
         [sys.executable, "-m", "flexarm.cli", "sweep", str(sweep), "--out", str(db), "--quiet", *extra],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        preexec_fn=default_sigint,
         start_new_session=session,
     )
 
@@ -267,18 +267,6 @@ def test_two_sweeps_started_together_on_one_file_share_the_cases_and_both_finish
 
 
 # 4. Ctrl-C twice and SIGTERM stop at once, and leave nothing behind
-
-
-def _children(pid: int) -> list[int]:
-    """The processes whose parent is ``pid`` (the pool's workers, multiprocessing's resource tracker)."""
-    out = []
-    for d in Path("/proc").iterdir():
-        try:
-            if d.name.isdigit() and int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
-                out.append(int(d.name))
-        except (OSError, IndexError, ValueError):
-            continue
-    return out
 
 
 def _alive(pid: int) -> bool:
@@ -317,8 +305,9 @@ def test_ctrl_c_twice_or_sigterm_stops_the_sweep_at_once_in_one_line(tmp_path, p
     proc = _cli(sweep, db, "--workers", "2", session=True)
     procs.append(proc)
     _wait_for(db, 2, proc)
-    children = _children(proc.pid)
-    assert len(children) >= 2  # the two workers (and the resource tracker)
+    workers = pause_workers(proc.pid)  # still under way when the signals arrive (tests/processes.py)
+    assert len(workers) == 2 and len(_stored(db)) < 40 * len(COLUMNS)
+    children = children_of(proc.pid, workers_only=False)  # the workers and the resource tracker
     t0 = time.monotonic()
     for s in signals:
         if s == signal.SIGINT:
@@ -326,6 +315,7 @@ def test_ctrl_c_twice_or_sigterm_stops_the_sweep_at_once_in_one_line(tmp_path, p
         else:
             os.kill(proc.pid, s)  # kill PID, a batch system's stop
         time.sleep(0.05)
+    resume_when_terminated(workers)
     _, err = proc.communicate(timeout=120)
     stopped = time.monotonic() - t0
     assert proc.returncode == code, err

@@ -1,0 +1,85 @@
+"""Process helpers for the tests that start ``flexarm`` commands and interrupt or kill them (Linux).
+
+A sweep of the tests' size finishes in about a second on 2 cores, so a test that waits for a few
+cases to be stored and then sends Ctrl-C races the rest of the sweep: once in CI every case was
+stored before the interrupt arrived. :func:`pause_workers` holds the pool's workers (SIGSTOP) the
+moment the test has seen what it waited for, so the sweep is still under way when the test acts;
+:func:`resume_when_terminated` lets them go on only once the sweep is stopping them.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import time
+from pathlib import Path
+
+
+def default_sigint() -> None:
+    """``preexec_fn`` for a child that must see Ctrl-C: SIGINT back to its default.
+
+    A shell that starts the suite as a background job without job control ignores SIGINT in it,
+    the child inherits that, and Python then installs no KeyboardInterrupt handler (found running
+    the README's test command from such a job: the interrupted commands finished with 0).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def _stat(pid: int) -> list[str]:
+    """The fields of /proc/PID/stat after the command name (state first, then the parent pid)."""
+    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+
+
+def children(pid: int, workers_only: bool = True) -> list[int]:
+    """The child processes of ``pid``: only its pool's spawned workers unless ``workers_only`` is
+    False (then multiprocessing's resource tracker too)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            ppid = int(_stat(int(d.name))[1])
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == pid and (not workers_only or "spawn_main" in cmd):
+            out.append(int(d.name))
+    return out
+
+
+def pause_workers(pid: int) -> list[int]:
+    """SIGSTOP to the pool workers of process ``pid``; returns them (none found: an empty list)."""
+    workers = children(pid)
+    for w in workers:
+        os.kill(w, signal.SIGSTOP)
+    return workers
+
+
+def resume(pids: list[int]) -> None:
+    """SIGCONT to those of ``pids`` still there."""
+    for p in pids:
+        try:
+            os.kill(p, signal.SIGCONT)
+        except ProcessLookupError:
+            pass
+
+
+def _sigterm_pending(pid: int) -> bool:
+    """Whether a SIGTERM waits on process ``pid`` (its shared pending mask; gone counts as yes)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return True
+    found = re.search(r"^ShdPnd:\s*([0-9a-f]+)", status, re.M)
+    return found is None or bool(int(found.group(1), 16) & (1 << (signal.SIGTERM - 1)))
+
+
+def resume_when_terminated(pids: list[int], timeout: float = 60.0) -> None:
+    """Once each paused process of ``pids`` has a SIGTERM waiting (the sweep, interrupted, is
+    terminating its pool), SIGCONT them: they die at once, and nothing they could have finished
+    in the meantime reaches the results. After ``timeout`` s they are resumed anyway."""
+    deadline = time.monotonic() + timeout
+    while not all(_sigterm_pending(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    resume(pids)
