@@ -50,7 +50,7 @@ def workspace(model: ArmModel, bristles: bool = False, rotors: bool = False) -> 
         np.zeros((4, m)),
         np.zeros(m),
         np.zeros(m),
-        np.zeros((2 * N, 2)),
+        np.zeros((3 * N, 2)),  # velocity filters (2 per joint), then the gauge low-passes
     )
 
 
@@ -163,7 +163,20 @@ def _run_python(
     h = Ts / substeps
     for k in range(K + 1):
         _simkernel.measure(
-            x, n, N, inp.gauge_rows, inp.enc_res, inp.noise[k], inp.vb, inp.va, ws.zf, k == 0, y, inp.ix
+            x,
+            n,
+            N,
+            inp.gauge_rows,
+            inp.enc_res,
+            inp.noise[k],
+            inp.gb,
+            inp.ga,
+            inp.vb,
+            inp.va,
+            ws.zf,
+            k == 0,
+            y,
+            inp.ix,
         )
         if observer is not None:
             est, xo = observer.step(xo, y[lay.hub_angle], y[lay.hub_rate], tau_applied.copy())

@@ -49,7 +49,7 @@ Hub friction has two laws (``Drive.friction_law``):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -221,6 +221,17 @@ class Sensors:
         calibrations are estimated, so this is a sensor parameter an
         identification may fit (``dataclasses.replace(sensors, gauge_scale=...)``);
         the controller sees the scaled channel, as on the rig.
+    gauge_cutoff_hz : tuple of float
+        Cut-off of a low-pass filter on each gauge channel, Hz (empty, the
+        default, or 0: no filter). A strain-gauge bridge amplifier filters its
+        output; the controller and the record see the filtered channel (the
+        rig records' controllers are reproduced from the recorded, i.e. already
+        filtered, gauge angles). First order, 1 / (s / wc + 1), unless
+        ``gauge_damping`` is given; Tustin at the sample rate, as the velocity
+        filter, started at rest on the first sample.
+    gauge_damping : float or None
+        None (default): the gauge filters are first order; a number zeta > 0:
+        second order, wc^2 / (s^2 + 2 zeta wc s + wc^2).
     """
 
     encoder_resolution: tuple[float, ...] = field(default=(0.0, 0.0))
@@ -228,9 +239,14 @@ class Sensors:
     velocity_cutoff_hz: float = 40.0
     velocity_damping: float = 0.9
     gauge_scale: tuple[float, ...] = field(default=())
+    gauge_cutoff_hz: tuple[float, ...] = field(default=())
+    gauge_damping: float | None = None
 
-    #: The per-joint fields (one entry per joint each; ``gauge_scale`` may also be empty).
-    PER_JOINT = ("encoder_resolution", "gauge_noise", "gauge_scale")
+    #: The per-joint fields (one entry per joint each; ``gauge_scale`` and ``gauge_cutoff_hz`` may
+    #: also be empty).
+    PER_JOINT = ("encoder_resolution", "gauge_noise", "gauge_scale", "gauge_cutoff_hz")
+    #: The per-joint fields that may be left empty (meaning: the default on every joint).
+    MAY_BE_EMPTY = ("gauge_scale", "gauge_cutoff_hz")
 
     def __post_init__(self) -> None:
         for name in self.PER_JOINT:
@@ -243,6 +259,10 @@ class Sensors:
                 _pos("sensors", f"{name}[{i}]", v, allow_zero=True)
         for i, v in enumerate(self.gauge_scale):
             _pos("sensors", f"gauge_scale[{i}]", v)
+        for i, v in enumerate(self.gauge_cutoff_hz):
+            _pos("sensors", f"gauge_cutoff_hz[{i}]", v, allow_zero=True)
+        if self.gauge_damping is not None:
+            _pos("sensors", "gauge_damping", self.gauge_damping)
         _pos("sensors", "velocity_cutoff_hz", self.velocity_cutoff_hz)
         _pos("sensors", "velocity_damping", self.velocity_damping)
 
@@ -266,6 +286,48 @@ class Sensors:
                 f"{n_joints} joints (give one per joint, or none for 1)"
             )
         return np.array(self.gauge_scale, dtype=float)
+
+    #: The gauge elements a rig's identification sets (calibration scale and low-pass).
+    GAUGE_ELEMENTS = ("gauge_scale", "gauge_cutoff_hz", "gauge_damping")
+
+    def with_gauges_of(self, other: Sensors) -> Sensors:
+        """These sensors with ``other``'s gauge elements (:attr:`GAUGE_ELEMENTS`): a record's
+        encoders and filters with an identified rig's gauge calibration and low-pass."""
+        return replace(self, **{k: getattr(other, k) for k in self.GAUGE_ELEMENTS})
+
+    def gauge_filter(
+        self, n_joints: int, sample_rate: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Discrete (b, a) of each gauge's low-pass (Tustin at ``sample_rate`` Hz), each (n_joints, 3),
+        a[:, 0] = 1; a joint without a filter gets b = a = (1, 0, 0)."""
+        fc = self.gauge_cutoff_hz or (0.0,) * n_joints
+        if len(fc) != n_joints:
+            raise ConfigError(
+                f"sensors.gauge_cutoff_hz = {self.gauge_cutoff_hz!r}: {len(fc)} entries for {n_joints} "
+                "joints (give one per joint, or none for no filter)"
+            )
+        b = np.zeros((n_joints, 3))
+        a = np.zeros((n_joints, 3))
+        k = 2.0 * sample_rate
+        for i, f in enumerate(fc):
+            if f == 0:
+                b[i, 0] = a[i, 0] = 1.0
+                continue
+            if f >= sample_rate / 2:
+                raise ConfigError(
+                    f"sensors.gauge_cutoff_hz[{i}] = {f}: must be below the Nyquist frequency "
+                    f"{sample_rate / 2} Hz (or 0 for no filter)"
+                )
+            wc = 2 * np.pi * f
+            if self.gauge_damping is None:  # s = k (z - 1)/(z + 1) in wc / (s + wc)
+                b[i, :2] = wc / (k + wc)
+                a[i, :2] = 1.0, (wc - k) / (k + wc)
+            else:  # in wc^2 / (s^2 + 2 zeta wc s + wc^2)
+                z = self.gauge_damping
+                a0 = k * k + 2 * z * wc * k + wc * wc
+                b[i] = np.array([1.0, 2.0, 1.0]) * wc * wc / a0
+                a[i] = np.array([a0, 2 * (wc * wc - k * k), k * k - 2 * z * wc * k + wc * wc]) / a0
+        return b, a
 
     def velocity_filter(self, sample_rate: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Discrete (b, a) of the filtered differentiator (Tustin at ``sample_rate`` Hz), a[0] = 1.
@@ -308,7 +370,7 @@ class Hardware:
         if not isinstance(self.sensors, Sensors):
             raise ConfigError(f"Hardware.sensors: a Sensors object, not {type(self.sensors).__name__}")
         for name in Sensors.PER_JOINT:
-            if name == "gauge_scale" and not self.sensors.gauge_scale:
+            if name in Sensors.MAY_BE_EMPTY and not getattr(self.sensors, name):
                 continue
             if len(getattr(self.sensors, name)) != len(self.drives):
                 raise ConfigError(

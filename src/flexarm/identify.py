@@ -83,6 +83,7 @@ from .params import Arm
 from .presets import (
     BRISTLE_DAMPING,
     BRISTLE_STIFFNESS,
+    GAUGE_FILTER_DAMPING,
     M22_BLOCK,
     SECOND_MODE_DAMPING,
     STRIBECK_VELOCITY,
@@ -233,13 +234,27 @@ PARAMETERS: tuple[Parameter, ...] = (
             f"gauge{i}_scale",
             "-",
             1.0,
-            0.6,
-            1.6,
-            "Quanser's file: strain-gauge calibrations 'estimated'; per rig (each has its own gauges and "
-            "bridge amplifiers)",
+            0.5,
+            3.0,
+            "Quanser's file: strain-gauge calibrations 'estimated'; per rig (each has its own gauges, "
+            "bridge amplifier and input range: a +-5 V range read as +-10 V is a factor 2). Was 0.6 .. "
+            "1.6 until the gauge filter was modelled; the 2022 LQR rig's fits then ended on 1.6",
             per_record=True,
         )
         for i in (1, 2)
+    ),
+    Parameter(
+        "gauge_filter_time_constant",
+        "s",
+        0.04,
+        0.0,
+        0.16,
+        "1 / wc of the second-order low-pass on both gauge channels (the rig's analog inputs), per rig: "
+        "Quanser's setup file names an 'analog signal filter' of 2 Hz (0.080 s), zeta 0.9, its use not "
+        "stated; the records' gauges lag a model without it by 50-140 ms where the hubs lag by 0-16 ms. "
+        "0 is physical (no filter); 0.16 s: 1 Hz, half Quanser's cut-off",
+        per_record=True,
+        lower_physical=True,
     ),
     Parameter(
         "hub2_housing_inertia",
@@ -423,6 +438,13 @@ FIXED: tuple[tuple[str, float, str, str], ...] = (
         "LuGre sigma1, as hub 1 scaled by the bristle stiffness",
     ),
     ("stribeck_velocity", STRIBECK_VELOCITY, "rad/s", "LuGre v_s, the hold phases' hub rates"),
+    (
+        "gauge_filter_damping",
+        GAUGE_FILTER_DAMPING,
+        "-",
+        "Quanser's setup file: zetaf = 0.9, the damping of its second-order filters, the 2 Hz analog one "
+        "among them",
+    ),
     ("current_gain", 1.0, "-", "measured current = command one sample later, gain 0.94-1.00 (into Ktg)"),
 )
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -124,7 +123,7 @@ def _fig3(path: Path) -> dict[str, Any]:
 
     rec = load_record()
     sl = rec.window(*HELD_OUT_WINDOW_S)  # the half the identification did not see
-    sensors = replace(rig_sensors(rec), gauge_scale=preset_sensors("quanser-2dsfl-identified").gauge_scale)
+    sensors = rig_sensors(rec).with_gauges_of(preset_sensors("quanser-2dsfl-identified"))
     res = replay(
         rec, preset("quanser-2dsfl-identified"), drives=identified_drives(), sensors=sensors, window=sl
     )

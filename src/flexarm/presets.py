@@ -12,6 +12,7 @@ in docs/design.md, section 1.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable
 from dataclasses import replace
 from importlib import resources
@@ -129,6 +130,14 @@ STRIBECK_VELOCITY = 0.01  # rad/s, both LuGre hubs
 BRISTLE_STIFFNESS = (1e4, 300.0)  # N m/rad, hubs 1 and 2
 #: The LuGre bristle damping the identification holds fixed, N m s/rad (hubs 1 and 2).
 BRISTLE_DAMPING = (5.0, 0.3)  # N m s/rad, hubs 1 and 2
+#: The damping of the identified gauge low-pass (:attr:`flexarm.hardware.Sensors.gauge_damping`):
+#: second order, zeta 0.9 as Quanser's filters (its setup file's zetaf); its cut-off is identified.
+GAUGE_FILTER_DAMPING = 0.9
+
+
+def gauge_cutoff_hz(time_constant: float) -> float:
+    """The cut-off (Hz) of a low-pass of ``time_constant`` 1 / wc (s); 0 s: no filter (0 Hz)."""
+    return 1.0 / (2.0 * math.pi * time_constant) if time_constant > 0 else 0.0
 
 
 def identified_values() -> dict[str, Any]:
@@ -161,8 +170,9 @@ def apply_identified(
     first-mode damping per link (second modes
     :data:`SECOND_MODE_DAMPING`), Ktg times each joint's torque scale, LuGre hubs
     (viscous sigma2 N m s/rad, F_c and F_s = F_c + stiction excess N m, the
-    fixed :data:`STRIBECK_VELOCITY`, :data:`BRISTLE_STIFFNESS`, :data:`BRISTLE_DAMPING`), and
-    a gauge scale per link.
+    fixed :data:`STRIBECK_VELOCITY`, :data:`BRISTLE_STIFFNESS`, :data:`BRISTLE_DAMPING`),
+    a gauge scale per link and the gauges' low-pass (time constant s, the same on both gauges, of
+    damping :data:`GAUGE_FILTER_DAMPING`; absent from ``v``: none).
     """
     h1, h2 = arm.hubs
     pl = arm.payload
@@ -202,6 +212,9 @@ def apply_identified(
         for j, d in enumerate(drives)
     )
     sensors = replace(sensors, gauge_scale=(v["gauge1_scale"], v["gauge2_scale"]))
+    if "gauge_filter_time_constant" in v:  # absent (an older fit): no gauge filter
+        fc = gauge_cutoff_hz(v["gauge_filter_time_constant"])
+        sensors = replace(sensors, gauge_cutoff_hz=(fc,) * len(drives), gauge_damping=GAUGE_FILTER_DAMPING)
     return arm, drives, sensors
 
 

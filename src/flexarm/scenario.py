@@ -256,6 +256,16 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
             "numbers > 0, one per joint",
             "strain-gauge calibration scale, - (the gauge channel reads it times the deflection angle)",
         ),
+        "gauge_cutoff_hz": (
+            _within(0.0, 1e6),
+            "numbers >= 0, one per joint",
+            "cut-off of a low-pass on each gauge channel, Hz (0: none; the plant preset's by default)",
+        ),
+        "gauge_damping": (
+            _number_within(0.0, 1e3),
+            "a number > 0 and <= 1e3",
+            "damping ratio of a second-order gauge low-pass, - (absent: first order)",
+        ),
     },
     "reference": {
         "amplitude_deg": (
@@ -459,7 +469,8 @@ class Scenario:
 
     def _sensors(self, N: int) -> Sensors:
         """The plant preset's sensors; for an arm file Quanser's on 2 joints (the rig this scenario
-        format was written for), ideal ones otherwise; with [sensors] gauge_scale."""
+        format was written for), ideal ones otherwise; with [sensors] gauge_scale, gauge_cutoff_hz
+        and gauge_damping."""
         pl = self.data["plant"]
         if "preset" in pl:
             sensors = preset_sensors(pl["preset"])
@@ -468,6 +479,11 @@ class Scenario:
         if "gauge_scale" in self.data.get("sensors", {}):
             scale = self._joint("sensors", "gauge_scale", N)
             sensors = replace(sensors, gauge_scale=tuple(float(v) for v in scale))
+        if "gauge_cutoff_hz" in self.data.get("sensors", {}):
+            fc = self._joint("sensors", "gauge_cutoff_hz", N)
+            sensors = replace(sensors, gauge_cutoff_hz=tuple(float(v) for v in fc))
+        if "gauge_damping" in self.data.get("sensors", {}):
+            sensors = replace(sensors, gauge_damping=float(self.data["sensors"]["gauge_damping"]))
         return sensors
 
     def _drives(self, N: int) -> tuple[Drive, ...]:

@@ -121,6 +121,15 @@ def _sample_array(name: str, spec: Any, t: FloatArray, N: int) -> FloatArray:
     return _signal_on(name, spec, t, N)
 
 
+#: The largest h sqrt(sigma0 / J) of a LuGre hub's presliding oscillation :func:`default_substeps`
+#: allows. Where a hub sticks, the step decides where. Replays of the 2011 rig (first 5 s, against
+#: the bristles through RK4 at 200 steps) stuck hub 1 9 encoder counts off at h w = 0.78 (one step
+#: per sample) and 0.44 counts at 0.39 (two) on a fit with the gauge filter; on the packaged fit,
+#: made at two, 11, 6.4, 1.4 and 0.7 counts at one to four steps (tests/test_elements.py). Two cost
+#: the identification 1.4x its wall time at one; four would double that again.
+PRESLIDING_STEP = 0.5
+
+
 def default_substeps(
     model: ArmModel,
     sample_rate: float,
@@ -133,8 +142,9 @@ def default_substeps(
     (rad/s). At h |lambda| = 1, RK4's phase error on that mode is about
     (h w)^5 / 120 < 1e-2 rad per step and its stability limit (2.78) is far.
     A LuGre hub (:class:`~flexarm.hardware.Drive`) adds the rates of the hub
-    on its bristle spring: the presliding frequency sqrt(sigma0 / J) and
-    sigma1 / J on the hub's effective inertia J = 1 / (M^-1)_ii (kg m^2), the
+    on its bristle spring: the presliding frequency sqrt(sigma0 / J), taken
+    twice (h sqrt(sigma0 / J) <= 1/2, :data:`PRESLIDING_STEP`), and sigma1 / J
+    on the hub's effective inertia J = 1 / (M^-1)_ii (kg m^2), the
     inertia its coordinate has with every other coordinate free, for which
     these are the exact rates of a spring or damper on that one coordinate.
     (The diagonal entry M_ii, used before, counts the links as rigidly
@@ -155,7 +165,8 @@ def default_substeps(
         inv_J = np.diag(np.linalg.inv(model.mass_matrix(th)))  # 1 / J of each coordinate, 1/(kg m^2)
         for i, d in enumerate(drives):
             if d.friction_law == "lugre":
-                lam = max(lam, math.sqrt(d.bristle_stiffness * inv_J[i]), d.bristle_damping * inv_J[i])
+                w = math.sqrt(d.bristle_stiffness * inv_J[i]) / PRESLIDING_STEP
+                lam = max(lam, w, d.bristle_damping * inv_J[i])
             if d.compliant:  # the two-inertia mode on the hub's inertia, and the damper on the rotor
                 s = 1.0 / d.rotor_inertia + inv_J[i]
                 lam = max(lam, math.sqrt(d.drive_stiffness * s), d.drive_damping * s)
@@ -313,6 +324,7 @@ def simulate(
     gauge_rows, _ = model.output_matrix(("gauge_deflection_angle",))
     gauge_rows = np.ascontiguousarray(gauge_rows * gauge_scale[:, None])  # the gauges' calibration
     vb, va = sensors.velocity_filter(fs)
+    gb, ga = sensors.gauge_filter(N, fs)
     fric = friction_parameters(drives)
     limits = np.concatenate(
         [
@@ -338,6 +350,8 @@ def simulate(
         gauge_rows=gauge_rows,
         enc_res=np.array(sensors.encoder_resolution, dtype=float),
         noise=noise,
+        gb=gb,
+        ga=ga,
         vb=vb,
         va=va,
         ref=ref,
@@ -365,6 +379,8 @@ def simulate(
                 "velocity_cutoff_hz",
                 "velocity_damping",
                 "gauge_scale",
+                "gauge_cutoff_hz",
+                "gauge_damping",
             )
         },
         "sample_rate_hz": fs,

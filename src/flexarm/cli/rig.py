@@ -23,7 +23,6 @@ VALIDATE_PRESET = "quanser-2dsfl-identified"
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from dataclasses import replace
 
     from ..identify import bound_table, held_values, record_tag
     from ..presets import IDENTIFIED_RIGS, identified_values, preset, preset_sensors, rig_values
@@ -49,11 +48,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             # a preset carries its drives (the identified ones: torque scale, LuGre hubs) and gauge
             # scales; a file, the record's drives and sensors
             drives = None if args.config else preset_drives(name)
-            sensors = (
-                None
-                if args.config
-                else replace(rig_sensors(record), gauge_scale=preset_sensors(name).gauge_scale)
-            )
+            sensors = None if args.config else rig_sensors(record).with_gauges_of(preset_sensors(name))
             cases.append((record, a, drives, sensors))
             labels.append(f"{record.source}: {name}")
         params: list[dict[str, Any]] = []
