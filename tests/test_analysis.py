@@ -21,8 +21,16 @@ GAINS = [load_record().meta["controller"]["K1"], load_record().meta["controller"
 IDEAL = Sensors(encoder_resolution=(0.0, 0.0), gauge_noise=(0.0, 0.0))
 
 
-@pytest.mark.parametrize("name", ["quanser-2dsfl", "quanser-2dsfl-identified"])
-def test_sampled_loop_predicts_the_simulator(name):
+#: the identified rig's gauges: calibration scales and the 2.1 Hz low-pass of its fit
+GAUGES = replace(IDEAL, gauge_scale=(1.69, 2.18), gauge_cutoff_hz=(2.11, 2.11), gauge_damping=0.9)
+
+
+@pytest.mark.parametrize(
+    "name, sensors",
+    [("quanser-2dsfl", IDEAL), ("quanser-2dsfl-identified", IDEAL), ("quanser-2dsfl-identified", GAUGES)],
+    ids=["plain", "identified", "identified-gauges"],
+)
+def test_sampled_loop_predicts_the_simulator(name, sensors):
     # a tiny perturbation stays linear: the simulator's samples equal the discrete loop's powers.
     # About q = 0 as an equilibrium: the identified rig's cable preload (a constant force, which
     # moves the equilibrium) is taken off; its stiffness stays in the linearisation.
@@ -33,7 +41,7 @@ def test_sampled_loop_predicts_the_simulator(name):
         Drive(ktg=d.ktg, current_limit=1e9, viscous_friction=d.viscous_friction)
         for d in (identified_drives() if "identified" in name else (Drive(8.925), Drive(0.87)))
     )
-    loop = sampled_loop(model, GAINS, drives, IDEAL)
+    loop = sampled_loop(model, GAINS, drives, sensors)
     n = model.n_coordinates
     q0 = np.zeros(n)
     q0[2:] = 1e-7  # m, the modal coordinates
@@ -41,17 +49,23 @@ def test_sampled_loop_predicts_the_simulator(name):
         model,
         controller=__import__("flexarm.control", fromlist=["x"]).state_feedback(GAINS),
         drives=drives,
-        sensors=IDEAL,
+        sensors=sensors,
         duration=0.2,
         q0=q0,
         substeps=20,
     )
     rows, _ = model.output_matrix(("hub_angle", "gauge_deflection_angle"))
-    b = IDEAL.velocity_filter(500.0)[0]
+    rows[2:] *= sensors.gauge_scales(2)[:, None]
+    b = sensors.velocity_filter(500.0)[0]
     z0 = []
-    for c in range(4):
+    for c in range(4):  # every filter at rest on the first reading (the low-pass: output = input)
         u0 = rows[c] @ q0
         z0 += [(b[1] + b[2]) * u0, b[2] * u0]
+    if sensors.gauge_cutoff_hz:
+        gb, ga = sensors.gauge_filter(2, 500.0)
+        for i in range(2):
+            g0 = rows[2 + i] @ q0
+            z0 += [(gb[i, 1] + gb[i, 2] - ga[i, 1] - ga[i, 2]) * g0, (gb[i, 2] - ga[i, 2]) * g0]
     x = np.concatenate([q0, np.zeros(n), z0])
     for k in range(1, res.t.size):
         x = loop.Ad @ x

@@ -121,15 +121,74 @@ def test_gauge_low_pass_is_scipys_tustin_filter_of_the_unfiltered_reading(dampin
     assert res.config["sensors"]["gauge_cutoff_hz"] == (fc,)
 
 
-def test_gauge_low_pass_reaches_the_controller_and_is_noise_free_in_its_own_input():
-    # the controller sees the filtered channel (as on the rig, where it is recomputed from the
-    # recorded gauges); the gauge noise is added after the filter: the same seed, the same noise
+def test_gauge_low_pass_reaches_the_controller():
+    # in closed loop on a law that feeds the gauge back, the command is the law applied to the
+    # filtered reading the run records (the scipy test above shows that reading is the filter's):
+    # the controller sees the filtered channel, as the rig's controller sees its recorded gauges
+    from flexarm.control import state_feedback
+
+    G = np.array([[2.0, -8.0, 0.2, -0.05]])  # A/rad, A s/rad over [theta, alpha, theta', alpha']
+    runs = {}
+    for fc in (0.0, 7.0):
+        sensors = dataclasses.replace(Sensors.ideal(1), gauge_cutoff_hz=(fc,), gauge_damping=0.9)
+        runs[fc] = res = simulate(
+            ArmModel(one_link(modes=2)),
+            controller=state_feedback(G),
+            drives=(Drive(ktg=1.0),),
+            sensors=sensors,
+            duration=0.5,
+            q0=[0.0, 0.01, -0.002],
+        )
+        np.testing.assert_allclose(res.current_command[:, 0], -res.measurement @ G[0], rtol=0, atol=1e-12)
+    # and it changes the motion: the law acts on a lagging deflection
+    assert np.abs(runs[7.0].q - runs[0.0].q).max() > 1e-2 * np.abs(runs[0.0].q).max()
+
+
+def test_gauge_noise_is_added_after_the_low_pass():
+    # the same seed, the same noise samples: the noisy filtered reading is the clean filtered one
+    # plus the noise the unfiltered run shows
     model, one = _deflected(Sensors((0.0,), (1e-5,)), seed=5)
     _, two = _deflected(Sensors((0.0,), (1e-5,), gauge_cutoff_hz=(7.0,)), seed=5)
     _, clean = _deflected(Sensors((0.0,), (0.0,), gauge_cutoff_hz=(7.0,)), seed=5)
     C, _ = model.output_matrix(("gauge_deflection_angle",))
     noise = one["measured_alpha1"] - one.q @ C[0]
+    assert np.std(noise) == pytest.approx(1e-5, rel=0.2)
     np.testing.assert_allclose(two["measured_alpha1"], clean["measured_alpha1"] + noise, rtol=0, atol=1e-15)
+
+
+def test_identified_presets_carry_their_fitted_gauge_low_pass_and_a_record_takes_it():
+    import math
+
+    from flexarm.presets import IDENTIFIED_RIGS, identified_values, preset_sensors
+    from flexarm.rig import load_record
+    from flexarm.validate import rig_sensors
+
+    values = identified_values()["values"]
+    for name, tag in IDENTIFIED_RIGS.items():
+        s = preset_sensors(name)
+        fc = 1.0 / (2 * math.pi * values[f"gauge_filter_time_constant@{tag}"])
+        assert 1.0 < fc < 5.0  # the fits' 2.1-2.3 Hz, near Quanser's 2 Hz
+        assert s.gauge_cutoff_hz == pytest.approx((fc, fc), rel=1e-12) and s.gauge_damping == 0.9
+        rec = rig_sensors(load_record())
+        took = rec.with_gauges_of(s)
+        for k in Sensors.GAUGE_ELEMENTS:
+            assert getattr(took, k) == getattr(s, k)
+        assert took.encoder_resolution == rec.encoder_resolution  # the record's own encoders kept
+        assert took.velocity_cutoff_hz == rec.velocity_cutoff_hz
+
+
+def test_gauge_low_pass_far_above_the_sampling_tends_to_no_filter():
+    # an analog filter may sit above the Nyquist frequency (250 Hz here): Tustin keeps it stable and,
+    # as the cut-off grows, the reading tends to the unfiltered one, its error falling as 1 / wc (the
+    # filter's lag 2 zeta / wc times the signal's rate): ten times per decade
+    _, base = _deflected(Sensors.ideal(1))
+    x = base["measured_alpha1"]
+    errs = []
+    for fc in (600.0, 6e3, 6e4):
+        _, res = _deflected(dataclasses.replace(Sensors.ideal(1), gauge_cutoff_hz=(fc,), gauge_damping=0.9))
+        assert np.all(np.isfinite(res["measured_alpha1"]))
+        errs.append(np.abs(res["measured_alpha1"] - x).max() / np.abs(x).max())
+    assert 0.09 < errs[1] / errs[0] < 0.11 and 0.09 < errs[2] / errs[1] < 0.11, errs
 
 
 def test_gauge_low_pass_is_validated_in_one_line():
@@ -137,9 +196,6 @@ def test_gauge_low_pass_is_validated_in_one_line():
         Sensors(gauge_cutoff_hz=(-3.0, 1.0))
     with pytest.raises(ConfigError, match=r"^sensors.gauge_damping = 0.0: must be > 0$"):
         Sensors(gauge_damping=0.0)
-    nyquist = r"^sensors.gauge_cutoff_hz\[0\] = 600.0: must be below the Nyquist frequency 250.0 Hz"
-    with pytest.raises(ConfigError, match=nyquist):
-        _deflected(Sensors((0.0,), (0.0,), gauge_cutoff_hz=(600.0,)))
     with pytest.raises(ConfigError, match=r"^sensors.gauge_cutoff_hz = \(1.0, 1.0\): 2 entries for 1 joints"):
         _deflected(Sensors((0.0,), (0.0,), gauge_cutoff_hz=(1.0, 1.0)))
     with pytest.raises(ConfigError, match=r"Hardware.sensors.gauge_cutoff_hz: 2 entries for 1 drives"):
@@ -157,6 +213,21 @@ def test_scenario_sensors_section_sets_the_gauge_scale():
     assert sc.with_values("sensors", gauge_scale=[0.9, 1.1]).build().sensors.gauge_scale == (0.9, 1.1)
     with pytest.raises(ConfigError, match=r"sensors.gauge_scale = \[0.9, -1\]: must be numbers > 0"):
         sc.with_values("sensors", gauge_scale=[0.9, -1])
+
+
+def test_scenario_sensors_section_sets_the_gauge_low_pass():
+    from flexarm.presets import preset_sensors
+    from flexarm.scenario import load_scenario
+
+    sc = load_scenario("paper")
+    own = preset_sensors(sc.data["plant"]["preset"])
+    assert sc.build().sensors.gauge_cutoff_hz == own.gauge_cutoff_hz and own.gauge_cutoff_hz
+    s = sc.with_values("sensors", gauge_cutoff_hz=[5.0, 6.0]).build().sensors
+    assert s.gauge_cutoff_hz == (5.0, 6.0) and s.gauge_damping == own.gauge_damping  # the preset's form
+    assert sc.with_values("sensors", gauge_cutoff_hz=0).build().sensors.gauge_cutoff_hz == (0.0, 0.0)
+    assert sc.with_values("sensors", gauge_damping=0).build().sensors.gauge_damping is None  # first order
+    with pytest.raises(ConfigError, match=r"sensors.gauge_cutoff_hz = -1: must be numbers >= 0"):
+        sc.with_values("sensors", gauge_cutoff_hz=-1)
 
 
 # ------------------------------------------------------------------ current amplifier

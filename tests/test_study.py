@@ -34,6 +34,15 @@ def test_shipped_calibration_reproduces_its_targets(paper):
     np.testing.assert_allclose(paper.runs["SFC"].metrics["hub_angle_rmse_deg"], targets, atol=0.005)
 
 
+def test_the_work_estimate_counts_the_steps_the_run_takes(paper):
+    # estimate_work decides before a run whether it is too large: its RK4 steps per sample must be
+    # the run's own, the LuGre hubs' presliding included (it once counted the arm's modes alone: 1
+    # where the paper's runs take 2)
+    from flexarm.scenario import estimate_work
+
+    assert estimate_work(paper.scenario).substeps == paper.runs["SFC"].result.substeps == 2
+
+
 def test_scenario_hash_is_of_the_shipped_file(paper):
     text = (resources.files("flexarm") / "data" / "scenarios" / "paper.toml").read_text()
     assert paper.scenario.sha256 == hashlib.sha256(text.encode()).hexdigest()

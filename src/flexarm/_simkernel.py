@@ -304,8 +304,10 @@ def _advance_bristles(d, x, tau_m, dtau, lag, dist, h, substeps, fric, ws):
     rate that moves by O(h) over the step costs O(h^3) per step with weights
     that do not cancel: second order overall. Measured on the identified rig's
     replays (tests/test_elements.py, against z in RK4 at 200 substeps): errors
-    fall 4-6x per halving of h, and at 1 substep (the default there) stay below
-    7e-6 rad RMS in the hub angles. Taking each stage's own hub rate for its z
+    fall 4-6x per halving of h, and at 1 substep stayed below 7e-6 rad RMS in the
+    hub angles on an earlier fit; where a hub sticks the step decides where, so the
+    default now takes the presliding oscillation at h w <= 1/2 (2 substeps there;
+    :data:`flexarm.simulate.PRESLIDING_STEP`). Taking each stage's own hub rate for its z
     instead breaks (3) (the stage's z and angle then disagree by O(h^2)): 5-11x
     larger errors on the same replays, so not that.
 

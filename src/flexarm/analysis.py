@@ -73,8 +73,13 @@ def sampled_loop(
         not its stability.
     gains : (N, 4) per-link rows or (N, 4N), A/rad and A s/rad
     drives : one Drive per joint (Ktg, viscous friction used)
-    sensors : Sensors (the velocity filter used)
+    sensors : Sensors (the velocity filter, the gauge scales and the gauge low-passes used)
     sample_rate : Hz
+
+    The loop's state is [q; q'], two velocity-filter states per filtered
+    channel (theta_1..N, then alpha_1..N), then, if any gauge has a low-pass
+    (:attr:`~flexarm.hardware.Sensors.gauge_cutoff_hz`), two of its states per
+    gauge: the kernel's transposed direct form II, sample by sample.
     """
     N, n = model.n_links, model.n_coordinates
     lay = MeasurementLayout(N)
@@ -88,9 +93,19 @@ def sampled_loop(
     Ad, Bd = E[: 2 * n, : 2 * n], E[: 2 * n, 2 * n :]
     rows, _ = model.output_matrix(("hub_angle", "gauge_deflection_angle"))
     b, a = sensors.velocity_filter(sample_rate)
-    nx = 2 * n + 4 * N  # 2 filter states per filtered channel, 2N channels
-    pos = np.zeros((2 * N, nx))  # channel c: theta_1..N, then alpha_1..N
-    pos[:, :n] = rows
+    gb, ga = sensors.gauge_filter(N, sample_rate)
+    lowpass = bool(sensors.gauge_cutoff_hz) and any(f > 0 for f in sensors.gauge_cutoff_hz)
+    og = 2 * n + 4 * N  # the gauge low-passes' states, if any
+    nx = og + (2 * N if lowpass else 0)  # 2 filter states per filtered channel, 2N channels
+    gauge = np.zeros((N, nx))  # what each gauge reads before its low-pass (its calibration scale in)
+    gauge[:, :n] = rows[N:] * sensors.gauge_scales(N)[:, None]
+    pos = np.zeros((2 * N, nx))  # channel c: theta_1..N, then alpha_1..N (after the low-pass)
+    pos[:N, :n] = rows[:N]
+    pos[N:] = gauge
+    if lowpass:  # alpha = gb0 g + zg0
+        pos[N:] = gb[:, :1] * gauge
+        for i in range(N):
+            pos[N + i, og + 2 * i] += 1.0
     Z0 = np.zeros((2 * N, nx))
     for c in range(2 * N):
         Z0[c, 2 * n + 2 * c] = 1.0
@@ -107,4 +122,10 @@ def sampled_loop(
         Acl[k] = b[1] * pos[c] - a[1] * vel[c]
         Acl[k, k + 1] += 1.0
         Acl[k + 1] = b[2] * pos[c] - a[2] * vel[c]
+    if lowpass:
+        for i in range(N):
+            k = og + 2 * i
+            Acl[k] = gb[i, 1] * gauge[i] - ga[i, 1] * pos[N + i]
+            Acl[k, k + 1] += 1.0
+            Acl[k + 1] = gb[i, 2] * gauge[i] - ga[i, 2] * pos[N + i]
     return SampledLoop(Ad=Acl, sample_rate=sample_rate)

@@ -268,7 +268,8 @@ class Sensors:
 
     @classmethod
     def ideal(cls, n_joints: int, velocity_cutoff_hz: float = 40.0, velocity_damping: float = 0.9) -> Sensors:
-        """Unquantised encoders, noise-free unit-scale gauges on ``n_joints`` joints (the filter as given)."""
+        """Unquantised encoders, noise-free unit-scale unfiltered gauges on ``n_joints`` joints (the
+        velocity filter as given)."""
         return cls(
             (0.0,) * n_joints,
             (0.0,) * n_joints,
@@ -299,7 +300,12 @@ class Sensors:
         self, n_joints: int, sample_rate: float
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Discrete (b, a) of each gauge's low-pass (Tustin at ``sample_rate`` Hz), each (n_joints, 3),
-        a[:, 0] = 1; a joint without a filter gets b = a = (1, 0, 0)."""
+        a[:, 0] = 1; a joint without a filter gets b = a = (1, 0, 0).
+
+        Any cut-off is allowed: the gauges' filter is analog, before the sampling, and Tustin maps
+        a cut-off at or above the Nyquist frequency to a stable filter that tends to no filter as
+        the cut-off grows (unlike the velocity filter, a differentiator the controller runs).
+        """
         fc = self.gauge_cutoff_hz or (0.0,) * n_joints
         if len(fc) != n_joints:
             raise ConfigError(
@@ -313,11 +319,6 @@ class Sensors:
             if f == 0:
                 b[i, 0] = a[i, 0] = 1.0
                 continue
-            if f >= sample_rate / 2:
-                raise ConfigError(
-                    f"sensors.gauge_cutoff_hz[{i}] = {f}: must be below the Nyquist frequency "
-                    f"{sample_rate / 2} Hz (or 0 for no filter)"
-                )
             wc = 2 * np.pi * f
             if self.gauge_damping is None:  # s = k (z - 1)/(z + 1) in wc / (s + wc)
                 b[i, :2] = wc / (k + wc)

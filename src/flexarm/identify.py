@@ -13,7 +13,10 @@ packaged Quanser records):
   scale is above 1.2; the records do not see the second modes);
 * per record (the records are likely two rigs): a gauge scale per link
   (:class:`flexarm.hardware.Sensors`; Quanser's calibrations are "estimated",
-  and each rig has its own gauges and bridge amplifiers), the payload's mass
+  and each rig has its own gauges and bridge amplifiers), the time constant of
+  the gauges' second-order low-pass (zeta held at Quanser's 0.9; the records'
+  gauges lag a model without it by 50-140 ms where the hubs do not, and
+  Quanser's setup file names a 2 Hz "analog signal filter"), the payload's mass
   (the PSF record's free ringing has two locked-joint modes, 1.8 and 5.4 Hz,
   whose gauge ratios +1.4 and -4.8 stand in a ratio no gauge scale changes;
   with Quanser's 0.157 kg block no housing inertia comes near them, a heavier

@@ -259,12 +259,12 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
         "gauge_cutoff_hz": (
             _within(0.0, 1e6),
             "numbers >= 0, one per joint",
-            "cut-off of a low-pass on each gauge channel, Hz (0: none; the plant preset's by default)",
+            "cut-off of a low-pass on each gauge channel, Hz (0: none; absent: the plant preset's)",
         ),
         "gauge_damping": (
-            _number_within(0.0, 1e3),
-            "a number > 0 and <= 1e3",
-            "damping ratio of a second-order gauge low-pass, - (absent: first order)",
+            _number_within(0.0, 1e3, open_lo=False),
+            "a number from 0 to 1e3",
+            "damping ratio of a second-order gauge low-pass, - (0: first order; absent: the plant preset's)",
         ),
     },
     "reference": {
@@ -483,7 +483,8 @@ class Scenario:
             fc = self._joint("sensors", "gauge_cutoff_hz", N)
             sensors = replace(sensors, gauge_cutoff_hz=tuple(float(v) for v in fc))
         if "gauge_damping" in self.data.get("sensors", {}):
-            sensors = replace(sensors, gauge_damping=float(self.data["sensors"]["gauge_damping"]))
+            zeta = float(self.data["sensors"]["gauge_damping"])
+            sensors = replace(sensors, gauge_damping=zeta if zeta > 0 else None)  # 0: first order
         return sensors
 
     def _drives(self, N: int) -> tuple[Drive, ...]:
@@ -609,7 +610,8 @@ def estimate_work(scenario: Scenario, plant: ArmModel | None = None) -> WorkEsti
     columns = 1 + len(d.get("observers", {}))
     model = plant if plant is not None else scenario._plant_model()
     N, n = model.n_links, model.n_coordinates
-    substeps = default_substeps(model, float(sc["sample_rate_hz"]))
+    # the drives' LuGre hubs and compliance set the run's steps as much as the arm's modes do
+    substeps = default_substeps(model, float(sc["sample_rate_hz"]), drives=scenario._drives(N))
     observer_substeps = sum(
         as_float(spec.get("substeps", 10)) if isinstance(spec, dict) else 10.0
         for spec in d.get("observers", {}).values()

@@ -315,8 +315,8 @@ def add_parsers(sub: Any) -> None:
         "identify",
         help="fit friction, damping, gauges and inertias to rig records (first halves), judge on the rest",
         description="Identification of what the rigs do not tell (LuGre hub friction, first-mode "
-        "damping, gauge scales, hub-2 housing inertia, torque-to-inertia ratios, the end effector's "
-        "mass, a cable on motor 2's housing) on the first halves "
+        "damping, gauge scales and low-pass, hub-2 housing inertia, torque-to-inertia ratios, the "
+        "end effector's mass, a cable on motor 2's housing) on the first halves "
         "of the records together, judged on their second halves and across records (fit on one "
         "alone, predict the other); bounds from physics, multi-start search, bootstrap uncertainty.",
     )
