@@ -120,6 +120,11 @@ def test_validate_identified_preset_uses_its_drives(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "quanser-2dsfl-lqr-square-20s.csv: quanser-2dsfl-identified (" in out
     assert "quanser-2dsfl-psf-square-2011.csv: quanser-2dsfl-identified-2011 (" in out
+    records = json.loads((tmp_path / "id" / "summary.json").read_text())["records"]
+    assert {k.split("/")[-1]: r["arm"] for k, r in records.items()} == {  # as the figures' titles say
+        "quanser-2dsfl-lqr-square-20s.csv": "quanser-2dsfl-identified",
+        "quanser-2dsfl-psf-square-2011.csv": "quanser-2dsfl-identified-2011",
+    }
     # the parameter table: each rig's values, the payload fitted on the 2011 rig, held on the 2022 one
     html = (tmp_path / "id" / "report.html").read_text()
     assert html.count("payload_mass") == 2 and "held 0.157" in html

@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._io import save_figure, writable_dir, write_text
+from .errors import ConfigError
 from .hardware import Drive, Sensors, quanser_sensors
 from .measurement import MeasurementLayout
 from .model import ArmModel
@@ -493,10 +494,13 @@ def validate_records(
     cases: Sequence[tuple[RigRecord, Arm | ArmModel, Sequence[Drive] | None, Sensors | None]],
     out_dir: str | Path,
     *,
-    label: str = "model",
+    label: str | Sequence[str] = "model",
     parameters: Sequence[dict[str, Any]] = (),
 ) -> dict[str, Any]:
     """Replay each (record, plant, drives, sensors) case and write its overlay, spectra and the report.
+
+    ``label`` names the plant in titles and summaries: one for all cases, or one per case (each
+    packaged record on its own rig's preset).
 
     Written to ``out_dir``: ``summary.json`` (the :func:`compare` metrics and
     :func:`goals` of the first record at the top level, and of every record
@@ -512,6 +516,9 @@ def validate_records(
     summaries: dict[str, Any] = {}
     goal_rows: dict[str, Any] = {}
     figures: list[tuple[Path, str]] = []
+    labels = [label] * len(cases) if isinstance(label, str) else list(label)
+    if len(labels) != len(cases):
+        raise ConfigError(f"label: {len(labels)} labels for {len(cases)} cases (give one, or one per case)")
     for k, (record, plant, drives, sensors) in enumerate(cases):
         model = plant if isinstance(plant, ArmModel) else ArmModel(plant)
         sl = slice(0, record.t.size)
@@ -519,9 +526,9 @@ def validate_records(
         metrics = compare(record, res, sl)
         g = goals(metrics)
         stem = Path(record.source).stem
-        summaries[record.source] = {"record": record.source, "arm": label, **metrics, "goals": g}
+        summaries[record.source] = {"record": record.source, "arm": labels[k], **metrics, "goals": g}
         goal_rows[f"{stem} (whole record)"] = g
-        title = f"{label} against {Path(record.source).name}"
+        title = f"{labels[k]} against {Path(record.source).name}"
         names = [f"validation-{stem}.png", f"spectra-{stem}.png"] + (["validation.png"] if k == 0 else [])
         _figure(record, res, sl, out / names[0], title)
         _spectra_figure(residual_spectra(record, res, sl), out / names[1], f"residual spectra, {title}")

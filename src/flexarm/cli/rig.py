@@ -39,6 +39,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             raise ConfigError(f"{source}: the rig record has 2 joints, the arm has {arm.n_links} links")
         cases = []
         labels = []
+        arms = []  # the plant of each case, named
         by_tag = {t: n for n, t in IDENTIFIED_RIGS.items()}
         for record in records:
             name = source
@@ -51,6 +52,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             sensors = None if args.config else rig_sensors(record).with_gauges_of(preset_sensors(name))
             cases.append((record, a, drives, sensors))
             labels.append(f"{record.source}: {name}")
+            arms.append(name)
         params: list[dict[str, Any]] = []
         if not args.config and source in IDENTIFIED_RIGS:
             ident = identified_values()
@@ -72,7 +74,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
                             "source": b.get("source", ""),
                         }
                     )
-        summaries = validate_records(cases, out, label=source, parameters=params)
+        summaries = validate_records(cases, out, label=arms, parameters=params)
     for lab, (record, *_rest) in zip(labels, cases):
         summary = summaries[record.source]
         print(f"validation of {lab} ({record.duration:.1f} s, {summary['samples']} samples)")
