@@ -48,6 +48,24 @@ def children(pid: int, workers_only: bool = True) -> list[int]:
     return out
 
 
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` is still running (not gone, not a zombie)."""
+    try:
+        return _stat(pid)[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
+def alive_after(pids: list[int], timeout: float) -> list[int]:
+    """Which of ``pids`` are still running after waiting up to ``timeout`` s for them to end."""
+    deadline = time.monotonic() + timeout
+    while True:
+        left = [p for p in pids if alive(p)]
+        if not left or time.monotonic() >= deadline:
+            return left
+        time.sleep(0.1)
+
+
 def pause_workers(pid: int) -> list[int]:
     """SIGSTOP to the pool workers of process ``pid``; returns them (none found: an empty list)."""
     workers = children(pid)

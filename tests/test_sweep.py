@@ -26,7 +26,7 @@ from flexarm.sweep import (
     run_sweep,
 )
 from flexarm.sweep.cluster import _worker_facts
-from processes import children, default_sigint, pause_workers, resume, resume_when_terminated
+from processes import alive_after, children, default_sigint, pause_workers, resume, resume_when_terminated
 
 SWEEP = """
 [sweep]
@@ -544,7 +544,7 @@ def test_sweep_killed_outright_leaves_no_orphans_and_resumes(tmp_path, procs):
     proc.kill()
     proc.wait()
     resume(workers)
-    assert not _alive_after(workers, 10.0), "orphaned workers"
+    assert not alive_after(workers, 10.0), "orphaned workers"
     before = {(r[0], r[1]) for r in _rows(db)}
     proc = _start(procs, sweep, db)
     _, err = proc.communicate(timeout=300)
@@ -565,7 +565,7 @@ def test_a_sweep_killed_while_its_workers_start_leaves_no_orphans(tmp_path, proc
     time.sleep(0.2)  # inside the import of flexarm, which takes about a second
     proc.kill()
     proc.wait()
-    assert not _alive_after(workers, 30.0), "orphaned workers"
+    assert not alive_after(workers, 30.0), "orphaned workers"
 
 
 def test_a_worker_whose_parent_is_already_gone_exits_at_once():
@@ -588,20 +588,3 @@ def test_a_worker_whose_parent_is_already_gone_exits_at_once():
         )
     p = run(f"from flexarm.sweep.local import _worker_init; _worker_init({os.getpid()})")
     assert p.returncode == 0 and "alive" in p.stdout, (p.returncode, p.stdout, p.stderr)
-
-
-def _alive_after(pids: list[int], timeout: float) -> list[int]:
-    """Which of ``pids`` are still running (not gone, not zombies) after waiting up to ``timeout`` s."""
-    deadline = time.time() + timeout
-    while True:
-        alive = [w for w in pids if Path(f"/proc/{w}").exists() and "Z" not in _state(w)]
-        if not alive or time.time() >= deadline:
-            return alive
-        time.sleep(0.1)
-
-
-def _state(pid: int) -> str:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return "Z"

@@ -21,8 +21,8 @@ import pytest
 from flexarm import ConfigError, SimulationError
 from flexarm.cli import main
 from flexarm.sweep import ResultsStore, parse_sweep
+from processes import alive_after, default_sigint, pause_workers, resume_when_terminated
 from processes import children as children_of
-from processes import default_sigint, pause_workers, resume_when_terminated
 
 SWEEP = """
 [sweep]
@@ -269,13 +269,6 @@ def test_two_sweeps_started_together_on_one_file_share_the_cases_and_both_finish
 # 4. Ctrl-C twice and SIGTERM stop at once, and leave nothing behind
 
 
-def _alive(pid: int) -> bool:
-    try:
-        return (Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]) != "Z"
-    except OSError:
-        return False
-
-
 def _wait_for(db: Path, n: int, proc: subprocess.Popen, timeout: float = 300) -> None:
     """Until ``n`` cases of a running sweep are stored."""
     t0 = time.monotonic()
@@ -329,10 +322,7 @@ def test_ctrl_c_twice_or_sigterm_stops_the_sweep_at_once_in_one_line(tmp_path, p
     # it stopped its workers instead of waiting for their cases (or for ever, as on main); the
     # bound only tells a stop from a wait: a case takes about as long
     assert stopped < 20
-    deadline = time.monotonic() + 5  # time for init to reap what was re-parented
-    while [c for c in children if _alive(c)] and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert not [c for c in children if _alive(c)], "processes left behind"
+    assert not alive_after(children, 5.0), "processes left behind"  # 5 s: for init to reap the re-parented
 
 
 @pytest.mark.slow

@@ -277,16 +277,22 @@ class Sensors:
             velocity_damping=velocity_damping,
         )
 
+    def _per_joint(self, name: str, n_joints: int, default: float, empty_means: str) -> NDArray[np.float64]:
+        """Field ``name`` (one of :attr:`MAY_BE_EMPTY`) as an (n_joints,) array, ``default`` on every
+        joint when it is empty; a length other than ``n_joints`` is refused in one line."""
+        v = getattr(self, name)
+        if not v:
+            return np.full(n_joints, default)
+        if len(v) != n_joints:
+            raise ConfigError(
+                f"sensors.{name} = {v!r}: {len(v)} entries for {n_joints} joints (give one per joint, "
+                f"or none for {empty_means})"
+            )
+        return np.array(v, dtype=float)
+
     def gauge_scales(self, n_joints: int) -> NDArray[np.float64]:
         """``gauge_scale`` as an (n_joints,) array, dimensionless (ones when it is empty)."""
-        if not self.gauge_scale:
-            return np.ones(n_joints)
-        if len(self.gauge_scale) != n_joints:
-            raise ConfigError(
-                f"sensors.gauge_scale = {self.gauge_scale!r}: {len(self.gauge_scale)} entries for "
-                f"{n_joints} joints (give one per joint, or none for 1)"
-            )
-        return np.array(self.gauge_scale, dtype=float)
+        return self._per_joint("gauge_scale", n_joints, 1.0, "1")
 
     #: The gauge elements a rig's identification sets (calibration scale and low-pass).
     GAUGE_ELEMENTS = ("gauge_scale", "gauge_cutoff_hz", "gauge_damping")
@@ -306,12 +312,7 @@ class Sensors:
         a cut-off at or above the Nyquist frequency to a stable filter that tends to no filter as
         the cut-off grows (unlike the velocity filter, a differentiator the controller runs).
         """
-        fc = self.gauge_cutoff_hz or (0.0,) * n_joints
-        if len(fc) != n_joints:
-            raise ConfigError(
-                f"sensors.gauge_cutoff_hz = {self.gauge_cutoff_hz!r}: {len(fc)} entries for {n_joints} "
-                "joints (give one per joint, or none for no filter)"
-            )
+        fc = self._per_joint("gauge_cutoff_hz", n_joints, 0.0, "no filter")
         b = np.zeros((n_joints, 3))
         a = np.zeros((n_joints, 3))
         k = 2.0 * sample_rate

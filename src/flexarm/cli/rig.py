@@ -38,7 +38,6 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         if arm.n_links != 2:
             raise ConfigError(f"{source}: the rig record has 2 joints, the arm has {arm.n_links} links")
         cases = []
-        labels = []
         arms = []  # the plant of each case, named
         by_tag = {t: n for n, t in IDENTIFIED_RIGS.items()}
         for record in records:
@@ -51,7 +50,6 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             drives = None if args.config else preset_drives(name)
             sensors = None if args.config else rig_sensors(record).with_gauges_of(preset_sensors(name))
             cases.append((record, a, drives, sensors))
-            labels.append(f"{record.source}: {name}")
             arms.append(name)
         params: list[dict[str, Any]] = []
         if not args.config and source in IDENTIFIED_RIGS:
@@ -75,9 +73,10 @@ def _cmd_validate(args: argparse.Namespace) -> int:
                         }
                     )
         summaries = validate_records(cases, out, label=arms, parameters=params)
-    for lab, (record, *_rest) in zip(labels, cases):
+    for name, (record, *_rest) in zip(arms, cases):
         summary = summaries[record.source]
-        print(f"validation of {lab} ({record.duration:.1f} s, {summary['samples']} samples)")
+        n = summary["samples"]
+        print(f"validation of {record.source}: {name} ({record.duration:.1f} s, {n} samples)")
         print(
             f"  simulation: {summary['simulation']['message']}, "
             f"{summary['simulation']['substeps']} RK4 sub-steps"
