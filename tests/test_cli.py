@@ -40,6 +40,60 @@ def test_params_prints_loadable_toml(tmp_path, capsys):
     assert main(["modes", str(p), "--json"]) == 0
 
 
+@pytest.mark.parametrize("name", ["quanser-2dsfl-identified", "quanser-2dsfl-identified-2011"])
+def test_params_of_an_identified_rig_carries_its_drives_and_sensors(tmp_path, capsys, name):
+    # An arm file is the mechanics only; an identified preset's fitted drives (LuGre friction, torque
+    # scales) and gauge elements come beside it as commented scenario sections. Uncommented into a
+    # scenario whose plant is the exported file, they must rebuild the preset's hardware exactly.
+    from flexarm.presets import preset_drives, preset_sensors
+    from flexarm.scenario import load_scenario
+
+    assert main(["params", "--preset", name]) == 0
+    text = capsys.readouterr().out
+    arm = tmp_path / "arm.toml"
+    arm.write_text(text)
+    assert load_arm(arm).links == preset(name).links and load_arm(arm).hubs == preset(name).hubs
+    block = text.split("this file:\n", 1)[1]
+    hardware = "".join(line[2:] + "\n" for line in block.splitlines())
+    assert "[drives]" in hardware and "[sensors]" in hardware
+    paper = load_scenario("paper").data
+    scenario = tmp_path / "scenario.toml"
+    scenario.write_text(
+        '[scenario]\nname = "export"\nversion = 1\nperiods = 1\nsample_rate_hz = 500.0\n'
+        f'[plant]\narm = "arm.toml"\nmodes = 2\n[design]\npreset = "{name}"\nmodes = 1\n'
+        f"[reference]\namplitude_deg = 20.0\nfrequency_hz = 0.5\n"
+        f'[controller]\ngains = "{paper["controller"]["gains"]}"\n' + hardware
+    )
+    setup = load_scenario(scenario).build()
+    assert setup.drives == preset_drives(name)
+    assert setup.sensors == preset_sensors(name)
+    # without the sections the same scenario runs on Quanser's nominal drives: what the note warns of
+    bare = scenario.read_text().split("[drives]")[0]
+    scenario.write_text(bare)
+    assert load_scenario(scenario).build().drives != preset_drives(name)
+
+
+def test_params_of_the_nominal_preset_has_no_hardware_sections(capsys):
+    assert main(["params", "--preset", "quanser-2dsfl"]) == 0
+    assert "[drives]" not in capsys.readouterr().out
+
+
+def test_hardware_sections_refuse_what_no_scenario_key_carries():
+    from dataclasses import replace
+
+    from flexarm import ConfigError
+    from flexarm.hardware import quanser_drives, quanser_sensors
+    from flexarm.scenario import hardware_sections
+
+    d, s = quanser_drives(), quanser_sensors()
+    assert hardware_sections(d, s) == ""
+    assert hardware_sections(d, replace(s, gauge_scale=(2.0, 1.0))) == "[sensors]\ngauge_scale = [2.0, 1.0]\n"
+    with pytest.raises(ConfigError, match="no scenario key sets"):
+        hardware_sections((replace(d[0], coulomb_velocity=0.5), d[1]), s)
+    with pytest.raises(ConfigError, match="no scenario key sets"):
+        hardware_sections(d, replace(s, gauge_noise=(1.0, 1.0)))
+
+
 @pytest.mark.parametrize(
     "argv,match",
     [

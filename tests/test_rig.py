@@ -82,6 +82,27 @@ def test_missing_sidecar(tmp_path):
         load_record(p)
 
 
+def test_validate_says_which_rig_a_new_record_is_replayed_on(tmp_path, capsys):
+    # a record that is not a packaged one goes on the default (2022 LQR) rig's identification; the
+    # 2011 rig's is one option away, and the command says so rather than choosing silently
+    from importlib import resources
+
+    data = resources.files("flexarm") / "data"
+    lines = (data / "quanser-2dsfl-lqr-square-20s.csv").read_text().splitlines()
+    p = tmp_path / "rec.csv"
+    p.write_text("\n".join(lines[:1501]) + "\n")  # its first 3 s
+    (tmp_path / "rec.json").write_text((data / "quanser-2dsfl-lqr-square-20s.json").read_text())
+    assert main(["validate", "--data", str(p), "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert (
+        f"{p}: not a packaged record, so replayed on quanser-2dsfl-identified (the default); "
+        "another rig's identification: --preset quanser-2dsfl-identified-2011\n"
+    ) in out
+    argv = ["validate", "--data", str(p), "--preset", "quanser-2dsfl-identified"]
+    assert main([*argv, "--out", str(tmp_path / "n")]) == 0
+    assert "not a packaged record" not in capsys.readouterr().out  # asked for: nothing to say
+
+
 def test_record_too_short_for_the_window():
     with pytest.raises(ConfigError, match=r"window \[0, 30\) s: the record .* is only 19.998 s long"):
         load_record().window(0, 30)

@@ -49,6 +49,7 @@ from .signals import Sinusoid
 from .variants import vary
 
 __all__ = [
+    "DRIVE_KEYS",
     "MAX_MEMORY_BYTES",
     "MAX_RK4_STEPS",
     "SCENARIOS",
@@ -58,6 +59,7 @@ __all__ = [
     "WorkEstimate",
     "check_work",
     "estimate_work",
+    "hardware_sections",
     "load_scenario",
 ]
 
@@ -501,21 +503,7 @@ class Scenario:
         if len(drives) != N:
             raise ConfigError(f"plant: {N} joints, but its preset has {len(drives)} drives")
         changes: list[dict[str, Any]] = [{} for _ in range(N)]  # one replace per drive: the LuGre
-        for key, attr in (  # fields are checked together
-            ("ktg_nm_per_a", "ktg"),
-            ("viscous_friction", "viscous_friction"),
-            ("coulomb_friction", "coulomb_friction"),
-            ("current_gain", "current_gain"),
-            ("current_lag_s", "current_lag"),
-            ("current_delay_samples", "current_delay"),
-            ("static_friction", "static_friction"),
-            ("stribeck_velocity", "stribeck_velocity"),
-            ("bristle_stiffness", "bristle_stiffness"),
-            ("bristle_damping", "bristle_damping"),
-            ("drive_stiffness", "drive_stiffness"),
-            ("drive_damping", "drive_damping"),
-            ("rotor_inertia", "rotor_inertia"),
-        ):
+        for key, attr in DRIVE_KEYS:  # fields are checked together
             if key in dv:
                 vals = self._joint("drives", key, N)
                 cast = int if attr == "current_delay" else float
@@ -542,6 +530,94 @@ class Scenario:
         if a.size != N:
             raise ConfigError(f"{section}.{key} = {v!r}: give one value or {N} (one per joint)")
         return a
+
+
+#: the [drives] keys of a scenario with the :class:`~flexarm.hardware.Drive` field each sets
+DRIVE_KEYS: tuple[tuple[str, str], ...] = (
+    ("ktg_nm_per_a", "ktg"),
+    ("viscous_friction", "viscous_friction"),
+    ("coulomb_friction", "coulomb_friction"),
+    ("current_gain", "current_gain"),
+    ("current_lag_s", "current_lag"),
+    ("current_delay_samples", "current_delay"),
+    ("static_friction", "static_friction"),
+    ("stribeck_velocity", "stribeck_velocity"),
+    ("bristle_stiffness", "bristle_stiffness"),
+    ("bristle_damping", "bristle_damping"),
+    ("drive_stiffness", "drive_stiffness"),
+    ("drive_damping", "drive_damping"),
+    ("rotor_inertia", "rotor_inertia"),
+)
+
+
+def _toml_value(x: Any) -> str:
+    if isinstance(x, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in x) + "]"
+    if isinstance(x, str):
+        return f'"{x}"'
+    if isinstance(x, float) and math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return repr(x)
+
+
+def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
+    """The ``[plant]`` current limit, ``[drives]`` and ``[sensors]`` keys that give a scenario whose
+    ``[plant] arm`` is a 2-joint arm file these ``drives`` and ``sensors`` (TOML text, one key per
+    value that differs from Quanser's nominal hardware, which such a scenario starts from; "" when
+    none differs).
+
+    ``flexarm params`` prints them beside an identified preset's arm, whose fitted friction, torque
+    scales and gauge elements an arm file does not carry.
+
+    Raises
+    ------
+    ConfigError
+        Not 2 drives, or a value that differs from Quanser's but has no scenario key (the encoder
+        quanta, gauge noise or velocity filter, a tanh Coulomb velocity): refused rather than
+        dropped.
+    """
+    base_d, base_s = quanser_drives(), quanser_sensors()
+    if len(drives) != len(base_d):
+        raise ConfigError(f"hardware_sections: {len(drives)} drives; the scenario format starts from 2")
+    plant = [f"current_limit_a = {_toml_value([d.current_limit for d in drives])}"] * any(
+        d.current_limit != b.current_limit for d, b in zip(drives, base_d)
+    )
+    fields = [("friction_law", "friction_law"), *DRIVE_KEYS]
+    lines = [
+        f"{key} = {_toml_value([getattr(d, attr) for d in drives])}"
+        for key, attr in fields
+        if any(getattr(d, attr) != getattr(b, attr) for d, b in zip(drives, base_d))
+    ]
+    sens = []
+    n = len(drives)
+    if sensors.gauge_scales(n).tolist() != base_s.gauge_scales(n).tolist():
+        sens.append(f"gauge_scale = {_toml_value(sensors.gauge_scales(n).tolist())}")
+    filt, base_filt = ((tuple(s.gauge_cutoff_hz), s.gauge_damping) for s in (sensors, base_s))
+    if filt != base_filt:
+        fc = list(sensors.gauge_cutoff_hz) or [0.0] * n
+        sens.append(f"gauge_cutoff_hz = {_toml_value([float(x) for x in fc])}")
+        sens.append(f"gauge_damping = {_toml_value(float(sensors.gauge_damping or 0.0))}")
+    keyed = tuple(  # what the keys rebuild: refused if anything else differs (no silent loss)
+        replace(b, current_limit=d.current_limit, **{attr: getattr(d, attr) for _, attr in fields})
+        for d, b in zip(drives, base_d)
+    )
+    gauges = replace(
+        base_s,
+        gauge_scale=sensors.gauge_scale,
+        gauge_cutoff_hz=sensors.gauge_cutoff_hz,
+        gauge_damping=sensors.gauge_damping,
+    )
+    if keyed != tuple(drives) or gauges != sensors:
+        raise ConfigError(
+            "hardware_sections: these drives or sensors differ from Quanser's in a value no scenario "
+            "key sets (allowed: current_limit_a, friction_law, the [drives] keys, gauge_scale, "
+            "gauge_cutoff_hz, gauge_damping)"
+        )
+    out = []
+    for head, body in (("[plant]", plant), ("[drives]", lines), ("[sensors]", sens)):
+        if body:
+            out += [head, *body]
+    return "\n".join(out) + "\n" if out else ""
 
 
 #: the default memory a scenario's run may hold, bytes (4 GB)

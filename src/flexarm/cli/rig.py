@@ -30,7 +30,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
     for p in args.data or []:
         not_a_folder(p, _RECORD, "--data")
-    if not args.config and not args.preset:  # by default each record on its rig's identified model
+    defaulted = not args.config and not args.preset
+    if defaulted:  # by default each record on its rig's identified model
         args.preset = VALIDATE_PRESET
     with output_dir(args.out, command=args.command_line) as out:  # before any work: --out checked
         records = _records(args.data)
@@ -51,6 +52,13 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             sensors = None if args.config else rig_sensors(record).with_gauges_of(preset_sensors(name))
             cases.append((record, a, drives, sensors))
             arms.append(name)
+            if defaulted and record_tag(record) not in by_tag:
+                others = ", ".join(n for n in IDENTIFIED_RIGS if n != name)
+                print(
+                    f"{record.source}: not a packaged record, so replayed on {name} (the default); "
+                    f"another rig's identification: --preset {others}",
+                    flush=True,
+                )
         params: list[dict[str, Any]] = []
         if not args.config and source in IDENTIFIED_RIGS:
             ident = identified_values()
