@@ -319,8 +319,9 @@ def _on_bounds_of(tag):
             marks=pytest.mark.xfail(
                 strict=True,
                 reason="the 2011 rig's hub-2 Coulomb friction ends on its 0.3 N m bound (the fit with "
-                "the gauge filter); freed, its stiction excess ends on its own 0.3 N m bound instead, "
-                "against the 0.2-0.25 N m breakaway its holds show (docs/design.md, section 1)",
+                "the gauge filter); freed, its stiction excess ends on its own 0.3 N m bound instead; "
+                "the records' holds bound that breakaway from below only (docs/design.md, section 1, "
+                "'The 2011 rig's hub-2 friction')",
             ),
         ),
     ],
