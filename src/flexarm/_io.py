@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import json
+import math
 import os
 import secrets
 import stat
@@ -30,7 +31,16 @@ from typing import Any
 
 from .errors import ConfigError
 
-__all__ = ["atomic", "parse_toml", "read_text", "save_figure", "write_csv", "write_text", "writable_dir"]
+__all__ = [
+    "atomic",
+    "parse_toml",
+    "read_text",
+    "save_figure",
+    "toml_value",
+    "write_csv",
+    "write_text",
+    "writable_dir",
+]
 
 
 #: the largest config file (arm, scenario, sweep, sidecar) a reader takes, bytes (10 MB); larger
@@ -40,6 +50,38 @@ MAX_CONFIG_BYTES = 10 * 2**20
 MAX_DATA_BYTES = 100 * 2**20
 #: the deepest nesting of arrays and tables a config file may have (the paper's scenario has 3)
 MAX_DEPTH = 16
+
+
+_TOML_ESCAPES = {"\\": "\\\\", '"': '\\"', "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
+
+
+def toml_value(v: Any) -> str:
+    """``v`` (a number, bool, string or a list of them) as a TOML value that reads back exactly.
+
+    Floats keep every digit (``repr``), in exponent form outside 1e-4 .. 1e6; inf and nan as
+    TOML's ``inf`` / ``-inf`` / ``nan``; strings as basic strings with backslash, quote and
+    control characters escaped.
+    """
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, str):
+        return (
+            '"'
+            + "".join(_TOML_ESCAPES.get(c, c if c >= " " and c != "\x7f" else f"\\u{ord(c):04x}") for c in v)
+            + '"'
+        )
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    x = float(v)
+    if not math.isfinite(x):
+        return "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf")
+    if x != 0.0 and not 1e-4 <= abs(x) < 1e6:
+        mant, exp = repr(x).split("e") if "e" in repr(x) else (f"{x:.15e}".split("e"))
+        mant = mant.rstrip("0").rstrip(".") if "." in mant else mant
+        return f"{mant}e{int(exp)}"
+    return repr(x)
 
 
 def _size(n: float) -> str:

@@ -32,7 +32,8 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class SampledLoop:
-    """The discrete closed loop: state [x (2n); filter states (4N)], one step per sample."""
+    """The discrete closed loop: state [x (2n); velocity-filter states (4N); gauge low-pass states
+    (2N, when a gauge has one)], one step per sample."""
 
     Ad: FloatArray
     sample_rate: float
@@ -94,16 +95,15 @@ def sampled_loop(
     rows, _ = model.output_matrix(("hub_angle", "gauge_deflection_angle"))
     b, a = sensors.velocity_filter(sample_rate)
     gb, ga = sensors.gauge_filter(N, sample_rate)
-    lowpass = bool(sensors.gauge_cutoff_hz) and any(f > 0 for f in sensors.gauge_cutoff_hz)
+    lowpass = any(f > 0 for f in sensors.gauge_cutoff_hz)
     og = 2 * n + 4 * N  # the gauge low-passes' states, if any
     nx = og + (2 * N if lowpass else 0)  # 2 filter states per filtered channel, 2N channels
     gauge = np.zeros((N, nx))  # what each gauge reads before its low-pass (its calibration scale in)
     gauge[:, :n] = rows[N:] * sensors.gauge_scales(N)[:, None]
     pos = np.zeros((2 * N, nx))  # channel c: theta_1..N, then alpha_1..N (after the low-pass)
     pos[:N, :n] = rows[:N]
-    pos[N:] = gauge
-    if lowpass:  # alpha = gb0 g + zg0
-        pos[N:] = gb[:, :1] * gauge
+    pos[N:] = gb[:, :1] * gauge  # alpha = gb0 g (+ zg0): b0 = 1 on a gauge without a low-pass
+    if lowpass:
         for i in range(N):
             pos[N + i, og + 2 * i] += 1.0
     Z0 = np.zeros((2 * N, nx))

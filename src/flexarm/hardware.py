@@ -254,13 +254,11 @@ class Sensors:
             if isinstance(v, (str, bytes)) or not hasattr(v, "__len__"):
                 raise ConfigError(f"sensors.{name} = {v!r}: give a sequence of numbers, one per joint")
             object.__setattr__(self, name, tuple(v))
-        for name in ("encoder_resolution", "gauge_noise"):
+        for name in ("encoder_resolution", "gauge_noise", "gauge_cutoff_hz"):
             for i, v in enumerate(getattr(self, name)):
                 _pos("sensors", f"{name}[{i}]", v, allow_zero=True)
         for i, v in enumerate(self.gauge_scale):
             _pos("sensors", f"gauge_scale[{i}]", v)
-        for i, v in enumerate(self.gauge_cutoff_hz):
-            _pos("sensors", f"gauge_cutoff_hz[{i}]", v, allow_zero=True)
         if self.gauge_damping is not None:
             _pos("sensors", "gauge_damping", self.gauge_damping)
         _pos("sensors", "velocity_cutoff_hz", self.velocity_cutoff_hz)
@@ -325,10 +323,8 @@ class Sensors:
                 b[i, :2] = wc / (k + wc)
                 a[i, :2] = 1.0, (wc - k) / (k + wc)
             else:  # in wc^2 / (s^2 + 2 zeta wc s + wc^2)
-                z = self.gauge_damping
-                a0 = k * k + 2 * z * wc * k + wc * wc
+                a0, a[i] = _tustin_second_order(wc, self.gauge_damping, k)
                 b[i] = np.array([1.0, 2.0, 1.0]) * wc * wc / a0
-                a[i] = np.array([a0, 2 * (wc * wc - k * k), k * k - 2 * z * wc * k + wc * wc]) / a0
         return b, a
 
     def velocity_filter(self, sample_rate: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -345,11 +341,16 @@ class Sensors:
         # s = k (z - 1)/(z + 1), k = 2 fs, in wc^2 s / (s^2 + 2 zeta wc s + wc^2)
         wc = 2 * np.pi * self.velocity_cutoff_hz
         k = 2.0 * sample_rate
-        z = self.velocity_damping
-        a0 = k * k + 2 * z * wc * k + wc * wc
+        a0, a = _tustin_second_order(wc, self.velocity_damping, k)
         b = np.array([wc * wc * k, 0.0, -wc * wc * k]) / a0
-        a = np.array([a0, 2 * (wc * wc - k * k), k * k - 2 * z * wc * k + wc * wc]) / a0
         return b, a
+
+
+def _tustin_second_order(wc: float, zeta: float, k: float) -> tuple[float, NDArray[np.float64]]:
+    """Tustin's s = k (z - 1) / (z + 1) in the denominator s^2 + 2 zeta wc s + wc^2 (wc rad/s,
+    k = 2 fs 1/s): its z^2 coefficient a0 and the denominator normalised to a0 (a[0] = 1)."""
+    a0 = k * k + 2 * zeta * wc * k + wc * wc
+    return a0, np.array([a0, 2 * (wc * wc - k * k), k * k - 2 * zeta * wc * k + wc * wc]) / a0
 
 
 @dataclass(frozen=True)

@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from ._checks import real
+from ._io import toml_value
 from .errors import ConfigError, shown, unknown_choice
 
 __all__ = ["LIMITS", "MAX_LINKS", "Arm", "Hub", "Link", "Payload", "arm_from_dict", "load_arm"]
@@ -432,7 +433,7 @@ class Arm:
             d["geometric_stiffening"],
             comments.get("geometric_stiffening", "centrifugal stiffening (false: classical AMM)"),
         )
-        out = [f"name = {_toml_value(d['name'])}", stiff, ""]
+        out = [f"name = {toml_value(d['name'])}", stiff, ""]
         for section in ("links", "hubs"):
             for i, entry in enumerate(d[section]):
                 key = f"{section}[{i}]"
@@ -459,32 +460,8 @@ class Arm:
         write_text(path, self.to_toml())
 
 
-_TOML_ESCAPES = {"\\": "\\\\", '"': '\\"', "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
-
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, (list, tuple)):  # a per-mode damping ratio
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, str):  # a TOML basic string: backslash, quote and control characters escaped
-        return (
-            '"'
-            + "".join(_TOML_ESCAPES.get(c, c if c >= " " and c != "\x7f" else f"\\u{ord(c):04x}") for c in v)
-            + '"'
-        )
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    x = float(v)
-    if x != 0.0 and not 1e-4 <= abs(x) < 1e6:
-        mant, exp = repr(x).split("e") if "e" in repr(x) else (f"{x:.15e}".split("e"))
-        mant = mant.rstrip("0").rstrip(".") if "." in mant else mant
-        return f"{mant}e{int(exp)}"
-    return repr(x)
-
-
 def _toml_line(key: str, value: Any, comment: str) -> str:
-    text = f"{key} = {_toml_value(value)}"
+    text = f"{key} = {toml_value(value)}"
     return f"{text:<31} # {comment}" if comment else text
 
 

@@ -172,7 +172,7 @@ def apply_identified(
     (viscous sigma2 N m s/rad, F_c and F_s = F_c + stiction excess N m, the
     fixed :data:`STRIBECK_VELOCITY`, :data:`BRISTLE_STIFFNESS`, :data:`BRISTLE_DAMPING`),
     a gauge scale per link and the gauges' low-pass (time constant s, the same on both gauges, of
-    damping :data:`GAUGE_FILTER_DAMPING`; absent from ``v``: none).
+    damping :data:`GAUGE_FILTER_DAMPING`; absent from ``v``: ``sensors``' own, unchanged).
     """
     h1, h2 = arm.hubs
     pl = arm.payload
@@ -212,7 +212,7 @@ def apply_identified(
         for j, d in enumerate(drives)
     )
     sensors = replace(sensors, gauge_scale=(v["gauge1_scale"], v["gauge2_scale"]))
-    if "gauge_filter_time_constant" in v:  # absent (an older fit): no gauge filter
+    if "gauge_filter_time_constant" in v:  # absent (an older fit): the sensors' own (none on Quanser's)
         fc = gauge_cutoff_hz(v["gauge_filter_time_constant"])
         sensors = replace(sensors, gauge_cutoff_hz=(fc,) * len(drives), gauge_damping=GAUGE_FILTER_DAMPING)
     return arm, drives, sensors
@@ -266,7 +266,8 @@ def preset_drives(name: str) -> tuple[Drive, ...]:
 
 
 def preset_sensors(name: str) -> Sensors:
-    """The sensors that go with a preset (encoder quanta, gauge noise, velocity filter)."""
+    """The sensors that go with a preset (encoder quanta, gauge noise, velocity filter; an identified
+    rig's gauge scales and low-pass)."""
     return preset_hardware(name).sensors
 
 

@@ -24,6 +24,7 @@ run over :data:`MAX_MEMORY_BYTES` or :data:`MAX_RK4_STEPS` (:func:`check_work`;
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import re
@@ -37,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._checks import as_float, is_count, is_number
-from ._io import parse_toml, read_text
+from ._io import parse_toml, read_text, toml_value
 from .control import LinearController, lqr, paper_sfc_gains, state_feedback
 from .errors import ConfigError, shown, unknown_choice
 from .hardware import Drive, Sensors, quanser_drives, quanser_sensors
@@ -478,12 +479,10 @@ class Scenario:
             sensors = preset_sensors(pl["preset"])
         else:
             sensors = quanser_sensors() if N == 2 else Sensors((0.0,) * N, (0.0,) * N)
-        if "gauge_scale" in self.data.get("sensors", {}):
-            scale = self._joint("sensors", "gauge_scale", N)
-            sensors = replace(sensors, gauge_scale=tuple(float(v) for v in scale))
-        if "gauge_cutoff_hz" in self.data.get("sensors", {}):
-            fc = self._joint("sensors", "gauge_cutoff_hz", N)
-            sensors = replace(sensors, gauge_cutoff_hz=tuple(float(v) for v in fc))
+        for key in Sensors.MAY_BE_EMPTY:  # gauge_scale, gauge_cutoff_hz: one per joint
+            if key in self.data.get("sensors", {}):
+                per_joint: dict[str, Any] = {key: tuple(float(v) for v in self._joint("sensors", key, N))}
+                sensors = replace(sensors, **per_joint)
         if "gauge_damping" in self.data.get("sensors", {}):
             zeta = float(self.data["sensors"]["gauge_damping"])
             sensors = replace(sensors, gauge_damping=zeta if zeta > 0 else None)  # 0: first order
@@ -550,16 +549,6 @@ DRIVE_KEYS: tuple[tuple[str, str], ...] = (
 )
 
 
-def _toml_value(x: Any) -> str:
-    if isinstance(x, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in x) + "]"
-    if isinstance(x, str):
-        return f'"{x}"'
-    if isinstance(x, float) and math.isinf(x):
-        return "inf" if x > 0 else "-inf"
-    return repr(x)
-
-
 def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
     """The ``[plant]`` current limit, ``[drives]`` and ``[sensors]`` keys that give a scenario whose
     ``[plant] arm`` is a 2-joint arm file these ``drives`` and ``sensors`` (TOML text, one key per
@@ -577,42 +566,43 @@ def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
         dropped.
     """
     base_d, base_s = quanser_drives(), quanser_sensors()
-    if len(drives) != len(base_d):
-        raise ConfigError(f"hardware_sections: {len(drives)} drives; the scenario format starts from 2")
-    plant = [f"current_limit_a = {_toml_value([d.current_limit for d in drives])}"] * any(
-        d.current_limit != b.current_limit for d, b in zip(drives, base_d)
-    )
+    n = len(drives)
+    if n != len(base_d):
+        raise ConfigError(f"hardware_sections: {n} drives; the scenario format starts from {len(base_d)}")
     fields = [("friction_law", "friction_law"), *DRIVE_KEYS]
+    keyed = [{"current_limit": d.current_limit, **{a: getattr(d, a) for _, a in fields}} for d in drives]
+    # refused, not dropped: anything these keys do not rebuild
+    lost = [
+        f"drive {j + 1} {f.name}"
+        for j, (d, b, k) in enumerate(zip(drives, base_d, keyed))
+        for f in dataclasses.fields(d)
+        if f.name not in k and getattr(d, f.name) != getattr(b, f.name)
+    ] + [
+        f"sensors.{f.name}"
+        for f in dataclasses.fields(sensors)
+        if f.name not in Sensors.GAUGE_ELEMENTS and getattr(sensors, f.name) != getattr(base_s, f.name)
+    ]
+    if lost:
+        raise ConfigError(
+            f"hardware_sections: {', '.join(lost)} differ from Quanser's, and no scenario key sets them "
+            "(allowed: current_limit_a, friction_law, the [drives] keys, gauge_scale, gauge_cutoff_hz, "
+            "gauge_damping)"
+        )
+    plant = []
+    if any(d.current_limit != b.current_limit for d, b in zip(drives, base_d)):
+        plant.append(f"current_limit_a = {toml_value([d.current_limit for d in drives])}")
     lines = [
-        f"{key} = {_toml_value([getattr(d, attr) for d in drives])}"
+        f"{key} = {toml_value([getattr(d, attr) for d in drives])}"
         for key, attr in fields
         if any(getattr(d, attr) != getattr(b, attr) for d, b in zip(drives, base_d))
     ]
     sens = []
-    n = len(drives)
     if sensors.gauge_scales(n).tolist() != base_s.gauge_scales(n).tolist():
-        sens.append(f"gauge_scale = {_toml_value(sensors.gauge_scales(n).tolist())}")
-    filt, base_filt = ((tuple(s.gauge_cutoff_hz), s.gauge_damping) for s in (sensors, base_s))
-    if filt != base_filt:
-        fc = list(sensors.gauge_cutoff_hz) or [0.0] * n
-        sens.append(f"gauge_cutoff_hz = {_toml_value([float(x) for x in fc])}")
-        sens.append(f"gauge_damping = {_toml_value(float(sensors.gauge_damping or 0.0))}")
-    keyed = tuple(  # what the keys rebuild: refused if anything else differs (no silent loss)
-        replace(b, current_limit=d.current_limit, **{attr: getattr(d, attr) for _, attr in fields})
-        for d, b in zip(drives, base_d)
-    )
-    gauges = replace(
-        base_s,
-        gauge_scale=sensors.gauge_scale,
-        gauge_cutoff_hz=sensors.gauge_cutoff_hz,
-        gauge_damping=sensors.gauge_damping,
-    )
-    if keyed != tuple(drives) or gauges != sensors:
-        raise ConfigError(
-            "hardware_sections: these drives or sensors differ from Quanser's in a value no scenario "
-            "key sets (allowed: current_limit_a, friction_law, the [drives] keys, gauge_scale, "
-            "gauge_cutoff_hz, gauge_damping)"
-        )
+        sens.append(f"gauge_scale = {toml_value(sensors.gauge_scales(n).tolist())}")
+    if (sensors.gauge_cutoff_hz, sensors.gauge_damping) != (base_s.gauge_cutoff_hz, base_s.gauge_damping):
+        fc = [float(x) for x in sensors.gauge_cutoff_hz] or [0.0] * n
+        sens.append(f"gauge_cutoff_hz = {toml_value(fc)}")
+        sens.append(f"gauge_damping = {toml_value(float(sensors.gauge_damping or 0.0))}")
     out = []
     for head, body in (("[plant]", plant), ("[drives]", lines), ("[sensors]", sens)):
         if body:

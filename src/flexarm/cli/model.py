@@ -12,7 +12,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..model import ArmModel
 from ..params import load_arm
-from ..presets import preset, preset_comments, preset_drives, preset_sensors
+from ..presets import preset, preset_comments, preset_hardware
 from ..scenario import hardware_sections
 from ._args import DEFAULT_PRESET, add_arm_source, arm_from_args
 
@@ -28,14 +28,15 @@ def _cmd_params(args: argparse.Namespace) -> int:
             f"# flexarm arm '{name}': edit and load with `flexarm modes THIS.toml`.\n"
             "# SI units throughout; each value's source is beside it.\n" + arm.to_toml(preset_comments(name))
         )
-        hw = hardware_sections(preset_drives(name), preset_sensors(name))
-        if hw:  # an identified rig: its drives and sensors are not part of an arm file
+        hw = preset_hardware(name)
+        sections = hardware_sections(hw.drives, hw.sensors)
+        if sections:  # an identified rig: its drives and sensors are not part of an arm file
             text += (
                 f"\n# An arm file is the mechanics only. '{name}' also has drives and sensors of its own\n"
                 "# (below), which `--arm THIS.toml` does not bring: it replays a record on the record's\n"
                 f"# drives and sensors, and a scenario on Quanser's nominal ones. Keep them with\n"
                 f"# `--preset {name}`, or uncomment these sections into a scenario whose [plant] arm is\n"
-                "# this file:\n" + "".join(f"# {line}\n" for line in hw.splitlines())
+                "# this file:\n" + "".join(f"# {line}\n" for line in sections.splitlines())
             )
     sys.stdout.write(text)
     return 0

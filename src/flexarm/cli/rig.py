@@ -11,7 +11,7 @@ import numpy as np
 
 from .._outdir import output_dir
 from ..errors import ConfigError
-from ..presets import preset_drives
+from ..presets import preset_hardware
 from ._args import add_rig_source, arm_from_args, not_a_folder
 
 _RECORD = "a rig record (FILE.csv with its .json sidecar)"
@@ -23,9 +23,8 @@ VALIDATE_PRESET = "quanser-2dsfl-identified"
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-
     from ..identify import bound_table, held_values, record_tag
-    from ..presets import IDENTIFIED_RIGS, identified_values, preset, preset_sensors, rig_values
+    from ..presets import IDENTIFIED_RIGS, identified_values, preset, rig_values
     from ..validate import goal_matrix_markdown, rig_sensors, validate_records
 
     for p in args.data or []:
@@ -47,16 +46,17 @@ def _cmd_validate(args: argparse.Namespace) -> int:
                 name = by_tag[record_tag(record)]  # each packaged record with its own rig's identification
             a = arm if name == source else preset(name)
             # a preset carries its drives (the identified ones: torque scale, LuGre hubs) and gauge
-            # scales; a file, the record's drives and sensors
-            drives = None if args.config else preset_drives(name)
-            sensors = None if args.config else rig_sensors(record).with_gauges_of(preset_sensors(name))
+            # elements (scale, low-pass); a file, the record's drives and sensors
+            hw = None if args.config else preset_hardware(name)
+            drives = None if hw is None else hw.drives
+            sensors = None if hw is None else rig_sensors(record).with_gauges_of(hw.sensors)
             cases.append((record, a, drives, sensors))
             arms.append(name)
             if defaulted and record_tag(record) not in by_tag:
-                others = ", ".join(n for n in IDENTIFIED_RIGS if n != name)
+                others = " or ".join(f"--preset {n}" for n in IDENTIFIED_RIGS if n != name)
                 print(
                     f"{record.source}: not a packaged record, so replayed on {name} (the default); "
-                    f"another rig's identification: --preset {others}",
+                    f"another rig's identification: {others}",
                     flush=True,
                 )
         params: list[dict[str, Any]] = []
