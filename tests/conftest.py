@@ -30,6 +30,17 @@ def three_link_arm() -> Arm:
     )
 
 
+@pytest.fixture
+def procs():
+    """Started CLI processes (the test appends them), killed and reaped at the end whatever happened
+    (:func:`processes.reap`)."""
+    from processes import reap
+
+    started: list = []
+    yield started
+    reap(started)
+
+
 def pytest_collection_modifyitems(session, config, items) -> None:
     """The documentation build first: one ~3 min subprocess, the longest test by far. Started first,
     it runs beside the rest on two workers (pytest-xdist) instead of after them."""

@@ -12,6 +12,9 @@ from __future__ import annotations
 import os
 import re
 import signal
+import sqlite3
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -101,3 +104,54 @@ def resume_when_terminated(pids: list[int], timeout: float = 60.0) -> None:
     while not all(_sigterm_pending(p) for p in pids) and time.monotonic() < deadline:
         time.sleep(0.01)
     resume(pids)
+
+
+def sweep_cli(sweep: Path, db: Path, *extra: str, session: bool = False) -> subprocess.Popen:
+    """``flexarm sweep SWEEP --out DB --quiet EXTRA`` in a child process that sees Ctrl-C
+    (:func:`default_sigint`); ``session``: in a process group of its own, as a terminal's job (a
+    Ctrl-C there reaches every process of the group)."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "flexarm.cli", "sweep", str(sweep), "--out", str(db), "--quiet", *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=default_sigint,
+        start_new_session=session,
+    )
+
+
+def stored_cases(db: Path) -> int:
+    """How many distinct cases a sweep's results file holds (0 while it does not exist yet, or is
+    being created)."""
+    if not db.exists():
+        return 0
+    try:
+        with sqlite3.connect(f"{db.absolute().as_uri()}?mode=ro", uri=True, timeout=5) as con:
+            return con.execute("SELECT COUNT(DISTINCT case_id) FROM results").fetchone()[0]
+    except sqlite3.OperationalError:  # created this moment, or a write under way
+        return 0
+
+
+def wait_for_cases(db: Path, n: int, proc: subprocess.Popen, timeout: float = 300) -> None:
+    """Until ``n`` cases of the sweep ``proc`` is running are stored in ``db`` (polled every 5 ms,
+    so a test acts within a few ms of it); fails if ``proc`` ends first or after ``timeout`` s."""
+    t0 = time.monotonic()
+    while stored_cases(db) < n:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t0 < timeout
+        time.sleep(0.005)
+
+
+def reap(started: list[subprocess.Popen]) -> None:
+    """Kill those of ``started`` still running and reap them all; a process whose pipes orphaned
+    pool workers still hold is waited for without reading them."""
+    for p in started:
+        if p.poll() is None:
+            p.kill()
+        try:
+            p.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            for f in (p.stdout, p.stderr):
+                if f is not None:
+                    f.close()
+            p.wait()

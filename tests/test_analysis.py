@@ -6,12 +6,13 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import scipy.signal
 
 from flexarm import ArmModel, preset, simulate
 from flexarm.analysis import sampled_loop
 from flexarm.control import paper_sfc_gains
 from flexarm.hardware import Drive, Sensors
-from flexarm.presets import identified_drives
+from flexarm.presets import identified_drives, preset_sensors
 from flexarm.rig import load_record
 
 # the sampled loop is a matrix exponential and its eigenvalues (LAPACK)
@@ -22,7 +23,7 @@ IDEAL = Sensors(encoder_resolution=(0.0, 0.0), gauge_noise=(0.0, 0.0))
 
 
 #: the identified rig's gauges: calibration scales and the 2.1 Hz low-pass of its fit
-GAUGES = replace(IDEAL, gauge_scale=(1.69, 2.18), gauge_cutoff_hz=(2.11, 2.11), gauge_damping=0.9)
+GAUGES = IDEAL.with_gauges_of(preset_sensors("quanser-2dsfl-identified"))
 
 
 @pytest.mark.parametrize(
@@ -65,7 +66,7 @@ def test_sampled_loop_predicts_the_simulator(name, sensors):
         gb, ga = sensors.gauge_filter(2, 500.0)
         for i in range(2):
             g0 = rows[2 + i] @ q0
-            z0 += [(gb[i, 1] + gb[i, 2] - ga[i, 1] - ga[i, 2]) * g0, (gb[i, 2] - ga[i, 2]) * g0]
+            z0 += list(scipy.signal.lfilter_zi(gb[i], ga[i]) * g0)  # scipy's state at rest, output = input
     x = np.concatenate([q0, np.zeros(n), z0])
     for k in range(1, res.t.size):
         x = loop.Ad @ x

@@ -45,6 +45,7 @@ def test_params_of_an_identified_rig_carries_its_drives_and_sensors(tmp_path, ca
     # An arm file is the mechanics only; an identified preset's fitted drives (LuGre friction, torque
     # scales) and gauge elements come beside it as commented scenario sections. Uncommented into a
     # scenario whose plant is the exported file, they must rebuild the preset's hardware exactly.
+    from flexarm.hardware import quanser_drives, quanser_sensors
     from flexarm.presets import preset_drives, preset_sensors
     from flexarm.scenario import load_scenario
 
@@ -52,7 +53,7 @@ def test_params_of_an_identified_rig_carries_its_drives_and_sensors(tmp_path, ca
     text = capsys.readouterr().out
     arm = tmp_path / "arm.toml"
     arm.write_text(text)
-    assert load_arm(arm).links == preset(name).links and load_arm(arm).hubs == preset(name).hubs
+    assert load_arm(arm) == preset(name)  # the fitted payload, cable and damping with it
     block = text.split("this file:\n", 1)[1]
     hardware = "".join(line[2:] + "\n" for line in block.splitlines())
     assert "[drives]" in hardware and "[sensors]" in hardware
@@ -67,10 +68,11 @@ def test_params_of_an_identified_rig_carries_its_drives_and_sensors(tmp_path, ca
     setup = load_scenario(scenario).build()
     assert setup.drives == preset_drives(name)
     assert setup.sensors == preset_sensors(name)
-    # without the sections the same scenario runs on Quanser's nominal drives: what the note warns of
+    # without the sections the same scenario runs on Quanser's nominal hardware: what the note warns of
     bare = scenario.read_text().split("[drives]")[0]
     scenario.write_text(bare)
-    assert load_scenario(scenario).build().drives != preset_drives(name)
+    setup = load_scenario(scenario).build()
+    assert setup.drives == quanser_drives() and setup.sensors == quanser_sensors()
 
 
 def test_params_of_the_nominal_preset_has_no_hardware_sections(capsys):
@@ -88,10 +90,12 @@ def test_hardware_sections_refuse_what_no_scenario_key_carries():
     d, s = quanser_drives(), quanser_sensors()
     assert hardware_sections(d, s) == ""
     assert hardware_sections(d, replace(s, gauge_scale=(2.0, 1.0))) == "[sensors]\ngauge_scale = [2.0, 1.0]\n"
-    with pytest.raises(ConfigError, match="no scenario key sets"):
+    with pytest.raises(ConfigError, match=r"drive 1 coulomb_velocity differ .* no scenario key sets"):
         hardware_sections((replace(d[0], coulomb_velocity=0.5), d[1]), s)
-    with pytest.raises(ConfigError, match="no scenario key sets"):
+    with pytest.raises(ConfigError, match=r"sensors.gauge_noise differ .* no scenario key sets"):
         hardware_sections(d, replace(s, gauge_noise=(1.0, 1.0)))
+    inf = hardware_sections(tuple(replace(x, current_limit=float("inf")) for x in d), s)
+    assert inf == "[plant]\ncurrent_limit_a = [inf, inf]\n"  # TOML's inf: the scenario reads it back
 
 
 @pytest.mark.parametrize(

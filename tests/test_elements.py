@@ -188,7 +188,8 @@ def test_gauge_low_pass_far_above_the_sampling_tends_to_no_filter():
         _, res = _deflected(dataclasses.replace(Sensors.ideal(1), gauge_cutoff_hz=(fc,), gauge_damping=0.9))
         assert np.all(np.isfinite(res["measured_alpha1"]))
         errs.append(np.abs(res["measured_alpha1"] - x).max() / np.abs(x).max())
-    assert 0.09 < errs[1] / errs[0] < 0.11 and 0.09 < errs[2] / errs[1] < 0.11, errs
+    assert errs[1] / errs[0] == pytest.approx(0.1, rel=0.02), errs  # measured 0.0995 .. 0.1006
+    assert errs[2] / errs[1] == pytest.approx(0.1, rel=0.02), errs
 
 
 def test_gauge_low_pass_is_validated_in_one_line():
@@ -545,6 +546,7 @@ def _rms(d):
     return np.sqrt(np.mean(d**2, axis=0))
 
 
+@pytest.mark.xdist_group("lugre-replays")  # on one worker: _lugre_replays' RK4 reference run once
 @pytest.mark.parametrize("tag", ["lqr", "psf"])
 def test_lugre_replay_at_the_default_substeps_converges_to_the_bristles_in_rk4(tag):
     # the identified rig at its default substeps n against the bristles through RK4 (_lugre_replays). The
@@ -567,6 +569,7 @@ def test_lugre_replay_at_the_default_substeps_converges_to_the_bristles_in_rk4(t
         assert np.all(ok), (tag, name)
 
 
+@pytest.mark.xdist_group("lugre-replays")
 @pytest.mark.parametrize(
     "tag",
     [
@@ -575,6 +578,7 @@ def test_lugre_replay_at_the_default_substeps_converges_to_the_bristles_in_rk4(t
             "psf",
             marks=pytest.mark.xfail(
                 strict=True,
+                raises=AssertionError,
                 reason="the 2011 rig's hub 1 sticks at 3.36-3.38 s where the step decides where: RMS "
                 "hub-1 error 1.7e-4, 9.9e-5, 2.2e-5, 1.1e-5 rad at 1, 2, 3, 4 substeps (11, 6.4, 1.4, 0.7 "
                 "encoder counts); the default is 2 (flexarm.simulate.PRESLIDING_STEP)",
@@ -586,6 +590,16 @@ def test_lugre_replay_at_the_default_substeps_is_within_an_encoder_count_of_conv
     # what the rig's encoders resolve (its quanta, rad), in RMS: the default step's error is below it
     a, _, r, enc = _lugre_replays(tag)
     assert np.all(_rms(a["theta"] - r["theta"]) < enc), _rms(a["theta"] - r["theta"]) / enc
+
+
+@pytest.mark.xdist_group("lugre-replays")
+def test_lugre_replay_of_the_2011_rig_at_the_default_substeps_stays_at_its_measured_error():
+    # where the strict xfail above fails (the 2011 rig's hub-1 stick event, 6.4 counts RMS measured
+    # at the default 2 substeps): a ceiling a little above it, so that the known miss cannot grow
+    # unseen (1 substep, 11 counts, breaks it)
+    a, _, r, enc = _lugre_replays("psf")
+    counts = _rms(a["theta"] - r["theta"]) / enc
+    assert np.all(counts < 8.0), counts
 
 
 def test_default_substeps_see_the_hub_alone_when_its_rotor_is_behind_a_spring():

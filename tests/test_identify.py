@@ -318,6 +318,7 @@ def _on_bounds_of(tag):
             "quanser-2dsfl-identified-2011",
             marks=pytest.mark.xfail(
                 strict=True,
+                raises=AssertionError,
                 reason="the 2011 rig's hub-2 Coulomb friction ends on its 0.3 N m bound (the fit with "
                 "the gauge filter); freed, its stiction excess ends on its own 0.3 N m bound instead; "
                 "the records' holds bound that breakaway from below only (docs/design.md, section 1, "

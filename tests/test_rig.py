@@ -85,13 +85,7 @@ def test_missing_sidecar(tmp_path):
 def test_validate_says_which_rig_a_new_record_is_replayed_on(tmp_path, capsys):
     # a record that is not a packaged one goes on the default (2022 LQR) rig's identification; the
     # 2011 rig's is one option away, and the command says so rather than choosing silently
-    from importlib import resources
-
-    data = resources.files("flexarm") / "data"
-    lines = (data / "quanser-2dsfl-lqr-square-20s.csv").read_text().splitlines()
-    p = tmp_path / "rec.csv"
-    p.write_text("\n".join(lines[:1501]) + "\n")  # its first 3 s
-    (tmp_path / "rec.json").write_text((data / "quanser-2dsfl-lqr-square-20s.json").read_text())
+    p = _copy(tmp_path, edit_csv=lambda t: "\n".join(t.splitlines()[:1501]) + "\n")  # its first 3 s
     assert main(["validate", "--data", str(p), "--out", str(tmp_path / "o")]) == 0
     out = capsys.readouterr().out
     assert (

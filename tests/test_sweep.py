@@ -26,7 +26,16 @@ from flexarm.sweep import (
     run_sweep,
 )
 from flexarm.sweep.cluster import _worker_facts
-from processes import alive_after, children, default_sigint, pause_workers, resume, resume_when_terminated
+from processes import (
+    alive_after,
+    children,
+    pause_workers,
+    resume,
+    resume_when_terminated,
+    stored_cases,
+    sweep_cli,
+    wait_for_cases,
+)
 
 SWEEP = """
 [sweep]
@@ -290,56 +299,9 @@ def test_cli_prints_a_warning_as_one_line(capsys, monkeypatch):
     assert capsys.readouterr().err == "flexarm dask-config: warning: slow settings\n"
 
 
-def _stored_cases(db: Path) -> int:
-    if not db.exists():
-        return 0
-    try:
-        with sqlite3.connect(db, timeout=5) as con:
-            return con.execute("SELECT COUNT(DISTINCT case_id) FROM results").fetchone()[0]
-    except sqlite3.OperationalError:
-        return 0
-
-
-def _cli(sweep: Path, db: Path, *extra: str) -> subprocess.Popen:
-    # SIGINT back to its default in the child: a shell that starts a job in the background
-    # (CI may) makes it ignored, and Python then installs no KeyboardInterrupt handler
-    return subprocess.Popen(
-        [sys.executable, "-m", "flexarm.cli", "sweep", str(sweep), "--out", str(db), "--quiet", *extra],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        preexec_fn=default_sigint,
-    )
-
-
-def _wait_for(db: Path, n: int, proc: subprocess.Popen, timeout: float = 120) -> None:
-    t0 = time.time()
-    while _stored_cases(db) < n:
-        assert proc.poll() is None, proc.communicate()
-        assert time.time() - t0 < timeout
-        time.sleep(0.05)
-
-
-@pytest.fixture
-def procs():
-    """Started CLI processes, killed and reaped at the end whatever happened."""
-    started: list[subprocess.Popen] = []
-    yield started
-    for p in started:
-        if p.poll() is None:
-            p.kill()
-        try:
-            p.communicate(timeout=60)
-        except subprocess.TimeoutExpired:  # orphaned pool workers still hold its pipes: stop reading
-            for f in (p.stdout, p.stderr):
-                if f is not None:
-                    f.close()
-            p.wait()
-
-
 def _start(procs: list[subprocess.Popen], sweep: Path, db: Path) -> subprocess.Popen:
     """``flexarm sweep`` on 2 local workers, reaped by the ``procs`` fixture."""
-    proc = _cli(sweep, db, "--workers", "2")
+    proc = sweep_cli(sweep, db, "--workers", "2")
     procs.append(proc)
     return proc
 
@@ -353,9 +315,10 @@ def _under_way(
     """
     sweep, db = _write(tmp_path, cases=40), tmp_path / "r.sqlite"
     proc = _start(procs, sweep, db)
-    _wait_for(db, 3, proc)
+    wait_for_cases(db, 3, proc)
     workers = pause_workers(proc.pid)
-    assert workers and _stored_cases(db) < 40, "the sweep finished before its workers were paused"
+    # both workers held, and room for the results they may have had in flight
+    assert len(workers) == 2 and stored_cases(db) < 40 - len(workers), "the sweep ran ahead of the pause"
     return sweep, db, proc, workers
 
 

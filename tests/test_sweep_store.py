@@ -21,7 +21,7 @@ import pytest
 from flexarm import ConfigError, SimulationError
 from flexarm.cli import main
 from flexarm.sweep import ResultsStore, parse_sweep
-from processes import alive_after, default_sigint, pause_workers, resume_when_terminated
+from processes import alive_after, pause_workers, resume_when_terminated, sweep_cli, wait_for_cases
 from processes import children as children_of
 
 SWEEP = """
@@ -224,35 +224,11 @@ def test_sweep_report_reads_a_file_it_cannot_write_and_changes_nothing(shared_di
 # 3. two writers on one file
 
 
-def _cli(sweep: Path, db: Path, *extra: str, session: bool = False) -> subprocess.Popen:
-    """``flexarm sweep`` in a child process; ``session``: in a process group of its own, as a
-    terminal's job (a Ctrl-C there reaches every process of the group)."""
-    return subprocess.Popen(
-        [sys.executable, "-m", "flexarm.cli", "sweep", str(sweep), "--out", str(db), "--quiet", *extra],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        preexec_fn=default_sigint,
-        start_new_session=session,
-    )
-
-
-@pytest.fixture
-def procs():
-    """Started CLI processes, killed and reaped at the end whatever happened."""
-    started: list[subprocess.Popen] = []
-    yield started
-    for p in started:
-        if p.poll() is None:
-            p.kill()
-        p.communicate()
-
-
 @pytest.mark.slow
 def test_two_sweeps_started_together_on_one_file_share_the_cases_and_both_finish(tmp_path, procs):
     cases = 8
     sweep, db = _sweep_file(tmp_path, cases=cases), tmp_path / "r.sqlite"
-    procs += [_cli(sweep, db, "--workers", "1") for _ in range(2)]
+    procs += [sweep_cli(sweep, db, "--workers", "1") for _ in range(2)]
     errs = [p.communicate(timeout=900)[1] for p in procs]
     for p, err in zip(procs, errs):
         assert p.returncode == 0, err
@@ -269,21 +245,6 @@ def test_two_sweeps_started_together_on_one_file_share_the_cases_and_both_finish
 # 4. Ctrl-C twice and SIGTERM stop at once, and leave nothing behind
 
 
-def _wait_for(db: Path, n: int, proc: subprocess.Popen, timeout: float = 300) -> None:
-    """Until ``n`` cases of a running sweep are stored."""
-    t0 = time.monotonic()
-    while True:
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() - t0 < timeout
-        if db.exists():
-            try:
-                if len({k for k, _ in _stored(db)}) >= n:
-                    return
-            except sqlite3.OperationalError:  # created this moment, or a write under way
-                pass
-        time.sleep(0.05)
-
-
 @pytest.mark.parametrize(
     "signals, code, said",
     [
@@ -295,9 +256,9 @@ def _wait_for(db: Path, n: int, proc: subprocess.Popen, timeout: float = 300) ->
 @pytest.mark.slow
 def test_ctrl_c_twice_or_sigterm_stops_the_sweep_at_once_in_one_line(tmp_path, procs, signals, code, said):
     sweep, db = _sweep_file(tmp_path, cases=40), tmp_path / "r.sqlite"
-    proc = _cli(sweep, db, "--workers", "2", session=True)
+    proc = sweep_cli(sweep, db, "--workers", "2", session=True)
     procs.append(proc)
-    _wait_for(db, 2, proc)
+    wait_for_cases(db, 2, proc)
     workers = pause_workers(proc.pid)  # still under way when the signals arrive (tests/processes.py)
     assert len(workers) == 2 and len(_stored(db)) < 40 * len(COLUMNS)
     children = children_of(proc.pid, workers_only=False)  # the workers and the resource tracker
