@@ -203,6 +203,46 @@ def test_gauge_low_pass_is_validated_in_one_line():
         Hardware((Drive(ktg=1.0),), Sensors((0.0,), (0.0,), gauge_cutoff_hz=(1.0, 1.0)))
 
 
+# ------------------------------------------------------------------ a gauge not live yet
+def test_a_gauge_not_live_yet_reads_exactly_zero_and_the_filtered_reading_after():
+    # open loop, so the motion is the same whatever the gauge reads: before its live time the channel
+    # is exactly 0 (and so its rate); from the first live sample on it is the reading of a gauge live
+    # all along, because the low-pass behind it ran on through the dead samples
+    filt = dataclasses.replace(Sensors.ideal(1), gauge_cutoff_hz=(7.0,), gauge_damping=0.9)
+    _, live = _deflected(filt)
+    _, dead = _deflected(dataclasses.replace(filt, gauge_zero_until_s=(0.05,)))
+    k0 = int(np.argmax(dead.t >= 0.05 - 1e-12))
+    assert k0 == 25  # 0.05 s at 500 Hz: samples 0..24 read 0
+    np.testing.assert_array_equal(dead.q, live.q)
+    assert np.all(dead["measured_alpha1"][:k0] == 0.0) and np.all(dead["measured_alpha1_dot"][:k0] == 0.0)
+    assert np.abs(live["measured_alpha1"][:k0]).min() > 0  # the live gauge reads the deflection there
+    np.testing.assert_array_equal(dead["measured_alpha1"][k0:], live["measured_alpha1"][k0:])
+    np.testing.assert_array_equal(dead["measured_theta1"], live["measured_theta1"])
+    assert dead.config["sensors"]["gauge_zero_until_s"] == (0.05,)
+    _, zero = _deflected(dataclasses.replace(filt, gauge_zero_until_s=(0.0,)))
+    np.testing.assert_array_equal(zero.measurement, live.measurement)  # 0: live from the start
+
+
+def test_a_controller_that_feeds_the_gauge_back_sees_the_zeros_of_a_gauge_not_live_yet():
+    from flexarm.control import state_feedback
+
+    G = np.array([[2.0, -8.0, 0.2, -0.05]])  # A/rad, A s/rad over [theta, alpha, theta', alpha']
+    kw = dict(controller=state_feedback(G), drives=(Drive(ktg=1.0),), duration=0.5, q0=[0.0, 0.01, -0.002])
+    model = ArmModel(one_link(modes=2))
+    live = simulate(model, sensors=Sensors.ideal(1), **kw)
+    dead = simulate(model, sensors=dataclasses.replace(Sensors.ideal(1), gauge_zero_until_s=(0.1,)), **kw)
+    np.testing.assert_allclose(dead.current_command[:, 0], -dead.measurement @ G[0], rtol=0, atol=1e-12)
+    assert np.all(dead["measured_alpha1"][:50] == 0.0) and dead["measured_alpha1"][50] != 0.0
+    assert np.abs(dead.q - live.q).max() > 1e-2 * np.abs(live.q).max()  # the law acted on the zeros
+
+
+def test_a_gauge_not_live_yet_is_validated_in_one_line():
+    with pytest.raises(ConfigError, match=r"^sensors.gauge_zero_until_s\[1\] = -1.0: must be >= 0$"):
+        Sensors(gauge_zero_until_s=(0.0, -1.0))
+    with pytest.raises(ConfigError, match=r"gauge_zero_until_s = \(1.0, 1.0\): 2 entries for 1 joints"):
+        _deflected(Sensors((0.0,), (0.0,), gauge_zero_until_s=(1.0, 1.0)))
+
+
 def test_scenario_sensors_section_sets_the_gauge_scale():
     from flexarm.scenario import load_scenario
 
@@ -712,7 +752,9 @@ def test_python_loop_equals_the_compiled_loop_with_every_element_on():
         def step(self, state, y, r):
             return ctrl.step(state, y, r)
 
-    sensors = Sensors(encoder_resolution=(1e-4,), gauge_noise=(1e-4,), gauge_scale=(1.2,))
+    sensors = Sensors(
+        encoder_resolution=(1e-4,), gauge_noise=(1e-4,), gauge_scale=(1.2,), gauge_zero_until_s=(0.1,)
+    )
     kw = dict(drives=(drive,), sensors=sensors, duration=1.0, reference=[Sinusoid(0.3, 1.0)], seed=5)
     a = simulate(plant, controller=ctrl, **kw)
     b = simulate(plant, controller=InPython(), **kw)

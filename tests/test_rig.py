@@ -135,6 +135,8 @@ def test_validate_identified_preset_uses_its_drives(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "quanser-2dsfl-lqr-square-20s.csv: quanser-2dsfl-identified (" in out
     assert "quanser-2dsfl-psf-square-2011.csv: quanser-2dsfl-identified-2011 (" in out
+    assert out.count("reads exactly 0 for the first") == 2  # the 2011 record's gauges 1 and 2
+    assert "gauge 1 reads exactly 0 for the first 1.004 s (not live yet)" in out
     records = json.loads((tmp_path / "id" / "summary.json").read_text())["records"]
     assert {k.split("/")[-1]: r["arm"] for k, r in records.items()} == {  # as the figures' titles say
         "quanser-2dsfl-lqr-square-20s.csv": "quanser-2dsfl-identified",
@@ -301,3 +303,38 @@ def test_the_2011_rigs_cable_gives_the_static_bend_of_its_held_out_holds():
             with_cable,
             without,
         )
+
+
+def test_a_record_whose_gauges_were_not_live_yet_is_replayed_and_judged_on_the_live_samples():
+    # Quanser's 2011 PSF record reads exactly 0 on gauge 1 for its first 502 samples (1.004 s) while
+    # link 1 swings through its first move (the model's gauge 1 reads up to 1.6 deg there), and on
+    # gauge 2 for 102; a live gauge is never exactly 0 again in either record. The replay's gauges
+    # read 0 on the same samples, and the deflection RMSE is taken over the live ones only.
+    from flexarm.identify import packaged_records, record_tag
+    from flexarm.measurement import MeasurementLayout
+    from flexarm.presets import preset_drives, preset_sensors
+    from flexarm.validate import compare, replay
+
+    recs = {record_tag(r): r for r in packaged_records()}
+    assert recs["lqr"].gauge_dead_samples() == (0, 0)
+    psf = recs["psf"]
+    assert psf.gauge_dead_samples() == (502, 102)
+    assert psf.gauge_zero_until_s() == (1.004, 0.204)
+    assert psf.gauge_zero_until_s(slice(200, 400)) == (0.604, 0.0)  # from the window's start
+    for j, d in enumerate(psf.gauge_dead_samples()):
+        assert np.count_nonzero(psf.deflection_angle[:, j] == 0.0) == d  # nowhere else
+    name = "quanser-2dsfl-identified-2011"
+    res = replay(psf, preset(name), drives=preset_drives(name), sensors=preset_sensors(name))
+    alpha = res.measurement[:, MeasurementLayout(2).deflection]
+    for j, d in enumerate(psf.gauge_dead_samples()):
+        assert np.all(alpha[:d, j] == 0.0) and np.all(alpha[d:, j] != 0.0)
+    assert res.config["sensors"]["gauge_zero_until_s"] == (1.004, 0.204)
+    m = compare(psf, res)
+    for j, d in enumerate(psf.gauge_dead_samples()):
+        live = np.sqrt(np.mean((alpha[d:, j] - psf.deflection_angle[d:, j]) ** 2))
+        assert m["deflection_angle_rmse_deg"][j] == pytest.approx(np.degrees(live), rel=1e-12)
+    assert m["gauge_not_live_s"] == [1.004, 0.204]
+    # the LQR record's gauges are live from its first sample: its replay has no such element
+    lqr = recs["lqr"]
+    a = replay(lqr, preset("quanser-2dsfl"), window=slice(0, 300))
+    assert a.config["sensors"]["gauge_zero_until_s"] == ()

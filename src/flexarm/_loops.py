@@ -171,10 +171,11 @@ def _run_python(
             inp.noise[k],
             inp.gb,
             inp.ga,
+            inp.gauge_live,
             inp.vb,
             inp.va,
             ws.zf,
-            k == 0,
+            k,
             y,
             inp.ix,
         )

@@ -68,6 +68,7 @@ class LoopInputs(NamedTuple):
     noise: FloatArray  # (K+1, N) gauge noise per sample, rad
     gb: FloatArray  # (N, 3) gauge low-pass numerators (1, 0, 0: none)
     ga: FloatArray  # (N, 3) gauge low-pass denominators
+    gauge_live: NDArray[np.int64]  # (N,) first sample each gauge channel reads (before it: 0)
     vb: FloatArray  # (3,) velocity filter numerator
     va: FloatArray  # (3,) velocity filter denominator
     ref: FloatArray  # (K+1, N) references, rad
@@ -356,15 +357,17 @@ def _advance_bristles(d, x, tau_m, dtau, lag, dist, h, substeps, fric, ws):
 
 
 @njit(cache=True, error_model="numpy")
-def measure(x, n, N, gauge_rows, enc_res, noise_k, gb, ga, vb, va, zf, first, y, ix):
-    """Sensors at one sample: theta_i, alpha_i, theta_i', alpha_i' written to y at ix[0..3, i].
+def measure(x, n, N, gauge_rows, enc_res, noise_k, gb, ga, live, vb, va, zf, k, y, ix):
+    """Sensors at sample k: theta_i, alpha_i, theta_i', alpha_i' written to y at ix[0..3, i].
 
     Encoders quantise theta to ``enc_res`` (0 = exact); the gauges report
     gauge_rows . q through their low-pass (b = gb[i], a = ga[i], state zf[2N + i])
-    plus ``noise_k``; velocities come from the filtered differentiator (b = vb,
+    plus ``noise_k``, or exactly 0 before sample ``live[i]`` (the filter runs
+    on); velocities come from the filtered differentiator (b = vb,
     a = va, state zf[2i + ch]). All filters are transposed direct form II
-    (zf is (3N, 2)), started at rest on the first sample.
+    (zf is (3N, 2)), started at rest on the first sample (k = 0).
     """
+    first = k == 0
     for i in range(N):
         th = x[i]
         if enc_res[i] > 0.0:
@@ -380,6 +383,8 @@ def measure(x, n, N, gauge_rows, enc_res, noise_k, gb, ga, vb, va, zf, first, y,
         z[0] = gb[i, 1] * g - ga[i, 1] * al + z[1]
         z[1] = gb[i, 2] * g - ga[i, 2] * al
         al += noise_k[i]
+        if k < live[i]:  # the channel is not live yet (Sensors.gauge_zero_until_s)
+            al = 0.0
         for ch in range(2):
             u = th if ch == 0 else al
             z = zf[2 * i + ch]
@@ -463,7 +468,7 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg,
         inp.fric,
     )
     gauge_rows, enc_res, noise, vb, va = inp.gauge_rows, inp.enc_res, inp.noise, inp.vb, inp.va
-    gb, ga = inp.gb, inp.ga
+    gb, ga, live = inp.gb, inp.ga, inp.gauge_live
     ref, dist, limits, ix = inp.ref, inp.dist, inp.limits, inp.ix
     igain, idelay, ilag = inp.igain, inp.idelay, inp.ilag
     X, Z, R, Y, U, I_app, TAU, W = out.X, out.Z, out.R, out.Y, out.U, out.I_app, out.TAU, out.W
@@ -496,7 +501,7 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg,
     nfev = 0
     h = Ts / substeps
     for k in range(n_samples + 1):
-        measure(x, n, N, gauge_rows, enc_res, noise[k], gb, ga, vb, va, ws.zf, k == 0, yr[:ny], ix)
+        measure(x, n, N, gauge_rows, enc_res, noise[k], gb, ga, live, vb, va, ws.zf, k, yr[:ny], ix)
         for i in range(N):
             yr[ny + i] = ref[k, i]
         if observe:

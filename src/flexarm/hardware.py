@@ -232,6 +232,14 @@ class Sensors:
     gauge_damping : float or None
         None (default): the gauge filters are first order; a number zeta > 0:
         second order, wc^2 / (s^2 + 2 zeta wc s + wc^2).
+    gauge_zero_until_s : tuple of float
+        Time before which each gauge channel reads exactly 0, s (>= 0; empty,
+        the default, or 0: live from the first sample). A rig whose software
+        removes the gauges' bias at start-up outputs 0 while it estimates it
+        (Quanser's 2011 PSF record: gauge 1 for 1.004 s, gauge 2 for 0.204 s);
+        the controller and the record see the zeros, the filter behind them
+        runs on. A replay sets it from the record
+        (:meth:`flexarm.rig.RigRecord.gauge_zero_until_s`).
     """
 
     encoder_resolution: tuple[float, ...] = field(default=(0.0, 0.0))
@@ -241,12 +249,13 @@ class Sensors:
     gauge_scale: tuple[float, ...] = field(default=())
     gauge_cutoff_hz: tuple[float, ...] = field(default=())
     gauge_damping: float | None = None
+    gauge_zero_until_s: tuple[float, ...] = field(default=())
 
-    #: The per-joint fields (one entry per joint each; ``gauge_scale`` and ``gauge_cutoff_hz`` may
-    #: also be empty).
-    PER_JOINT = ("encoder_resolution", "gauge_noise", "gauge_scale", "gauge_cutoff_hz")
+    #: The per-joint fields (one entry per joint each; ``gauge_scale``, ``gauge_cutoff_hz`` and
+    #: ``gauge_zero_until_s`` may also be empty).
+    PER_JOINT = ("encoder_resolution", "gauge_noise", "gauge_scale", "gauge_cutoff_hz", "gauge_zero_until_s")
     #: The per-joint fields that may be left empty (meaning: the default on every joint).
-    MAY_BE_EMPTY = ("gauge_scale", "gauge_cutoff_hz")
+    MAY_BE_EMPTY = ("gauge_scale", "gauge_cutoff_hz", "gauge_zero_until_s")
 
     def __post_init__(self) -> None:
         for name in self.PER_JOINT:
@@ -254,7 +263,7 @@ class Sensors:
             if isinstance(v, (str, bytes)) or not hasattr(v, "__len__"):
                 raise ConfigError(f"sensors.{name} = {v!r}: give a sequence of numbers, one per joint")
             object.__setattr__(self, name, tuple(v))
-        for name in ("encoder_resolution", "gauge_noise", "gauge_cutoff_hz"):
+        for name in ("encoder_resolution", "gauge_noise", "gauge_cutoff_hz", "gauge_zero_until_s"):
             for i, v in enumerate(getattr(self, name)):
                 _pos("sensors", f"{name}[{i}]", v, allow_zero=True)
         for i, v in enumerate(self.gauge_scale):
@@ -291,6 +300,12 @@ class Sensors:
     def gauge_scales(self, n_joints: int) -> NDArray[np.float64]:
         """``gauge_scale`` as an (n_joints,) array, dimensionless (ones when it is empty)."""
         return self._per_joint("gauge_scale", n_joints, 1.0, "1")
+
+    def gauge_live_samples(self, n_joints: int, sample_rate: float) -> NDArray[np.int64]:
+        """The first sample at which each gauge channel reads (:attr:`gauge_zero_until_s` at
+        ``sample_rate`` Hz; samples k with k / sample_rate < t read 0), an (n_joints,) array."""
+        t0 = self._per_joint("gauge_zero_until_s", n_joints, 0.0, "live from the start")
+        return np.ceil(t0 * sample_rate - 1e-9).astype(np.int64)
 
     #: The gauge elements a rig's identification sets (calibration scale and low-pass).
     GAUGE_ELEMENTS = ("gauge_scale", "gauge_cutoff_hz", "gauge_damping")

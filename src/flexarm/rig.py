@@ -93,6 +93,25 @@ class RigRecord:
             )
         return slice(int(round(start * self.sample_rate)), int(round(stop * self.sample_rate)))
 
+    def gauge_dead_samples(self) -> tuple[int, ...]:
+        """How many samples each gauge channel reads exactly 0 at the start of the record.
+
+        A live strain gauge is never exactly 0 (its bridge and amplifier add noise below the
+        channel's resolution), so a leading run of exact zeros is a channel that was not live
+        yet: the run's software was estimating the gauge's bias and output 0 meanwhile.
+        Quanser's 2011 PSF record reads 0 on gauge 1 for 502 samples (1.004 s) while link 1
+        swings through its first move, and on gauge 2 for 102.
+        """
+        a = self.deflection_angle
+        nz = a != 0.0
+        return tuple(int(np.argmax(nz[:, j])) if nz[:, j].any() else a.shape[0] for j in range(a.shape[1]))
+
+    def gauge_zero_until_s(self, window: slice | None = None) -> tuple[float, ...]:
+        """:meth:`gauge_dead_samples` as :attr:`flexarm.hardware.Sensors.gauge_zero_until_s` of a
+        replay over ``window`` (s from the window's start; 0 where the channel is live there)."""
+        start = (window.start or 0) if window is not None else 0
+        return tuple(max(n - start, 0) / self.sample_rate for n in self.gauge_dead_samples())
+
 
 #: the fewest data rows a record may have
 MIN_ROWS = 10

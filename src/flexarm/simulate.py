@@ -352,6 +352,7 @@ def simulate(
         noise=noise,
         gb=gb,
         ga=ga,
+        gauge_live=sensors.gauge_live_samples(N, fs),
         vb=vb,
         va=va,
         ref=ref,
@@ -381,6 +382,7 @@ def simulate(
                 "gauge_scale",
                 "gauge_cutoff_hz",
                 "gauge_damping",
+                "gauge_zero_until_s",
             )
         },
         "sample_rate_hz": fs,

@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -115,18 +116,25 @@ def replay(
     :func:`rig_sensors` with ``quantise``: pass them to replay with other
     hardware elements (current amplifier, friction law, gauge scales; see
     :mod:`flexarm.hardware`), e.g. ``dataclasses.replace(rig_sensors(record),
-    gauge_scale=(0.9, 1.1))``.
+    gauge_scale=(0.9, 1.1))``. Where the record's gauges read exactly 0 at its
+    start (:meth:`flexarm.rig.RigRecord.gauge_dead_samples`: not live yet), the
+    model's read 0 over the same samples (:attr:`Sensors.gauge_zero_until_s`),
+    so the controller sees what the rig's saw and the comparison leaves them out.
     """
     model = plant if isinstance(plant, ArmModel) else ArmModel(plant)
     sl = window or slice(0, record.t.size)
     ref = record.reference[sl]
+    sensors = sensors if sensors is not None else rig_sensors(record, quantise=quantise)
+    dead = record.gauge_zero_until_s(sl)
+    if any(dead):  # the record's gauges were not live yet: the model's read 0 there too
+        sensors = replace(sensors, gauge_zero_until_s=dead)
     # the record starts at rest: links straight, or bent by the cables (ArmModel.rest_configuration)
     q0 = model.rest_configuration(record.hub_angle[sl.start or 0])
     return simulate(
         model,
         controller=record.controller(),
         drives=tuple(drives or rig_drives(record)),
-        sensors=sensors if sensors is not None else rig_sensors(record, quantise=quantise),
+        sensors=sensors,
         sample_rate=record.sample_rate,
         duration=(ref.shape[0] - 1) / record.sample_rate,
         reference=np.ascontiguousarray(ref),
@@ -240,12 +248,18 @@ def compare(record: RigRecord, result: SimulationResult, window: slice | None = 
     def rmse(a: FloatArray, b: FloatArray) -> list[float]:
         return [float(x) for x in np.sqrt(np.mean((a - b) ** 2, axis=0))]
 
+    dead = [min(max(d - (sl.start or 0), 0), n - 1) for d in record.gauge_dead_samples()]
     t = result.t
     out: dict[str, Any] = {
         "simulation": {"success": result.success, "message": result.message, "substeps": result.substeps},
         "samples": int(n),
         "hub_angle_rmse_deg": [math.degrees(x) for x in rmse(sim_theta, meas_theta)],
-        "deflection_angle_rmse_deg": [math.degrees(x) for x in rmse(sim_alpha, meas_alpha)],
+        # over the samples where the record's gauge was live (both read 0 before)
+        "deflection_angle_rmse_deg": [
+            math.degrees(rmse(sim_alpha[d:, j : j + 1], meas_alpha[d:, j : j + 1])[0])
+            for j, d in enumerate(dead)
+        ],
+        "gauge_not_live_s": list(record.gauge_zero_until_s(sl)),
         "current_rmse_A": rmse(sim_i, meas_i),
         "peak_deflection_angle_deg": {
             "measured": [math.degrees(float(x)) for x in np.abs(meas_alpha).max(axis=0)],

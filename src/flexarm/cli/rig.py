@@ -89,6 +89,12 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             f"  simulation: {summary['simulation']['message']}, "
             f"{summary['simulation']['substeps']} RK4 sub-steps"
         )
+        for j, t0 in enumerate(summary["gauge_not_live_s"]):
+            if t0 > 0:
+                print(
+                    f"  gauge {j + 1} reads exactly 0 for the first {t0:.3f} s (not live yet): the "
+                    "model's reads 0 there too, and the deflection RMSE starts after"
+                )
         print(f"{'':24}{'link 1':>12}{'link 2':>12}")
         for key, label in (
             ("hub_angle_rmse_deg", "hub angle RMSE (deg)"),
