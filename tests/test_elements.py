@@ -610,36 +610,14 @@ def test_lugre_replay_at_the_default_substeps_converges_to_the_bristles_in_rk4(t
 
 
 @pytest.mark.xdist_group("lugre-replays")
-@pytest.mark.parametrize(
-    "tag",
-    [
-        "lqr",
-        pytest.param(
-            "psf",
-            marks=pytest.mark.xfail(
-                strict=True,
-                raises=AssertionError,
-                reason="the 2011 rig's hub 1 sticks at 3.36-3.38 s where the step decides where: RMS "
-                "hub-1 error 1.7e-4, 9.9e-5, 2.2e-5, 1.1e-5 rad at 1, 2, 3, 4 substeps (11, 6.4, 1.4, 0.7 "
-                "encoder counts); the default is 2 (flexarm.simulate.PRESLIDING_STEP)",
-            ),
-        ),
-    ],
-)
+@pytest.mark.parametrize("tag", ["lqr", "psf"])
 def test_lugre_replay_at_the_default_substeps_is_within_an_encoder_count_of_converged(tag):
-    # what the rig's encoders resolve (its quanta, rad), in RMS: the default step's error is below it
+    # what the rig's encoders resolve (its quanta, rad), in RMS: the default step's error is below it.
+    # Measured on the packaged fit (2 substeps): 0.003 / 0.002 counts (2022 rig), 0.34 / 0.02 (2011
+    # rig, whose hub 1 sticks at 3.36-3.38 s where the step decides where: 1.2 counts at 1 substep).
+    # The fit before the record's dead gauge samples were left out stuck it 6.4 counts off at 2.
     a, _, r, enc = _lugre_replays(tag)
     assert np.all(_rms(a["theta"] - r["theta"]) < enc), _rms(a["theta"] - r["theta"]) / enc
-
-
-@pytest.mark.xdist_group("lugre-replays")
-def test_lugre_replay_of_the_2011_rig_at_the_default_substeps_stays_at_its_measured_error():
-    # where the strict xfail above fails (the 2011 rig's hub-1 stick event, 6.4 counts RMS measured
-    # at the default 2 substeps): a ceiling a little above it, so that the known miss cannot grow
-    # unseen (1 substep, 11 counts, breaks it)
-    a, _, r, enc = _lugre_replays("psf")
-    counts = _rms(a["theta"] - r["theta"]) / enc
-    assert np.all(counts < 8.0), counts
 
 
 def test_default_substeps_see_the_hub_alone_when_its_rotor_is_behind_a_spring():

@@ -6,11 +6,12 @@ packaged Quanser records):
 * hubs with LuGre friction (:class:`flexarm.hardware.Drive`, ``friction_law
   = "lugre"``): during the free ringing the hubs are held by friction, so the
   ringing is the locked-joint mode, which tanh-Coulomb hubs cannot hold;
-* per-mode modal damping (:class:`flexarm.params.Link`): the first mode of each
-  link fitted, the second modes fixed at :data:`SECOND_MODE_DAMPING` (with one
-  ratio for both modes the sampled LQR loop is unstable at link 2's second
-  mode whenever that ratio is below ~0.03, and at 0.1 whenever the gauge-2
-  scale is above 1.2; the records do not see the second modes);
+* modal damping per link (:class:`flexarm.params.Link`): fitted on the first
+  mode, the one the records ring in, and applied to every mode of the link (a
+  constant loss factor, as a steel strip's material damping; the records do
+  not see the second modes, and with the gauges' low-pass the replays do not
+  depend on their damping: 0.01 to 0.3 replay both records the same to 0.002
+  deg and 0.5 mA);
 * per record (the records are likely two rigs): a gauge scale per link
   (:class:`flexarm.hardware.Sensors`; Quanser's calibrations are "estimated",
   and each rig has its own gauges and bridge amplifiers), the time constant of
@@ -88,7 +89,6 @@ from .presets import (
     BRISTLE_STIFFNESS,
     GAUGE_FILTER_DAMPING,
     M22_BLOCK,
-    SECOND_MODE_DAMPING,
     STRIBECK_VELOCITY,
     apply_identified,
 )
@@ -220,7 +220,7 @@ PARAMETERS: tuple[Parameter, ...] = (
         0.002,
         0.05,
         "physical limit: structural damping of a steel strip with a bolted root, 0.2-5 % (the PSF "
-        "rig's free ringing says 1-2 %)",
+        "rig's free ringing says 1-2 %); the link's ratio on every mode (a constant loss factor)",
         upper_physical=True,
     ),
     Parameter(
@@ -229,7 +229,8 @@ PARAMETERS: tuple[Parameter, ...] = (
         0.015,
         0.002,
         0.05,
-        "physical limit: structural damping of a steel strip with a bolted root, 0.2-5 %",
+        "physical limit: structural damping of a steel strip with a bolted root, 0.2-5 %; the link's "
+        "ratio on every mode (a constant loss factor)",
         upper_physical=True,
     ),
     *(
@@ -407,14 +408,6 @@ FIXED: tuple[tuple[str, float, str, str], ...] = (
         1.0,
         "-",
         "catalogue rotor Kg^2 Jm + CAD J2fix; only torque/inertia is identified",
-    ),
-    (
-        "second_mode_damping",
-        SECOND_MODE_DAMPING,
-        "-",
-        "not seen by the records (no gauge content above 30 Hz); the LQR rig's replayed loop is unstable "
-        "at link 2's second mode (71 Hz) with gauge-2 scale above 1.2 at 0.1, stable to 1.5 at 0.3; 0.3 "
-        "and 0.6 replay the same to 0.01 deg",
     ),
     (
         "hub1_bristle_stiffness",

@@ -123,7 +123,6 @@ IDENTIFIED_FILE = "quanser-2dsfl-identified.json"
 #: The identified rigs: preset name -> record tag in the identification (``name@tag`` values).
 IDENTIFIED_RIGS = {"quanser-2dsfl-identified": "lqr", "quanser-2dsfl-identified-2011": "psf"}
 #: What the identification holds fixed (flexarm.identify.FIXED gives each one's source).
-SECOND_MODE_DAMPING = 0.3
 #: The LuGre Stribeck velocity the identification holds fixed, rad/s (both hubs).
 STRIBECK_VELOCITY = 0.01  # rad/s, both LuGre hubs
 #: The LuGre bristle stiffness the identification holds fixed, N m/rad (hubs 1 and 2).
@@ -167,8 +166,9 @@ def apply_identified(
     Hub-2 housing inertia (kg m^2), the payload's mass (kg; its inertia scaled
     with it, as for the same block made heavier; absent from ``v``: unchanged),
     the cable on hub 2's housing (stiffness N m/rad and preload N m; absent: unchanged),
-    first-mode damping per link (second modes
-    :data:`SECOND_MODE_DAMPING`), Ktg times each joint's torque scale, LuGre hubs
+    modal damping per link (the fitted first-mode ratio on every mode of the
+    link: a constant loss factor, as a steel strip's material damping), Ktg
+    times each joint's torque scale, LuGre hubs
     (viscous sigma2 N m s/rad, F_c and F_s = F_c + stiction excess N m, the
     fixed :data:`STRIBECK_VELOCITY`, :data:`BRISTLE_STIFFNESS`, :data:`BRISTLE_DAMPING`),
     a gauge scale per link and the gauges' low-pass (time constant s, the same on both gauges, of
@@ -190,9 +190,7 @@ def apply_identified(
         links=tuple(
             replace(
                 ln,
-                damping_ratio=tuple(
-                    [v[f"link{i + 1}_first_mode_damping"]] + [SECOND_MODE_DAMPING] * max(ln.modes - 1, 0)
-                )[: ln.modes],
+                damping_ratio=(v[f"link{i + 1}_first_mode_damping"],) * ln.modes,
             )
             for i, ln in enumerate(arm.links)
         ),
@@ -310,8 +308,8 @@ def preset_comments(name: str) -> dict[str, str]:
             c["hubs[1].cable_preload"] = f"N m, {pm('cable_preload')}, rig '{tag}', {fit}"
         for i in (0, 1):
             c[f"links[{i}].damping_ratio"] = (
-                f"first mode {pm(f'link{i + 1}_first_mode_damping')}, second mode fixed "
-                f"{SECOND_MODE_DAMPING:g}, {fit}"
+                f"every mode {pm(f'link{i + 1}_first_mode_damping')} (fitted on the first, "
+                f"the records' ringing; a constant loss factor), {fit}"
             )
         return c
     return dict(_COMMENTS.get(name, {}))

@@ -124,9 +124,9 @@ def _sample_array(name: str, spec: Any, t: FloatArray, N: int) -> FloatArray:
 #: The largest h sqrt(sigma0 / J) of a LuGre hub's presliding oscillation :func:`default_substeps`
 #: allows. Where a hub sticks, the step decides where. Replays of the 2011 rig (first 5 s, against
 #: the bristles through RK4 at 200 steps) stuck hub 1 9 encoder counts off at h w = 0.78 (one step
-#: per sample) and 0.44 counts at 0.39 (two) on a fit with the gauge filter; on the packaged fit,
-#: made at two, 11, 6.4, 1.4 and 0.7 counts at one to four steps (tests/test_elements.py). Two cost
-#: the identification 1.4x its wall time at one; four would double that again.
+#: per sample) and 0.44 counts at 0.39 (two) on a fit with the gauge filter, 11, 6.4, 1.4 and 0.7
+#: counts at one to four steps on the next; on the packaged fit, made at two, 1.2, 0.34, 0.15 and 0.09
+#: (tests/test_elements.py). Two cost the identification 1.4x its wall time at one.
 PRESLIDING_STEP = 0.5
 
 
