@@ -269,7 +269,7 @@ def test_the_2011_rigs_cable_gives_the_static_bend_of_its_held_out_holds():
     # -0.17 deg over the hold's last second); nothing else in the model bends a link at rest. The
     # identified cable (fitted on the first half) must give the second half's two such holds the
     # rig's sign and at most half the error of the same rig without it (measured: rig -0.169 /
-    # -0.128 deg, with the cable -0.142 / -0.058, without it -0.026 / +0.070).
+    # -0.128 deg, with the cable -0.147 / -0.060, without it -0.024 / +0.072).
     from dataclasses import replace
 
     from flexarm import ArmModel, preset
