@@ -94,6 +94,10 @@ def test_hardware_sections_refuse_what_no_scenario_key_carries():
         hardware_sections((replace(d[0], coulomb_velocity=0.5), d[1]), s)
     with pytest.raises(ConfigError, match=r"sensors.gauge_noise differ .* no scenario key sets"):
         hardware_sections(d, replace(s, gauge_noise=(1.0, 1.0)))
+    # a record's dead gauge start is not a rig's: refused, but zeros are the default (live) and pass
+    with pytest.raises(ConfigError, match=r"sensors.gauge_zero_until_s differ .* no scenario key sets"):
+        hardware_sections(d, replace(s, gauge_zero_until_s=(1.0, 0.0)))
+    assert hardware_sections(d, replace(s, gauge_zero_until_s=(0.0, 0.0))) == ""
     inf = hardware_sections(tuple(replace(x, current_limit=float("inf")) for x in d), s)
     assert inf == "[plant]\ncurrent_limit_a = [inf, inf]\n"  # TOML's inf: the scenario reads it back
 

@@ -221,6 +221,8 @@ def test_a_gauge_not_live_yet_reads_exactly_zero_and_the_filtered_reading_after(
     assert dead.config["sensors"]["gauge_zero_until_s"] == (0.05,)
     _, zero = _deflected(dataclasses.replace(filt, gauge_zero_until_s=(0.0,)))
     np.testing.assert_array_equal(zero.measurement, live.measurement)  # 0: live from the start
+    _, never = _deflected(dataclasses.replace(filt, gauge_zero_until_s=(1e20,)))  # past int64's samples
+    assert np.all(never["measured_alpha1"] == 0.0)
 
 
 def test_a_controller_that_feeds_the_gauge_back_sees_the_zeros_of_a_gauge_not_live_yet():

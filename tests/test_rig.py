@@ -320,7 +320,7 @@ def test_a_record_whose_gauges_were_not_live_yet_is_replayed_and_judged_on_the_l
     psf = recs["psf"]
     assert psf.gauge_dead_samples() == (502, 102)
     assert psf.gauge_zero_until_s() == (1.004, 0.204)
-    assert psf.gauge_zero_until_s(slice(200, 400)) == (0.604, 0.0)  # from the window's start
+    assert psf.gauge_zero_until_s(slice(200, 700)) == (0.604, 0.0)  # from the window's start
     for j, d in enumerate(psf.gauge_dead_samples()):
         assert np.count_nonzero(psf.deflection_angle[:, j] == 0.0) == d  # nowhere else
     name = "quanser-2dsfl-identified-2011"
@@ -338,3 +338,35 @@ def test_a_record_whose_gauges_were_not_live_yet_is_replayed_and_judged_on_the_l
     lqr = recs["lqr"]
     a = replay(lqr, preset("quanser-2dsfl"), window=slice(0, 300))
     assert a.config["sensors"]["gauge_zero_until_s"] == ()
+
+
+def test_a_window_inside_a_records_dead_gauge_run_and_a_gauge_dead_throughout():
+    import dataclasses
+
+    from flexarm.identify import packaged_records, record_tag
+    from flexarm.validate import compare, replay, rig_sensors
+
+    recs = {record_tag(r): r for r in packaged_records()}
+    psf, lqr = recs["psf"], recs["lqr"]
+    plant = preset("quanser-2dsfl")
+    # a window that starts inside gauge 1's dead run: the rest of the run, from the window's start
+    w = slice(200, 700)
+    assert psf.gauge_dead_in(w) == (302, 0) and psf.gauge_zero_until_s(w) == (0.604, 0.0)
+    m = compare(psf, replay(psf, plant, window=w), w)
+    assert m["gauge_not_live_s"] == [0.604, 0.0] and all(np.isfinite(m["deflection_angle_rmse_deg"]))
+    # one that ends inside it: dead throughout, clamped to the window, and no RMSE for that gauge
+    w = slice(200, 400)
+    assert psf.gauge_dead_in(w) == (200, 0) and psf.gauge_zero_until_s(w) == (0.4, 0.0)
+    m = compare(psf, replay(psf, plant, window=w), w)
+    assert np.isnan(m["deflection_angle_rmse_deg"][0]) and np.isfinite(m["deflection_angle_rmse_deg"][1])
+    # a record whose gauge 2 reads 0 throughout
+    dead2 = dataclasses.replace(lqr, deflection_angle=lqr.deflection_angle * [1.0, 0.0])
+    assert dead2.gauge_dead_samples() == (0, lqr.t.size)
+    w = slice(0, 400)
+    m = compare(dead2, replay(dead2, plant, window=w), w)
+    assert np.isnan(m["deflection_angle_rmse_deg"][1]) and np.isfinite(m["deflection_angle_rmse_deg"][0])
+    # sensors that set the field keep it: (0, 0) replays the record's zeros against live gauges
+    live = dataclasses.replace(rig_sensors(psf), gauge_zero_until_s=(0.0, 0.0))
+    res = replay(psf, plant, sensors=live, window=slice(0, 300))
+    assert res.config["sensors"]["gauge_zero_until_s"] == (0.0, 0.0)
+    assert np.count_nonzero(res.measurement[:, 1] == 0.0) < 5

@@ -72,21 +72,21 @@ class _PythonOnly:
 def test_compiled_composite_loop_equals_the_python_reference(kind):
     # two implementations of eq. 22 with each observer: numba kernels against the Python steps. They
     # differ in the last bit (operation order), first at 2e-22 a few samples in, and the closed loop
-    # amplifies that seed: with the Levant observer on the identified plant (its links' damping on
-    # every mode) to 1.6e-15 at 0.44 s and 5.1e-11 by 2 s. Over the first 0.5 s every observer agrees
-    # to 4e-15 (q) and 1.2e-13 (d_hat), measured; so the horizon is 0.5 s and the tolerances tight
+    # amplifies that seed. With the Levant observer on the identified plant (its links' damping on
+    # every mode) it grows to 1.6e-15 at 0.44 s and 5.1e-11 by 2 s (measured; the others stay
+    # below 2.4e-13 over 2 s), so the Levant loop is compared over its first 0.5 s (4e-15 there)
     sc = load_scenario("paper")
     setup = sc.build()
     obs = build_observer(kind, setup.P0, 1 / setup.sample_rate)
     ktg = [d.ktg for d in setup.drives]
     lim = [d.current_limit for d in setup.drives]
-    kw = {**setup.simulate_kwargs(), "duration": 0.5}
+    kw = {**setup.simulate_kwargs(), "duration": 0.5 if kind == "levant" else 2.0}
     fast = simulate(setup.plant, controller=CompositeController(setup.gains, obs, ktg, lim), **kw)
     slow = simulate(
         setup.plant, controller=CompositeController(setup.gains, _PythonOnly(obs), ktg, lim), **kw
     )
-    np.testing.assert_allclose(fast.q, slow.q, rtol=0, atol=1e-13)
-    np.testing.assert_allclose(fast.estimates["d_hat"], slow.estimates["d_hat"], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(fast.q, slow.q, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(fast.estimates["d_hat"], slow.estimates["d_hat"], rtol=0, atol=1e-9)
     assert np.abs(fast.estimates["d_hat"]).max() > 0.1  # it did estimate something
 
 

@@ -237,8 +237,10 @@ class Sensors:
         the default, or 0: live from the first sample). A rig whose software
         removes the gauges' bias at start-up outputs 0 while it estimates it
         (Quanser's 2011 PSF record: gauge 1 for 1.004 s, gauge 2 for 0.204 s);
-        the controller and the record see the zeros, the filter behind them
-        runs on. A replay sets it from the record
+        the controller and the record see the zeros, the low-pass behind them
+        runs on, and the filtered differentiator of the channel sees the step
+        from 0 at the first live sample (a spike in the deflection rate, as on
+        the rig). A replay sets it from the record
         (:meth:`flexarm.rig.RigRecord.gauge_zero_until_s`).
     """
 
@@ -305,7 +307,8 @@ class Sensors:
         """The first sample at which each gauge channel reads (:attr:`gauge_zero_until_s` at
         ``sample_rate`` Hz; samples k with k / sample_rate < t read 0), an (n_joints,) array."""
         t0 = self._per_joint("gauge_zero_until_s", n_joints, 0.0, "live from the start")
-        return np.ceil(t0 * sample_rate - 1e-9).astype(np.int64)
+        # 1e-9 of a sample: t = k / sample_rate in floating point is sample k; capped below int64's end
+        return np.minimum(np.ceil(t0 * sample_rate - 1e-9), 2.0**62).astype(np.int64)
 
     #: The gauge elements a rig's identification sets (calibration scale and low-pass).
     GAUGE_ELEMENTS = ("gauge_scale", "gauge_cutoff_hz", "gauge_damping")

@@ -106,11 +106,16 @@ class RigRecord:
         nz = a != 0.0
         return tuple(int(np.argmax(nz[:, j])) if nz[:, j].any() else a.shape[0] for j in range(a.shape[1]))
 
+    def gauge_dead_in(self, window: slice | None = None) -> tuple[int, ...]:
+        """:meth:`gauge_dead_samples` within ``window`` (samples from its start; 0 where the channel
+        is live throughout it, the window's length where it is dead throughout)."""
+        start, stop, _ = (window or slice(None)).indices(self.t.size)
+        return tuple(min(max(n - start, 0), max(stop - start, 0)) for n in self.gauge_dead_samples())
+
     def gauge_zero_until_s(self, window: slice | None = None) -> tuple[float, ...]:
-        """:meth:`gauge_dead_samples` as :attr:`flexarm.hardware.Sensors.gauge_zero_until_s` of a
-        replay over ``window`` (s from the window's start; 0 where the channel is live there)."""
-        start = (window.start or 0) if window is not None else 0
-        return tuple(max(n - start, 0) / self.sample_rate for n in self.gauge_dead_samples())
+        """:meth:`gauge_dead_in` as :attr:`flexarm.hardware.Sensors.gauge_zero_until_s` of a replay
+        over ``window``, s from the window's start."""
+        return tuple(n / self.sample_rate for n in self.gauge_dead_in(window))
 
 
 #: the fewest data rows a record may have

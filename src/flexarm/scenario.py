@@ -479,7 +479,7 @@ class Scenario:
             sensors = preset_sensors(pl["preset"])
         else:
             sensors = quanser_sensors() if N == 2 else Sensors((0.0,) * N, (0.0,) * N)
-        for key in Sensors.MAY_BE_EMPTY:  # gauge_scale, gauge_cutoff_hz: one per joint
+        for key in ("gauge_scale", "gauge_cutoff_hz"):  # one per joint
             if key in self.data.get("sensors", {}):
                 per_joint: dict[str, Any] = {key: tuple(float(v) for v in self._joint("sensors", key, N))}
                 sensors = replace(sensors, **per_joint)
@@ -580,7 +580,9 @@ def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
     ] + [
         f"sensors.{f.name}"
         for f in dataclasses.fields(sensors)
-        if f.name not in Sensors.GAUGE_ELEMENTS and getattr(sensors, f.name) != getattr(base_s, f.name)
+        if f.name not in Sensors.GAUGE_ELEMENTS
+        and getattr(sensors, f.name) != getattr(base_s, f.name)
+        and not (f.name == "gauge_zero_until_s" and not any(sensors.gauge_zero_until_s))  # 0: live
     ]
     if lost:
         raise ConfigError(

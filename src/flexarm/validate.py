@@ -118,15 +118,19 @@ def replay(
     :mod:`flexarm.hardware`), e.g. ``dataclasses.replace(rig_sensors(record),
     gauge_scale=(0.9, 1.1))``. Where the record's gauges read exactly 0 at its
     start (:meth:`flexarm.rig.RigRecord.gauge_dead_samples`: not live yet), the
-    model's read 0 over the same samples (:attr:`Sensors.gauge_zero_until_s`),
-    so the controller sees what the rig's saw and the comparison leaves them out.
+    model's read 0 over the same samples (:attr:`Sensors.gauge_zero_until_s`,
+    unless ``sensors`` set it: pass ``gauge_zero_until_s=(0.0, 0.0)`` for gauges
+    live from the start), so the controller sees what the rig's saw and the
+    comparison leaves them out. A record that starts at rest with a quantised
+    gauge reading exactly 0 counts as not live until its first move; the
+    model's gauge reads nearly 0 there too.
     """
     model = plant if isinstance(plant, ArmModel) else ArmModel(plant)
     sl = window or slice(0, record.t.size)
     ref = record.reference[sl]
     sensors = sensors if sensors is not None else rig_sensors(record, quantise=quantise)
     dead = record.gauge_zero_until_s(sl)
-    if any(dead):  # the record's gauges were not live yet: the model's read 0 there too
+    if any(dead) and not sensors.gauge_zero_until_s:  # not live yet: the model's read 0 there too
         sensors = replace(sensors, gauge_zero_until_s=dead)
     # the record starts at rest: links straight, or bent by the cables (ArmModel.rest_configuration)
     q0 = model.rest_configuration(record.hub_angle[sl.start or 0])
@@ -248,15 +252,15 @@ def compare(record: RigRecord, result: SimulationResult, window: slice | None = 
     def rmse(a: FloatArray, b: FloatArray) -> list[float]:
         return [float(x) for x in np.sqrt(np.mean((a - b) ** 2, axis=0))]
 
-    dead = [min(max(d - (sl.start or 0), 0), n - 1) for d in record.gauge_dead_samples()]
+    dead = [min(d, n) for d in record.gauge_dead_in(sl)]
     t = result.t
     out: dict[str, Any] = {
         "simulation": {"success": result.success, "message": result.message, "substeps": result.substeps},
         "samples": int(n),
         "hub_angle_rmse_deg": [math.degrees(x) for x in rmse(sim_theta, meas_theta)],
-        # over the samples where the record's gauge was live (both read 0 before)
+        # over the samples where the record's gauge was live (both read 0 before); none: NaN
         "deflection_angle_rmse_deg": [
-            math.degrees(rmse(sim_alpha[d:, j : j + 1], meas_alpha[d:, j : j + 1])[0])
+            math.degrees(rmse(sim_alpha[d:, j : j + 1], meas_alpha[d:n, j : j + 1])[0]) if d < n else math.nan
             for j, d in enumerate(dead)
         ],
         "gauge_not_live_s": list(record.gauge_zero_until_s(sl)),

@@ -90,7 +90,9 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             f"{summary['simulation']['substeps']} RK4 sub-steps"
         )
         for j, t0 in enumerate(summary["gauge_not_live_s"]):
-            if t0 > 0:
+            if t0 > 0 and not np.isfinite(summary["deflection_angle_rmse_deg"][j]):
+                print(f"  gauge {j + 1} reads exactly 0 throughout (never live): no deflection RMSE for it")
+            elif t0 > 0:
                 print(
                     f"  gauge {j + 1} reads exactly 0 for the first {t0:.3f} s (not live yet): the "
                     "model's reads 0 there too, and the deflection RMSE starts after"
