@@ -32,6 +32,25 @@ def test_toml_round_trip(tmp_path):
     assert load_arm(path) == arm
 
 
+@pytest.mark.parametrize(
+    "x",
+    # 17 significant digits from 1e6 to 1e16 (16 were written there, and -3254637644799003.5 read back
+    # as -3254637644799004.0), the ends of the plain range, subnormals, exact powers, inf and nan
+    [-3254637644799003.5, 1234567.8901234567, 9.999999999999998e15, 1e6, 1e-4, 9.99999999999999e-5,
+     5e-324, 2.2250738585072014e-308, 1.7976931348623157e308, 2e11, 1e4, 0.0, -0.0, 0.1,
+     math.inf, -math.inf],
+)  # fmt: skip
+def test_a_float_written_to_toml_reads_back_exactly(x):
+    import tomllib
+
+    from flexarm._io import toml_value
+
+    text = toml_value(x)
+    back = tomllib.loads(f"a = {text}")["a"]
+    assert back == x and math.copysign(1.0, back) == math.copysign(1.0, x), text
+    assert math.isnan(tomllib.loads(f"a = {toml_value(math.nan)}")["a"])
+
+
 def _write(tmp_path, text):
     p = tmp_path / "arm.toml"
     p.write_text(text)

@@ -29,6 +29,8 @@ from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .errors import ConfigError
 
 __all__ = [
@@ -77,9 +79,8 @@ def toml_value(v: Any) -> str:
     x = float(v)
     if not math.isfinite(x):
         return "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf")
-    if x != 0.0 and not 1e-4 <= abs(x) < 1e6:
-        mant, exp = repr(x).split("e") if "e" in repr(x) else (f"{x:.15e}".split("e"))
-        mant = mant.rstrip("0").rstrip(".") if "." in mant else mant
+    if x != 0.0 and not 1e-4 <= abs(x) < 1e6:  # the shortest digits that read back, as repr's
+        mant, exp = np.format_float_scientific(x, unique=True, trim="-").split("e")
         return f"{mant}e{int(exp)}"
     return repr(x)
 

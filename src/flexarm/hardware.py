@@ -256,8 +256,14 @@ class Sensors:
     #: The per-joint fields (one entry per joint each; ``gauge_scale``, ``gauge_cutoff_hz`` and
     #: ``gauge_zero_until_s`` may also be empty).
     PER_JOINT = ("encoder_resolution", "gauge_noise", "gauge_scale", "gauge_cutoff_hz", "gauge_zero_until_s")
-    #: The per-joint fields that may be left empty (meaning: the default on every joint).
-    MAY_BE_EMPTY = ("gauge_scale", "gauge_cutoff_hz", "gauge_zero_until_s")
+    #: The per-joint fields that may be left empty, with what empty means: (the value on every
+    #: joint, in words).
+    EMPTY_MEANS = {
+        "gauge_scale": (1.0, "1"),
+        "gauge_cutoff_hz": (0.0, "no filter"),
+        "gauge_zero_until_s": (0.0, "live from the start"),
+    }
+    MAY_BE_EMPTY = tuple(EMPTY_MEANS)
 
     def __post_init__(self) -> None:
         for name in self.PER_JOINT:
@@ -286,27 +292,29 @@ class Sensors:
             velocity_damping=velocity_damping,
         )
 
-    def _per_joint(self, name: str, n_joints: int, default: float, empty_means: str) -> NDArray[np.float64]:
-        """Field ``name`` (one of :attr:`MAY_BE_EMPTY`) as an (n_joints,) array, ``default`` on every
-        joint when it is empty; a length other than ``n_joints`` is refused in one line."""
+    def per_joint(self, name: str, n_joints: int) -> NDArray[np.float64]:
+        """Field ``name`` (one of :attr:`MAY_BE_EMPTY`) as an (n_joints,) array, what empty means
+        (:attr:`EMPTY_MEANS`) on every joint when it is empty; a length other than ``n_joints`` is
+        refused in one line."""
         v = getattr(self, name)
+        default, means = self.EMPTY_MEANS[name]
         if not v:
             return np.full(n_joints, default)
         if len(v) != n_joints:
             raise ConfigError(
                 f"sensors.{name} = {v!r}: {len(v)} entries for {n_joints} joints (give one per joint, "
-                f"or none for {empty_means})"
+                f"or none for {means})"
             )
         return np.array(v, dtype=float)
 
     def gauge_scales(self, n_joints: int) -> NDArray[np.float64]:
         """``gauge_scale`` as an (n_joints,) array, dimensionless (ones when it is empty)."""
-        return self._per_joint("gauge_scale", n_joints, 1.0, "1")
+        return self.per_joint("gauge_scale", n_joints)
 
     def gauge_live_samples(self, n_joints: int, sample_rate: float) -> NDArray[np.int64]:
         """The first sample at which each gauge channel reads (:attr:`gauge_zero_until_s` at
         ``sample_rate`` Hz; samples k with k / sample_rate < t read 0), an (n_joints,) array."""
-        t0 = self._per_joint("gauge_zero_until_s", n_joints, 0.0, "live from the start")
+        t0 = self.per_joint("gauge_zero_until_s", n_joints)
         # 1e-9 of a sample: t = k / sample_rate in floating point is sample k; capped below int64's end
         return np.minimum(np.ceil(t0 * sample_rate - 1e-9), 2.0**62).astype(np.int64)
 
@@ -328,7 +336,7 @@ class Sensors:
         a cut-off at or above the Nyquist frequency to a stable filter that tends to no filter as
         the cut-off grows (unlike the velocity filter, a differentiator the controller runs).
         """
-        fc = self._per_joint("gauge_cutoff_hz", n_joints, 0.0, "no filter")
+        fc = self.per_joint("gauge_cutoff_hz", n_joints)
         b = np.zeros((n_joints, 3))
         a = np.zeros((n_joints, 3))
         k = 2.0 * sample_rate

@@ -580,9 +580,7 @@ def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
     ] + [
         f"sensors.{f.name}"
         for f in dataclasses.fields(sensors)
-        if f.name not in Sensors.GAUGE_ELEMENTS
-        and getattr(sensors, f.name) != getattr(base_s, f.name)
-        and not (f.name == "gauge_zero_until_s" and not any(sensors.gauge_zero_until_s))  # 0: live
+        if f.name not in Sensors.GAUGE_ELEMENTS and not _same_sensor_field(sensors, base_s, f.name, n)
     ]
     if lost:
         raise ConfigError(
@@ -599,7 +597,7 @@ def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
         if any(getattr(d, attr) != getattr(b, attr) for d, b in zip(drives, base_d))
     ]
     sens = []
-    if sensors.gauge_scales(n).tolist() != base_s.gauge_scales(n).tolist():
+    if not _same_sensor_field(sensors, base_s, "gauge_scale", n):
         sens.append(f"gauge_scale = {toml_value(sensors.gauge_scales(n).tolist())}")
     if (sensors.gauge_cutoff_hz, sensors.gauge_damping) != (base_s.gauge_cutoff_hz, base_s.gauge_damping):
         fc = [float(x) for x in sensors.gauge_cutoff_hz] or [0.0] * n
@@ -610,6 +608,14 @@ def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
         if body:
             out += [head, *body]
     return "\n".join(out) + "\n" if out else ""
+
+
+def _same_sensor_field(a: Sensors, b: Sensors, name: str, n: int) -> bool:
+    """Whether field ``name`` of ``a`` and ``b`` means the same on ``n`` joints (an empty per-joint
+    field as what empty means, e.g. no gauge scale as 1 on every joint)."""
+    if name in Sensors.MAY_BE_EMPTY:
+        return bool(a.per_joint(name, n).tolist() == b.per_joint(name, n).tolist())
+    return bool(getattr(a, name) == getattr(b, name))
 
 
 #: the default memory a scenario's run may hold, bytes (4 GB)

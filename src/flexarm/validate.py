@@ -252,7 +252,8 @@ def compare(record: RigRecord, result: SimulationResult, window: slice | None = 
     def rmse(a: FloatArray, b: FloatArray) -> list[float]:
         return [float(x) for x in np.sqrt(np.mean((a - b) ** 2, axis=0))]
 
-    dead = [min(d, n) for d in record.gauge_dead_in(sl)]
+    dead_in = record.gauge_dead_in(sl)  # samples from the window's start
+    dead = [min(d, n) for d in dead_in]
     t = result.t
     out: dict[str, Any] = {
         "simulation": {"success": result.success, "message": result.message, "substeps": result.substeps},
@@ -263,7 +264,7 @@ def compare(record: RigRecord, result: SimulationResult, window: slice | None = 
             math.degrees(rmse(sim_alpha[d:, j : j + 1], meas_alpha[d:n, j : j + 1])[0]) if d < n else math.nan
             for j, d in enumerate(dead)
         ],
-        "gauge_not_live_s": list(record.gauge_zero_until_s(sl)),
+        "gauge_not_live_s": [d / record.sample_rate for d in dead_in],
         "current_rmse_A": rmse(sim_i, meas_i),
         "peak_deflection_angle_deg": {
             "measured": [math.degrees(float(x)) for x in np.abs(meas_alpha).max(axis=0)],
