@@ -310,29 +310,24 @@ def _on_bounds_of(tag):
     ]
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        "quanser-2dsfl-identified",
-        pytest.param(
-            "quanser-2dsfl-identified-2011",
-            marks=pytest.mark.xfail(
-                strict=True,
-                raises=AssertionError,
-                reason="the 2011 rig's hub-2 Coulomb friction ends on its 0.3 N m bound (the fit with "
-                "the gauge filter); freed, its stiction excess ends on its own 0.3 N m bound instead; "
-                "the records' holds bound that breakaway from below only (docs/design.md, section 1, "
-                "'The 2011 rig's hub-2 friction')",
-            ),
-        ),
-    ],
-)
+@pytest.mark.parametrize("name", list(IDENTIFIED_RIGS))
 def test_no_identified_value_ends_on_a_bound_that_is_not_physical(name):
     assert set(IDENTIFIED_RIGS) == {"quanser-2dsfl-identified", "quanser-2dsfl-identified-2011"}
-    on = _on_bounds_of(IDENTIFIED_RIGS[name])
-    assert on  # the physical ones are listed (damping at 0.05, F_s = F_c, ...)
-    for b in on:
-        assert b["physical"], b
+    tag = IDENTIFIED_RIGS[name]
+    values = identified_values()["values"]
+    # recomputed from the values and the bound table, not taken from the file's own list: a value
+    # within 0.1 % of its bound's width of the bound is on it
+    on = []
+    for full, p in expanded(list(IDENTIFIED_RIGS.values())):
+        if "@" in full and not full.endswith(f"@{tag}"):
+            continue
+        for side, b, phys in (("lower", p.lower, p.lower_physical), ("upper", p.upper, p.upper_physical)):
+            if abs(values[full] - b) <= 1e-3 * (p.upper - p.lower):
+                on.append((full, side, phys))
+    listed = {(b["parameter"], b["bound"], b["physical"]) for b in _on_bounds_of(tag)}
+    assert set(on) == listed
+    for full, side, phys in on:
+        assert phys, (full, side)
 
 
 @pytest.mark.parametrize("name", list(IDENTIFIED_RIGS))

@@ -377,10 +377,13 @@ PARAMETERS: tuple[Parameter, ...] = (
         "N m",
         0.04,
         0.01,
-        0.3,
-        "physical limit: the hub equation's 0.03-0.05 N m and PSF's 0.2 N m hold offset bound it; "
-        "LuGre needs F_c > 0",
+        1.1,
+        "physical limit: a hub whose sliding friction exceeds the most its drive gives (0.94 A x "
+        "0.87 N m/A x 1.34, the catalogue Kt Kg, = 1.1 N m) could never move, and hub 2 moves on "
+        "every edge; LuGre needs F_c > 0 (0.01). The hub equation's 0.03-0.05 N m is the start. Was "
+        "0.3 until 2026-12-23, where the PSF rig's fit ended",
         per_record=True,
+        upper_physical=True,
     ),
     Parameter(
         "hub2_stiction_excess",
@@ -388,8 +391,8 @@ PARAMETERS: tuple[Parameter, ...] = (
         0.1,
         0.0,
         0.3,
-        "F_s - F_c; 0 is physical (F_s >= F_c); 0.3 N m: above the 0.2-0.25 N m breakaway seen in "
-        "the PSF hold phases",
+        "F_s - F_c; 0 is physical (F_s >= F_c); 0.3 N m is a judgment: the PSF holds bound the "
+        "breakaway from below only (docs/design.md, section 1), nothing in the records from above",
         per_record=True,
         lower_physical=True,
     ),
