@@ -613,8 +613,8 @@ def test_lugre_replay_at_the_default_substeps_converges_to_the_bristles_in_rk4(t
 
 def _friction_sensitivity_counts(tag: str, fraction: float) -> np.ndarray:
     """RMS change (encoder counts, per hub) of record ``tag``'s first 5 s replay at its default substeps
-    when each hub friction of its rig (hub 1's Coulomb friction and stiction excess, hub 2's stiction
-    excess) moves by ``fraction`` of its bootstrap sigma, up and down (not below 0): one row per change."""
+    when each hub's Coulomb friction and stiction excess on its rig moves by ``fraction`` of its
+    bootstrap sigma, up and down (not below 0): one row per change."""
     from flexarm.identify import packaged_records, record_tag, simulate_record
     from flexarm.presets import identified_values
 
@@ -625,7 +625,7 @@ def _friction_sensitivity_counts(tag: str, fraction: float) -> np.ndarray:
     lay = MeasurementLayout(2)
     base = simulate_record(nominal, rec, iv["values"], win).measurement[:, lay.hub_angle]
     rows = []
-    names = ("hub1_coulomb_friction", "hub1_stiction_excess", "hub2_stiction_excess")
+    names = ("hub1_coulomb_friction", "hub1_stiction_excess", "hub2_coulomb_friction", "hub2_stiction_excess")
     for name in (f"{n}@{tag}" for n in names):
         for sign in (1.0, -1.0):
             values = dict(iv["values"])
@@ -641,19 +641,21 @@ def _friction_sensitivity_counts(tag: str, fraction: float) -> np.ndarray:
 @pytest.mark.parametrize("tag", ["lqr", "psf"])
 def test_lugre_replay_at_the_default_substeps_is_within_an_encoder_count_of_converged(tag):
     # what the rig's encoders resolve (its quanta, rad), in RMS: the default step's error is below it
-    # wherever the replay is determined that finely. Where a hub sticks on a knife edge it is not: on the
-    # fit packaged 2026-12-23 the 2011 rig's hub 1 sticks at 3.03 s where a hundredth of a friction's
-    # bootstrap sigma moves the replay by 3-34 counts RMS (measured; on the 2022 rig by 0.01-0.3), and
-    # the step's error there (8.8 counts at 2 substeps, 3.3 at 1, 0.6 at 4, 0.05 at 16; 1.3e-4 rad, 2 %
-    # of the 0.4 deg hub goal) is then bounded by that: below the median change a hundredth of a sigma
-    # makes. (The fit before, 0.34 counts at 2 substeps, happened to sit off the edge.)
+    # wherever the replay is determined that finely, and everywhere below 5 % of the hub-RMSE goal (the
+    # step can move no judged hub cell by more). Where a hub sticks on a knife edge the replay is not
+    # determined to a count: on the fit packaged 2026-12-23 the 2011 rig's hub 1 sticks at 3.03 s where
+    # a hundredth of a friction's bootstrap sigma moves the replay by 3-34 counts RMS (measured; 0.01-0.3
+    # on the 2022 rig), and the step's error there is 8.8 counts at 2 substeps (3.3 at 1, 0.6 at 4, 0.05
+    # at 16): 1.3e-4 rad, 1.9 % of the 0.4 deg goal. (The fit before left 0.34 counts at 2 substeps.)
+    from flexarm.validate import GOALS
+
     a, _, r, enc = _lugre_replays(tag)
-    err = _rms(a["theta"] - r["theta"]) / enc
-    moved = _friction_sensitivity_counts(tag, 0.01)
-    determined = np.median(moved, axis=0)
-    assert np.all(err < np.maximum(1.0, determined)), (err, determined)
-    if tag == "lqr":  # well determined: the encoder count is the bound, not the knife edge
-        assert np.all(determined < 1.0) and np.all(err < 0.1), (err, determined)
+    err = _rms(a["theta"] - r["theta"])
+    determined = np.median(_friction_sensitivity_counts(tag, 0.01), axis=0) < 1.0
+    assert np.all(err[determined] < enc[determined]), (err / enc, determined)
+    assert np.all(err < 0.05 * np.radians(GOALS["hub_angle_rmse_deg"][0])), np.degrees(err)
+    if tag == "lqr":  # determined to a count on both hubs, and the step well inside it
+        assert np.all(determined) and np.all(err < 0.1 * enc), err / enc
 
 
 def test_default_substeps_see_the_hub_alone_when_its_rotor_is_behind_a_spring():

@@ -125,8 +125,12 @@ def _sample_array(name: str, spec: Any, t: FloatArray, N: int) -> FloatArray:
 #: allows. Where a hub sticks, the step decides where. Replays of the 2011 rig (first 5 s, against
 #: the bristles through RK4 at 200 steps) stuck hub 1 9 encoder counts off at h w = 0.78 (one step
 #: per sample) and 0.44 counts at 0.39 (two) on a fit with the gauge filter, 11, 6.4, 1.4 and 0.7
-#: counts at one to four steps on the next; on the packaged fit, made at two, 1.2, 0.34, 0.15 and 0.09
-#: (tests/test_elements.py). Two cost the identification 1.4x its wall time at one.
+#: counts at one to four steps on the next; 1.2, 0.34, 0.15 and 0.09 on the one after. On the fit
+#: packaged 2026-12-23, made at two, hub 1 sticks on a knife edge (a hundredth of a friction's
+#: bootstrap sigma moves it 3-34 counts) and the step's error is 3.3, 8.8, 1.9 and 0.6 counts: this
+#: bound keeps the presliding oscillation's step error small, not where a stick lands
+#: (tests/test_elements.py; docs/design.md, section 1). Two cost the identification 1.4x its wall
+#: time at one.
 PRESLIDING_STEP = 0.5
 
 
