@@ -550,13 +550,22 @@ def test_lugre_breaks_away_at_the_static_friction_on_a_slow_ramp_where_tanh_slid
     assert tau[np.argmax(tanh.qd[:, 0] > vs)] < fc
 
 
+def _first_seconds(tag: str) -> tuple:
+    """Packaged record ``tag``, the sample slice of its first 5 s, and its encoder quanta (rad)."""
+    from flexarm.identify import packaged_records, record_tag
+
+    rec = next(r for r in packaged_records() if record_tag(r) == tag)
+    enc = np.array(rec.meta["rig_parameters_recorded_with_the_run"]["encoder_rad_per_count_at_load"])
+    return rec, rec.window(0.0, 5.0), enc
+
+
 @functools.cache
 def _lugre_replays(tag: str) -> tuple[dict, dict, dict, np.ndarray]:
     """Record ``tag``'s first 5 s replayed (unquantised, as identification does) on its identified rig:
     the measured channels at flexarm.identify.substeps_for's n, at 2n, and with the bristles taken through
     RK4 at 200 substeps (tests/oracles.py; h a(v) <= 0.5 there; measured: 400 substeps move it by
     < 4e-11 rad, < 1e-8 A), and the record's encoder quanta (rad)."""
-    from flexarm.identify import apply, packaged_records, record_tag, simulate_record, substeps_for
+    from flexarm.identify import apply, simulate_record, substeps_for
     from flexarm.presets import identified_values
     from flexarm.validate import replay
     from oracles import lugre_bristles_in_rk4
@@ -568,8 +577,7 @@ def _lugre_replays(tag: str) -> tuple[dict, dict, dict, np.ndarray]:
         y = res.measurement
         return {"theta": y[:, lay.hub_angle], "alpha": y[:, lay.deflection], "current": res.current_command}
 
-    rec = next(r for r in packaged_records() if record_tag(r) == tag)
-    win = rec.window(0.0, 5.0)
+    rec, win, enc = _first_seconds(tag)
     arm, drives, sensors = apply(nominal, rec, values, quantise=False)
     model = ArmModel(arm)
     n = substeps_for(rec, model, drives, win)
@@ -580,7 +588,6 @@ def _lugre_replays(tag: str) -> tuple[dict, dict, dict, np.ndarray]:
     fine = replay(rec, model, substeps=2 * n, **kw)
     with lugre_bristles_in_rk4():
         ref = replay(rec, model, substeps=200, **kw)
-    enc = np.array(rec.meta["rig_parameters_recorded_with_the_run"]["encoder_rad_per_count_at_load"])
     return channels(new), channels(fine), channels(ref), enc
 
 
@@ -615,15 +622,13 @@ def _friction_sensitivity_counts(tag: str, fraction: float) -> np.ndarray:
     """RMS change (encoder counts, per hub) of record ``tag``'s first 5 s replay at its default substeps
     when each hub's Coulomb friction and stiction excess on its rig moves by ``fraction`` of its
     bootstrap sigma, up and down (not below 0): one row per change."""
-    from flexarm.identify import packaged_records, record_tag, simulate_record
+    from flexarm.identify import simulate_record
     from flexarm.presets import identified_values
 
     nominal, iv = preset_arm("quanser-2dsfl"), identified_values()
-    rec = next(r for r in packaged_records() if record_tag(r) == tag)
-    win = rec.window(0.0, 5.0)
-    enc = np.array(rec.meta["rig_parameters_recorded_with_the_run"]["encoder_rad_per_count_at_load"])
+    rec, win, enc = _first_seconds(tag)
     lay = MeasurementLayout(2)
-    base = simulate_record(nominal, rec, iv["values"], win).measurement[:, lay.hub_angle]
+    base = _lugre_replays(tag)[0]["theta"]  # the same replay at the packaged values
     rows = []
     names = ("hub1_coulomb_friction", "hub1_stiction_excess", "hub2_coulomb_friction", "hub2_stiction_excess")
     for name in (f"{n}@{tag}" for n in names):

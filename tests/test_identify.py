@@ -18,6 +18,7 @@ from flexarm.identify import (
     PARAMETERS,
     apply,
     bound_table,
+    bounds_reached,
     expanded,
     held_values,
     identify,
@@ -314,20 +315,19 @@ def _on_bounds_of(tag):
 def test_no_identified_value_ends_on_a_bound_that_is_not_physical(name):
     assert set(IDENTIFIED_RIGS) == {"quanser-2dsfl-identified", "quanser-2dsfl-identified-2011"}
     tag = IDENTIFIED_RIGS[name]
-    values = identified_values()["values"]
-    # recomputed from the values and the bound table, not taken from the file's own list: a value
-    # within 0.1 % of its bound's width of the bound is on it
-    on = []
-    for full, p in expanded(list(IDENTIFIED_RIGS.values())):
-        if "@" in full and not full.endswith(f"@{tag}"):
-            continue
-        for side, b, phys in (("lower", p.lower, p.lower_physical), ("upper", p.upper, p.upper_physical)):
-            if abs(values[full] - b) <= 1e-3 * (p.upper - p.lower):
-                on.append((full, side, phys))
-    listed = {(b["parameter"], b["bound"], b["physical"]) for b in _on_bounds_of(tag)}
-    assert set(on) == listed
-    for full, side, phys in on:
-        assert phys, (full, side)
+    # recomputed from the packaged values and today's bound table, not taken from the file's own list
+    # (a bound changed since the fit shows here)
+    mine = [
+        (n, p) for n, p in expanded(list(IDENTIFIED_RIGS.values())) if "@" not in n or n.endswith(f"@{tag}")
+    ]
+    on = bounds_reached(mine, identified_values()["values"])
+
+    def keys(bs):
+        return {(b["parameter"], b["bound"], b["physical"]) for b in bs}
+
+    assert keys(on) == keys(_on_bounds_of(tag))
+    for b in on:
+        assert b["physical"], b
 
 
 @pytest.mark.parametrize("name", list(IDENTIFIED_RIGS))

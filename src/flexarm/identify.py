@@ -69,7 +69,7 @@ import hashlib
 import math
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from importlib import resources
@@ -107,12 +107,14 @@ from .validate import (
 __all__ = [
     "FIXED",
     "HELD",
+    "ON_BOUND_FRACTION",
     "PACKAGED_RECORDS",
     "PARAMETERS",
     "IdentificationResult",
     "Parameter",
     "apply",
     "bound_table",
+    "bounds_reached",
     "held_values",
     "identify",
     "judge",
@@ -500,6 +502,25 @@ def expanded(tags: Sequence[str]) -> list[tuple[str, Parameter]]:
             out += [(f"{p.name}@{t}", p) for t in tags if f"{p.name}@{t}" not in HELD]
         else:
             out.append((p.name, p))
+    return out
+
+
+#: A fitted value within this fraction of its bound's width of the bound ends on it.
+ON_BOUND_FRACTION = 1e-3
+
+
+def bounds_reached(
+    fitted: Sequence[tuple[str, Parameter]], values: Mapping[str, float]
+) -> list[dict[str, Any]]:
+    """The bounds ``values`` end on (within :data:`ON_BOUND_FRACTION` of the bound's width), for the
+    ``(name, parameter)`` pairs of :func:`expanded`: one dict each, ``parameter``, ``bound`` ("lower"
+    or "upper"), ``value`` (the bound, in the parameter's unit) and ``physical`` (whether that bound
+    is a physical limit a value may rightly end on)."""
+    out = []
+    for n, p in fitted:
+        for side, b, phys in (("lower", p.lower, p.lower_physical), ("upper", p.upper, p.upper_physical)):
+            if abs(values[n] - b) <= ON_BOUND_FRACTION * (p.upper - p.lower):
+                out.append({"parameter": n, "bound": side, "value": float(b), "physical": phys})
     return out
 
 
@@ -1033,12 +1054,8 @@ def identify(
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sd, sd)
     sigma = np.std(np.array(draws), axis=0, ddof=1) if len(draws) > 1 else np.full(p, np.nan)
-    on_bounds = []
-    for k, (n, prm) in enumerate(fitted):
-        for side, b, phys in (("lower", lo[k], prm.lower_physical), ("upper", hi[k], prm.upper_physical)):
-            if abs(x[k] - b) <= 1e-3 * width[k]:
-                on_bounds.append({"parameter": n, "bound": side, "value": float(b), "physical": phys})
     values = dict(zip(fnames, map(float, x)))
+    on_bounds = bounds_reached(fitted, values)
     prov = {
         "data": [r.source for r in records],
         "fit_windows_s": [list(map(float, w)) for w in fit_windows],
