@@ -5,7 +5,9 @@ Run: ``python benchmarks/lugre.py``. Two cases on the identified rig
 each run the two ways in this process, median of 5 after a warm-up:
 
 * closed loop: 20 s at 500 Hz under LQR designed on the 1-mode model,
-  0.35 rad / 0.1 Hz sinusoidal references, the preset's drives and sensors;
+  0.35 rad / 0.1 Hz sinusoidal references, the preset's drives and sensors
+  without the gauges' low-pass (with it inside the LQR's deflection feedback,
+  which the design does not know of, this loop diverges);
 * replay: each packaged rig record's first half (the identification's fit
   window), closed loop as recorded, unquantised, with the identified values
   (:func:`flexarm.identify.simulate_record`).
@@ -33,6 +35,7 @@ import statistics
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -43,7 +46,7 @@ from flexarm.control import lqr
 from flexarm.identify import apply, packaged_records, record_tag, simulate_record
 from flexarm.presets import identified_values, preset_hardware
 from flexarm.signals import Sinusoid
-from flexarm.simulate import default_substeps
+from flexarm.simulate import DivergenceError, default_substeps
 from flexarm.validate import replay
 
 FS, DURATION, NAME = 500.0, 20.0, "quanser-2dsfl-identified"
@@ -69,9 +72,7 @@ def bristles_in_rk4() -> Iterator[None]:
 
 def old_default_substeps(model: ArmModel, fs: float, drives: Any) -> int:
     """The count before: today's, and the bristle rate sigma0 |v| / F_c at |v| = 1 rad/s."""
-    rate = max(
-        (d.bristle_stiffness / d.coulomb_friction for d in drives if d.friction_law == "lugre"), default=0
-    )
+    rate = max((d.bristle_stiffness / d.coulomb_friction for d in drives if d.has_bristles), default=0)
     return max(default_substeps(model, fs, drives=drives), math.ceil(rate / fs))
 
 
@@ -80,11 +81,7 @@ def old_replay_substeps(record: Any, model: ArmModel, drives: Any, window: slice
     fs = record.sample_rate
     vmax = np.abs(np.diff(record.hub_angle[window], axis=0)).max(axis=0) * fs * 1.5
     rate = max(
-        (
-            d.bristle_stiffness * float(v) / d.coulomb_friction
-            for d, v in zip(drives, vmax)
-            if d.friction_law == "lugre"
-        ),
+        (d.bristle_stiffness * float(v) / d.coulomb_friction for d, v in zip(drives, vmax) if d.has_bristles),
         default=0.0,
     )
     return max(default_substeps(model, fs), math.ceil(rate / fs / 2.5))
@@ -101,6 +98,19 @@ def timed(fn: Callable[[], Any], repeats: int = 5) -> tuple[float, Any]:
     return statistics.median(times), res
 
 
+def old_run(run: Callable[[int], Any], n: int) -> tuple[str, tuple[float, Any]]:
+    """:func:`timed` runs of ``run(substeps)`` with the bristles in RK4 at the old count ``n``, or, where
+    that diverges (the old count was sized on earlier fits), at the first of 2n, 4n, 8n that does not;
+    the count run, marked ``*`` when doubled, and the timing."""
+    for k in range(4):
+        try:
+            with bristles_in_rk4():
+                return (f"{n}" if k == 0 else f"{n << k}*"), timed(lambda: run(n << k))
+        except DivergenceError:
+            continue
+    raise RuntimeError(f"the bristles in RK4 diverge at {n} to {8 * n} substeps")
+
+
 def hub_rms(a: Any, b: Any) -> float:
     """Largest RMS difference of the hub angles q[:, :2] of two results, rad."""
     return float(np.sqrt(np.mean((a.q[:, :2] - b.q[:, :2]) ** 2, axis=0)).max())
@@ -111,17 +121,19 @@ def main() -> None:
     plant = ArmModel(preset(NAME))
     hw = preset_hardware(NAME)
     ctrl, _ = lqr(ArmModel(preset(NAME).with_modes(1)), hw.drives)
+    # the preset's sensors without their gauge low-pass: lqr() designs on the arm alone, and with the
+    # 2 Hz low-pass inside its deflection feedback this loop diverges at 7.7 s (measured)
     kw = dict(
         controller=ctrl,
         drives=hw.drives,
-        sensors=hw.sensors,
+        sensors=replace(hw.sensors, gauge_cutoff_hz=(0.0, 0.0)),
         duration=DURATION,
         reference=[Sinusoid(0.35, 0.1), Sinusoid(0.35, 0.1)],
         seed=0,
     )
-    n_old = old_default_substeps(plant, FS, hw.drives)
-    with bristles_in_rk4():
-        t_old, r_old = timed(lambda: simulate(plant, substeps=n_old, **kw))
+    n_old, (t_old, r_old) = old_run(
+        lambda n: simulate(plant, substeps=n, **kw), old_default_substeps(plant, FS, hw.drives)
+    )
     t_new, r_new = timed(lambda: simulate(plant, **kw))
     rows.append(
         (f"closed loop {DURATION:g} s, LQR", n_old, r_new.substeps, t_old, t_new, hub_rms(r_old, r_new))
@@ -132,11 +144,10 @@ def main() -> None:
         win = rec.window(0.0, rec.t[-1] / 2)
         arm, drives, sensors = apply(nominal, rec, values, quantise=False)
         model = ArmModel(arm)
-        n_old = old_replay_substeps(rec, model, drives, win)
-        with bristles_in_rk4():
-            t_old, r_old = timed(
-                lambda: replay(rec, model, drives=drives, sensors=sensors, window=win, substeps=n_old)  # noqa: B023
-            )
+        n_old, (t_old, r_old) = old_run(
+            lambda n: replay(rec, model, drives=drives, sensors=sensors, window=win, substeps=n),  # noqa: B023
+            old_replay_substeps(rec, model, drives, win),
+        )
         t_new, r_new = timed(lambda: simulate_record(nominal, rec, values, win))  # noqa: B023
         label = f"replay {record_tag(rec)}, first {(win.stop - 1) / rec.sample_rate:.1f} s"
         rows.append((label, n_old, r_new.substeps, t_old, t_new, hub_rms(r_old, r_new)))
@@ -146,6 +157,8 @@ def main() -> None:
     print(f"{'case':<30} " + " ".join(f"{c:>{w}}" for c, w in zip(cols, (12, 4, 9, 9, 7, 13))))
     for label, no, nn, to, tn, d in rows:
         print(f"{label:<30} {no:>12} {nn:>4} {to * 1e3:>9.1f} {tn * 1e3:>9.1f} {to / tn:>6.1f}x {d:>13.2e}")
+    if any(r[1].endswith("*") for r in rows):
+        print("* the old count diverged on today's fit; the bristles in RK4 at the first doubling that runs")
 
 
 if __name__ == "__main__":

@@ -3,7 +3,9 @@
 Gauge calibration scale (a static deflection read through the scale), current
 amplifier (gain, first-order lag, delay: the sampled closed forms), LuGre hub
 friction (its steady state, presliding spring, holding between F_c and F_s, and
-that it never does positive work over a cycle), drive compliance (the
+that it never does positive work over a cycle) and its elasto-plastic variant
+(the frozen-rate bristle step against an ODE solver, a linear spring below
+breakaway, no drift under an oscillating load where LuGre drifts), drive compliance (the
 two-inertia resonance); the Python loop equals the compiled one with them on,
 and the rig replay takes them. Each element off is today's model exactly (the
 rest of the suite, and ``flexarm reproduce``, run with them off).
@@ -550,6 +552,177 @@ def test_lugre_breaks_away_at_the_static_friction_on_a_slow_ramp_where_tanh_slid
     assert tau[np.argmax(tanh.qd[:, 0] > vs)] < fc
 
 
+# ------------------------------------------------------------------ elasto-plastic bristles
+# z_ba = 0.8 F_c / sigma0 = 2.4e-4 rad: elastic while the bristle holds less than 0.24 N m
+EP = {**LUGRE, "friction_law": "elastoplastic", "elastic_fraction": 0.8}
+
+
+def _ep_alpha(y, zba, zmax):
+    """Dupont, Hayward, Armstrong and Altpeter (2002), eq. 9, written here from the paper, in y = z sgn(v)."""
+    if y <= zba:
+        return 0.0
+    if y >= zmax:
+        return 1.0
+    return 0.5 * np.sin(np.pi * (y - (zmax + zba) / 2) / (zmax - zba)) + 0.5
+
+
+@pytest.mark.parametrize("kb", [0.0, 0.8])
+@pytest.mark.parametrize("v", [-0.5, -0.003, 0.01, 0.2, 3.0])
+def test_elastoplastic_bristle_step_is_the_frozen_rate_ode_solution(v, kb):
+    # the kernel's one-step bristle update against scipy's Radau on dz/dt = v (1 - alpha z / z_ss(v))
+    # at the same frozen rate, from bristles unloading (z0 against v), inside the elastic range,
+    # in the ramp, at and above z_ss, over steps that end in each regime: exact in the elastic
+    # and sliding parts; on the ramp its slices (flexarm._simkernel.EP_SLICES) are sized for an
+    # error below 1e-3 of the ramp's width z_ss - z_ba (at most 6e-4 measured on this grid)
+    from scipy.integrate import solve_ivp
+
+    from flexarm._simkernel import bristle
+
+    fc, fs, vs, s0 = 0.3, 0.45, 0.02, 1e3
+    g = fc + (fs - fc) * np.exp(-((v / vs) ** 2))
+    zmax, zba, sg = g / s0, kb * fc / s0, np.sign(v)
+
+    def rhs(_t, z):
+        return [v * (1.0 - _ep_alpha(sg * z[0], zba, zmax) * sg * z[0] / zmax)]
+
+    for z0 in (-zmax, 0.0, 0.5 * zba, zba + 0.1 * (zmax - zba), zba + 0.5 * (zmax - zba), zmax, 1.2 * zmax):
+        for t in (2e-5, 2e-4, 2e-3):
+            ref = solve_ivp(rhs, (0.0, t), [sg * z0], method="Radau", rtol=1e-12, atol=1e-16).y[0, -1]
+            got = bristle(fc, fs, 1.0 / vs, s0, kb, v, sg * z0, t)
+            assert abs(got - ref) < 1e-3 * (zmax - zba), (z0, t)
+            assert abs(got) <= max(abs(z0), zmax) * (1 + 1e-12)  # never more than the bristles can hold
+    # elastic: an unloading bristle, and one inside z_ba, moves exactly with the hub
+    unloaded = bristle(fc, fs, 1.0 / vs, s0, kb, v, -sg * zmax, 0.5 * zmax / abs(v))
+    assert unloaded == pytest.approx(-0.5 * zmax * sg)
+    if kb > 0:
+        assert bristle(fc, fs, 1.0 / vs, s0, kb, v, 0.0, 0.1 * zba / abs(v)) == pytest.approx(0.1 * zba * sg)
+
+
+@pytest.mark.parametrize("substeps", [4, None])
+def test_elastoplastic_presliding_below_breakaway_displacement_is_a_linear_spring(substeps):
+    # as the LuGre presliding test, but below z_ba the elasto-plastic bristle is purely elastic
+    # (alpha = 0: dz/dtheta = 1), so the hub comes to rest at exactly theta = tau / sigma0, where
+    # LuGre's curve -(F_s / sigma0) ln(1 - tau / F_s) is already 1.15 times that at tau = 0.2 N m
+    drive = Drive(ktg=1.0, **{**EP, "stribeck_velocity": 1.0, "bristle_damping": 40.0})
+    for tau in (1e-3, 0.1, 0.2):
+        res = simulate(
+            RIGID,
+            controller=open_loop(1),
+            drives=(drive,),
+            sensors=Sensors.ideal(1),
+            duration=6.0,
+            disturbance=[lambda t, tau=tau: tau * np.clip(t / 4.0, 0.0, 1.0)],
+            substeps=substeps,
+        )
+        assert res.q[-1, 0] == pytest.approx(tau / 1e3, rel=1e-9)
+        assert res.friction_state[-1, 0] == pytest.approx(tau / 1e3, rel=1e-9)  # z = theta
+    assert -(0.45 / 1e3) * np.log(1 - 0.2 / 0.45) / (0.2 / 1e3) > 1.15
+
+
+def test_elastoplastic_hub_does_not_drift_under_a_load_oscillating_below_breakaway_where_lugre_does():
+    # tau = 0.1 (1 - cos(2 pi 2 t)) N m, between 0 and 0.2 N m, below the 0.24 N m the bristle holds
+    # elastically: the elasto-plastic hub is then the linear oscillator J theta'' + (sigma1 + sigma2)
+    # theta' + sigma0 theta = tau exactly (scipy's lsim is the oracle), whose periodic response does not
+    # walk; the LuGre hub under the same load walks forward every cycle (its bristle unloads at
+    # dz/dtheta = 1 + sigma0 |z| / g > 1 and loads at < 1: the drift Dupont et al. built their law against)
+    from scipy.signal import lsim
+
+    s0, s12 = 1e3, 2.0 + 0.05
+    t = np.arange(0, 10.0 + 1e-9, 1 / 500)
+    tau = 0.1 * (1 - np.cos(2 * np.pi * 2 * t))
+    kw = dict(controller=open_loop(1), sensors=Sensors.ideal(1), duration=10.0, substeps=8)
+    ep = simulate(RIGID, drives=(Drive(ktg=1.0, **EP),), disturbance=tau[:, None], **kw)
+    lg = simulate(RIGID, drives=(Drive(ktg=1.0, **LUGRE),), disturbance=tau[:, None], **kw)
+    assert np.abs(ep.friction_state[:, 0]).max() < 0.8 * 0.3 / s0  # inside the elastic range throughout
+    # the disturbance is held over each sample (as simulate samples an array): lsim's zero-order hold
+    _, lin, _ = lsim(([1.0], [RIGID_JT, s12, s0]), tau, t, interp=False)
+    assert np.abs(ep.q[:, 0] - lin).max() < 1e-6 * np.abs(lin).max()
+    cycle = 250  # samples of one 2 Hz cycle
+    walk = [r.q[-cycle:, 0].mean() - r.q[2 * cycle : 3 * cycle, 0].mean() for r in (ep, lg)]
+    assert abs(walk[0]) < 1e-9
+    assert walk[1] > 1e3 * abs(walk[0]) and walk[1] > 0.1 * 0.1 / s0
+
+
+@pytest.mark.parametrize("substeps", [8, None])
+def test_elastoplastic_friction_never_does_positive_work_over_a_cycle(substeps):
+    # the LuGre passivity test's stick-slip run with elasto-plastic bristles: with alpha in [0, 1] the
+    # friction's power minus the bristles' stored-energy rate is the LuGre quadratic form with alpha
+    # on its first two terms, >= 0 under the same condition sigma1 |v| <= 4 g(v)
+    drive = Drive(ktg=1.0, **{**EP, "bristle_damping": 1.0})
+    sn = np.sin(2 * np.pi * np.arange(2001) / 500)
+    u = (0.5 * np.sign(sn) * (np.abs(sn) > 0.9))[:, None]
+    res = simulate(RIGID, controller=open_loop(1), drives=(drive,), sensors=Sensors.ideal(1), reference=u,
+                   duration=4.0, substeps=substeps)  # fmt: skip
+    v = res.qd[:, 0]
+    assert 1.0 * np.abs(v).max() <= 4 * 0.3
+    z = np.abs(res.friction_state[:, 0])
+    # it sticks (the bristle inside its elastic range, where the hub rings on it) and slips
+    assert 0.1 < (z < 0.8 * 0.3 / 1e3).mean() < 0.9 and (z > 0.99 * 0.3 / 1e3).mean() > 0.1
+    dissipated = res.work[:, 1] - 0.5 * 1e3 * res.friction_state[:, 0] ** 2
+    assert np.diff(dissipated).min() > -1e-12 * res.work[-1, 1]
+    assert np.all(np.diff(res.work[::500, 1]) > 0)
+
+
+def test_elastoplastic_stick_slip_at_the_default_substeps_converges_to_the_bristles_in_rk4():
+    # the passivity test's stick-slip run (1 substep by default here) against the bristle taken through
+    # RK4 at 400 substeps (tests/oracles.py; 800 move it by 4e-12 rad): the frozen-rate step with its
+    # ramp slices errs by less than one count of the Quanser hub-1 encoder (1.53e-5 rad; measured
+    # 1.05e-5 rad over a 0.063 rad range of motion) and falls more than twofold per halving of the step
+    # (3.7x and 12x measured from 1 to 2 to 4 substeps)
+    from oracles import lugre_bristles_in_rk4
+
+    drive = Drive(ktg=1.0, **{**EP, "bristle_damping": 1.0})
+    sn = np.sin(2 * np.pi * np.arange(2001) / 500)
+    u = (0.5 * np.sign(sn) * (np.abs(sn) > 0.9))[:, None]
+    kw = dict(controller=open_loop(1), drives=(drive,), sensors=Sensors.ideal(1), reference=u, duration=4.0)
+    with lugre_bristles_in_rk4():
+        ref = simulate(RIGID, substeps=400, **kw).q[:, 0]
+    default = simulate(RIGID, **kw)
+    assert default.substeps == 1
+    err = [np.abs(simulate(RIGID, substeps=n, **kw).q[:, 0] - ref).max() for n in (1, 2, 4)]
+    assert np.abs(default.q[:, 0] - ref).max() == err[0] < 1.53e-5
+    assert err[1] < err[0] / 2 and err[2] < err[1] / 2
+
+
+@pytest.mark.parametrize("substeps", [4, None])
+def test_elastoplastic_steady_state_at_constant_velocity_is_the_stribeck_curve(substeps):
+    # sliding, alpha = 1 from z_ss on: the LuGre steady state (the first LuGre test's bounds: near z_ss
+    # the elasto-plastic bristle relaxes at the same rate sigma0 |v| / g, since alpha' = 0 there)
+    J = 1e6
+    big = Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=1.0, modes=0),), hubs=(Hub(inertia=J),))
+    g_slope = (0.45 - 0.3) * (2 / 0.02) * np.sqrt(0.5) * np.exp(-0.5)
+    z_lag = g_slope / 1e3 * (0.5 / J) / 11.0
+    for v0 in (-0.2, -0.01, 0.005, 0.5):
+        res = simulate(big, controller=open_loop(1), drives=(Drive(ktg=1.0, **EP),), sensors=Sensors.ideal(1),
+                       duration=3.0, qd0=[v0], substeps=substeps)  # fmt: skip
+        v = res.qd[-1, 0]
+        f_ss = _g(v) * np.sign(v) + 0.05 * v
+        assert -res.joint_torque[-1, 0] == pytest.approx(f_ss, abs=1e3 * z_lag + 2.0 * 1e-8)
+
+
+def test_elastic_fraction_is_validated_in_one_line():
+    for kb, msg in (
+        (1.0, r"^drive.elastic_fraction = 1.0: must be >= 0 and < 1 \(z_ba = kb F_c / sigma0\)$"),
+        (-0.1, r"^drive.elastic_fraction = -0.1: must be >= 0 and < 1"),
+        (float("nan"), r"^drive.elastic_fraction = nan: must be >= 0 and < 1"),
+    ):
+        with pytest.raises(ConfigError, match=msg):
+            Drive(ktg=1.0, **{**EP, "elastic_fraction": kb})
+    for law in ("tanh", "lugre"):
+        only = rf"^drive.elastic_fraction = 0.5: only the 'elastoplastic' friction law has one, not '{law}'$"
+        with pytest.raises(ConfigError, match=only):
+            Drive(ktg=1.0, **{**LUGRE, "friction_law": law, "elastic_fraction": 0.5})
+    from flexarm.scenario import load_scenario
+
+    sc = load_scenario("paper").with_values("drives", **{**EP, "elastic_fraction": [0.5, 0.8]})
+    assert [(d.friction_law, d.elastic_fraction) for d in sc.build().drives] == [
+        ("elastoplastic", 0.5),
+        ("elastoplastic", 0.8),
+    ]
+    with pytest.raises(ConfigError, match=r"drives.elastic_fraction = 1.5: must be numbers >= 0 and < 1"):
+        load_scenario("paper").with_values("drives", elastic_fraction=1.5)
+
+
 def _first_seconds(tag: str) -> tuple:
     """Packaged record ``tag``, the sample slice of its first 5 s, and its encoder quanta (rad)."""
     from flexarm.identify import packaged_records, record_tag
@@ -717,7 +890,10 @@ def test_default_substeps_see_the_hub_alone_when_its_rotor_is_behind_a_spring():
 
 def test_lugre_fields_are_validated_in_one_line():
     for kw, msg in (
-        ({"friction_law": "stribeck"}, r"^unknown drive.friction_law 'stribeck'; valid: lugre, tanh$"),
+        (
+            {"friction_law": "stribeck"},
+            r"^unknown drive.friction_law 'stribeck'; valid: elastoplastic, lugre, tanh$",
+        ),
         ({**LUGRE, "coulomb_friction": 0.0}, r"^drive.coulomb_friction = 0.0: must be > 0 \(N m\) with"),
         (
             {**LUGRE, "static_friction": 0.2},
@@ -748,7 +924,7 @@ def test_scenario_drives_section_sets_the_friction_law():
     d1, d2 = sc.build().drives
     assert (d1.friction_law, d1.static_friction, d1.bristle_stiffness) == ("lugre", 1.0, 3000.0)
     assert (d2.friction_law, d2.coulomb_friction, d2.bristle_damping) == ("lugre", 0.05, 0.3)
-    with pytest.raises(ConfigError, match=r"drives.friction_law = 'dahl': must be 'tanh' or 'lugre'"):
+    with pytest.raises(ConfigError, match=r"friction_law = 'dahl': must be 'tanh', 'lugre' or 'elastoplas"):
         load_scenario("paper").with_values("drives", friction_law="dahl")
 
 

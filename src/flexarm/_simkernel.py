@@ -120,35 +120,60 @@ def hub_friction(b, fc, inv_vs, w):
     return f
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def elastoplastic_alpha(y, zba, zmax):
+    """Dupont's alpha of the elasto-plastic law at y = z sgn(w), the deflection along the motion (rad).
+
+    0 while y <= z_ba (the bristle purely elastic: unloading, y < 0, or deflected
+    less than the breakaway displacement ``zba``), 1 from y >= z_max = g(w) /
+    sigma0 (``zmax``, sliding), and between them the C1 ramp
+    (1 + sin(pi (y - (z_max + z_ba) / 2) / (z_max - z_ba))) / 2 (Dupont, Hayward,
+    Armstrong and Altpeter 2002, eq. 9).
+    """
+    if y <= zba:
+        return 0.0
+    if y >= zmax:
+        return 1.0
+    return 0.5 + 0.5 * math.sin(math.pi * (y - 0.5 * (zmax + zba)) / (zmax - zba))
+
+
 @njit(cache=True, error_model="numpy")
-def lugre_friction(b, fc, fs, inv_vs, s0, s1, w, z):
+def lugre_friction(b, fc, fs, inv_vs, s0, s1, kb, w, z):
     """LuGre friction torque of a hub at rate w (rad/s), bristle deflection z (rad): (F N m, dz/dt rad/s).
 
-    g(w) = F_c + (F_s - F_c) exp(-(w / v_s)^2), dz/dt = w - sigma0 |w| z / g(w),
+    g(w) = F_c + (F_s - F_c) exp(-(w / v_s)^2), dz/dt = w - alpha sigma0 |w| z / g(w),
     F = sigma0 z + sigma1 dz/dt + sigma2 w (Canudas de Wit, Olsson, Astrom and
     Lischinsky 1995). b = sigma2 viscous (N m s/rad), fc F_c and fs F_s the
     Coulomb and static levels (N m, 0 < F_c <= F_s), inv_vs 1 / v_s the inverse
     Stribeck velocity (s/rad), s0 sigma0 bristle stiffness (N m/rad), s1 sigma1
-    bristle damping (N m s/rad).
+    bristle damping (N m s/rad). kb: the law (< 0: LuGre, alpha = 1; 0 <= kb < 1:
+    the elasto-plastic law with elastic fraction kb, alpha of
+    :func:`elastoplastic_alpha` with the breakaway displacement z_ba = kb F_c / sigma0).
     """
     r = w * inv_vs
     g = fc + (fs - fc) * math.exp(-r * r)
-    dz = w - s0 * abs(w) * z / g
+    al = 1.0
+    if kb >= 0.0:
+        al = elastoplastic_alpha(z if w >= 0.0 else -z, kb * fc / s0, g / s0)
+    dz = w - al * s0 * abs(w) * z / g
     return s0 * z + s1 * dz + b * w, dz
 
 
 #: Rows of the joint parameter array ``fric`` (rows, N): viscous b, Coulomb F_c,
 #: 1 / tanh velocity scale, law (0 tanh, 1 LuGre), static F_s, 1 / Stribeck velocity,
 #: bristle stiffness sigma0, bristle damping sigma1; then the drive's compliance:
-#: spring k (N m/rad), damper c (N m s/rad), 1 / rotor inertia (1/(kg m^2); 0: rigid drive).
-FRICTION_ROWS = 11
+#: spring k (N m/rad), damper c (N m s/rad), 1 / rotor inertia (1/(kg m^2); 0: rigid drive);
+#: then the bristle law: -1 LuGre, 0 <= kb < 1 elasto-plastic with elastic fraction kb.
+FRICTION_ROWS = 12
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def friction(fric, i, w, z):
     """Joint i's friction torque (N m) and bristle rate dz/dt (rad/s; 0 on a tanh hub)."""
     if fric[3, i] != 0.0:
-        return lugre_friction(fric[0, i], fric[1, i], fric[4, i], fric[5, i], fric[6, i], fric[7, i], w, z)
+        return lugre_friction(
+            fric[0, i], fric[1, i], fric[4, i], fric[5, i], fric[6, i], fric[7, i], fric[11, i], w, z
+        )
     return hub_friction(fric[0, i], fric[1, i], fric[2, i], w), 0.0
 
 
@@ -219,21 +244,94 @@ def _rhs(d, x, tau_m, dtau, lag, tau_dist, fric, tau, mws, dx):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def bristle(fc, fs, inv_vs, s0, v, z0, t):
-    """Bristle deflection (rad) after t s of dz/dt = v - a(v) z from z0 (rad), the hub rate v (rad/s) frozen.
+def _relax(y, v, a, t):
+    """y after t s of dy/dt = v - a y (a >= 0 held): y + (v - a y) t phi1(a t), exactly.
 
-    a(v) = sigma0 |v| / g(v) (1/s; :func:`lugre_friction` for g and the
-    parameters), so exactly z(t) = z_ss + (z0 - z_ss) exp(-a t) with
-    z_ss = g(v) sgn(v) / sigma0, written z0 + (v - a z0) t phi1(a t),
     phi1(x) = (1 - exp(-x)) / x = -expm1(-x) / x: no cancellation when a t is
-    small (phi1 -> 1, z0 + v t at a = 0) and z_ss when a t is large, for any t >= 0.
+    small (phi1 -> 1, y + v t at a = 0), the steady state v / a when a t is large.
+    """
+    x = a * t
+    phi = -math.expm1(-x) / x if x > 0.0 else 1.0
+    return y + (v - a * y) * t * phi
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _ramp_rate(y, zba, zmax, a):
+    """(f, -J) on the ramp: dy/dt = f(y) = a (z_max - alpha(y) y) and -f'(y) = a (alpha + alpha' y) >= 0."""
+    w = zmax - zba
+    al = elastoplastic_alpha(y, zba, zmax)
+    ds = 0.0
+    if zba < y < zmax:  # alpha' on the ramp
+        ds = 0.5 * math.pi / w * math.cos(math.pi * (y - 0.5 * (zmax + zba)) / w)
+    return a * (zmax - al * y), a * (al + ds * y)
+
+
+#: The elasto-plastic bristle's ramp (z_ba < y < z_max) in one :func:`bristle` call: exponential
+#: Euler slices, each moving y by at most about 1 / EP_SLICES of the ramp's width w = z_max - z_ba
+#: and of at most EP_STEP over the local rate -f'(y), at most EP_MAX_SLICES of them, until y is
+#: within EP_TOP w of z_max; the rest of the step in closed form (:func:`bristle`). Against a
+#: stiff ODE solver (tests/test_elements.py) the step then errs by at most 6e-4 w (2.2e-3 w with
+#: 8 slices, 2.9e-4 w with 32).
+EP_SLICES = 16
+EP_STEP = 0.25
+EP_TOP = 1.0 / 16.0
+EP_MAX_SLICES = 64
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def bristle(fc, fs, inv_vs, s0, kb, v, z0, t):
+    """Bristle deflection (rad) after t s of dz/dt = v - alpha a(v) z from z0 (rad), hub rate v (rad/s) held.
+
+    a(v) = sigma0 |v| / g(v) (1/s; :func:`lugre_friction` for g, alpha and the
+    parameters). LuGre (kb < 0, alpha = 1): exactly z(t) = z_ss + (z0 - z_ss) exp(-a t)
+    with z_ss = g(v) sgn(v) / sigma0 (:func:`_relax`), for any t >= 0.
+
+    Elasto-plastic (0 <= kb < 1), in y = z sgn(v), which rises monotonically
+    towards z_max = g(v) / sigma0 from below (dy/dt = |v| (1 - alpha y / z_max) > 0
+    there, 0 at z_max) and falls to it exponentially from above (alpha = 1): while
+    y <= z_ba (alpha = 0) exactly y0 + |v| t, up to the time z_ba is reached;
+    from z_max on, the LuGre relaxation; between them dy/dt = f(y) = a (z_max - alpha y) in
+    exponential Euler slices (:data:`EP_SLICES`, :func:`_ramp_rate`) until y is in the ramp's
+    top sixteenth, u = z_max - y <= w / 16 (w = z_max - z_ba). There 1 - alpha = (pi u / w)^2 / 4
+    to within (pi / 16)^2 / 12 = 0.3 % of itself, and the rest of the step is the exact solution
+    of du/dt = -a u (1 + c u), c = pi^2 z_max / (4 w^2).
     """
     r = v * inv_vs
     g = fc + (fs - fc) * math.exp(-r * r)
     a = s0 * abs(v) / g
-    x = a * t
-    phi = -math.expm1(-x) / x if x > 0.0 else 1.0
-    return z0 + (v - a * z0) * t * phi
+    if kb < 0.0:
+        return _relax(z0, v, a, t)
+    if v == 0.0:
+        return z0
+    sg = 1.0 if v > 0.0 else -1.0
+    av = abs(v)
+    y = sg * z0
+    zmax = g / s0
+    zba = kb * fc / s0
+    tr = t
+    if y < zba:  # elastic: unloading, or loading below the breakaway displacement
+        te = (zba - y) / av
+        if te >= tr:
+            return z0 + v * t
+        y = zba
+        tr -= te
+    if y >= zmax:  # sliding (alpha = 1): the LuGre relaxation down to z_max
+        return sg * _relax(y, av, a, tr)
+    w = zmax - zba
+    for _ in range(EP_MAX_SLICES):
+        if tr <= 0.0 or zmax - y <= EP_TOP * w:
+            break
+        f, nj = _ramp_rate(y, zba, zmax, a)
+        dt = min(tr, w / (EP_SLICES * f), EP_STEP / nj) if nj > 0.0 else min(tr, w / (EP_SLICES * f))
+        x = nj * dt  # one exponential Euler step: f linearised at y, solved exactly
+        y = min(y + f * dt * (-math.expm1(-x) / x if x > 0.0 else 1.0), zmax)
+        tr -= dt
+    if tr > 0.0:  # the ramp's top: 1 - alpha = (pi u / w)^2 / 4, du/dt = -a u (1 + c u), exactly
+        u0 = zmax - y
+        c = 0.25 * math.pi * math.pi * zmax / (w * w)
+        e = math.exp(-a * tr)
+        y = zmax - u0 * e / (1.0 + c * u0 * (1.0 - e))
+    return sg * y
 
 
 #: ``fric[3, i]`` of a LuGre hub whose bristle is integrated inside the RK4 state (the scheme before
@@ -340,14 +438,17 @@ def _advance_bristles(d, x, tau_m, dtau, lag, dist, h, substeps, fric, ws):
                 for i in range(N):
                     if fric[3, i] == 1.0:  # the mean rate over [0, cc] is the previous stage's hub rate
                         xt[zo + i] = bristle(
-                            fric[1, i], fric[4, i], fric[5, i], fric[6, i], kk[j, i], x[zo + i], cc
-                        )
+                            fric[1, i], fric[4, i], fric[5, i], fric[6, i], fric[11, i], kk[j, i], x[zo + i],
+                            cc,
+                        )  # fmt: skip
             g = 2 * s + (stage + 1) // 2
             _rhs(d, xt, tau_m, dtau, lag[g], dist[g], fric, tau, mws, kk[stage])
         for i in range(N):
             if fric[3, i] == 1.0:  # delta theta / h of the RK4 update below
                 v = (kk[0, i] + 2.0 * kk[1, i] + 2.0 * kk[2, i] + kk[3, i]) * (1.0 / 6.0)
-                kk[0, zo + i] = bristle(fric[1, i], fric[4, i], fric[5, i], fric[6, i], v, x[zo + i], h)
+                kk[0, zo + i] = bristle(
+                    fric[1, i], fric[4, i], fric[5, i], fric[6, i], fric[11, i], v, x[zo + i], h
+                )
         for r in range(m):
             x[r] += h6 * (kk[0, r] + 2.0 * kk[1, r] + 2.0 * kk[2, r] + kk[3, r])
         for i in range(N):

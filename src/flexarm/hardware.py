@@ -3,7 +3,7 @@
 * :class:`Drive` (one per joint): a current amplifier (a pure delay in
   samples, a gain, a saturation at ``current_limit`` and a first-order lag)
   between the commanded current (A) and the current the motor gets, turned
-  into load-shaft torque by ``ktg`` (N m/A); hub friction (two laws, below);
+  into load-shaft torque by ``ktg`` (N m/A); hub friction (three laws, below);
   optionally a compliant drive (a rotor behind a torsional spring and damper).
   Every element is off by default, which is the ideal drive of earlier
   versions, and each is a field an identification can set by name.
@@ -16,7 +16,7 @@
 * :class:`Hardware`: the drives and sensors of one rig together, as a preset
   carries them (:func:`flexarm.presets.preset_hardware`).
 
-Hub friction has two laws (``Drive.friction_law``):
+Hub friction has three laws (``Drive.friction_law``):
 
 * ``"tanh"`` (the default). Coulomb friction, -F_c sgn(theta'), is
   discontinuous at rest; a fixed-step integrator stepping over the
@@ -44,6 +44,19 @@ Hub friction has two laws (``Drive.friction_law``):
   the step. What does is the hub on its bristle spring, the presliding
   frequency sqrt(sigma0 / J) and sigma1 / J, which
   :func:`flexarm.simulate.default_substeps` counts.
+* ``"elastoplastic"``: LuGre's bristle under the elasto-plastic law of Dupont,
+  Hayward, Armstrong and Altpeter (IEEE Trans. Automatic Control 47(5), 2002):
+  dz/dt = v - alpha(z, v) sigma0 |v| z / g(v), alpha = 0 while the bristle
+  unloads (z v < 0) or is deflected along the motion by less than the
+  breakaway displacement z_ba = kb F_c / sigma0 (``elastic_fraction`` kb,
+  0 <= kb < 1), alpha = 1 from z_ss = g(v) / sigma0 on, and a smooth ramp
+  between. Below z_ba the hub is held by a linear spring sigma0, and a load
+  oscillating below breakaway moves it back and forth without walking it,
+  where LuGre (alpha = 1 everywhere: its bristle unloads faster than the hub
+  moves) walks it a little on every cycle, the drift under vibration the law
+  was built to remove. Sliding is LuGre's (the same Stribeck curve), the law
+  is passive under the same condition (alpha <= 1 scales the form's first two
+  terms), and z takes the same frozen-rate step.
 """
 
 from __future__ import annotations
@@ -88,7 +101,8 @@ class Drive:
     friction_law : str
         ``"tanh"`` (default: viscous plus tanh-regularised Coulomb) or
         ``"lugre"`` (module docstring; ``viscous_friction`` is sigma2 and
-        ``coulomb_friction`` F_c, which must be > 0; ``coulomb_velocity`` unused).
+        ``coulomb_friction`` F_c, which must be > 0; ``coulomb_velocity`` unused)
+        or ``"elastoplastic"`` (LuGre's fields and ``elastic_fraction``).
     static_friction : float
         LuGre static (breakaway) level F_s, N m (>= ``coulomb_friction``).
     stribeck_velocity : float
@@ -97,6 +111,12 @@ class Drive:
         LuGre sigma0, N m/rad (> 0 with the LuGre law).
     bristle_damping : float
         LuGre sigma1, N m s/rad (>= 0).
+    elastic_fraction : float
+        The elasto-plastic law's elastic fraction kb, dimensionless (0 <= kb < 1,
+        default 0; only with ``friction_law="elastoplastic"``): the bristle is
+        purely elastic on unloading and while its deflection along the motion
+        is below the breakaway displacement z_ba = kb F_c / sigma0 (rad), i.e.
+        while it holds less than kb F_c (N m).
     drive_stiffness : float
         Torsional stiffness k of the drive (gear) between rotor and hub, at the
         load side, N m/rad (> 0; default inf: a rigid drive, today's model).
@@ -140,12 +160,15 @@ class Drive:
     stribeck_velocity: float = 0.01
     bristle_stiffness: float = 0.0
     bristle_damping: float = 0.0
+    elastic_fraction: float = 0.0
     drive_stiffness: float = math.inf
     drive_damping: float = 0.0
     rotor_inertia: float = 0.0
 
     #: The friction laws.
-    FRICTION_LAWS = ("tanh", "lugre")
+    FRICTION_LAWS = ("tanh", "lugre", "elastoplastic")
+    #: The laws with a bristle state (LuGre's fields apply to them).
+    BRISTLE_LAWS = ("lugre", "elastoplastic")
 
     def __post_init__(self) -> None:
         _pos("drive", "ktg", self.ktg)
@@ -166,6 +189,16 @@ class Drive:
         _pos("drive", "stribeck_velocity", self.stribeck_velocity)
         _pos("drive", "bristle_stiffness", self.bristle_stiffness, allow_zero=True)
         _pos("drive", "bristle_damping", self.bristle_damping, allow_zero=True)
+        kb = self.elastic_fraction
+        if isinstance(kb, bool) or not isinstance(kb, (int, float)) or not 0.0 <= kb < 1.0:
+            raise ConfigError(
+                f"drive.elastic_fraction = {kb!r}: must be >= 0 and < 1 (z_ba = kb F_c / sigma0)"
+            )
+        if kb > 0.0 and self.friction_law != "elastoplastic":
+            raise ConfigError(
+                f"drive.elastic_fraction = {kb!r}: only the 'elastoplastic' friction law has one, "
+                f"not {self.friction_law!r}"
+            )
         k = self.drive_stiffness
         if isinstance(k, bool) or not isinstance(k, (int, float)) or not k > 0:
             raise ConfigError(f"drive.drive_stiffness = {k!r}: must be > 0 (N m/rad; inf: a rigid drive)")
@@ -176,22 +209,28 @@ class Drive:
                 f"drive.rotor_inertia = {self.rotor_inertia!r}: must be > 0 (kg m^2, Kg^2 Jm) "
                 f"with a finite drive_stiffness ({k!r} N m/rad)"
             )
-        if self.friction_law == "lugre":
+        if self.has_bristles:
+            law = self.friction_law
             if self.coulomb_friction <= 0:
                 raise ConfigError(
                     f"drive.coulomb_friction = {self.coulomb_friction!r}: must be > 0 (N m) "
-                    "with friction_law 'lugre'"
+                    f"with friction_law {law!r}"
                 )
             if self.static_friction < self.coulomb_friction:
                 raise ConfigError(
                     f"drive.static_friction = {self.static_friction!r}: must be >= coulomb_friction "
-                    f"= {self.coulomb_friction!r} (N m) with friction_law 'lugre'"
+                    f"= {self.coulomb_friction!r} (N m) with friction_law {law!r}"
                 )
             if self.bristle_stiffness <= 0:
                 raise ConfigError(
                     f"drive.bristle_stiffness = {self.bristle_stiffness!r}: must be > 0 (N m/rad) "
-                    "with friction_law 'lugre'"
+                    f"with friction_law {law!r}"
                 )
+
+    @property
+    def has_bristles(self) -> bool:
+        """True if the hub friction has a bristle state (LuGre or elasto-plastic, :data:`BRISTLE_LAWS`)."""
+        return self.friction_law in self.BRISTLE_LAWS
 
     @property
     def compliant(self) -> bool:

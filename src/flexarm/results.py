@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from . import _simkernel
 from ._io import atomic
 from .errors import ConfigError
+from .hardware import Drive
 from .measurement import MeasurementLayout
 from .model import ArmModel
 
@@ -321,7 +322,8 @@ def friction_parameters(drives: Any) -> FloatArray:
         return getattr(d, k)
 
     def col(d: Any) -> list[float]:
-        lugre = get(d, "friction_law", "tanh") == "lugre"
+        law = get(d, "friction_law", "tanh")
+        lugre = law in Drive.BRISTLE_LAWS
         comp = math.isfinite(float(get(d, "drive_stiffness", math.inf)))
         return [
             float(get(d, "viscous_friction")),
@@ -335,6 +337,7 @@ def friction_parameters(drives: Any) -> FloatArray:
             float(get(d, "drive_stiffness", math.inf)) if comp else 0.0,
             float(get(d, "drive_damping", 0.0)) if comp else 0.0,
             1.0 / float(get(d, "rotor_inertia", 1.0)) if comp else 0.0,
+            float(get(d, "elastic_fraction", 0.0)) if law == "elastoplastic" else -1.0,
         ]
 
     out = np.array([col(d) for d in drives], dtype=float).T.reshape(_simkernel.FRICTION_ROWS, -1)

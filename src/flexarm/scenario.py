@@ -212,8 +212,8 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
             "current amplifier first-order lag time constant, s (default 0: none)",
         ),
         "friction_law": (
-            lambda v: all(x in ("tanh", "lugre") for x in (v if isinstance(v, list) else [v])),
-            "'tanh' or 'lugre', or one per joint",
+            lambda v: all(x in Drive.FRICTION_LAWS for x in (v if isinstance(v, list) else [v])),
+            "'tanh', 'lugre' or 'elastoplastic', or one per joint",
             "hub friction law (default 'tanh'; see flexarm.hardware)",
         ),
         "static_friction": (_nonneg, "numbers >= 0, one per joint", "LuGre static friction F_s, N m"),
@@ -231,6 +231,12 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
             _nonneg,
             "numbers >= 0, one per joint",
             "LuGre bristle damping sigma1, N m s/rad",
+        ),
+        "elastic_fraction": (
+            _per_joint(lambda x: 0 <= x < 1),
+            "numbers >= 0 and < 1, one per joint",
+            "elasto-plastic friction's elastic fraction kb, - (elastic below z_ba = kb F_c / sigma0; "
+            "default 0)",
         ),
         "drive_stiffness": (
             _positive,
@@ -543,6 +549,7 @@ DRIVE_KEYS: tuple[tuple[str, str], ...] = (
     ("stribeck_velocity", "stribeck_velocity"),
     ("bristle_stiffness", "bristle_stiffness"),
     ("bristle_damping", "bristle_damping"),
+    ("elastic_fraction", "elastic_fraction"),
     ("drive_stiffness", "drive_stiffness"),
     ("drive_damping", "drive_damping"),
     ("rotor_inertia", "rotor_inertia"),

@@ -162,13 +162,13 @@ def default_substeps(
     """
     A, _, _, _ = model.linear_matrices(theta)
     lam = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
-    if any(d.friction_law == "lugre" or d.compliant for d in drives):
+    if any(d.has_bristles or d.compliant for d in drives):
         th = np.zeros(model.n_coordinates)
         if theta is not None:
             th[: model.n_links] = np.asarray(theta, dtype=float)
         inv_J = np.diag(np.linalg.inv(model.mass_matrix(th)))  # 1 / J of each coordinate, 1/(kg m^2)
         for i, d in enumerate(drives):
-            if d.friction_law == "lugre":
+            if d.has_bristles:
                 w = math.sqrt(d.bristle_stiffness * inv_J[i]) / PRESLIDING_STEP
                 lam = max(lam, w, d.bristle_damping * inv_J[i])
             if d.compliant:  # the two-inertia mode on the hub's inertia, and the damper on the rotor
@@ -366,7 +366,7 @@ def simulate(
     )
     ws = _loops.workspace(
         model,
-        bristles=any(d.friction_law == "lugre" for d in drives),
+        bristles=any(d.has_bristles for d in drives),
         rotors=any(d.compliant for d in drives),
     )
     out = _simkernel.make_outputs(K, n, N, layout.size)

@@ -131,7 +131,7 @@ def vary(
             static_friction=dr.static_friction
             - dr.coulomb_friction
             + val("coulomb_friction", dr.coulomb_friction)
-            if "coulomb_friction" in values and dr.friction_law == "lugre"
+            if "coulomb_friction" in values and dr.has_bristles
             else dr.static_friction,
         )
         for dr in drives
