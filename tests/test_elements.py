@@ -602,7 +602,7 @@ def test_elastoplastic_bristle_step_is_the_frozen_rate_ode_solution(v, kb):
 def test_elastoplastic_presliding_below_breakaway_displacement_is_a_linear_spring(substeps):
     # as the LuGre presliding test, but below z_ba the elasto-plastic bristle is purely elastic
     # (alpha = 0: dz/dtheta = 1), so the hub comes to rest at exactly theta = tau / sigma0, where
-    # LuGre's curve -(F_s / sigma0) ln(1 - tau / F_s) is already 1.15 times that at tau = 0.2 N m
+    # LuGre's curve -(F_s / sigma0) ln(1 - tau / F_s) is 1.32 times that at tau = 0.2 N m
     drive = Drive(ktg=1.0, **{**EP, "stribeck_velocity": 1.0, "bristle_damping": 40.0})
     for tau in (1e-3, 0.1, 0.2):
         res = simulate(
@@ -616,7 +616,6 @@ def test_elastoplastic_presliding_below_breakaway_displacement_is_a_linear_sprin
         )
         assert res.q[-1, 0] == pytest.approx(tau / 1e3, rel=1e-9)
         assert res.friction_state[-1, 0] == pytest.approx(tau / 1e3, rel=1e-9)  # z = theta
-    assert -(0.45 / 1e3) * np.log(1 - 0.2 / 0.45) / (0.2 / 1e3) > 1.15
 
 
 def test_elastoplastic_hub_does_not_drift_under_a_load_oscillating_below_breakaway_where_lugre_does():
@@ -703,8 +702,9 @@ def test_elastoplastic_steady_state_at_constant_velocity_is_the_stribeck_curve(s
 def test_elastic_fraction_is_validated_in_one_line():
     for kb, msg in (
         (1.0, r"^drive.elastic_fraction = 1.0: must be >= 0 and < 1 \(z_ba = kb F_c / sigma0\)$"),
-        (-0.1, r"^drive.elastic_fraction = -0.1: must be >= 0 and < 1"),
-        (float("nan"), r"^drive.elastic_fraction = nan: must be >= 0 and < 1"),
+        (-0.1, r"^drive.elastic_fraction = -0.1: must be >= 0$"),
+        (float("nan"), r"^drive.elastic_fraction = nan: must be a finite real number$"),
+        ("0.5", r"^drive.elastic_fraction = '0.5': must be a finite real number$"),
     ):
         with pytest.raises(ConfigError, match=msg):
             Drive(ktg=1.0, **{**EP, "elastic_fraction": kb})

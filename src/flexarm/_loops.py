@@ -40,8 +40,8 @@ class SimWorkspace(NamedTuple):
 
 
 def workspace(model: ArmModel, bristles: bool = False, rotors: bool = False) -> SimWorkspace:
-    """Scratch arrays for ``model``, with one bristle state per joint if ``bristles`` (LuGre hubs)
-    and a rotor angle and rate per joint if ``rotors`` (compliant drives)."""
+    """Scratch arrays for ``model``, with one bristle state per joint if ``bristles`` (LuGre or
+    elasto-plastic hubs) and a rotor angle and rate per joint if ``rotors`` (compliant drives)."""
     n, N = model.n_coordinates, model.n_links
     m = 2 * n + 2 + (N if bristles else 0) + (2 * N if rotors else 0)
     return SimWorkspace(

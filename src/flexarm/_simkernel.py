@@ -160,7 +160,8 @@ def lugre_friction(b, fc, fs, inv_vs, s0, s1, kb, w, z):
 
 
 #: Rows of the joint parameter array ``fric`` (rows, N): viscous b, Coulomb F_c,
-#: 1 / tanh velocity scale, law (0 tanh, 1 LuGre), static F_s, 1 / Stribeck velocity,
+#: 1 / tanh velocity scale, law (0 tanh, 1 a bristle law: LuGre or elasto-plastic, row 11), static F_s,
+#: 1 / Stribeck velocity,
 #: bristle stiffness sigma0, bristle damping sigma1; then the drive's compliance:
 #: spring k (N m/rad), damper c (N m s/rad), 1 / rotor inertia (1/(kg m^2); 0: rigid drive);
 #: then the bristle law: -1 LuGre, 0 <= kb < 1 elasto-plastic with elastic fraction kb.
@@ -270,8 +271,8 @@ def _ramp_rate(y, zba, zmax, a):
 #: Euler slices, each moving y by at most about 1 / EP_SLICES of the ramp's width w = z_max - z_ba
 #: and of at most EP_STEP over the local rate -f'(y), at most EP_MAX_SLICES of them, until y is
 #: within EP_TOP w of z_max; the rest of the step in closed form (:func:`bristle`). Against a
-#: stiff ODE solver (tests/test_elements.py) the step then errs by at most 6e-4 w (2.2e-3 w with
-#: 8 slices, 2.9e-4 w with 32).
+#: stiff ODE solver (tests/test_elements.py, and a quadrature of dt = dy / f(y) for kb up to 0.999)
+#: the step then errs by at most about 6.5e-4 w (2.2e-3 w with 8 slices, 2.6-2.9e-4 w with 32).
 EP_SLICES = 16
 EP_STEP = 0.25
 EP_TOP = 1.0 / 16.0
@@ -293,13 +294,16 @@ def bristle(fc, fs, inv_vs, s0, kb, v, z0, t):
     from z_max on, the LuGre relaxation; between them dy/dt = f(y) = a (z_max - alpha y) in
     exponential Euler slices (:data:`EP_SLICES`, :func:`_ramp_rate`) until y is in the ramp's
     top sixteenth, u = z_max - y <= w / 16 (w = z_max - z_ba). There 1 - alpha = (pi u / w)^2 / 4
-    to within (pi / 16)^2 / 12 = 0.3 % of itself, and the rest of the step is the exact solution
-    of du/dt = -a u (1 + c u), c = pi^2 z_max / (4 w^2).
+    to within (pi / 16)^2 / 12 = 0.3 % of itself, and (1 - alpha) y is taken as (1 - alpha) z_max
+    (within about 1 % of the rate at u = w / 16), and the rest of the step is the exact solution
+    of du/dt = -a u (1 + c u), c = pi^2 z_max / (4 w^2). (A second reading found at most 26
+    slices needed for kb from 0 to 0.99999 and g / F_c from 1 to 100: the cap of
+    :data:`EP_MAX_SLICES` is a guard, not a limit that is reached.)
     """
     r = v * inv_vs
     g = fc + (fs - fc) * math.exp(-r * r)
     a = s0 * abs(v) / g
-    if kb < 0.0:
+    if not kb >= 0.0:  # LuGre (as lugre_friction reads kb, NaN included)
         return _relax(z0, v, a, t)
     if v == 0.0:
         return z0
@@ -377,7 +381,7 @@ def advance(d, x, tau_m, dtau, lag, dist, h, substeps, fric, ws):
 
 @njit(cache=True, error_model="numpy")
 def _advance_bristles(d, x, tau_m, dtau, lag, dist, h, substeps, fric, ws):
-    """:func:`advance` with LuGre bristles: RK4 on the rest of x, each bristle by its frozen-rate solution.
+    """:func:`advance` with bristle states (LuGre, elasto-plastic): RK4 on the rest of x, z frozen-rate.
 
     The bristle rate a(v) = sigma0 |v| / g(v) is stiff (sigma0 = 1e4 N m/rad,
     g ~ 0.4 N m: 2.5e4 1/s at 1 rad/s), so z does not take RK4 stages. Over
@@ -392,7 +396,8 @@ def _advance_bristles(d, x, tau_m, dtau, lag, dist, h, substeps, fric, ws):
     energy accumulators see one consistent law.
 
     Why this form, and its order: (1) with a constant hub rate it is exact, at
-    any a h; (2) while the bristle is stiff (a h >> 1, sliding) z is its steady
+    any a h (on the elasto-plastic law's ramp, second order in its own slices:
+    :func:`bristle`); (2) while the bristle is stiff (a h >> 1, sliding) z is its steady
     state z_ss(v) = g(v) sgn(v) / sigma0 at the step's mean rate: an error of
     order h |dz_ss/dv| |dv/dt|, which does not accumulate (z forgets its start at
     the rate a) and is small because dz_ss/dv = g'(v) / sigma0; (3) in presliding

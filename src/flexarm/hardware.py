@@ -49,12 +49,15 @@ Hub friction has three laws (``Drive.friction_law``):
   dz/dt = v - alpha(z, v) sigma0 |v| z / g(v), alpha = 0 while the bristle
   unloads (z v < 0) or is deflected along the motion by less than the
   breakaway displacement z_ba = kb F_c / sigma0 (``elastic_fraction`` kb,
-  0 <= kb < 1), alpha = 1 from z_ss = g(v) / sigma0 on, and a smooth ramp
-  between. Below z_ba the hub is held by a linear spring sigma0, and a load
-  oscillating below breakaway moves it back and forth without walking it,
-  where LuGre (alpha = 1 everywhere: its bristle unloads faster than the hub
-  moves) walks it a little on every cycle, the drift under vibration the law
-  was built to remove. Sliding is LuGre's (the same Stribeck curve), the law
+  0 <= kb < 1), alpha = 1 from z_ss = g(v) / sigma0 on (z_max, which follows
+  the rate, as LuGre's steady state does), and a smooth ramp between. Below
+  z_ba the hub is held by a linear spring sigma0, and a load oscillating
+  within that range (below kb F_c) moves it back and forth without walking
+  it, where LuGre (alpha = 1 everywhere: its bristle unloads faster than the
+  hub moves) walks it a little on every cycle, the drift under vibration the
+  law was built to remove. Above z_ba each reloading creeps a little (alpha
+  > 0 on the ramp), but unloading stays elastic; kb = 0 has no elastic
+  loading range at all (the ramp starts at z = 0). Sliding is LuGre's (the same Stribeck curve), the law
   is passive under the same condition (alpha <= 1 scales the form's first two
   terms), and z takes the same frozen-rate step.
 """
@@ -190,7 +193,8 @@ class Drive:
         _pos("drive", "bristle_stiffness", self.bristle_stiffness, allow_zero=True)
         _pos("drive", "bristle_damping", self.bristle_damping, allow_zero=True)
         kb = self.elastic_fraction
-        if isinstance(kb, bool) or not isinstance(kb, (int, float)) or not 0.0 <= kb < 1.0:
+        _pos("drive", "elastic_fraction", kb, allow_zero=True)
+        if kb >= 1.0:
             raise ConfigError(
                 f"drive.elastic_fraction = {kb!r}: must be >= 0 and < 1 (z_ba = kb F_c / sigma0)"
             )

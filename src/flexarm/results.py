@@ -64,7 +64,7 @@ class SimulationResult:
         disturbance minus hub friction at the joint's rate (and bristle
         state; :func:`flexarm._simkernel.friction`).
     friction_state : (K+1, N) rad
-        The bristle deflection z of each LuGre hub (0 on a tanh hub).
+        The bristle deflection z of each LuGre or elasto-plastic hub (0 on a tanh hub).
     rotor : (K+1, 2N)
         Rotor angle phi_i (rad) then rate phi_i' (rad/s) of each compliant
         drive (0 on a rigid drive).

@@ -145,7 +145,7 @@ def default_substeps(
     |lambda_max| is the largest eigenvalue magnitude of the linearised plant
     (rad/s). At h |lambda| = 1, RK4's phase error on that mode is about
     (h w)^5 / 120 < 1e-2 rad per step and its stability limit (2.78) is far.
-    A LuGre hub (:class:`~flexarm.hardware.Drive`) adds the rates of the hub
+    A LuGre or elasto-plastic hub (:class:`~flexarm.hardware.Drive`) adds the rates of the hub
     on its bristle spring: the presliding frequency sqrt(sigma0 / J), taken
     twice (h sqrt(sigma0 / J) <= 1/2, :data:`PRESLIDING_STEP`), and sigma1 / J
     on the hub's effective inertia J = 1 / (M^-1)_ii (kg m^2), the
