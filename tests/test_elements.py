@@ -437,6 +437,12 @@ def test_lugre_steady_state_at_constant_velocity_is_the_stribeck_curve(substeps)
         assert res.friction_state[-1, 0] == pytest.approx(_g(v) * np.sign(v) / 1e3, abs=z_lag)
 
 
+def _ramped_hold(drive, tau, substeps):
+    """6 s on RIGID from rest: the torque tau (N m) ramped on over 4 s and held, against the friction."""
+    return simulate(RIGID, controller=open_loop(1), drives=(drive,), sensors=Sensors.ideal(1), duration=6.0,
+                    disturbance=[lambda t: tau * np.clip(t / 4.0, 0.0, 1.0)], substeps=substeps)  # fmt: skip
+
+
 @pytest.mark.parametrize("substeps", [4, None])
 def test_lugre_presliding_is_a_spring_of_stiffness_sigma0(substeps):
     # a torque tau below breakaway, ramped slowly onto a hub at rest and held: the hub comes to rest
@@ -447,15 +453,7 @@ def test_lugre_presliding_is_a_spring_of_stiffness_sigma0(substeps):
     drive = Drive(ktg=1.0, **{**LUGRE, "stribeck_velocity": 1.0, "bristle_damping": 40.0})
     for frac in (1e-3, 0.3, 0.6):
         tau = frac * 0.45
-        res = simulate(
-            RIGID,
-            controller=open_loop(1),
-            drives=(drive,),
-            sensors=Sensors.ideal(1),
-            duration=6.0,
-            disturbance=[lambda t, tau=tau: tau * np.clip(t / 4.0, 0.0, 1.0)],
-            substeps=substeps,
-        )
+        res = _ramped_hold(drive, tau, substeps)
         theta = res.q[-1, 0]
         expected = -(0.45 / 1e3) * np.log(1 - tau / 0.45)
         # the curve holds along any monotone path with g = F_s: here (v / v_s)^2 < 1e-8 moves g by
@@ -488,6 +486,15 @@ def test_lugre_holds_a_torque_between_coulomb_and_static_friction_where_tanh_sli
     assert slide.q[-1, 0] > 1.0
 
 
+def _stick_slip(drive, substeps=None):
+    """4 s of 1 Hz pulses of current on RIGID, +-0.5 N m while |sin| > 0.9, else 0: the hub slides, then
+    is stopped and held by ``drive``'s friction at zero torque."""
+    sn = np.sin(2 * np.pi * np.arange(2001) / 500)
+    u = (0.5 * np.sign(sn) * (np.abs(sn) > 0.9))[:, None]
+    return simulate(RIGID, controller=open_loop(1), drives=(drive,), sensors=Sensors.ideal(1), reference=u,
+                    duration=4.0, substeps=substeps)  # fmt: skip
+
+
 @pytest.mark.parametrize("substeps", [8, None])
 def test_lugre_friction_never_does_positive_work_over_a_cycle(substeps):
     # stick-slip under 1 Hz pulses of current, +-0.5 N m while |sin| > 0.9, else 0 (the hub slides, then
@@ -497,10 +504,7 @@ def test_lugre_friction_never_does_positive_work_over_a_cycle(substeps):
     # sigma0 z^2 / 2 never decreases: friction can give back only what its bristles hold, so over a
     # cycle it never does positive work on the hub
     drive = Drive(ktg=1.0, **{**LUGRE, "bristle_damping": 1.0})
-    sn = np.sin(2 * np.pi * np.arange(2001) / 500)
-    u = (0.5 * np.sign(sn) * (np.abs(sn) > 0.9))[:, None]
-    res = simulate(RIGID, controller=open_loop(1), drives=(drive,), sensors=Sensors.ideal(1), reference=u,
-                   duration=4.0, substeps=substeps)  # fmt: skip
+    res = _stick_slip(drive, substeps)
     v = res.qd[:, 0]
     assert 1.0 * np.abs(v).max() <= 4 * 0.3  # the passivity condition holds on this run
     stuck = np.abs(v) < 1e-3
@@ -513,8 +517,7 @@ def test_lugre_friction_never_does_positive_work_over_a_cycle(substeps):
         # at the default step (h = 2 ms here: 1 substep) the balance is off by RK4's truncation error on
         # the hub, not by the bristle accounting: that error falls as h^4 (2^4 = 16-fold per halving,
         # order > 3.5 asserted) where a bias in how the bristles' work is counted would not fall at all
-        half = simulate(RIGID, controller=open_loop(1), drives=(drive,), sensors=Sensors.ideal(1),
-                        reference=u, duration=4.0, substeps=2 * res.substeps)  # fmt: skip
+        half = _stick_slip(drive, 2 * res.substeps)
         Eh = 0.5 * RIGID_JT * half.qd[:, 0] ** 2
         finer = np.abs(half.work[:, 0] - half.work[:, 1] - (Eh - Eh[0])).max()
         assert np.abs(balance).max() > 2**3.5 * finer
@@ -605,15 +608,7 @@ def test_elastoplastic_presliding_below_breakaway_displacement_is_a_linear_sprin
     # LuGre's curve -(F_s / sigma0) ln(1 - tau / F_s) is 1.32 times that at tau = 0.2 N m
     drive = Drive(ktg=1.0, **{**EP, "stribeck_velocity": 1.0, "bristle_damping": 40.0})
     for tau in (1e-3, 0.1, 0.2):
-        res = simulate(
-            RIGID,
-            controller=open_loop(1),
-            drives=(drive,),
-            sensors=Sensors.ideal(1),
-            duration=6.0,
-            disturbance=[lambda t, tau=tau: tau * np.clip(t / 4.0, 0.0, 1.0)],
-            substeps=substeps,
-        )
+        res = _ramped_hold(drive, tau, substeps)
         assert res.q[-1, 0] == pytest.approx(tau / 1e3, rel=1e-9)
         assert res.friction_state[-1, 0] == pytest.approx(tau / 1e3, rel=1e-9)  # z = theta
 
@@ -648,10 +643,7 @@ def test_elastoplastic_friction_never_does_positive_work_over_a_cycle(substeps):
     # friction's power minus the bristles' stored-energy rate is the LuGre quadratic form with alpha
     # on its first two terms, >= 0 under the same condition sigma1 |v| <= 4 g(v)
     drive = Drive(ktg=1.0, **{**EP, "bristle_damping": 1.0})
-    sn = np.sin(2 * np.pi * np.arange(2001) / 500)
-    u = (0.5 * np.sign(sn) * (np.abs(sn) > 0.9))[:, None]
-    res = simulate(RIGID, controller=open_loop(1), drives=(drive,), sensors=Sensors.ideal(1), reference=u,
-                   duration=4.0, substeps=substeps)  # fmt: skip
+    res = _stick_slip(drive, substeps)
     v = res.qd[:, 0]
     assert 1.0 * np.abs(v).max() <= 4 * 0.3
     z = np.abs(res.friction_state[:, 0])
@@ -671,14 +663,11 @@ def test_elastoplastic_stick_slip_at_the_default_substeps_converges_to_the_brist
     from oracles import lugre_bristles_in_rk4
 
     drive = Drive(ktg=1.0, **{**EP, "bristle_damping": 1.0})
-    sn = np.sin(2 * np.pi * np.arange(2001) / 500)
-    u = (0.5 * np.sign(sn) * (np.abs(sn) > 0.9))[:, None]
-    kw = dict(controller=open_loop(1), drives=(drive,), sensors=Sensors.ideal(1), reference=u, duration=4.0)
     with lugre_bristles_in_rk4():
-        ref = simulate(RIGID, substeps=400, **kw).q[:, 0]
-    default = simulate(RIGID, **kw)
+        ref = _stick_slip(drive, 400).q[:, 0]
+    default = _stick_slip(drive)
     assert default.substeps == 1
-    err = [np.abs(simulate(RIGID, substeps=n, **kw).q[:, 0] - ref).max() for n in (1, 2, 4)]
+    err = [np.abs(_stick_slip(drive, n).q[:, 0] - ref).max() for n in (1, 2, 4)]
     assert np.abs(default.q[:, 0] - ref).max() == err[0] < 1.53e-5
     assert err[1] < err[0] / 2 and err[2] < err[1] / 2
 
