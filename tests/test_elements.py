@@ -400,13 +400,19 @@ LUGRE = dict(
 )
 
 
+# the elasto-plastic law on LUGRE's hub: z_ba = 0.8 F_c / sigma0 = 2.4e-4 rad, elastic while the
+# bristle holds less than 0.24 N m
+EP = {**LUGRE, "friction_law": "elastoplastic", "elastic_fraction": 0.8}
+
+
 def _g(v, fc=0.3, fs=0.45, vs=0.02):
     return fc + (fs - fc) * np.exp(-((v / vs) ** 2))
 
 
 # substeps None: simulate's default (flexarm.simulate.default_substeps), here and below
+@pytest.mark.parametrize("law", [LUGRE, EP], ids=["lugre", "elastoplastic"])
 @pytest.mark.parametrize("substeps", [4, None])
-def test_lugre_steady_state_at_constant_velocity_is_the_stribeck_curve(substeps):
+def test_bristle_steady_state_at_constant_velocity_is_the_stribeck_curve(substeps, law):
     # a hub of J = 1e6 kg m^2 (the largest an arm may have) launched at v0 nearly keeps its rate:
     # |dv/dt| <= F_max / J = 5e-7 rad/s^2 with F_max = F_s + sigma2 0.5 < 0.5 N m, so v moves by
     # < 1.5e-6 rad/s in 3 s. The bristle settles at rate sigma0 |v| / g >= 11 /s (after 3 s the start
@@ -414,10 +420,11 @@ def test_lugre_steady_state_at_constant_velocity_is_the_stribeck_curve(substeps)
     # |dz_ss/dv| |dv/dt| / rate <= (max|g'| / sigma0) 5e-7 / 11 = 2.9e-10 rad (max|g'| =
     # (F_s - F_c) (2 / v_s) max(x e^-x^2) = 6.43 N m s/rad), i.e. sigma0 2.9e-10 = 2.9e-7 N m in F
     # (sigma1 z' adds 2 x 3.2e-9): F = F_ss(v) = (F_c + (F_s - F_c) exp(-(v / v_s)^2)) sgn(v) + sigma2 v
-    # at the final rate, to those bounds
+    # at the final rate, to those bounds. The elasto-plastic law slides as LuGre: alpha = 1 from z_ss on,
+    # and alpha' = 0 there, so near z_ss its bristle relaxes at the same rate sigma0 |v| / g
     J = 1e6
     big = Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=1.0, modes=0),), hubs=(Hub(inertia=J),))
-    drive = Drive(ktg=1.0, **LUGRE)
+    drive = Drive(ktg=1.0, **law)
     g_slope = (0.45 - 0.3) * (2 / 0.02) * np.sqrt(0.5) * np.exp(-0.5)  # max |g'|, at v = v_s / sqrt(2)
     z_lag = g_slope / 1e3 * (0.5 / J) / 11.0
     for v0 in (-0.2, -0.01, 0.005, 0.02, 0.05, 0.5):
@@ -556,8 +563,6 @@ def test_lugre_breaks_away_at_the_static_friction_on_a_slow_ramp_where_tanh_slid
 
 
 # ------------------------------------------------------------------ elasto-plastic bristles
-# z_ba = 0.8 F_c / sigma0 = 2.4e-4 rad: elastic while the bristle holds less than 0.24 N m
-EP = {**LUGRE, "friction_law": "elastoplastic", "elastic_fraction": 0.8}
 
 
 def _ep_alpha(y, zba, zmax):
@@ -670,22 +675,6 @@ def test_elastoplastic_stick_slip_at_the_default_substeps_converges_to_the_brist
     err = [np.abs(_stick_slip(drive, n).q[:, 0] - ref).max() for n in (1, 2, 4)]
     assert np.abs(default.q[:, 0] - ref).max() == err[0] < 1.53e-5
     assert err[1] < err[0] / 2 and err[2] < err[1] / 2
-
-
-@pytest.mark.parametrize("substeps", [4, None])
-def test_elastoplastic_steady_state_at_constant_velocity_is_the_stribeck_curve(substeps):
-    # sliding, alpha = 1 from z_ss on: the LuGre steady state (the first LuGre test's bounds: near z_ss
-    # the elasto-plastic bristle relaxes at the same rate sigma0 |v| / g, since alpha' = 0 there)
-    J = 1e6
-    big = Arm(links=(Link(length=0.3, mass=0.1, flexural_rigidity=1.0, modes=0),), hubs=(Hub(inertia=J),))
-    g_slope = (0.45 - 0.3) * (2 / 0.02) * np.sqrt(0.5) * np.exp(-0.5)
-    z_lag = g_slope / 1e3 * (0.5 / J) / 11.0
-    for v0 in (-0.2, -0.01, 0.005, 0.5):
-        res = simulate(big, controller=open_loop(1), drives=(Drive(ktg=1.0, **EP),), sensors=Sensors.ideal(1),
-                       duration=3.0, qd0=[v0], substeps=substeps)  # fmt: skip
-        v = res.qd[-1, 0]
-        f_ss = _g(v) * np.sign(v) + 0.05 * v
-        assert -res.joint_torque[-1, 0] == pytest.approx(f_ss, abs=1e3 * z_lag + 2.0 * 1e-8)
 
 
 def test_elastic_fraction_is_validated_in_one_line():

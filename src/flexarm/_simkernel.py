@@ -245,26 +245,31 @@ def _rhs(d, x, tau_m, dtau, lag, tau_dist, fric, tau, mws, dx):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _phi1(x):
+    """phi1(x) = (1 - exp(-x)) / x = -expm1(-x) / x for x >= 0 (1 at 0): no cancellation at small x."""
+    return -math.expm1(-x) / x if x > 0.0 else 1.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _relax(y, v, a, t):
     """y after t s of dy/dt = v - a y (a >= 0 held): y + (v - a y) t phi1(a t), exactly.
 
-    phi1(x) = (1 - exp(-x)) / x = -expm1(-x) / x: no cancellation when a t is
-    small (phi1 -> 1, y + v t at a = 0), the steady state v / a when a t is large.
+    y + v t at a = 0, the steady state v / a when a t is large (:func:`_phi1`).
     """
-    x = a * t
-    phi = -math.expm1(-x) / x if x > 0.0 else 1.0
-    return y + (v - a * y) * t * phi
+    return y + (v - a * y) * t * _phi1(a * t)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _ramp_rate(y, zba, zmax, a):
-    """(f, -J) on the ramp: dy/dt = f(y) = a (z_max - alpha(y) y) and -f'(y) = a (alpha + alpha' y) >= 0."""
+    """(f, -J) at z_ba <= y < z_max: dy/dt = f(y) = a (z_max - alpha y), -f'(y) = a (alpha + alpha' y).
+
+    alpha and alpha' from one phase of :func:`elastoplastic_alpha`'s ramp (its formula holds on the
+    closed ramp: alpha = alpha' = 0 at y = z_ba).
+    """
     w = zmax - zba
-    al = elastoplastic_alpha(y, zba, zmax)
-    ds = 0.0
-    if zba < y < zmax:  # alpha' on the ramp
-        ds = 0.5 * math.pi / w * math.cos(math.pi * (y - 0.5 * (zmax + zba)) / w)
-    return a * (zmax - al * y), a * (al + ds * y)
+    p = math.pi * (y - 0.5 * (zmax + zba)) / w
+    al = 0.5 + 0.5 * math.sin(p)
+    return a * (zmax - al * y), a * (al + 0.5 * math.pi / w * math.cos(p) * y)
 
 
 #: The elasto-plastic bristle's ramp (z_ba < y < z_max) in one :func:`bristle` call: exponential
@@ -326,9 +331,10 @@ def bristle(fc, fs, inv_vs, s0, kb, v, z0, t):
         if tr <= 0.0 or zmax - y <= EP_TOP * w:
             break
         f, nj = _ramp_rate(y, zba, zmax, a)
-        dt = min(tr, w / (EP_SLICES * f), EP_STEP / nj) if nj > 0.0 else min(tr, w / (EP_SLICES * f))
-        x = nj * dt  # one exponential Euler step: f linearised at y, solved exactly
-        y = min(y + f * dt * (-math.expm1(-x) / x if x > 0.0 else 1.0), zmax)
+        dt = min(tr, w / (EP_SLICES * f))
+        if nj > 0.0:
+            dt = min(dt, EP_STEP / nj)
+        y = min(y + f * dt * _phi1(nj * dt), zmax)  # exponential Euler: f linearised at y, solved exactly
         tr -= dt
     if tr > 0.0:  # the ramp's top: 1 - alpha = (pi u / w)^2 / 4, du/dt = -a u (1 + c u), exactly
         u0 = zmax - y

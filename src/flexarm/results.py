@@ -323,17 +323,17 @@ def friction_parameters(drives: Any) -> FloatArray:
 
     def col(d: Any) -> list[float]:
         law = get(d, "friction_law", "tanh")
-        lugre = law in Drive.BRISTLE_LAWS
+        bristles = law in Drive.BRISTLE_LAWS
         comp = math.isfinite(float(get(d, "drive_stiffness", math.inf)))
         return [
             float(get(d, "viscous_friction")),
             float(get(d, "coulomb_friction")),
             1.0 / float(get(d, "coulomb_velocity")),
-            1.0 if lugre else 0.0,
-            float(get(d, "static_friction", 0.0)) if lugre else 0.0,
-            1.0 / float(get(d, "stribeck_velocity", 0.01)) if lugre else 0.0,
-            float(get(d, "bristle_stiffness", 0.0)) if lugre else 0.0,
-            float(get(d, "bristle_damping", 0.0)) if lugre else 0.0,
+            1.0 if bristles else 0.0,
+            float(get(d, "static_friction", 0.0)) if bristles else 0.0,
+            1.0 / float(get(d, "stribeck_velocity", 0.01)) if bristles else 0.0,
+            float(get(d, "bristle_stiffness", 0.0)) if bristles else 0.0,
+            float(get(d, "bristle_damping", 0.0)) if bristles else 0.0,
             float(get(d, "drive_stiffness", math.inf)) if comp else 0.0,
             float(get(d, "drive_damping", 0.0)) if comp else 0.0,
             1.0 / float(get(d, "rotor_inertia", 1.0)) if comp else 0.0,

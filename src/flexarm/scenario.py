@@ -213,7 +213,10 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
         ),
         "friction_law": (
             lambda v: all(x in Drive.FRICTION_LAWS for x in (v if isinstance(v, list) else [v])),
-            "'tanh', 'lugre' or 'elastoplastic', or one per joint",
+            (
+                ", ".join(map(repr, Drive.FRICTION_LAWS[:-1]))
+                + f" or {Drive.FRICTION_LAWS[-1]!r}, or one per joint"
+            ),
             "hub friction law (default 'tanh'; see flexarm.hardware)",
         ),
         "static_friction": (_nonneg, "numbers >= 0, one per joint", "LuGre static friction F_s, N m"),
