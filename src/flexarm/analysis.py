@@ -25,7 +25,7 @@ from .hardware import Drive, Sensors
 from .measurement import MeasurementLayout
 from .model import ArmModel
 
-__all__ = ["SampledLoop", "sampled_loop"]
+__all__ = ["SampledLoop", "sampled_loop", "sampled_open_loop"]
 
 FloatArray = NDArray[np.float64]
 
@@ -82,9 +82,30 @@ def sampled_loop(
     (:attr:`~flexarm.hardware.Sensors.gauge_cutoff_hz`), two of its states per
     gauge: the kernel's transposed direct form II, sample by sample.
     """
+    N = model.n_links
+    G = -state_feedback(gains).Dc[:, : MeasurementLayout(N).size]
+    phi, gam, Y = sampled_open_loop(model, drives, sensors, sample_rate, theta)
+    return SampledLoop(Ad=phi - gam @ G @ Y, sample_rate=sample_rate)
+
+
+def sampled_open_loop(
+    model: ArmModel,
+    drives: Sequence[Drive],
+    sensors: Sensors,
+    sample_rate: float = 500.0,
+    theta: ArrayLike | None = None,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The parts of :func:`sampled_loop`: (Phi, Gamma, Y) with its matrix Phi - Gamma G Y under u = -G y.
+
+    Phi (nx, nx) steps the loop's state (:func:`sampled_loop`) over one sample at
+    zero commanded current, Gamma (nx, N) is the step's response to a current
+    (A) held over the sample, and Y (4N, nx) gives the measurement y the
+    controller sees at a sample, laid out by
+    :class:`~flexarm.measurement.MeasurementLayout`. The first 2n states are the
+    plant's [q; q'] of ``model.linear_matrices(theta)``.
+    """
     N, n = model.n_links, model.n_coordinates
     lay = MeasurementLayout(N)
-    G = -state_feedback(gains).Dc[:, : lay.size]
     A, B, _, _ = model.linear_matrices(theta)
     A = A.copy()
     A[:, n : n + N] -= B @ np.diag([d.viscous_friction for d in drives])  # hub viscous friction
@@ -113,10 +134,8 @@ def sampled_loop(
     Y = np.zeros((lay.size, nx))
     Y[lay.hub_angle], Y[lay.deflection] = pos[:N], pos[N:]
     Y[lay.hub_rate], Y[lay.deflection_rate] = vel[:N], vel[N:]
-    U = -G @ Y
     Acl = np.zeros((nx, nx))
     Acl[: 2 * n, : 2 * n] = Ad
-    Acl[: 2 * n] += Bd @ U
     for c in range(2 * N):
         k = 2 * n + 2 * c
         Acl[k] = b[1] * pos[c] - a[1] * vel[c]
@@ -128,4 +147,6 @@ def sampled_loop(
             Acl[k] = gb[i, 1] * gauge[i] - ga[i, 1] * pos[N + i]
             Acl[k, k + 1] += 1.0
             Acl[k + 1] = gb[i, 2] * gauge[i] - ga[i, 2] * pos[N + i]
-    return SampledLoop(Ad=Acl, sample_rate=sample_rate)
+    gam = np.zeros((nx, N))
+    gam[: 2 * n] = Bd
+    return Acl, gam, Y

@@ -24,6 +24,7 @@ does): the simulator reaches it through that method and knows no observer.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol, runtime_checkable
@@ -31,8 +32,9 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._checks import finite_real as _finite_real
 from .errors import ConfigError
-from .hardware import Drive
+from .hardware import Drive, Sensors
 from .measurement import MeasurementLayout
 from .model import ArmModel
 
@@ -42,6 +44,7 @@ __all__ = [
     "LinearController",
     "lqr",
     "measured_state_model",
+    "output_feedback_lqr",
     "open_loop",
     "paper_sfc_gains",
     "state_feedback",
@@ -267,12 +270,30 @@ def lqr(
     *,
     theta: ArrayLike | None = None,
     decentralised: bool = False,
+    sensors: Sensors | None = None,
+    sample_rate: float = 500.0,
 ) -> tuple[LinearController, dict[str, Any]]:
     """LQR state feedback designed with python-control on the linearised design model.
 
     The design model (1 mode per link) is linearised about ``theta`` (rad),
     its input turned into current through each drive's Ktg, and its state
     mapped to the measured [theta_i, alpha_i, theta_i', alpha_i'].
+
+    That design assumes the controller sees the state itself. Through a rig's
+    sensors it does not: the strain gauges read the deflection times their
+    calibration scale and, on the identified Quanser rigs, through a 2 Hz
+    low-pass, and the rates come from filtered differentiators. A deflection
+    gain designed for the state can destabilise the loop through that
+    low-pass (on ``quanser-2dsfl-identified`` with its own sensors the default
+    design diverges within 2 s). Give ``sensors`` to design through them: the
+    gain is then the static output feedback of least cost on the exact sampled
+    loop (:func:`flexarm.analysis.sampled_open_loop`: zero-order hold at
+    ``sample_rate``, the velocity filter, the gauges' scales and low-passes,
+    the hubs' viscous friction), by :func:`output_feedback_lqr`, for the same
+    Q and R (applied per sample as Q / fs, R / fs), the cost averaged over a
+    unit step in each hub reference with the arm at rest and the filters
+    settled. The search starts from the state-feedback gain with its
+    deflection gains halved until the loop through the sensors is stable.
 
     Parameters
     ----------
@@ -284,7 +305,12 @@ def lqr(
     decentralised : bool
         Design one LQR per link on its own 4-state block (the coupling
         ignored), the paper's structure; the closed loop of the full model is
-        still reported.
+        still reported. With ``sensors``: one gain block per link, found on
+        the coupled loop.
+    sensors : Sensors, optional
+        Design through these sensors (above); default None, state feedback.
+    sample_rate : float
+        The controller's rate for a design through ``sensors``, Hz (default 500).
 
     Returns
     -------
@@ -295,9 +321,28 @@ def lqr(
         (4N,), the closed-loop eigenvalues of the design (1/s). Decentralised:
         ``S`` is block diagonal (one 4 x 4 block per link) and ``E`` lists each
         link's block in turn, coupling ignored; ``closed_loop_poles`` has it.
+        With ``sensors``: ``gains`` on the measurement the sensors give (A/rad,
+        A s/rad), ``closed_loop_poles`` the sampled loop's eigenvalues as
+        continuous ones, log(z) fs (1/s), its ``spectral_radius`` (< 1),
+        ``cost`` and ``start_cost`` (of ``gains`` and of the search's start
+        ``start_gains``), ``state_feedback_gains`` (the design without the
+        sensors), ``converged`` and ``iterations``; no ``S`` or ``E``.
+
+    Examples
+    --------
+    >>> from flexarm import ArmModel, preset
+    >>> from flexarm.presets import preset_hardware
+    >>> hw = preset_hardware("quanser-2dsfl-identified")
+    >>> design = ArmModel(preset("quanser-2dsfl-identified").with_modes(1))
+    >>> ctrl, info = lqr(design, hw.drives, sensors=hw.sensors)
+    >>> bool(info["spectral_radius"] < 1.0)
+    True
     """
     import control
 
+    if sensors is not None and not isinstance(sensors, Sensors):
+        raise ConfigError(f"lqr: sensors = {sensors!r}: give a flexarm.hardware.Sensors or None")
+    _finite_real("lqr", "sample_rate", sample_rate)
     N = design.n_links
     Az, Bz = measured_state_model(design, drives, theta)
     Qm = np.diag(np.tile([1 / 0.05**2, 1 / 0.01**2, 1.0, 1.0], N)) if Q is None else np.asarray(Q, float)
@@ -321,7 +366,179 @@ def lqr(
     poles = np.linalg.eigvals(Az - Bz @ G)
     name = "lqr-decentralised" if decentralised else "lqr"
     info = {"gains": G, "closed_loop_poles": poles, "S": np.asarray(S), "E": np.asarray(E)}
+    if sensors is None:
+        return state_feedback(G, name=name), info
+    return _lqr_through_sensors(design, drives, sensors, sample_rate, theta, Qm, Rm, G, decentralised, name)
+
+
+def _lqr_through_sensors(
+    design: ArmModel,
+    drives: Sequence[Drive],
+    sensors: Sensors,
+    sample_rate: float,
+    theta: ArrayLike | None,
+    Qm: FloatArray,
+    Rm: FloatArray,
+    G_state: FloatArray,
+    decentralised: bool,
+    name: str,
+) -> tuple[LinearController, dict[str, Any]]:
+    """:func:`lqr` with ``sensors``: the output feedback of least cost on the sampled loop through them."""
+    from .analysis import sampled_open_loop
+
+    N = design.n_links
+    lay = MeasurementLayout(N)
+    phi, gam, Y = sampled_open_loop(design, drives, sensors, sample_rate, theta)
+    T = measurement_transform(design)
+    n2, nx, ts = T.shape[1], phi.shape[0], 1.0 / sample_rate
+    Qx = np.zeros((nx, nx))
+    Qx[:n2, :n2] = ts * T.T @ Qm @ T  # the weights on the true measured state z = T [q; q']
+    # the initial states: unit hub offsets from the reference (a step in each reference), the arm at
+    # rest and straight, the sensors' filters settled on it
+    Ti = np.linalg.inv(T)
+    Xp = Ti[:, lay.hub_angle]
+    E = np.zeros((nx, N))
+    E[:n2] = Xp
+    E[n2:] = np.linalg.solve(np.eye(nx - n2) - phi[n2:, n2:], phi[n2:, :n2] @ Xp)
+    X0 = E @ E.T
+    mask = None
+    if decentralised:
+        mask = np.zeros((N, lay.size), bool)
+        for i in range(N):
+            mask[i, 4 * i : 4 * i + 4] = True
+    # the start: the state-feedback gain on the gauges' readings (their scale divided out), its
+    # deflection gains halved until the sampled loop through the sensors is stable
+    defl = np.r_[lay.deflection, lay.deflection_rate]
+    G0 = G_state.copy()
+    G0[:, lay.deflection] /= sensors.gauge_scales(N)
+    G0[:, lay.deflection_rate] /= sensors.gauge_scales(N)
+    for f in (1.0, 0.5, 0.25, 0.125, 0.0625, 0.0):
+        Gs = G0.copy()
+        Gs[:, defl] *= f
+        if np.abs(np.linalg.eigvals(phi - gam @ Gs @ Y)).max() < 1.0:
+            break
+    else:
+        raise ConfigError(
+            "lqr(sensors=...): neither the state-feedback gain nor its hub part alone stabilises the "
+            f"sampled loop through these sensors at {sample_rate} Hz; give Q and R for a gentler design"
+        )
+    G, sof = output_feedback_lqr(phi, gam, Y, Qx, ts * Rm, X0, Gs, mask=mask)
+    ev = np.linalg.eigvals(phi - gam @ G @ Y)
+    info = {
+        "gains": G,
+        "closed_loop_poles": np.log(ev.astype(complex)) * sample_rate,
+        "spectral_radius": sof["spectral_radius"],
+        "cost": sof["cost"],
+        "start_gains": Gs,
+        "start_cost": sof["start_cost"],
+        "state_feedback_gains": G_state,
+        "converged": sof["converged"],
+        "iterations": sof["iterations"],
+    }
     return state_feedback(G, name=name), info
+
+
+def output_feedback_lqr(
+    phi: ArrayLike,
+    gamma: ArrayLike,
+    Y: ArrayLike,
+    Q: ArrayLike,
+    R: ArrayLike,
+    X0: ArrayLike,
+    G0: ArrayLike,
+    *,
+    mask: ArrayLike | None = None,
+    gtol: float = 1e-7,
+    maxiter: int = 2000,
+) -> tuple[FloatArray, dict[str, Any]]:
+    """The discrete static output feedback u = -G y, y = Y x, of least quadratic cost (Levine-Athans).
+
+    Minimises J(G) = trace(P X0), the expected cost sum_k x_k' Q x_k + u_k' R u_k
+    of x_{k+1} = (phi - gamma G Y) x_k from an initial state of covariance X0,
+    where P solves the Lyapunov equation P = A' P A + Q + Y' G' R G Y,
+    A = phi - gamma G Y. Its gradient (Levine and Athans, IEEE TAC 15(1), 1970,
+    in discrete time) is dJ/dG = 2 [(R + gamma' P gamma) G Y - gamma' P phi] L Y',
+    L = A L A' + X0; scipy's BFGS descends it from the stabilising G0, and a
+    trial gain whose loop is not stable costs infinity (the cost grows without
+    bound at the stability boundary, so the search stays inside). With Y = I
+    the optimum is the discrete LQR gain of ``control.dlqr`` whatever X0 > 0
+    (``tests/test_control.py``).
+
+    Parameters
+    ----------
+    phi, gamma : (nx, nx), (nx, N)
+        The loop's step at zero input and its response to an input held over a step.
+    Y : (ny, nx)
+        What the gain sees.
+    Q, R : (nx, nx), (N, N)
+        Per-step state and input weights (Q >= 0, R > 0).
+    X0 : (nx, nx)
+        Covariance of the initial state (>= 0); the optimum depends on it
+        unless Y has full column rank.
+    G0 : (N, ny)
+        A gain with phi - gamma G0 Y stable (spectral radius < 1).
+    mask : (N, ny) of bool, optional
+        The entries of G that may be non-zero (say, one block per joint); the
+        rest stay 0. Default: all.
+
+    Returns
+    -------
+    G : (N, ny)
+    info : dict
+        ``cost`` J(G), ``start_cost`` J(G0), ``spectral_radius`` of the loop
+        under G, ``iterations``, ``gradient_norm`` (of J over the free
+        entries, at G), ``converged`` and scipy's ``message``.
+    """
+    import scipy.linalg
+    import scipy.optimize
+
+    phi, gamma, Y = (np.asarray(a, dtype=float) for a in (phi, gamma, Y))
+    Qm, Rm, X = (np.asarray(a, dtype=float) for a in (Q, R, X0))
+    G0 = np.asarray(G0, dtype=float)
+    free = np.ones(G0.shape, bool) if mask is None else np.asarray(mask, bool)
+    if free.shape != G0.shape:
+        raise ConfigError(f"mask: shape {free.shape}, expected the gain's {G0.shape}")
+
+    def unpack(g: FloatArray) -> FloatArray:
+        G = np.zeros(G0.shape)
+        G[free] = g
+        return G
+
+    def cost(g: FloatArray) -> tuple[float, FloatArray]:
+        G = unpack(g)
+        A = phi - gamma @ G @ Y
+        if not np.abs(np.linalg.eigvals(A)).max() < 1.0:
+            return math.inf, np.zeros_like(g)
+        GY = G @ Y
+        P = scipy.linalg.solve_discrete_lyapunov(A.T, Qm + GY.T @ Rm @ GY)
+        L = scipy.linalg.solve_discrete_lyapunov(A, X)
+        J = float(np.trace(P @ X))
+        grad = 2.0 * ((Rm + gamma.T @ P @ gamma) @ GY - gamma.T @ P @ phi) @ L @ Y.T
+        return J, grad[free]
+
+    J0 = cost(G0[free])[0]
+    if not math.isfinite(J0):
+        raise ConfigError("output_feedback_lqr: G0 must stabilise the loop (spectral radius < 1)")
+    # scale the search by the start's cost, so that gtol is relative
+    res = scipy.optimize.minimize(
+        lambda g: tuple(v / J0 for v in cost(g)),
+        G0[free],
+        jac=True,
+        method="BFGS",
+        options={"gtol": gtol, "maxiter": maxiter},
+    )
+    G = unpack(res.x)
+    J, grad = cost(res.x)
+    info = {
+        "cost": J,
+        "start_cost": J0,
+        "spectral_radius": float(np.abs(np.linalg.eigvals(phi - gamma @ G @ Y)).max()),
+        "iterations": int(res.nit),
+        "gradient_norm": float(np.linalg.norm(grad)),
+        "converged": bool(res.success),
+        "message": str(res.message),
+    }
+    return G, info
 
 
 def paper_sfc_gains() -> list[list[float]]:

@@ -321,7 +321,9 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
             lambda v: (isinstance(v, str) and v in ("paper", "lqr", "lqr-decentralised")) or _gain_rows(v),
             "'paper', 'lqr', 'lqr-decentralised' or per-link rows of finite gains "
             "[[A/rad, A/rad, A s/rad, A s/rad], ...] (or N rows of 4N)",
-            "state-feedback gains of eq. 23 on [theta_i, alpha_i, theta_i', alpha_i']",
+            "state-feedback gains of eq. 23 on [theta_i, alpha_i, theta_i', alpha_i'] ('lqr': "
+            "flexarm.control.lqr on the design model, through the plant's sensors when a gauge "
+            "has a low-pass)",
         ),
     },
 }
@@ -422,7 +424,12 @@ class Scenario:
                 raise ConfigError(f"controller.gains = 'paper': the paper's gains are for 2 joints, not {N}")
             sfc = state_feedback(paper_sfc_gains(), name="sfc")
         elif g in ("lqr", "lqr-decentralised"):
-            sfc, _ = lqr(design, drives, decentralised=g == "lqr-decentralised")
+            # through the sensors when a gauge reads through a low-pass (a state-feedback design's
+            # deflection gains can destabilise the loop through it: flexarm.control.lqr)
+            sensors = self._sensors(N)
+            through = sensors if any(f > 0 for f in sensors.gauge_cutoff_hz) else None
+            dec = g == "lqr-decentralised"
+            sfc, _ = lqr(design, drives, decentralised=dec, sensors=through, sample_rate=fs)
         else:
             sfc = state_feedback(g, name="sfc")
             if sfc.n_inputs != N:

@@ -421,9 +421,16 @@ def simulate(
         config=config,
     )
     if not success and raise_on_divergence:
+        hint = ""
+        if any(f > 0 for f in sensors.gauge_cutoff_hz):
+            hint = (
+                "; the gauges read through a low-pass, which a state-feedback design's deflection gains "
+                "can destabilise (flexarm.control.lqr(..., sensors=...) designs through it)"
+            )
         raise DivergenceError(
             f"simulation diverged at t = {k_end * Ts:.6g} s (|q| = {np.abs(ws.x[:n]).max():.3g}); "
-            f"check the gains, or try a higher sample_rate (now {fs} Hz) or more substeps (now {substeps})",
+            f"check the gains, or try a higher sample_rate (now {fs} Hz) or more substeps (now {substeps})"
+            + hint,
             k_end * Ts,
             ws.x[: 2 * n].copy(),
         )
