@@ -3,6 +3,8 @@ solution, its optimality and bounds, and the identified rig's loop it makes stab
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import control
 import numpy as np
 import pytest
@@ -12,8 +14,9 @@ from flexarm import ArmModel, preset, simulate
 from flexarm.analysis import sampled_loop, sampled_open_loop
 from flexarm.control import lqr, output_feedback_lqr
 from flexarm.errors import ConfigError
+from flexarm.hardware import Drive, Sensors
 from flexarm.presets import preset_hardware
-from flexarm.signals import SmoothSquare
+from flexarm.signals import Constant, SmoothSquare
 
 RIG = "quanser-2dsfl-identified"
 
@@ -41,7 +44,7 @@ def test_output_feedback_with_the_whole_state_is_the_discrete_lqr():
     X0 = np.diag([1.0, 0.3, 2.0, 1.0, 0.5, 1.0])
     G, info = output_feedback_lqr(A, B, np.eye(6), Q, R, X0, np.zeros((2, 6)))
     assert info["converged"]
-    np.testing.assert_allclose(G, K, rtol=1e-5, atol=1e-6 * np.abs(K).max())
+    np.testing.assert_allclose(G, K, rtol=1e-6, atol=1e-7 * np.abs(K).max())
     assert info["cost"] == pytest.approx(float(np.trace(S @ X0)), rel=1e-9)
     assert info["start_cost"] > info["cost"]
 
@@ -132,6 +135,33 @@ def test_lqr_through_sensors_costs_no_less_than_full_information(rig):
     assert _cost(phi, gam, Y, Qx, R, X0, info["gains"]) == pytest.approx(info["cost"], rel=1e-9)
     _, S, _ = control.dlqr(phi, gam, Qx + 1e-12 * np.eye(nx), R)
     assert float(np.trace(S @ X0)) < info["cost"]
+
+
+def test_lqr_through_sensors_on_three_links():
+    # a 3-link arm whose state-feedback LQR is faster than its 40 Hz velocity filters allows
+    # (unstable at 500 Hz through ideal gauges), gauges scaled and low-passed at 3 Hz
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from conftest import three_link_arm
+
+    arm = three_link_arm()
+    design = ArmModel(arm.with_modes(1))
+    drives = tuple(Drive(ktg=1.0) for _ in range(3))
+    ideal = Sensors(encoder_resolution=(0.0,) * 3, gauge_noise=(0.0,) * 3)
+    sensors = replace(ideal, gauge_scale=(1.5, 1.0, 2.0), gauge_cutoff_hz=(3.0, 3.0, 3.0), gauge_damping=0.9)
+    _, plain = lqr(design, drives)
+    assert sampled_loop(design, plain["gains"], drives, ideal).spectral_radius > 1.0
+    for dec in (False, True):
+        ctrl, info = lqr(design, drives, sensors=sensors, decentralised=dec, theta=[0.3, -0.2, 0.1])
+        assert info["converged"]
+        assert (
+            sampled_loop(design, info["gains"], drives, sensors, theta=[0.3, -0.2, 0.1]).spectral_radius < 1
+        )
+        res = simulate(design, controller=ctrl, drives=drives, sensors=sensors, duration=5.0,
+                       q0=[0.3, -0.2, 0.1, 0.0, 0.0, 0.0], reference=[Constant(v) for v in (0.35, -0.15, 0.2)])  # fmt: skip
+        assert res.success and np.abs(np.degrees(res.q[-1, :3] - [0.35, -0.15, 0.2])).max() < 0.5
 
 
 def test_lqr_sensors_and_rate_are_checked(rig):

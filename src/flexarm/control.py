@@ -293,7 +293,8 @@ def lqr(
     Q and R (applied per sample as Q / fs, R / fs), the cost averaged over a
     unit step in each hub reference with the arm at rest and the filters
     settled. The search starts from the state-feedback gain with its
-    deflection gains halved until the loop through the sensors is stable.
+    deflection gains halved until the loop through the sensors is stable
+    (then without them, its hub gains halved).
 
     Parameters
     ----------
@@ -407,20 +408,22 @@ def _lqr_through_sensors(
         for i in range(N):
             mask[i, 4 * i : 4 * i + 4] = True
     # the start: the state-feedback gain on the gauges' readings (their scale divided out), its
-    # deflection gains halved until the sampled loop through the sensors is stable
+    # deflection gains halved until the sampled loop through the sensors is stable, then without
+    # them, the hub gains halved (a gain faster than the velocity filter or the sampling allows)
     defl = np.r_[lay.deflection, lay.deflection_rate]
     G0 = G_state.copy()
     G0[:, lay.deflection] /= sensors.gauge_scales(N)
     G0[:, lay.deflection_rate] /= sensors.gauge_scales(N)
-    for f in (1.0, 0.5, 0.25, 0.125, 0.0625, 0.0):
-        Gs = G0.copy()
-        Gs[:, defl] *= f
+    starts = [(1.0, 0.5**j) for j in range(5)] + [(0.5**j, 0.0) for j in range(11)]
+    for f_all, f_defl in starts:
+        Gs = f_all * G0
+        Gs[:, defl] *= f_defl
         if np.abs(np.linalg.eigvals(phi - gam @ Gs @ Y)).max() < 1.0:
             break
     else:
         raise ConfigError(
-            "lqr(sensors=...): neither the state-feedback gain nor its hub part alone stabilises the "
-            f"sampled loop through these sensors at {sample_rate} Hz; give Q and R for a gentler design"
+            "lqr(sensors=...): neither the state-feedback gain nor its hub part down to 1/1024 of it "
+            f"stabilises the sampled loop through these sensors at {sample_rate} Hz"
         )
     G, sof = output_feedback_lqr(phi, gam, Y, Qx, ts * Rm, X0, Gs, mask=mask)
     ev = np.linalg.eigvals(phi - gam @ G @ Y)
@@ -438,6 +441,12 @@ def _lqr_through_sensors(
     return state_feedback(G, name=name), info
 
 
+#: :func:`output_feedback_lqr` calls a search converged that stopped at the cost's precision with
+#: every gain's relative gradient, |dJ/dG_ij| |G0_j| / J(G0) (G0_j the start's largest gain in
+#: column j), at most this (a 1 % change of any gain then moves J by < 1e-7 of J(G0)).
+PRECISION_GTOL = 1e-5
+
+
 def output_feedback_lqr(
     phi: ArrayLike,
     gamma: ArrayLike,
@@ -448,7 +457,7 @@ def output_feedback_lqr(
     G0: ArrayLike,
     *,
     mask: ArrayLike | None = None,
-    gtol: float = 1e-7,
+    gtol: float = 1e-8,
     maxiter: int = 2000,
 ) -> tuple[FloatArray, dict[str, Any]]:
     """The discrete static output feedback u = -G y, y = Y x, of least quadratic cost (Levine-Athans).
@@ -458,7 +467,8 @@ def output_feedback_lqr(
     where P solves the Lyapunov equation P = A' P A + Q + Y' G' R G Y,
     A = phi - gamma G Y. Its gradient (Levine and Athans, IEEE TAC 15(1), 1970,
     in discrete time) is dJ/dG = 2 [(R + gamma' P gamma) G Y - gamma' P phi] L Y',
-    L = A L A' + X0; scipy's BFGS descends it from the stabilising G0, and a
+    L = A L A' + X0; scipy's BFGS descends it from the stabilising G0 (in gains
+    relative to G0's column sizes and cost relative to J(G0)), and a
     trial gain whose loop is not stable costs infinity (the cost grows without
     bound at the stability boundary, so the search stays inside). With Y = I
     the optimum is the discrete LQR gain of ``control.dlqr`` whatever X0 > 0
@@ -487,7 +497,11 @@ def output_feedback_lqr(
     info : dict
         ``cost`` J(G), ``start_cost`` J(G0), ``spectral_radius`` of the loop
         under G, ``iterations``, ``gradient_norm`` (of J over the free
-        entries, at G), ``converged`` and scipy's ``message``.
+        entries, at G), ``relative_gradient`` (the largest |dJ/dG_ij| |G0_j| /
+        J(G0), G0_j the start's largest gain in column j, or 1 where that is
+        0), ``converged`` (BFGS met ``gtol`` on that relative gradient, or
+        stopped at the cost's rounding with it below :data:`PRECISION_GTOL`)
+        and scipy's ``message``.
     """
     import scipy.linalg
     import scipy.optimize
@@ -519,23 +533,33 @@ def output_feedback_lqr(
     J0 = cost(G0[free])[0]
     if not math.isfinite(J0):
         raise ConfigError("output_feedback_lqr: G0 must stabilise the loop (spectral radius < 1)")
-    # scale the search by the start's cost, so that gtol is relative
+    # the search in gains relative to the start's column sizes and in cost relative to the start's,
+    # so that gtol is relative and BFGS starts on a Hessian of similar scales
+    col = np.abs(G0).max(axis=0)
+    sc = np.broadcast_to(np.where(col > 0, col, 1.0), G0.shape)[free]
+
+    def scaled(u: FloatArray) -> tuple[float, FloatArray]:
+        J, gr = cost(u * sc)
+        return J / J0, gr * sc / J0
+
     res = scipy.optimize.minimize(
-        lambda g: tuple(v / J0 for v in cost(g)),
-        G0[free],
-        jac=True,
-        method="BFGS",
-        options={"gtol": gtol, "maxiter": maxiter},
+        scaled, G0[free] / sc, jac=True, method="BFGS", options={"gtol": gtol, "maxiter": maxiter}
     )
+    nit = res.nit
+    # BFGS's line search stops (status 2) where the cost's rounding hides the next decrease; there
+    # the gradient is what says how far from stationary the gain is
+    g_rel = float(np.abs(res.jac).max())
+    res.x = res.x * sc
     G = unpack(res.x)
     J, grad = cost(res.x)
     info = {
         "cost": J,
         "start_cost": J0,
         "spectral_radius": float(np.abs(np.linalg.eigvals(phi - gamma @ G @ Y)).max()),
-        "iterations": int(res.nit),
+        "iterations": int(nit),
         "gradient_norm": float(np.linalg.norm(grad)),
-        "converged": bool(res.success),
+        "converged": bool(res.success or (res.status == 2 and g_rel <= PRECISION_GTOL)),
+        "relative_gradient": g_rel,
         "message": str(res.message),
     }
     return G, info
