@@ -159,9 +159,17 @@ def test_lqr_through_sensors_on_three_links():
         assert (
             sampled_loop(design, info["gains"], drives, sensors, theta=[0.3, -0.2, 0.1]).spectral_radius < 1
         )
-        res = simulate(design, controller=ctrl, drives=drives, sensors=sensors, duration=5.0,
-                       q0=[0.3, -0.2, 0.1, 0.0, 0.0, 0.0], reference=[Constant(v) for v in (0.35, -0.15, 0.2)])  # fmt: skip
-        assert res.success and np.abs(np.degrees(res.q[-1, :3] - [0.35, -0.15, 0.2])).max() < 0.5
+        ref = (0.35, -0.15, 0.2)  # rad, from 0.3, -0.2, 0.1 at rest
+        res = simulate(
+            design,
+            controller=ctrl,
+            drives=drives,
+            sensors=sensors,
+            duration=5.0,
+            q0=[0.3, -0.2, 0.1, 0.0, 0.0, 0.0],
+            reference=[Constant(v) for v in ref],
+        )
+        assert res.success and np.abs(np.degrees(res.q[-1, :3] - ref)).max() < 0.5
 
 
 def test_lqr_sensors_and_rate_are_checked(rig):
