@@ -9,7 +9,7 @@ paper's SFC gains (Table I, in the negative-feedback convention) alone and
 composed with the ESO, the paper's SMO and the super-twisting observer.
 References: 20 deg, 0.1 Hz sinusoids on both joints (the paper's), 10 s.
 
-This is not yet the paper's calibrated study (issue 5), only its parts at work.
+The paper's calibrated study itself is ``flexarm reproduce`` (``flexarm.paper``); this is its parts at work.
 """
 
 from __future__ import annotations

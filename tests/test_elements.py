@@ -699,6 +699,16 @@ def test_elastic_fraction_is_validated_in_one_line():
     ]
     with pytest.raises(ConfigError, match=r"drives.elastic_fraction = 1.5: must be numbers >= 0 and < 1"):
         load_scenario("paper").with_values("drives", elastic_fraction=1.5)
+    # one fraction for both joints, one of them on LuGre: the line names that joint
+    mixed = load_scenario("paper").with_values(
+        "drives", **{**EP, "friction_law": ["elastoplastic", "lugre"], "elastic_fraction": 0.5}
+    )
+    with pytest.raises(
+        ConfigError,
+        match=r"^\[drives\] joint 2: drive.elastic_fraction = 0.5: only the 'elastoplastic' friction law "
+        r"has one, not 'lugre'$",
+    ):
+        mixed.build()
 
 
 def _first_seconds(tag: str) -> tuple:

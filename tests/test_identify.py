@@ -53,6 +53,11 @@ def test_every_bound_has_a_source():
         assert any(s in p.source for s in SOURCES), p.name
 
 
+def test_the_packaged_fit_carries_the_bound_table_of_the_code():
+    # the packaged file's provenance: every bound, its unit and its source as identify.py states them
+    assert identified_values()["bounds"] == bound_table(["lqr", "psf"])
+
+
 def test_per_record_names_expand_once_per_record():
     names = [n for n, _ in expanded(["lqr", "psf"])]
     per = [p for p in PARAMETERS if p.per_record]

@@ -359,8 +359,10 @@ PARAMETERS: tuple[Parameter, ...] = (
         0.8,
         0.2,
         1.5,
-        "physical limit: the PSF hold offsets 0.85 N m and the hub equation's 0.7-1.1 N m bound it; "
-        "LuGre needs F_c > 0",
+        "a judgment from the records, neither end physical: the PSF hold offsets (0.85 N m) and the "
+        "hub equation's 0.7-1.1 N m see the breakaway F_s = F_c + the stiction excess, not F_c (the "
+        "2011 rig's fit: F_c 0.49, F_s 1.20 N m); the physical limits, F_c > 0 (LuGre) and the 11 N m "
+        "drive 1 gives (0.94 A x the catalogue Kt Kg), are wider",
         per_record=True,
     ),
     Parameter(
@@ -381,9 +383,9 @@ PARAMETERS: tuple[Parameter, ...] = (
         0.01,
         1.1,
         "physical limit: a hub whose sliding friction exceeds the most its drive gives (0.94 A x "
-        "0.87 N m/A x 1.34, the catalogue Kt Kg, = 1.1 N m) could never move, and hub 2 moves on "
-        "every edge; LuGre needs F_c > 0 (0.01). The hub equation's 0.03-0.05 N m is the start. Was "
-        "0.3 until 2026-12-23, where the PSF rig's fit ended",
+        "1.17 N m/A, the catalogue Kt Kg = 1.34 x Quanser's 0.87, = 1.1 N m) could never move, and "
+        "hub 2 moves on every edge; LuGre needs F_c > 0 (0.01). The hub equation's 0.03-0.05 N m is "
+        "the start. Was 0.3 until 2026-12-23, where the PSF rig's fit ended",
         per_record=True,
         upper_physical=True,
     ),

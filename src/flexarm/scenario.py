@@ -531,7 +531,13 @@ class Scenario:
                 raise ConfigError(f"drives.friction_law = {law!r}: give one value or {N} (one per joint)")
             for ch, v in zip(changes, laws):
                 ch["friction_law"] = v
-        drives = tuple(replace(dr, **ch) for dr, ch in zip(drives, changes))
+        built = []
+        for j, (dr, ch) in enumerate(zip(drives, changes)):
+            try:
+                built.append(replace(dr, **ch))
+            except ConfigError as e:  # the drive's own line, with the joint it is about
+                raise ConfigError(f"[drives] joint {j + 1}: {e}") from None
+        drives = tuple(built)
         if "current_limit_a" in pl:
             lim = self._joint("plant", "current_limit_a", N)
             drives = tuple(replace(dr, current_limit=float(v)) for dr, v in zip(drives, lim))
