@@ -82,10 +82,16 @@ def test_missing_sidecar(tmp_path):
         load_record(p)
 
 
+def _first_3_s(text):
+    return "\n".join(text.splitlines()[:1501]) + "\n"
+
+
 def test_validate_says_which_rig_a_new_record_is_replayed_on(tmp_path, capsys):
-    # a record that is not a packaged one goes on the default (2022 LQR) rig's identification; the
-    # 2011 rig's is one option away, and the command says so rather than choosing silently
-    p = _copy(tmp_path, edit_csv=lambda t: "\n".join(t.splitlines()[:1501]) + "\n")  # its first 3 s
+    # a record that is not a packaged one, whose sidecar says nothing of its rig, goes on the default
+    # (2022 LQR) rig's identification; the 2011 rig's is one option away, and the command says so
+    # rather than choosing silently
+    unsourced = {k: v for k, v in load_record().meta.items() if k != "source"}
+    p = _copy(tmp_path, edit_csv=_first_3_s, edit_json=lambda _: unsourced)
     assert main(["validate", "--data", str(p), "--out", str(tmp_path / "o")]) == 0
     out = capsys.readouterr().out
     assert (
@@ -95,6 +101,56 @@ def test_validate_says_which_rig_a_new_record_is_replayed_on(tmp_path, capsys):
     argv = ["validate", "--data", str(p), "--preset", "quanser-2dsfl-identified"]
     assert main([*argv, "--out", str(tmp_path / "n")]) == 0
     assert "not a packaged record" not in capsys.readouterr().out  # asked for: nothing to say
+
+
+def test_a_records_rig_from_its_sidecar(tmp_path, capsys):
+    from flexarm.identify import record_rig
+
+    lqr_source = load_record().meta["source"]
+    assert record_rig(load_record(_copy(tmp_path))) == (  # the LQR record's source: the 2022 rig
+        "quanser-2dsfl-identified",
+        f"its sidecar's source is software/quanser_updated of {lqr_source['repository']}, as "
+        "flexarm/data/quanser-2dsfl-lqr-square-20s.csv's",
+    )
+    named = _copy(tmp_path, edit_json=lambda s: {**s, "rig": "quanser-2dsfl-identified-2011"})
+    assert record_rig(load_record(named)) == ("quanser-2dsfl-identified-2011", "its sidecar's rig")
+    bad = _copy(tmp_path, edit_json=lambda s: {**s, "rig": "my-rig"})
+    with pytest.raises(
+        ConfigError, match=r"run.csv: its sidecar's rig = 'my-rig': must be one of quanser-2dsfl-ide"
+    ):
+        record_rig(load_record(bad))
+    unknown = _copy(
+        tmp_path, edit_json=lambda s: {**s, "source": {**lqr_source, "path": "elsewhere/run.mat"}}
+    )
+    assert record_rig(load_record(unknown)) is None
+    # a run from the folder of Quanser's 2011 runs (another of them than the packaged PSF run) is the
+    # 2011 rig's: validate replays it there by default, and says why; asked for the other, it warns
+    fsf = {**lqr_source, "path": "software/quanser_original/Results/data_fsf_run.mat"}
+    p = _copy(tmp_path, edit_csv=_first_3_s, edit_json=lambda s: {**s, "source": fsf})
+    assert main(["validate", "--data", str(p), "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    why = (
+        f"its sidecar's source is software/quanser_original/Results of {fsf['repository']}, as "
+        "flexarm/data/quanser-2dsfl-psf-square-2011.csv's"
+    )
+    assert f"{p}: replayed on quanser-2dsfl-identified-2011 ({why})\n" in out
+    assert f"validation of {p}: quanser-2dsfl-identified-2011" in out
+    argv = [
+        "validate",
+        "--data",
+        str(p),
+        "--preset",
+        "quanser-2dsfl-identified",
+        "--out",
+        str(tmp_path / "n"),
+    ]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert (
+        f"{p}: replayed on quanser-2dsfl-identified, as asked; {why}, which makes it a record of "
+        "quanser-2dsfl-identified-2011\n"
+    ) in out
+    assert f"validation of {p}: quanser-2dsfl-identified " in out
 
 
 def test_record_too_short_for_the_window():

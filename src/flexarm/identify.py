@@ -73,7 +73,7 @@ from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from importlib import resources
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 import numpy as np
@@ -88,6 +88,7 @@ from .presets import (
     BRISTLE_DAMPING,
     BRISTLE_STIFFNESS,
     GAUGE_FILTER_DAMPING,
+    IDENTIFIED_RIGS,
     M22_BLOCK,
     STRIBECK_VELOCITY,
     apply_identified,
@@ -119,6 +120,7 @@ __all__ = [
     "identify",
     "judge",
     "packaged_records",
+    "record_rig",
     "record_tag",
 ]
 
@@ -484,6 +486,46 @@ def record_tag(record: RigRecord) -> str:
             return tag
     stem = Path(record.source).stem
     return f"{stem}-file" if stem in PACKAGED_RECORDS else stem
+
+
+def _source_folder(meta: Mapping[str, Any]) -> tuple[str, str] | None:
+    """(repository, folder of the path) of a sidecar's ``source``, or None if it names neither."""
+    src = meta.get("source")
+    if not isinstance(src, Mapping):
+        return None
+    repo, path = src.get("repository"), src.get("path")
+    if not (isinstance(repo, str) and isinstance(path, str) and path.split()):
+        return None
+    return repo.strip(), str(PurePosixPath(path.split()[0]).parent)
+
+
+def record_rig(record: RigRecord) -> tuple[str, str] | None:
+    """The identified rig (an :data:`~flexarm.presets.IDENTIFIED_RIGS` preset) a record comes from,
+    and how that is known; None when nothing says.
+
+    A packaged record is its own rig's. Another record's sidecar may name one (``"rig":
+    "quanser-2dsfl-identified-2011"``); else a sidecar whose ``source`` is the repository and folder
+    of a packaged record's (say ``software/quanser_original/Results``, where Quanser's 2011 runs
+    are) is taken for that record's rig.
+    """
+    by_tag = {t: n for n, t in IDENTIFIED_RIGS.items()}
+    tag = record_tag(record)
+    if tag in by_tag:
+        return by_tag[tag], "a packaged record"
+    named = record.meta.get("rig")
+    if named is not None:
+        if named not in IDENTIFIED_RIGS:
+            allowed = ", ".join(IDENTIFIED_RIGS)
+            raise ConfigError(f"{record.source}: its sidecar's rig = {named!r}: must be one of {allowed}")
+        return str(named), "its sidecar's rig"
+    here = _source_folder(record.meta)
+    if here is None:
+        return None
+    for packaged in packaged_records():
+        if _source_folder(packaged.meta) == here:
+            rig = by_tag[record_tag(packaged)]
+            return rig, f"its sidecar's source is {here[1]} of {here[0]}, as {packaged.source}'s"
+    return None
 
 
 def packaged_records() -> list[RigRecord]:

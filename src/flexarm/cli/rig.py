@@ -18,12 +18,13 @@ _RECORD = "a rig record (FILE.csv with its .json sidecar)"
 
 
 #: What ``flexarm validate`` replays without --arm or --preset: the identified rigs (each packaged record
-#: on its own rig's identification; another record on the 2022 LQR rig's).
+#: on its own rig's identification; another record on the rig its sidecar names or shares its
+#: source with, :func:`flexarm.identify.record_rig`, else on the 2022 LQR rig's).
 VALIDATE_PRESET = "quanser-2dsfl-identified"
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from ..identify import bound_table, held_values, record_tag
+    from ..identify import bound_table, held_values, record_rig
     from ..presets import IDENTIFIED_RIGS, identified_values, preset, rig_values
     from ..validate import goal_matrix_markdown, rig_sensors, validate_records
 
@@ -39,11 +40,21 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             raise ConfigError(f"{source}: the rig record has 2 joints, the arm has {arm.n_links} links")
         cases = []
         arms = []  # the plant of each case, named
-        by_tag = {t: n for n, t in IDENTIFIED_RIGS.items()}
         for record in records:
             name = source
-            if not args.config and source in IDENTIFIED_RIGS and record_tag(record) in by_tag:
-                name = by_tag[record_tag(record)]  # each packaged record with its own rig's identification
+            rig = record_rig(record) if not args.config and source in IDENTIFIED_RIGS else None
+            if rig is not None and (defaulted or rig[1] == "a packaged record"):
+                # each packaged record with its own rig's identification; by default, another
+                # record with the rig its sidecar names or shares its source with
+                name = rig[0]
+                if rig[1] != "a packaged record":
+                    print(f"{record.source}: replayed on {name} ({rig[1]})", flush=True)
+            elif rig is not None and rig[0] != name:
+                print(
+                    f"{record.source}: replayed on {name}, as asked; {rig[1]}, which makes it a record of "
+                    f"{rig[0]}",
+                    flush=True,
+                )
             a = arm if name == source else preset(name)
             # a preset carries its drives (the identified ones: torque scale, LuGre hubs) and gauge
             # elements (scale, low-pass); a file, the record's drives and sensors
@@ -52,7 +63,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             sensors = None if hw is None else rig_sensors(record).with_gauges_of(hw.sensors)
             cases.append((record, a, drives, sensors))
             arms.append(name)
-            if defaulted and record_tag(record) not in by_tag:
+            if defaulted and rig is None:
                 others = " or ".join(f"--preset {n}" for n in IDENTIFIED_RIGS if n != name)
                 print(
                     f"{record.source}: not a packaged record, so replayed on {name} (the default); "
