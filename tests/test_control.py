@@ -18,6 +18,8 @@ from flexarm.hardware import Drive, Sensors
 from flexarm.presets import preset_hardware
 from flexarm.signals import Constant, SmoothSquare
 
+pytestmark = pytest.mark.blas  # Riccati, Lyapunov solves and the search on them
+
 RIG = "quanser-2dsfl-identified"
 
 

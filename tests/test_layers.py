@@ -23,7 +23,7 @@ ORDER: list[list[str]] = [
     ["_io", "_checks", "_numba_cache", "_observer_abi", "_orphans", "_kernels", "measurement"],
     ["report", "_boundary", "_outdir", "params", "modes", "signals", "sweep.fingerprint"],
     ["model", "hardware"],
-    ["presets", "variants"],
+    ["presets", "variants", "_sampled"],
     ["control", "_simkernel"],
     ["observers.base", "analysis"],
     ["observers.composite", "observers.eso", "observers.smo", "observers.super_twisting", "observers.levant"],

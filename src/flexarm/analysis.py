@@ -17,9 +17,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
+from ._sampled import sampled_parts
 from .control import state_feedback
 from .hardware import Drive, Sensors
 from .measurement import MeasurementLayout
@@ -104,49 +104,4 @@ def sampled_open_loop(
     :class:`~flexarm.measurement.MeasurementLayout`. The first 2n states are the
     plant's [q; q'] of ``model.linear_matrices(theta)``.
     """
-    N, n = model.n_links, model.n_coordinates
-    lay = MeasurementLayout(N)
-    A, B, _, _ = model.linear_matrices(theta)
-    A = A.copy()
-    A[:, n : n + N] -= B @ np.diag([d.viscous_friction for d in drives])  # hub viscous friction
-    Bi = B @ np.diag([d.ktg for d in drives])  # current input
-    Ts = 1.0 / sample_rate
-    E = scipy.linalg.expm(np.block([[A, Bi], [np.zeros((N, 2 * n + N))]]) * Ts)
-    Ad, Bd = E[: 2 * n, : 2 * n], E[: 2 * n, 2 * n :]
-    rows, _ = model.output_matrix(("hub_angle", "gauge_deflection_angle"))
-    b, a = sensors.velocity_filter(sample_rate)
-    gb, ga = sensors.gauge_filter(N, sample_rate)
-    lowpass = any(f > 0 for f in sensors.gauge_cutoff_hz)
-    og = 2 * n + 4 * N  # the gauge low-passes' states, if any
-    nx = og + (2 * N if lowpass else 0)  # 2 filter states per filtered channel, 2N channels
-    gauge = np.zeros((N, nx))  # what each gauge reads before its low-pass (its calibration scale in)
-    gauge[:, :n] = rows[N:] * sensors.gauge_scales(N)[:, None]
-    pos = np.zeros((2 * N, nx))  # channel c: theta_1..N, then alpha_1..N (after the low-pass)
-    pos[:N, :n] = rows[:N]
-    pos[N:] = gb[:, :1] * gauge  # alpha = gb0 g (+ zg0): b0 = 1 on a gauge without a low-pass
-    if lowpass:
-        for i in range(N):
-            pos[N + i, og + 2 * i] += 1.0
-    Z0 = np.zeros((2 * N, nx))
-    for c in range(2 * N):
-        Z0[c, 2 * n + 2 * c] = 1.0
-    vel = b[0] * pos + Z0  # filter output v = b0 u + z0 (transposed direct form II)
-    Y = np.zeros((lay.size, nx))
-    Y[lay.hub_angle], Y[lay.deflection] = pos[:N], pos[N:]
-    Y[lay.hub_rate], Y[lay.deflection_rate] = vel[:N], vel[N:]
-    Acl = np.zeros((nx, nx))
-    Acl[: 2 * n, : 2 * n] = Ad
-    for c in range(2 * N):
-        k = 2 * n + 2 * c
-        Acl[k] = b[1] * pos[c] - a[1] * vel[c]
-        Acl[k, k + 1] += 1.0
-        Acl[k + 1] = b[2] * pos[c] - a[2] * vel[c]
-    if lowpass:
-        for i in range(N):
-            k = og + 2 * i
-            Acl[k] = gb[i, 1] * gauge[i] - ga[i, 1] * pos[N + i]
-            Acl[k, k + 1] += 1.0
-            Acl[k + 1] = gb[i, 2] * gauge[i] - ga[i, 2] * pos[N + i]
-    gam = np.zeros((nx, N))
-    gam[: 2 * n] = Bd
-    return Acl, gam, Y
+    return sampled_parts(model, drives, sensors, sample_rate, theta)

@@ -385,11 +385,11 @@ def _lqr_through_sensors(
     name: str,
 ) -> tuple[LinearController, dict[str, Any]]:
     """:func:`lqr` with ``sensors``: the output feedback of least cost on the sampled loop through them."""
-    from .analysis import sampled_open_loop
+    from ._sampled import sampled_parts
 
     N = design.n_links
     lay = MeasurementLayout(N)
-    phi, gam, Y = sampled_open_loop(design, drives, sensors, sample_rate, theta)
+    phi, gam, Y = sampled_parts(design, drives, sensors, sample_rate, theta)
     T = measurement_transform(design)
     n2, nx, ts = T.shape[1], phi.shape[0], 1.0 / sample_rate
     Qx = np.zeros((nx, nx))
