@@ -65,7 +65,10 @@ def table3(study: StudyResult) -> list[dict[str, Any]]:
 
 
 def sfc_analysis(setup: StudySetup) -> dict[str, Any]:
-    """The scenario's SFC and two LQR designs: gains, closed-loop eigenvalues, sampled-loop stability.
+    """The scenario's SFC and four LQR designs: gains, closed-loop eigenvalues, sampled-loop stability.
+
+    The LQR designs: for the state and through the scenario's sensors
+    (:func:`flexarm.control.lqr` with ``sensors``), each centralised and decentralised.
 
     For each gain set: the continuous closed-loop eigenvalues (1/s) of the
     linearised design model on the measured state, and the spectral radius
@@ -81,6 +84,11 @@ def sfc_analysis(setup: StudySetup) -> dict[str, Any]:
     for dec in (True, False):
         _, info = lqr(setup.design, setup.drives, decentralised=dec)
         designs["LQR, decentralised" if dec else "LQR, centralised"] = np.asarray(info["gains"])
+    for dec in (True, False):  # the same weights, designed through the scenario's sensors
+        d, fs = setup.design, setup.sample_rate
+        _, info = lqr(d, setup.drives, decentralised=dec, sensors=setup.sensors, sample_rate=fs)
+        label = "decentralised" if dec else "centralised"
+        designs[f"LQR through the sensors, {label}"] = np.asarray(info["gains"])
     out: dict[str, Any] = {}
     for name, G in designs.items():
         ev = np.linalg.eigvals(Az - Bz @ G)
@@ -342,8 +350,8 @@ def _report(study: StudyResult, out: Path, summary: dict[str, Any]) -> None:
             "State feedback: sampled-loop stability",
             text="Spectral radius of the exact 500 Hz sampled loop (below 1: stable), on the design "
             "model and on "
-            "the truth plant, for the scenario's gains and two LQR designs (closed-loop eigenvalues in "
-            "summary.json).",
+            "the truth plant, for the scenario's gains and four LQR designs, for the state and through "
+            "the scenario's sensors (closed-loop eigenvalues of the design model in summary.json).",
             table=[
                 {
                     "gains": k,
