@@ -123,6 +123,13 @@ def test_a_records_rig_from_its_sidecar(tmp_path, capsys):
         tmp_path, edit_json=lambda s: {**s, "source": {**lqr_source, "path": "elsewhere/run.mat"}}
     )
     assert record_rig(load_record(unknown)) is None
+    # the folder is the path's up to a remark in parentheses, spaces kept: another folder here
+    spaced = {**lqr_source, "path": "software/quanser_original/QUARC 2.1/Results/data_fsf_th11.mat (arrays)"}
+    assert record_rig(load_record(_copy(tmp_path, edit_json=lambda s: {**s, "source": spaced}))) is None
+    ok = {**lqr_source, "path": "software/quanser_updated/other run.mat (arrays x)"}
+    assert record_rig(load_record(_copy(tmp_path, edit_json=lambda s: {**s, "source": ok})))[0] == (
+        "quanser-2dsfl-identified"
+    )
     # a run from the folder of Quanser's 2011 runs (another of them than the packaged PSF run) is the
     # 2011 rig's: validate replays it there by default, and says why; asked for the other, it warns
     fsf = {**lqr_source, "path": "software/quanser_original/Results/data_fsf_run.mat"}

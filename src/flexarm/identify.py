@@ -494,9 +494,10 @@ def _source_folder(meta: Mapping[str, Any]) -> tuple[str, str] | None:
     if not isinstance(src, Mapping):
         return None
     repo, path = src.get("repository"), src.get("path")
-    if not (isinstance(repo, str) and isinstance(path, str) and path.split()):
+    if not (isinstance(repo, str) and isinstance(path, str)):
         return None
-    return repo.strip(), str(PurePosixPath(path.split()[0]).parent)
+    path = path.split(" (")[0].strip()  # a remark in parentheses may follow the path; folders may have spaces
+    return (repo.strip(), str(PurePosixPath(path).parent)) if path else None
 
 
 def record_rig(record: RigRecord) -> tuple[str, str] | None:
