@@ -31,6 +31,8 @@ deflection, to within phi(l)).
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -236,10 +238,15 @@ class LinkModes:
         return self.EI * self.length * (d2.T * _WQ) @ d2
 
 
+@functools.lru_cache(maxsize=64)
 def link_modes(
     length: float, mass: float, EI: float, n: int, tip_mass: float = 0.0, tip_inertia: float = 0.0
 ) -> LinkModes:
     """The first ``n`` clamped-mass modes of a uniform link.
+
+    Remembered for the last 64 argument sets (an identification replays the same links thousands of
+    times while it varies frictions and sensors): the arrays of the result are read-only, shared
+    between the models built on the same link.
 
     Parameters
     ----------
@@ -281,7 +288,7 @@ def link_modes(
     omega = lam**2 * np.sqrt(EI / rho) / length**2
     x = xi * length
     ddroot = np.array([(_basis(lm, 0.0, 2) @ coeffs[m]) * (lm / length) ** 2 for m, lm in enumerate(lam)])
-    return LinkModes(
+    out = LinkModes(
         length=float(length),
         mass=float(mass),
         EI=float(EI),
@@ -298,3 +305,8 @@ def link_modes(
         mass_matrix=rho * length * (phi.T * _WQ) @ phi,
         stiffness=mass * omega**2,
     )
+    for f in dataclasses.fields(out):
+        a = getattr(out, f.name)
+        if isinstance(a, np.ndarray):
+            a.flags.writeable = False
+    return out
