@@ -59,6 +59,12 @@ ARMS = {
 }
 
 
+@pytest.fixture
+def three_links() -> Arm:
+    """:func:`three_link_arm`."""
+    return three_link_arm()
+
+
 @pytest.fixture(params=sorted(ARMS))
 def model(request) -> ArmModel:
     return ArmModel(ARMS[request.param]())

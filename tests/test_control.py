@@ -113,7 +113,7 @@ def test_lqr_through_the_identified_rigs_sensors_is_stable_there(rig, decentrali
     err = np.degrees(res.q[:, :2] - res.reference)[res.t > 5.0]
     late = (res.t[res.t > 5.0] % 5.0) > 4.0  # the last second of each hold
     # deg: settled onto each reference within 4 s, up to where the hubs' friction holds them
-    # (1.1 deg at most on hub 2 here, 10 % of the state-feedback design's hub-2 gain being left)
+    # (1.1 deg at most on hub 2 here, where 35-40 % of the state-feedback design's hub-2 gain is left)
     assert np.abs(err[late]).max() < 2.0
 
 
@@ -139,16 +139,10 @@ def test_lqr_through_sensors_costs_no_less_than_full_information(rig):
     assert float(np.trace(S @ X0)) < info["cost"]
 
 
-def test_lqr_through_sensors_on_three_links():
+def test_lqr_through_sensors_on_three_links(three_links):
     # a 3-link arm whose state-feedback LQR is faster than its 40 Hz velocity filters allows
     # (unstable at 500 Hz through ideal gauges), gauges scaled and low-passed at 3 Hz
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).parent))
-    from conftest import three_link_arm
-
-    arm = three_link_arm()
+    arm = three_links
     design = ArmModel(arm.with_modes(1))
     drives = tuple(Drive(ktg=1.0) for _ in range(3))
     ideal = Sensors(encoder_resolution=(0.0,) * 3, gauge_noise=(0.0,) * 3)
@@ -172,6 +166,18 @@ def test_lqr_through_sensors_on_three_links():
             reference=[Constant(v) for v in ref],
         )
         assert res.success and np.abs(np.degrees(res.q[-1, :3] - ref)).max() < 0.5
+
+
+def test_lqr_through_sensors_with_one_gauge_filtered(rig):
+    # one gauge through a low-pass, the other not: the other's filter states are never reached (their
+    # eigenvalues are 0) and are left out of the poles, which are all finite, with no warning
+    _, design, hw = rig
+    sensors = replace(hw.sensors, gauge_cutoff_hz=(2.0, 0.0))
+    _, info = lqr(design, hw.drives, sensors=sensors)
+    rho = sampled_loop(design, info["gains"], hw.drives, sensors).spectral_radius
+    assert info["converged"] and rho < 1.0 and np.all(np.isfinite(info["closed_loop_poles"]))
+    nx = sampled_open_loop(design, hw.drives, sensors)[0].shape[0]
+    assert len(info["closed_loop_poles"]) == nx - 2  # gauge 2's two low-pass states
 
 
 def test_lqr_sensors_and_rate_are_checked(rig):

@@ -107,13 +107,20 @@ def test_a_records_rig_from_its_sidecar(tmp_path, capsys):
     from flexarm.identify import record_rig
 
     lqr_source = load_record().meta["source"]
+    repo = lqr_source["repository"].split(" (")[0]  # its remark, " (GitHub)", dropped
     assert record_rig(load_record(_copy(tmp_path))) == (  # the LQR record's source: the 2022 rig
         "quanser-2dsfl-identified",
-        f"its sidecar's source is software/quanser_updated of {lqr_source['repository']}, as "
+        f"its sidecar's source is software/quanser_updated of {repo}, as "
         "flexarm/data/quanser-2dsfl-lqr-square-20s.csv's",
+        False,
     )
     named = _copy(tmp_path, edit_json=lambda s: {**s, "rig": "quanser-2dsfl-identified-2011"})
-    assert record_rig(load_record(named)) == ("quanser-2dsfl-identified-2011", "its sidecar's rig")
+    assert record_rig(load_record(named)) == ("quanser-2dsfl-identified-2011", "its sidecar's rig", False)
+    listed = _copy(tmp_path, edit_json=lambda s: {**s, "rig": ["quanser-2dsfl-identified"]})
+    with pytest.raises(
+        ConfigError, match=r"run.csv: its sidecar's rig = \['quanser-2dsfl-identified'\]: must"
+    ):
+        record_rig(load_record(listed))
     bad = _copy(tmp_path, edit_json=lambda s: {**s, "rig": "my-rig"})
     with pytest.raises(
         ConfigError, match=r"run.csv: its sidecar's rig = 'my-rig': must be one of quanser-2dsfl-ide"
@@ -126,7 +133,9 @@ def test_a_records_rig_from_its_sidecar(tmp_path, capsys):
     # the folder is the path's up to a remark in parentheses, spaces kept: another folder here
     spaced = {**lqr_source, "path": "software/quanser_original/QUARC 2.1/Results/data_fsf_th11.mat (arrays)"}
     assert record_rig(load_record(_copy(tmp_path, edit_json=lambda s: {**s, "source": spaced}))) is None
-    ok = {**lqr_source, "path": "software/quanser_updated/other run.mat (arrays x)"}
+    # the repository as a GitHub address, the path with a remark: the same folder
+    url = "https://github.com/" + lqr_source["repository"].split(" (")[0] + ".git"
+    ok = {"repository": url, "path": "software/quanser_updated/other run.mat (arrays x)"}
     assert record_rig(load_record(_copy(tmp_path, edit_json=lambda s: {**s, "source": ok})))[0] == (
         "quanser-2dsfl-identified"
     )
@@ -137,7 +146,7 @@ def test_a_records_rig_from_its_sidecar(tmp_path, capsys):
     assert main(["validate", "--data", str(p), "--out", str(tmp_path / "o")]) == 0
     out = capsys.readouterr().out
     why = (
-        f"its sidecar's source is software/quanser_original/Results of {fsf['repository']}, as "
+        f"its sidecar's source is software/quanser_original/Results of {repo}, as "
         "flexarm/data/quanser-2dsfl-psf-square-2011.csv's"
     )
     assert f"{p}: replayed on quanser-2dsfl-identified-2011 ({why})\n" in out

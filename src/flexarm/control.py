@@ -290,7 +290,7 @@ def lqr(
     loop (:func:`flexarm.analysis.sampled_open_loop`: zero-order hold at
     ``sample_rate``, the velocity filter, the gauges' scales and low-passes,
     the hubs' viscous friction), by :func:`output_feedback_lqr`, for the same
-    Q and R (applied per sample as Q / fs, R / fs), the cost averaged over a
+    Q and R (applied per sample as Q / fs, R / fs), the cost summed over a
     unit step in each hub reference with the arm at rest and the filters
     settled. The search starts from the state-feedback gain with its
     deflection gains halved until the loop through the sensors is stable
@@ -324,7 +324,9 @@ def lqr(
         link's block in turn, coupling ignored; ``closed_loop_poles`` has it.
         With ``sensors``: ``gains`` on the measurement the sensors give (A/rad,
         A s/rad), ``closed_loop_poles`` the sampled loop's eigenvalues as
-        continuous ones, log(z) fs (1/s), its ``spectral_radius`` (< 1),
+        continuous ones, log(z) fs (1/s; those at z = 0 left out: the filter
+        states of a gauge without a low-pass when another has one), its
+        ``spectral_radius`` (< 1),
         ``cost`` and ``start_cost`` (of ``gains`` and of the search's start
         ``start_gains``), ``state_feedback_gains`` (the design without the
         sensors), ``converged`` and ``iterations``; no ``S`` or ``E``.
@@ -427,6 +429,7 @@ def _lqr_through_sensors(
         )
     G, sof = output_feedback_lqr(phi, gam, Y, Qx, ts * Rm, X0, Gs, mask=mask)
     ev = np.linalg.eigvals(phi - gam @ G @ Y)
+    ev = ev[ev != 0]  # the low-pass states of a gauge without one: nothing reaches them
     info = {
         "gains": G,
         "closed_loop_poles": np.log(ev.astype(complex)) * sample_rate,
@@ -443,7 +446,8 @@ def _lqr_through_sensors(
 
 #: :func:`output_feedback_lqr` calls a search converged that stopped at the cost's precision with
 #: every gain's relative gradient, |dJ/dG_ij| |G0_j| / J(G0) (G0_j the start's largest gain in
-#: column j), at most this (a 1 % change of any gain then moves J by < 1e-7 of J(G0)).
+#: column j), at most this (to first order, a change of 1 % of G0_j in any gain then moves J by
+#: less than 1e-7 of J(G0)).
 PRECISION_GTOL = 1e-5
 
 
@@ -469,8 +473,9 @@ def output_feedback_lqr(
     in discrete time) is dJ/dG = 2 [(R + gamma' P gamma) G Y - gamma' P phi] L Y',
     L = A L A' + X0; scipy's BFGS descends it from the stabilising G0 (in gains
     relative to G0's column sizes and cost relative to J(G0)), and a
-    trial gain whose loop is not stable costs infinity (the cost grows without
-    bound at the stability boundary, so the search stays inside). With Y = I
+    trial gain whose loop is not stable costs infinity, which keeps the search
+    among stable loops (the cost itself need not grow at the boundary: not if
+    X0 or Q does not see the mode that leaves). With Y = I
     the optimum is the discrete LQR gain of ``control.dlqr`` whatever X0 > 0
     (``tests/test_control.py``).
 

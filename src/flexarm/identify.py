@@ -65,6 +65,7 @@ the bootstrap at the resamples done, and the provenance says which.
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import hashlib
 import math
 import os
@@ -74,7 +75,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path, PurePosixPath
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -120,6 +121,7 @@ __all__ = [
     "identify",
     "judge",
     "packaged_records",
+    "RigMatch",
     "record_rig",
     "record_tag",
 ]
@@ -489,43 +491,72 @@ def record_tag(record: RigRecord) -> str:
 
 
 def _source_folder(meta: Mapping[str, Any]) -> tuple[str, str] | None:
-    """(repository, folder of the path) of a sidecar's ``source``, or None if it names neither."""
+    """(repository, folder of the path) of a sidecar's ``source``, or None if it names neither.
+
+    A remark in parentheses after either is dropped (folders may have spaces); a repository given
+    as a GitHub address is its owner/name.
+    """
     src = meta.get("source")
     if not isinstance(src, Mapping):
         return None
     repo, path = src.get("repository"), src.get("path")
     if not (isinstance(repo, str) and isinstance(path, str)):
         return None
-    path = path.split(" (")[0].strip()  # a remark in parentheses may follow the path; folders may have spaces
-    return (repo.strip(), str(PurePosixPath(path).parent)) if path else None
+    repo = repo.split(" (")[0].strip().removeprefix("https://").removeprefix("github.com/")
+    repo = repo.removesuffix("/").removesuffix(".git")
+    path = path.split(" (")[0].strip()
+    return (repo, str(PurePosixPath(path).parent)) if repo and path else None
 
 
-def record_rig(record: RigRecord) -> tuple[str, str] | None:
+@functools.cache
+def _packaged_sources() -> tuple[tuple[str, tuple[str, str] | None], ...]:
+    """(tag, :func:`_source_folder`) of each packaged record, from its sidecar."""
+    import json
+
+    data = resources.files("flexarm") / "data"
+    return tuple(
+        (tag, _source_folder(json.loads((data / name.replace(".csv", ".json")).read_text(encoding="utf-8"))))
+        for tag, name in PACKAGED_RECORDS.items()
+    )
+
+
+class RigMatch(NamedTuple):
+    """The identified rig a record belongs to (:func:`record_rig`)."""
+
+    rig: str  # an IDENTIFIED_RIGS preset name
+    why: str  # how that is known, to print
+    packaged: bool  # the record is a packaged one (its own rig's, whatever the command asked)
+
+
+def record_rig(record: RigRecord) -> RigMatch | None:
     """The identified rig (an :data:`~flexarm.presets.IDENTIFIED_RIGS` preset) a record comes from,
     and how that is known; None when nothing says.
 
     A packaged record is its own rig's. Another record's sidecar may name one (``"rig":
-    "quanser-2dsfl-identified-2011"``); else a sidecar whose ``source`` is the repository and folder
-    of a packaged record's (say ``software/quanser_original/Results``, where Quanser's 2011 runs
-    are) is taken for that record's rig.
+    "quanser-2dsfl-identified-2011"``; any other value is refused in one line); else a sidecar whose
+    ``source`` is the repository and folder of a packaged record's (say
+    ``software/quanser_original/Results``, where Quanser's 2011 runs are) is taken for that record's
+    rig.
     """
     by_tag = {t: n for n, t in IDENTIFIED_RIGS.items()}
     tag = record_tag(record)
     if tag in by_tag:
-        return by_tag[tag], "a packaged record"
+        return RigMatch(by_tag[tag], "a packaged record", True)
     named = record.meta.get("rig")
     if named is not None:
-        if named not in IDENTIFIED_RIGS:
+        if not (isinstance(named, str) and named in IDENTIFIED_RIGS):
             allowed = ", ".join(IDENTIFIED_RIGS)
             raise ConfigError(f"{record.source}: its sidecar's rig = {named!r}: must be one of {allowed}")
-        return str(named), "its sidecar's rig"
+        return RigMatch(named, "its sidecar's rig", False)
     here = _source_folder(record.meta)
     if here is None:
         return None
-    for packaged in packaged_records():
-        if _source_folder(packaged.meta) == here:
-            rig = by_tag[record_tag(packaged)]
-            return rig, f"its sidecar's source is {here[1]} of {here[0]}, as {packaged.source}'s"
+    for ptag, folder in _packaged_sources():
+        if folder == here:
+            why = (
+                f"its sidecar's source is {here[1]} of {here[0]}, as flexarm/data/{PACKAGED_RECORDS[ptag]}'s"
+            )
+            return RigMatch(by_tag[ptag], why, False)
     return None
 
 

@@ -71,10 +71,12 @@ def sfc_analysis(setup: StudySetup) -> dict[str, Any]:
     (:func:`flexarm.control.lqr` with ``sensors``), each centralised and decentralised.
 
     For each gain set: the continuous closed-loop eigenvalues (1/s) of the
-    linearised design model on the measured state, and the spectral radius
-    of the exact sampled loop (:func:`flexarm.analysis.sampled_loop`, 500 Hz,
-    velocity filter, viscous friction) on the design model and on the truth
-    plant (< 1: stable).
+    linearised design model on the measured state (as if the controller saw
+    the state), the poles of the exact sampled loop through the sensors
+    (:func:`flexarm.analysis.sampled_loop`: 500 Hz, velocity filter, gauge
+    scales and low-passes, viscous friction) on the design model, log(z) fs
+    (1/s), and that loop's spectral radius on the design model and on the
+    truth plant (< 1: stable).
     """
     from .analysis import sampled_loop
     from .control import lqr, measured_state_model
@@ -93,12 +95,15 @@ def sfc_analysis(setup: StudySetup) -> dict[str, Any]:
     for name, G in designs.items():
         ev = np.linalg.eigvals(Az - Bz @ G)
         ev = ev[np.argsort(ev.real)]
+        on_design = sampled_loop(setup.design, G, setup.drives, setup.sensors, setup.sample_rate)
+        z = on_design.eigenvalues
+        s = np.log(z[z != 0]) * setup.sample_rate  # z = 0: filter states nothing reaches
+        s = s[np.argsort(s.real)]
         out[name] = {
             "gains": G.tolist(),
             "closed_loop_eigenvalues_per_s": [[float(e.real), float(e.imag)] for e in ev],
-            "sampled_spectral_radius_design": sampled_loop(
-                setup.design, G, setup.drives, setup.sensors, setup.sample_rate
-            ).spectral_radius,
+            "sampled_loop_poles_design_per_s": [[float(e.real), float(e.imag)] for e in s],
+            "sampled_spectral_radius_design": on_design.spectral_radius,
             "sampled_spectral_radius_truth": sampled_loop(
                 setup.plant, G, setup.drives, setup.sensors, setup.sample_rate
             ).spectral_radius,
@@ -351,14 +356,15 @@ def _report(study: StudyResult, out: Path, summary: dict[str, Any]) -> None:
             text="Spectral radius of the exact 500 Hz sampled loop (below 1: stable), on the design "
             "model and on "
             "the truth plant, for the scenario's gains and four LQR designs, for the state and through "
-            "the scenario's sensors (closed-loop eigenvalues of the design model in summary.json).",
+            "the scenario's sensors; the slowest pole of that loop on the design model, log(z) fs (its "
+            "poles, and the design model's eigenvalues on the measured state, in summary.json).",
             table=[
                 {
                     "gains": k,
                     "spectral radius, design": d["sampled_spectral_radius_design"],
                     "spectral radius, truth": d["sampled_spectral_radius_truth"],
-                    "slowest closed-loop eigenvalue (1/s)": max(
-                        e[0] for e in d["closed_loop_eigenvalues_per_s"]
+                    "slowest pole of the sampled loop on the design (1/s)": max(
+                        e[0] for e in d["sampled_loop_poles_design_per_s"]
                     ),
                 }
                 for k, d in sf.items()

@@ -323,7 +323,7 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
             "[[A/rad, A/rad, A s/rad, A s/rad], ...] (or N rows of 4N)",
             "state-feedback gains of eq. 23 on [theta_i, alpha_i, theta_i', alpha_i'] ('lqr': "
             "flexarm.control.lqr on the design model, through the plant's sensors when a gauge "
-            "has a low-pass)",
+            "has a low-pass or a calibration scale)",
         ),
     },
 }
@@ -425,9 +425,10 @@ class Scenario:
             sfc = state_feedback(paper_sfc_gains(), name="sfc")
         elif g in ("lqr", "lqr-decentralised"):
             # through the sensors when a gauge reads through a low-pass (a state-feedback design's
-            # deflection gains can destabilise the loop through it: flexarm.control.lqr)
+            # deflection gains can destabilise the loop through it: flexarm.control.lqr) or a scale
             sensors = self._sensors(N)
-            through = sensors if any(f > 0 for f in sensors.gauge_cutoff_hz) else None
+            sensed = any(f > 0 for f in sensors.gauge_cutoff_hz) or np.any(sensors.gauge_scales(N) != 1.0)
+            through = sensors if sensed else None
             dec = g == "lqr-decentralised"
             sfc, _ = lqr(design, drives, decentralised=dec, sensors=through, sample_rate=fs)
         else:

@@ -424,8 +424,9 @@ def simulate(
         hint = ""
         if any(f > 0 for f in sensors.gauge_cutoff_hz):
             hint = (
-                "; the gauges read through a low-pass, which a state-feedback design's deflection gains "
-                "can destabilise (flexarm.control.lqr(..., sensors=...) designs through it)"
+                "; the gauges read through a low-pass: if the gains were designed for the state, their "
+                "deflection gains can destabilise the loop through it (flexarm.control.lqr(..., "
+                "sensors=...) designs through it)"
             )
         raise DivergenceError(
             f"simulation diverged at t = {k_end * Ts:.6g} s (|q| = {np.abs(ws.x[:n]).max():.3g}); "

@@ -43,16 +43,16 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         for record in records:
             name = source
             rig = record_rig(record) if not args.config and source in IDENTIFIED_RIGS else None
-            if rig is not None and (defaulted or rig[1] == "a packaged record"):
+            if rig is not None and (defaulted or rig.packaged):
                 # each packaged record with its own rig's identification; by default, another
                 # record with the rig its sidecar names or shares its source with
-                name = rig[0]
-                if rig[1] != "a packaged record":
-                    print(f"{record.source}: replayed on {name} ({rig[1]})", flush=True)
-            elif rig is not None and rig[0] != name:
+                name = rig.rig
+                if not rig.packaged:
+                    print(f"{record.source}: replayed on {name} ({rig.why})", flush=True)
+            elif rig is not None and rig.rig != name:
                 print(
-                    f"{record.source}: replayed on {name}, as asked; {rig[1]}, which makes it a record of "
-                    f"{rig[0]}",
+                    f"{record.source}: replayed on {name}, as asked; {rig.why}, which makes it a record of "
+                    f"{rig.rig}",
                     flush=True,
                 )
             a = arm if name == source else preset(name)
