@@ -4,10 +4,10 @@ Run: ``python benchmarks/lugre.py``. Two cases on the identified rig
 (``quanser-2dsfl-identified``, LuGre hubs with sigma0 = 1e4 and 300 N m/rad),
 each run the two ways in this process, median of 5 after a warm-up:
 
-* closed loop: 20 s at 500 Hz under LQR designed on the 1-mode model,
-  0.35 rad / 0.1 Hz sinusoidal references, the preset's drives and sensors
-  without the gauges' low-pass (with it inside the LQR's deflection feedback,
-  which the design does not know of, this loop diverges);
+* closed loop: 20 s at 500 Hz under LQR designed on the 1-mode model through
+  the preset's sensors (:func:`flexarm.control.lqr` with ``sensors``: the
+  design for the state diverges through the gauges' 2 Hz low-pass),
+  0.35 rad / 0.1 Hz sinusoidal references, the preset's drives and sensors;
 * replay: each packaged rig record's first half (the identification's fit
   window), closed loop as recorded, unquantised, with the identified values
   (:func:`flexarm.identify.simulate_record`).
@@ -35,7 +35,6 @@ import statistics
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -120,13 +119,13 @@ def main() -> None:
     rows = []
     plant = ArmModel(preset(NAME))
     hw = preset_hardware(NAME)
-    ctrl, _ = lqr(ArmModel(preset(NAME).with_modes(1)), hw.drives)
-    # the preset's sensors without their gauge low-pass: lqr() designs on the arm alone, and with the
-    # 2 Hz low-pass inside its deflection feedback this loop diverges at 7.7 s (measured)
+    # designed through the preset's sensors: the design for the state diverges through their 2 Hz
+    # low-pass (at 7.7 s here, measured)
+    ctrl, _ = lqr(ArmModel(preset(NAME).with_modes(1)), hw.drives, sensors=hw.sensors)
     kw = dict(
         controller=ctrl,
         drives=hw.drives,
-        sensors=replace(hw.sensors, gauge_cutoff_hz=(0.0, 0.0)),
+        sensors=hw.sensors,
         duration=DURATION,
         reference=[Sinusoid(0.35, 0.1), Sinusoid(0.35, 0.1)],
         seed=0,
