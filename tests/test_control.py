@@ -180,8 +180,32 @@ def test_lqr_through_sensors_with_one_gauge_filtered(rig):
     assert len(info["closed_loop_poles"]) == nx - 2  # gauge 2's two low-pass states
 
 
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"Y": np.eye(2)}, r"Y has shape \(2, 2\), expected \(any, 3\)"),
+        ({"G0": np.zeros((2, 3))}, r"G0 has shape \(2, 3\), expected \(1, 3\)"),
+        ({"phi": np.ones((3, 2))}, r"phi has shape \(3, 2\); it must be square"),
+        ({"Q": np.full((3, 3), np.nan)}, r"Q must be finite \(it has NaN or inf entries\)"),
+        ({"R": "one"}, r"R = 'one': must be a matrix of numbers"),
+        ({"mask": np.ones((1, 2), bool)}, r"mask: shape \(1, 2\), expected the gain's \(1, 3\)"),
+    ],
+)
+def test_output_feedback_lqr_refuses_bad_matrices_in_one_line(change, message):
+    args = {"phi": 0.5 * np.eye(3), "gamma": np.ones((3, 1)), "Y": np.eye(3), "Q": np.eye(3)}
+    args |= {"R": np.eye(1), "X0": np.eye(3), "G0": np.zeros((1, 3))} | change
+    mask = args.pop("mask", None)
+    with pytest.raises(ConfigError, match=message) as e:
+        output_feedback_lqr(**args, mask=mask)
+    assert "\n" not in str(e.value)
+
+
 def test_lqr_sensors_and_rate_are_checked(rig):
     _, design, hw = rig
+    with pytest.raises(
+        ConfigError, match=r"^sensors: encoder_resolution and gauge_noise need 2 entries each$"
+    ):
+        lqr(design, hw.drives, sensors=Sensors((0.0,) * 3, (0.0,) * 3))
     with pytest.raises(ConfigError, match=r"^lqr: sensors = 'quanser': give a flexarm.hardware.Sensors"):
         lqr(design, hw.drives, sensors="quanser")
     with pytest.raises(ConfigError, match=r"^lqr.sample_rate = nan: must be a finite real number$"):

@@ -14,6 +14,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
+from .errors import ConfigError
 from .hardware import Drive, Sensors
 from .measurement import MeasurementLayout
 from .model import ArmModel
@@ -31,6 +32,10 @@ def sampled_parts(
     """(Phi, Gamma, Y) of :func:`flexarm.analysis.sampled_open_loop`."""
     N, n = model.n_links, model.n_coordinates
     lay = MeasurementLayout(N)
+    if len(drives) != N:
+        raise ConfigError(f"drives: {len(drives)} given for {N} joints")
+    if len(sensors.encoder_resolution) != N or len(sensors.gauge_noise) != N:
+        raise ConfigError(f"sensors: encoder_resolution and gauge_noise need {N} entries each")
     A, B, _, _ = model.linear_matrices(theta)
     A = A.copy()
     A[:, n : n + N] -= B @ np.diag([d.viscous_friction for d in drives])  # hub viscous friction

@@ -444,6 +444,20 @@ def _lqr_through_sensors(
     return state_feedback(G, name=name), info
 
 
+def _matrix(name: str, a: ArrayLike, rows: int | None, cols: int | None) -> FloatArray:
+    """``a`` as a finite 2-D float array of (rows, cols) (None: any), or a one-line ConfigError."""
+    try:
+        m = np.asarray(a, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"output_feedback_lqr: {name} = {a!r}: must be a matrix of numbers") from None
+    want = f"({'any' if rows is None else rows}, {'any' if cols is None else cols})"
+    if m.ndim != 2 or (rows is not None and m.shape[0] != rows) or (cols is not None and m.shape[1] != cols):
+        raise ConfigError(f"output_feedback_lqr: {name} has shape {m.shape}, expected {want}")
+    if not np.all(np.isfinite(m)):
+        raise ConfigError(f"output_feedback_lqr: {name} must be finite (it has NaN or inf entries)")
+    return m
+
+
 #: :func:`output_feedback_lqr` calls a search converged that stopped at the cost's precision with
 #: every gain's relative gradient, |dJ/dG_ij| |G0_j| / J(G0) (G0_j the start's largest gain in
 #: column j), at most this (to first order, a change of 1 % of G0_j in any gain then moves J by
@@ -511,9 +525,15 @@ def output_feedback_lqr(
     import scipy.linalg
     import scipy.optimize
 
-    phi, gamma, Y = (np.asarray(a, dtype=float) for a in (phi, gamma, Y))
-    Qm, Rm, X = (np.asarray(a, dtype=float) for a in (Q, R, X0))
-    G0 = np.asarray(G0, dtype=float)
+    phi = _matrix("phi", phi, None, None)
+    nx = phi.shape[0]
+    if phi.shape != (nx, nx):
+        raise ConfigError(f"output_feedback_lqr: phi has shape {phi.shape}; it must be square")
+    gamma = _matrix("gamma", gamma, nx, None)
+    N = gamma.shape[1]
+    Y = _matrix("Y", Y, None, nx)
+    Qm, Rm, X = _matrix("Q", Q, nx, nx), _matrix("R", R, N, N), _matrix("X0", X0, nx, nx)
+    G0 = _matrix("G0", G0, N, Y.shape[0])
     free = np.ones(G0.shape, bool) if mask is None else np.asarray(mask, bool)
     if free.shape != G0.shape:
         raise ConfigError(f"mask: shape {free.shape}, expected the gain's {G0.shape}")
