@@ -15,6 +15,7 @@ from flexarm.analysis import sampled_loop, sampled_open_loop
 from flexarm.control import lqr, output_feedback_lqr
 from flexarm.errors import ConfigError
 from flexarm.hardware import Drive, Sensors
+from flexarm.measurement import MeasurementLayout
 from flexarm.presets import preset_hardware
 from flexarm.signals import Constant, SmoothSquare
 
@@ -131,7 +132,7 @@ def test_lqr_through_sensors_costs_no_less_than_full_information(rig):
     Qx[:n2, :n2] = T.T @ Q @ T / fs
     R = np.diag([4.0, 4.0]) / fs
     E = np.zeros((nx, 2))
-    E[:n2] = np.linalg.inv(T)[:, [0, 4]]
+    E[:n2] = np.linalg.inv(T)[:, MeasurementLayout(2).hub_angle]  # a unit step in each hub reference
     E[n2:] = np.linalg.solve(np.eye(nx - n2) - phi[n2:, n2:], phi[n2:, :n2] @ E[:n2])
     X0 = E @ E.T
     assert _cost(phi, gam, Y, Qx, R, X0, info["gains"]) == pytest.approx(info["cost"], rel=1e-9)

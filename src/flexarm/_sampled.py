@@ -22,6 +22,13 @@ from .model import ArmModel
 FloatArray = NDArray[np.float64]
 
 
+def continuous_poles(z: NDArray[np.complex128], sample_rate: float) -> NDArray[np.complex128]:
+    """Discrete eigenvalues z as continuous poles log(z) fs (1/s), those at z = 0 left out (the
+    low-pass states of a gauge without one, beside one with: nothing reaches them), slowest last."""
+    s = np.log(np.asarray(z, dtype=complex)[z != 0]) * sample_rate
+    return s[np.argsort(s.real)]
+
+
 def sampled_parts(
     model: ArmModel,
     drives: Sequence[Drive],
@@ -46,7 +53,7 @@ def sampled_parts(
     rows, _ = model.output_matrix(("hub_angle", "gauge_deflection_angle"))
     b, a = sensors.velocity_filter(sample_rate)
     gb, ga = sensors.gauge_filter(N, sample_rate)
-    lowpass = any(f > 0 for f in sensors.gauge_cutoff_hz)
+    lowpass = sensors.has_gauge_lowpass
     og = 2 * n + 4 * N  # the gauge low-passes' states, if any
     nx = og + (2 * N if lowpass else 0)  # 2 filter states per filtered channel, 2N channels
     gauge = np.zeros((N, nx))  # what each gauge reads before its low-pass (its calibration scale in)

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._sampled import sampled_parts
+from ._sampled import continuous_poles, sampled_parts
 from .control import state_feedback
 from .hardware import Drive, Sensors
 from .measurement import MeasurementLayout
@@ -47,6 +47,13 @@ class SampledLoop:
     def spectral_radius(self) -> float:
         """max |eigenvalue|: below 1 the sampled loop is stable."""
         return float(np.abs(self.eigenvalues).max())
+
+    @property
+    def poles(self) -> NDArray[np.complex128]:
+        """The eigenvalues as continuous poles, log(z) fs (1/s), those at z = 0 left out (the
+        low-pass states of a gauge without one, beside one with: nothing reaches them), sorted by
+        real part (the slowest last)."""
+        return continuous_poles(self.eigenvalues, self.sample_rate)
 
     def unstable_modes(self) -> list[tuple[float, float]]:
         """(frequency Hz, growth rate 1/s) of each eigenvalue outside the unit circle."""

@@ -387,7 +387,7 @@ def _lqr_through_sensors(
     name: str,
 ) -> tuple[LinearController, dict[str, Any]]:
     """:func:`lqr` with ``sensors``: the output feedback of least cost on the sampled loop through them."""
-    from ._sampled import sampled_parts
+    from ._sampled import continuous_poles, sampled_parts
 
     N = design.n_links
     lay = MeasurementLayout(N)
@@ -428,11 +428,9 @@ def _lqr_through_sensors(
             f"stabilises the sampled loop through these sensors at {sample_rate} Hz"
         )
     G, sof = output_feedback_lqr(phi, gam, Y, Qx, ts * Rm, X0, Gs, mask=mask)
-    ev = np.linalg.eigvals(phi - gam @ G @ Y)
-    ev = ev[ev != 0]  # the low-pass states of a gauge without one: nothing reaches them
     info = {
         "gains": G,
-        "closed_loop_poles": np.log(ev.astype(complex)) * sample_rate,
+        "closed_loop_poles": continuous_poles(sof["eigenvalues"], sample_rate),
         "spectral_radius": sof["spectral_radius"],
         "cost": sof["cost"],
         "start_gains": Gs,
@@ -514,8 +512,8 @@ def output_feedback_lqr(
     -------
     G : (N, ny)
     info : dict
-        ``cost`` J(G), ``start_cost`` J(G0), ``spectral_radius`` of the loop
-        under G, ``iterations``, ``gradient_norm`` (of J over the free
+        ``cost`` J(G), ``start_cost`` J(G0), the ``eigenvalues`` of the loop
+        under G and its ``spectral_radius``, ``iterations``, ``gradient_norm`` (of J over the free
         entries, at G), ``relative_gradient`` (the largest |dJ/dG_ij| |G0_j| /
         J(G0), G0_j the start's largest gain in column j, or 1 where that is
         0), ``converged`` (BFGS met ``gtol`` on that relative gradient, or
@@ -570,19 +568,18 @@ def output_feedback_lqr(
     res = scipy.optimize.minimize(
         scaled, G0[free] / sc, jac=True, method="BFGS", options={"gtol": gtol, "maxiter": maxiter}
     )
-    nit = res.nit
     # BFGS's line search stops (status 2) where the cost's rounding hides the next decrease; there
     # the gradient is what says how far from stationary the gain is
     g_rel = float(np.abs(res.jac).max())
-    res.x = res.x * sc
-    G = unpack(res.x)
-    J, grad = cost(res.x)
+    G = unpack(res.x * sc)
+    ev = np.linalg.eigvals(phi - gamma @ G @ Y)
     info = {
-        "cost": J,
+        "cost": float(res.fun) * J0,
         "start_cost": J0,
-        "spectral_radius": float(np.abs(np.linalg.eigvals(phi - gamma @ G @ Y)).max()),
-        "iterations": int(nit),
-        "gradient_norm": float(np.linalg.norm(grad)),
+        "eigenvalues": ev,
+        "spectral_radius": float(np.abs(ev).max()),
+        "iterations": int(res.nit),
+        "gradient_norm": float(np.linalg.norm(res.jac / sc)) * J0,
         "converged": bool(res.success or (res.status == 2 and g_rel <= PRECISION_GTOL)),
         "relative_gradient": g_rel,
         "message": str(res.message),

@@ -350,6 +350,11 @@ class Sensors:
             )
         return np.array(v, dtype=float)
 
+    @property
+    def has_gauge_lowpass(self) -> bool:
+        """True if any gauge reads through a low-pass (a :attr:`gauge_cutoff_hz` entry > 0)."""
+        return any(f > 0 for f in self.gauge_cutoff_hz)
+
     def gauge_scales(self, n_joints: int) -> NDArray[np.float64]:
         """``gauge_scale`` as an (n_joints,) array, dimensionless (ones when it is empty)."""
         return self.per_joint("gauge_scale", n_joints)

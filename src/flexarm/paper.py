@@ -96,13 +96,10 @@ def sfc_analysis(setup: StudySetup) -> dict[str, Any]:
         ev = np.linalg.eigvals(Az - Bz @ G)
         ev = ev[np.argsort(ev.real)]
         on_design = sampled_loop(setup.design, G, setup.drives, setup.sensors, setup.sample_rate)
-        z = on_design.eigenvalues
-        s = np.log(z[z != 0]) * setup.sample_rate  # z = 0: filter states nothing reaches
-        s = s[np.argsort(s.real)]
         out[name] = {
             "gains": G.tolist(),
             "closed_loop_eigenvalues_per_s": [[float(e.real), float(e.imag)] for e in ev],
-            "sampled_loop_poles_design_per_s": [[float(e.real), float(e.imag)] for e in s],
+            "sampled_loop_poles_design_per_s": [[float(e.real), float(e.imag)] for e in on_design.poles],
             "sampled_spectral_radius_design": on_design.spectral_radius,
             "sampled_spectral_radius_truth": sampled_loop(
                 setup.plant, G, setup.drives, setup.sensors, setup.sample_rate

@@ -427,7 +427,7 @@ class Scenario:
             # through the sensors when a gauge reads through a low-pass (a state-feedback design's
             # deflection gains can destabilise the loop through it: flexarm.control.lqr) or a scale
             sensors = self._sensors(N)
-            sensed = any(f > 0 for f in sensors.gauge_cutoff_hz) or np.any(sensors.gauge_scales(N) != 1.0)
+            sensed = sensors.has_gauge_lowpass or np.any(sensors.gauge_scales(N) != 1.0)
             through = sensors if sensed else None
             dec = g == "lqr-decentralised"
             sfc, _ = lqr(design, drives, decentralised=dec, sensors=through, sample_rate=fs)

@@ -422,7 +422,7 @@ def simulate(
     )
     if not success and raise_on_divergence:
         hint = ""
-        if any(f > 0 for f in sensors.gauge_cutoff_hz):
+        if sensors.has_gauge_lowpass:
             hint = (
                 "; the gauges read through a low-pass: if the gains were designed for the state, their "
                 "deflection gains can destabilise the loop through it (flexarm.control.lqr(..., "
