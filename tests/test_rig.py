@@ -130,9 +130,23 @@ def test_a_records_rig_from_its_sidecar(tmp_path, capsys):
         tmp_path, edit_json=lambda s: {**s, "source": {**lqr_source, "path": "elsewhere/run.mat"}}
     )
     assert record_rig(load_record(unknown)) is None
-    # the folder is the path's up to a remark in parentheses, spaces kept: another folder here
+    # the folder is the path's up to a remark in parentheses, spaces kept; a version folder inserted
+    # (where the repository now keeps Quanser's 2011 runs) is still the PSF record's folder
     spaced = {**lqr_source, "path": "software/quanser_original/QUARC 2.1/Results/data_fsf_th11.mat (arrays)"}
-    assert record_rig(load_record(_copy(tmp_path, edit_json=lambda s: {**s, "source": spaced}))) is None
+    assert record_rig(load_record(_copy(tmp_path, edit_json=lambda s: {**s, "source": spaced}))) == (
+        "quanser-2dsfl-identified-2011",
+        f"its sidecar's source is software/quanser_original/QUARC 2.1/Results of {repo}, as "
+        "flexarm/data/quanser-2dsfl-psf-square-2011.csv's",
+        False,
+    )
+    for other in (
+        "software/quanser_original/QUARC 2.1/run.mat",  # another last folder
+        "software/quanser_updated/Results/run.mat",  # Results, but of the updated software
+        "quanser_original/Results/run.mat",  # another first folder
+    ):
+        moved = {**lqr_source, "path": other}
+        copied = _copy(tmp_path, edit_json=lambda s, m=moved: {**s, "source": m})
+        assert record_rig(load_record(copied)) is None
     # the repository as a GitHub address, the path with a remark: the same folder
     url = "https://github.com/" + lqr_source["repository"].split(" (")[0] + ".git"
     ok = {"repository": url, "path": "software/quanser_updated/other run.mat (arrays x)"}

@@ -508,6 +508,20 @@ def _source_folder(meta: Mapping[str, Any]) -> tuple[str, str] | None:
     return (repo, str(PurePosixPath(path).parent)) if repo and path else None
 
 
+def _same_folder(a: tuple[str, str], b: tuple[str, str]) -> bool:
+    """Whether two :func:`_source_folder` results name one folder of one repository, up to folders
+    inserted between its parts (``software/quanser_original/Results`` and
+    ``software/quanser_original/QUARC 2.1/Results``: a repository that moved its runs into a version
+    folder). The first and last parts must be the same."""
+    if a[0].lower() != b[0].lower():
+        return False
+    short, long = sorted((PurePosixPath(a[1]).parts, PurePosixPath(b[1]).parts), key=len)
+    if not short or short[0] != long[0] or short[-1] != long[-1]:
+        return False
+    rest = iter(long)
+    return all(part in rest for part in short)  # in order, others between
+
+
 @functools.cache
 def _packaged_sources() -> tuple[tuple[str, tuple[str, str] | None], ...]:
     """(tag, :func:`_source_folder`) of each packaged record, from its sidecar."""
@@ -535,7 +549,8 @@ def record_rig(record: RigRecord) -> RigMatch | None:
     A packaged record is its own rig's. Another record's sidecar may name one (``"rig":
     "quanser-2dsfl-identified-2011"``; any other value is refused in one line); else a sidecar whose
     ``source`` is the repository and folder of a packaged record's (say
-    ``software/quanser_original/Results``, where Quanser's 2011 runs are) is taken for that record's
+    ``software/quanser_original/Results``, where Quanser's 2011 runs are, or the same with version
+    folders inserted, ``software/quanser_original/QUARC 2.1/Results``) is taken for that record's
     rig.
     """
     by_tag = {t: n for n, t in IDENTIFIED_RIGS.items()}
@@ -552,7 +567,7 @@ def record_rig(record: RigRecord) -> RigMatch | None:
     if here is None:
         return None
     for ptag, folder in _packaged_sources():
-        if folder == here:
+        if folder is not None and _same_folder(folder, here):
             why = (
                 f"its sidecar's source is {here[1]} of {here[0]}, as flexarm/data/{PACKAGED_RECORDS[ptag]}'s"
             )
