@@ -22,14 +22,27 @@ GAINS = [load_record().meta["controller"]["K1"], load_record().meta["controller"
 IDEAL = Sensors(encoder_resolution=(0.0, 0.0), gauge_noise=(0.0, 0.0))
 
 
-#: the identified rig's gauges: calibration scales and the 2.1 Hz low-pass of its fit
-GAUGES = IDEAL.with_gauges_of(preset_sensors("quanser-2dsfl-identified"))
+#: the identified rig's gauges: its calibration scales, Quanser's 2 Hz low-pass (by Tustin here)
+GAUGES = replace(
+    IDEAL.with_gauges_of(preset_sensors("quanser-2dsfl-identified")),
+    discretisation="tustin",
+    gauge_rate="differentiator",
+)
+#: Quanser's controller chain: its filters by forward Euler, the gauge rates from its 2 Hz low-pass
+QUANSER_CHAIN = replace(
+    GAUGES, gauge_cutoff_hz=(2.0, 2.0), gauge_damping=0.9, discretisation="euler", gauge_rate="lowpass"
+)
 
 
 @pytest.mark.parametrize(
     "name, sensors",
-    [("quanser-2dsfl", IDEAL), ("quanser-2dsfl-identified", IDEAL), ("quanser-2dsfl-identified", GAUGES)],
-    ids=["plain", "identified", "identified-gauges"],
+    [
+        ("quanser-2dsfl", IDEAL),
+        ("quanser-2dsfl-identified", IDEAL),
+        ("quanser-2dsfl-identified", GAUGES),
+        ("quanser-2dsfl-identified", QUANSER_CHAIN),
+    ],
+    ids=["plain", "identified", "identified-gauges", "quanser-chain"],
 )
 def test_sampled_loop_predicts_the_simulator(name, sensors):
     # a tiny perturbation stays linear: the simulator's samples equal the discrete loop's powers.
@@ -58,10 +71,12 @@ def test_sampled_loop_predicts_the_simulator(name, sensors):
     rows, _ = model.output_matrix(("hub_angle", "gauge_deflection_angle"))
     rows[2:] *= sensors.gauge_scales(2)[:, None]
     b = sensors.velocity_filter(500.0)[0]
+    rb, _, _ = sensors.gauge_rate_filter(2, 500.0)  # the velocity filter's rows unless from the low-pass
     z0 = []
     for c in range(4):  # every filter at rest on the first reading (the low-pass: output = input)
-        u0 = rows[c] @ q0
-        z0 += [(b[1] + b[2]) * u0, b[2] * u0]
+        u0 = rows[c] @ q0  # a low-pass at rest reads what goes in, so either input is this
+        fb = b if c < 2 else rb[c - 2]
+        z0 += [(fb[1] + fb[2]) * u0, fb[2] * u0]
     if sensors.gauge_cutoff_hz:
         gb, ga = sensors.gauge_filter(2, 500.0)
         for i in range(2):

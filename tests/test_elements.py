@@ -247,6 +247,155 @@ def test_a_gauge_not_live_yet_is_validated_in_one_line():
         _deflected(Sensors((0.0,), (0.0,), gauge_zero_until_s=(1.0, 1.0)))
 
 
+# ------------------------------------------------------------------ Quanser's controller chain
+QUANSER_CHAIN = dataclasses.replace(
+    Sensors.ideal(1), gauge_cutoff_hz=(7.0,), gauge_damping=0.9, discretisation="euler", gauge_rate="lowpass"
+)
+
+
+def test_euler_filters_are_scipys_forward_euler_and_the_gauge_rate_is_the_low_passs_derivative():
+    # open loop: the readings through Quanser's chain against scipy's forward-Euler discretisation
+    # (cont2discrete 'euler') of each continuous filter, run by lfilter from rest: the 40 Hz
+    # differentiator on the hub angle, the low-pass on the gauge, and the gauge's rate the low-pass's
+    # derivative wc^2 s / (s^2 + 2 zeta wc s + wc^2) on the unfiltered gauge
+    from scipy.signal import cont2discrete, lfilter, lfilter_zi
+
+    fs = 500.0
+    _, base = _deflected(Sensors.ideal(1))
+    _, res = _deflected(QUANSER_CHAIN)
+    np.testing.assert_array_equal(res.q, base.q)
+
+    def euler(num, den, x, at_rest_output):
+        b, a, _ = cont2discrete((num, den), 1 / fs, method="euler")
+        b = np.ravel(b)
+        zi = lfilter_zi(b, a) * x[0] if at_rest_output else lfilter_zi(b, a) * 0.0
+        if not at_rest_output:  # a differentiator at rest on a constant input reads 0
+            zi = np.array([(b[1] + b[2]) * x[0], b[2] * x[0]])
+        return lfilter(b, a, x, zi=zi)[0]
+
+    wv, wg = 2 * np.pi * 40.0, 2 * np.pi * 7.0
+    den_v, den_g = [1.0, 2 * 0.9 * wv, wv * wv], [1.0, 2 * 0.9 * wg, wg * wg]
+    theta, alpha = base["measured_theta1"], base["measured_alpha1"]
+    scale = np.abs(alpha).max()
+    np.testing.assert_allclose(
+        res["measured_theta1_dot"], euler([wv * wv, 0.0], den_v, theta, False), atol=1e-9
+    )
+    np.testing.assert_allclose(
+        res["measured_alpha1"], euler([wg * wg], den_g, alpha, True), atol=1e-12 * scale
+    )
+    rate = euler([wg * wg, 0.0], den_g, alpha, False)
+    np.testing.assert_allclose(res["measured_alpha1_dot"], rate, atol=1e-9 * np.abs(rate).max())
+    # under Euler the rate is the filtered reading's forward difference, and differs from Tustin's chain
+    np.testing.assert_allclose(
+        rate[:-1], np.diff(res["measured_alpha1"]) * fs, atol=1e-9 * np.abs(rate).max()
+    )
+    _, tustin = _deflected(
+        dataclasses.replace(QUANSER_CHAIN, discretisation="tustin", gauge_rate="differentiator")
+    )
+    assert np.abs(tustin["measured_alpha1_dot"] - rate).max() > 0.01 * np.abs(rate).max()
+
+
+def test_gauge_bias_removal_feeds_the_filters_zero_then_the_reading_less_its_window_mean():
+    # QUARC's Bias Removal: over the window the filters get 0 while the software averages the gauge;
+    # after it, the gauge less that average. Against lfilter on that input sequence built by hand
+    from scipy.signal import cont2discrete, lfilter
+
+    fs, k0 = 500.0, 10
+    _, base = _deflected(Sensors.ideal(1))
+    _, res = _deflected(
+        dataclasses.replace(QUANSER_CHAIN, gauge_zero_until_s=(k0 / fs,), gauge_bias_removal=True)
+    )
+    np.testing.assert_array_equal(res.q, base.q)
+    g = base["measured_alpha1"]
+    u = np.where(np.arange(g.size) < k0, 0.0, g - g[:k0].mean())
+    wg = 2 * np.pi * 7.0
+    b, a, _ = cont2discrete(([wg * wg], [1.0, 1.8 * wg, wg * wg]), 1 / fs, method="euler")
+    want = lfilter(np.ravel(b), a, u)
+    np.testing.assert_allclose(res["measured_alpha1"], want, rtol=0, atol=1e-12 * np.abs(g).max())
+    # the Euler low-pass reads exactly 0 two samples past the window, and the window's mean stays off
+    assert np.all(res["measured_alpha1"][: k0 + 2] == 0.0) and res["measured_alpha1"][k0 + 2] != 0.0
+    assert abs(g[:k0].mean()) > 0.1 * np.abs(g).max()  # the released arm moves in the window
+    # a gauge offset is subtracted before the filters: the reading of (gauge - offset)
+    _, off = _deflected(dataclasses.replace(QUANSER_CHAIN, gauge_offset=(0.002,)))
+    b, a, _ = cont2discrete(([wg * wg], [1.0, 1.8 * wg, wg * wg]), 1 / fs, method="euler")
+    from scipy.signal import lfilter_zi
+
+    x = g - 0.002
+    np.testing.assert_allclose(
+        off["measured_alpha1"],
+        lfilter(np.ravel(b), a, x, zi=lfilter_zi(np.ravel(b), a) * x[0])[0],
+        atol=1e-12,
+    )
+
+
+def test_quanser_chain_fields_are_validated_in_one_line():
+    with pytest.raises(ConfigError, match=r"^unknown sensors.discretisation 'zoh'; valid: euler, tustin$"):
+        Sensors(discretisation="zoh")
+    with pytest.raises(
+        ConfigError, match=r"^unknown sensors.gauge_rate 'lowpas' \(did you mean 'lowpass'\?\)"
+    ):
+        Sensors(gauge_rate="lowpas")
+    with pytest.raises(ConfigError, match=r"^sensors.gauge_bias_removal = 1: must be true or false$"):
+        Sensors(gauge_bias_removal=1)
+    with pytest.raises(
+        ConfigError, match=r"^sensors.gauge_offset\[0\] = nan: must be a finite number \(rad\)$"
+    ):
+        Sensors(gauge_offset=(float("nan"), 0.0))
+    with pytest.raises(
+        ConfigError, match=r"^sensors.velocity_cutoff_hz = 200.0: its euler filter at 500.0 Hz is unstable"
+    ):
+        _deflected(dataclasses.replace(Sensors.ideal(1), velocity_cutoff_hz=200.0, discretisation="euler"))
+
+
+def test_a_replay_of_quansers_2011_record_starts_as_the_rig_did():
+    # the 2011 record's gauges read exactly 0 until 1.004 / 0.204 s: Quanser's bias windows of 1 /
+    # 0.2 s and its Euler low-pass's two samples. The 2011 rig's replay through Quanser's chain
+    # (docs/design.md) feeds its filters 0 over the windows and the deflection less the window's
+    # mean after: it starts reading on the rig's sample, and its first readings rise as the rig's
+    # (0.00108, 0.00320, 0.00632 deg ...). A replay from the second half gets the first second's
+    # bias as an offset.
+    from flexarm.identify import packaged_records
+    from flexarm.presets import preset, preset_hardware
+    from flexarm.validate import replay, rig_sensors
+
+    rec = packaged_records()[1]
+    name = "quanser-2dsfl-identified-2011"
+    hw = preset_hardware(name)
+    sens = dataclasses.replace(
+        rig_sensors(rec).with_gauges_of(hw.sensors),
+        gauge_cutoff_hz=(2.0, 2.0),
+        gauge_damping=0.9,
+        discretisation="euler",
+        gauge_rate="lowpass",
+        gauge_bias_removal=True,
+    )
+    res = replay(rec, preset(name), drives=hw.drives, sensors=sens, window=slice(0, 600))
+    lay = MeasurementLayout(2)
+    a = res.measurement[:, lay.deflection]
+    assert res.config["sensors"]["gauge_zero_until_s"] == (1.0, 0.2)
+    assert [int(np.argmax(a[:, j] != 0)) for j in range(2)] == list(rec.gauge_dead_samples())
+    # the shape of the rise is the filter's step response on the rig's step: its ratios to 1 %
+    # (measured 0.3 %); its size is the fit's deflection at 1 s less the window's mean (the packaged
+    # fit, made before this chain was known, 8 % low; a refit with it, 1 %)
+    got, rig = a[502:506, 0], rec.deflection_angle[502:506, 0]
+    np.testing.assert_allclose(got[1:] / got[:-1], rig[1:] / rig[:-1], rtol=0.01)
+    np.testing.assert_allclose(got, rig, rtol=0.1)
+    half = replay(rec, preset(name), drives=hw.drives, sensors=sens, window=slice(4910, 5000))
+    off = half.config["sensors"]["gauge_offset"]
+    assert half.config["sensors"]["gauge_zero_until_s"] == (0.0, 0.0) and off[1] != 0.0
+    # the offset is the model's own mean over the windows, from a replay of the record's start
+    whole = replay(
+        rec,
+        preset(name),
+        drives=hw.drives,
+        sensors=dataclasses.replace(sens, gauge_bias_removal=False, gauge_zero_until_s=(0.0, 0.0)),
+        window=slice(0, 501),
+    )
+    C, _ = ArmModel(preset(name)).output_matrix(("gauge_deflection_angle",))
+    raw = whole.q @ (C * np.array(sens.gauge_scale)[:, None]).T
+    assert off == pytest.approx((raw[:500, 0].mean(), raw[:100, 1].mean()), rel=1e-12)
+
+
 def test_scenario_sensors_section_sets_the_gauge_scale():
     from flexarm.scenario import load_scenario
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,7 +11,6 @@ import pytest
 from flexarm import ConfigError, preset
 from flexarm._io import read_text
 from flexarm.cli import main
-from flexarm.hardware import quanser_sensors
 from flexarm.rig import load_record
 
 
@@ -25,25 +25,120 @@ def test_packaged_record_loads_in_si_units():
     assert np.min(steps) == pytest.approx(q, rel=1e-3)
 
 
-def test_recorded_controller_reproduces_recorded_commands():
-    # the controller is right before the plant is judged (sidecar: 5.1 / 3.2 mA)
+@pytest.fixture(scope="module")
+def records():
+    from flexarm.identify import packaged_records
+
+    return packaged_records()
+
+
+@pytest.mark.parametrize("which", [0, 1], ids=["lqr-2022", "psf-2011"])
+def test_recorded_controller_reproduces_recorded_commands_exactly(records, which):
+    # Quanser's controller chain (its q_2dsfl_pos_cntrl model, run by Simulink's forward Euler):
+    # the 40 Hz differentiator on the hub angle, the logged (2 Hz low-passed) deflection as it is,
+    # and its rate, the low-pass's derivative, which under Euler is the logged deflection's
+    # forward difference (the identity the next test checks). The recorded commands (saturated at
+    # the sidecar's per-joint limits) are reproduced to CSV rounding: the controller is known.
     import scipy.signal
 
-    rec = load_record()
-    b, a = quanser_sensors().velocity_filter(rec.sample_rate)
-    ang = np.column_stack(
-        [rec.hub_angle[:, 0], rec.deflection_angle[:, 0], rec.hub_angle[:, 1], rec.deflection_angle[:, 1]]
+    from flexarm.validate import QUANSER_CURRENT_LIMIT_A, rig_sensors
+
+    rec = records[which]
+    sensors = replace(rig_sensors(rec), discretisation="euler")
+    b, a = sensors.velocity_filter(rec.sample_rate)
+    hub_rate = np.column_stack(
+        [
+            scipy.signal.lfilter(b, a, x, zi=np.array([(b[1] + b[2]) * x[0], b[2] * x[0]]))[0]
+            for x in rec.hub_angle.T
+        ]
     )
-    vel = np.column_stack(
-        [scipy.signal.lfilter(b, a, x, zi=np.array([(b[1] + b[2]) * x[0], b[2] * x[0]]))[0] for x in ang.T]
+    defl_rate = np.diff(rec.deflection_angle, axis=0) * rec.sample_rate
+    K = np.array([rec.meta["controller"]["K1"], rec.meta["controller"]["K2"]])
+    x = np.stack(
+        [rec.hub_angle[:-1], rec.deflection_angle[:-1], hub_rate[:-1], defl_rate], axis=2
+    )  # (K, 2, 4)
+    x_ref = np.zeros_like(x)
+    x_ref[..., 0] = rec.reference[:-1]
+    lim = np.array(QUANSER_CURRENT_LIMIT_A)  # its Saturation blocks (the 2011 joint 2 reaches 1.176 A)
+    u = np.clip(np.einsum("jc,kjc->kj", K, x_ref - x), -lim, lim)
+    err = u[250:] - rec.current_command[250:-1]  # the hub filters' start (a window of a longer run) left out
+    assert np.sqrt(np.mean(err**2, axis=0)).max() < 1e-6  # A (measured: 1e-8, the CSV's digits)
+    # the Tustin differentiator of earlier versions misses by milliamperes
+    bt, at = replace(sensors, discretisation="tustin").velocity_filter(rec.sample_rate)
+    tustin = np.column_stack(
+        [
+            scipy.signal.lfilter(bt, at, x, zi=np.array([(bt[1] + bt[2]) * x[0], bt[2] * x[0]]))[0]
+            for x in rec.hub_angle.T
+        ]
     )
-    y = np.column_stack(
-        [ang[:, 0], ang[:, 1], vel[:, 0], vel[:, 1], ang[:, 2], ang[:, 3], vel[:, 2], vel[:, 3]]
+    x[..., 2] = tustin[:-1]
+    u_t = np.clip(np.einsum("jc,kjc->kj", K, x_ref - x), -lim, lim)
+    assert np.sqrt(np.mean((u_t[250:] - rec.current_command[250:-1]) ** 2, axis=0)).max() > 1e-3
+
+
+def test_the_gauge_rate_of_an_euler_lowpass_is_the_forward_difference_of_its_output():
+    # s times the low-pass under s = fs (z - 1) is fs (z - 1) times the low-pass: exactly the
+    # forward difference of the low-pass's output, for any input
+    import scipy.signal
+
+    from flexarm.hardware import Sensors
+
+    s = Sensors(
+        (0.0, 0.0),
+        (0.0, 0.0),
+        gauge_cutoff_hz=(2.0, 3.0),
+        gauge_damping=0.9,
+        discretisation="euler",
+        gauge_rate="lowpass",
     )
-    ctrl = rec.controller()
-    u = np.array([ctrl.step(np.zeros(0), yk, rk)[0] for yk, rk in zip(y, rec.reference)])
-    rms = np.sqrt(np.mean((u[250:] - rec.current_command[250:]) ** 2, axis=0))
-    assert np.all(rms < 0.006), rms
+    gb, ga = s.gauge_filter(2, 500.0)
+    rb, ra, on = s.gauge_rate_filter(2, 500.0)
+    assert on.all()
+    u = np.random.default_rng(3).standard_normal(400)
+    for i in range(2):
+        y = scipy.signal.lfilter(gb[i], ga[i], u)
+        dy = scipy.signal.lfilter(rb[i], ra[i], u)
+        np.testing.assert_allclose(dy[:-1], np.diff(y) * 500.0, rtol=0, atol=1e-9 * np.abs(dy).max())
+    # the second-order Euler low-pass has no direct path: an input reaches the output 2 samples on
+    assert gb[0, 0] == gb[0, 1] == 0.0 and gb[0, 2] > 0
+
+
+@pytest.mark.parametrize("which, bits", [(0, 16), (1, 14)], ids=["lqr-2022", "psf-2011"])
+def test_quansers_gauge_filter_is_the_one_both_rigs_ran(records, which, bits):
+    # Inverted through Quanser's gauge low-pass (2 Hz, zeta 0.9, forward Euler: its controller model), the
+    # logged deflections give back the gauge's raw readings, whose steps are whole multiples of
+    # the gauge ADC's quantum (20 V / 2^bits, through Quanser's calibration strain/V and the
+    # strain-to-angle factor of the sidecar): a filter of a cut-off or damping 0.5 % away gives steps
+    # off that grid (mean distance 0.14-0.20 quantum), Tustin's none at all (0.25, uniform)
+    from flexarm.hardware import Sensors
+
+    rec = records[which]
+    sens = Sensors(gauge_cutoff_hz=(2.0, 2.0), gauge_damping=0.9, discretisation="euler")
+    fs = rec.sample_rate
+    strain_per_volt = (1.286e-4, 1.235e-4)  # Quanser's config_2dslf_sensors.m
+    angle_per_strain = rec.meta["rig_parameters_recorded_with_the_run"][
+        "strain_to_deflection_angle_rad_per_strain"
+    ]
+
+    def off_grid(s):
+        gb, ga = s.gauge_filter(2, fs)
+        out = []
+        for j in range(2):
+            y = rec.deflection_angle[rec.gauge_dead_samples()[j] + 100 :, j]
+            # y[k+2] = b2 u[k] - a1 y[k+1] - a2 y[k] (b0 = b1 = 0): u from the outputs
+            raw = (y[2:] + ga[j, 1] * y[1:-1] + ga[j, 2] * y[:-2]) / gb[j, 2]
+            q = 20.0 / 2**bits * strain_per_volt[j] * angle_per_strain[j]
+            st = np.diff(raw) / q
+            out.append(float(np.mean(np.abs(st - np.round(st)))))
+        return max(out)
+
+    assert off_grid(sens) < 0.01  # measured 0.000-0.001
+    for other in (
+        replace(sens, gauge_cutoff_hz=(2.01, 2.01)),
+        replace(sens, gauge_damping=0.91),
+        replace(sens, discretisation="tustin"),
+    ):
+        assert off_grid(other) > 0.1
 
 
 def _copy(tmp_path, edit_csv=None, edit_json=None):
@@ -256,7 +351,7 @@ def test_validate_identified_preset_uses_its_drives(tmp_path, capsys):
         ),
         (
             lambda s: {**s, "controller": {**s["controller"], "current_limit_A": -1}},
-            r"controller.current_limit_A = -1: must be a number > 0 \(A\)$",
+            r"controller.current_limit_A = -1: must be a number > 0 \(A\), or one per joint$",
         ),
         (
             lambda s: {**s, "controller": {**s["controller"], "velocity_filter": {"cutoff_hz": 300.0}}},

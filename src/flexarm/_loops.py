@@ -50,7 +50,7 @@ def workspace(model: ArmModel, bristles: bool = False, rotors: bool = False) -> 
         np.zeros((4, m)),
         np.zeros(m),
         np.zeros(m),
-        np.zeros((3 * N, 2)),  # velocity filters (2 per joint), then the gauge low-passes
+        np.zeros((4 * N, 2)),  # velocity filters (2 per joint), the gauge low-passes, the bias sums
     )
 
 
@@ -174,6 +174,11 @@ def _run_python(
             inp.gauge_live,
             inp.vb,
             inp.va,
+            inp.rb,
+            inp.ra,
+            inp.rlow,
+            inp.goff,
+            inp.gbias,
             ws.zf,
             k,
             y,

@@ -53,6 +53,7 @@ def sampled_parts(
     rows, _ = model.output_matrix(("hub_angle", "gauge_deflection_angle"))
     b, a = sensors.velocity_filter(sample_rate)
     gb, ga = sensors.gauge_filter(N, sample_rate)
+    rb, ra, rlow = sensors.gauge_rate_filter(N, sample_rate)
     lowpass = sensors.has_gauge_lowpass
     og = 2 * n + 4 * N  # the gauge low-passes' states, if any
     nx = og + (2 * N if lowpass else 0)  # 2 filter states per filtered channel, 2N channels
@@ -67,7 +68,14 @@ def sampled_parts(
     Z0 = np.zeros((2 * N, nx))
     for c in range(2 * N):
         Z0[c, 2 * n + 2 * c] = 1.0
-    vel = b[0] * pos + Z0  # filter output v = b0 u + z0 (transposed direct form II)
+    # each channel's rate filter: its input (the gauge before its low-pass where the rate is the
+    # low-pass's derivative) and coefficients
+    rin = pos.copy()
+    fbs, fas = [b] * N + list(rb), [a] * N + list(ra)
+    for i in range(N):
+        if rlow[i]:
+            rin[N + i] = gauge[i]
+    vel = np.array([fbs[c][0] for c in range(2 * N)])[:, None] * rin + Z0  # v = b0 u + z0 (TDF II)
     Y = np.zeros((lay.size, nx))
     Y[lay.hub_angle], Y[lay.deflection] = pos[:N], pos[N:]
     Y[lay.hub_rate], Y[lay.deflection_rate] = vel[:N], vel[N:]
@@ -75,9 +83,10 @@ def sampled_parts(
     Acl[: 2 * n, : 2 * n] = Ad
     for c in range(2 * N):
         k = 2 * n + 2 * c
-        Acl[k] = b[1] * pos[c] - a[1] * vel[c]
+        fb, fa = fbs[c], fas[c]
+        Acl[k] = fb[1] * rin[c] - fa[1] * vel[c]
         Acl[k, k + 1] += 1.0
-        Acl[k + 1] = b[2] * pos[c] - a[2] * vel[c]
+        Acl[k + 1] = fb[2] * rin[c] - fa[2] * vel[c]
     if lowpass:
         for i in range(N):
             k = og + 2 * i

@@ -71,6 +71,11 @@ class LoopInputs(NamedTuple):
     gauge_live: NDArray[np.int64]  # (N,) first sample each gauge channel reads (before it: 0)
     vb: FloatArray  # (3,) velocity filter numerator
     va: FloatArray  # (3,) velocity filter denominator
+    rb: FloatArray  # (N, 3) gauge-rate filter numerators (the velocity filter's where not from_lowpass)
+    ra: FloatArray  # (N, 3) gauge-rate filter denominators
+    rlow: NDArray[np.bool_]  # (N,) the gauge's rate is its low-pass's derivative (on the channel before it)
+    goff: FloatArray  # (N,) gauge offsets subtracted before the filters, rad
+    gbias: NDArray[np.bool_]  # (N,) the not-live window is a bias-removal window at the filters' input
     ref: FloatArray  # (K+1, N) references, rad
     dist: FloatArray  # (K, 2 substeps + 1, N) disturbance on the half-step grid, N m
     limits: FloatArray  # (n,) |q| beyond which the run has diverged
@@ -469,24 +474,44 @@ def _advance_bristles(d, x, tau_m, dtau, lag, dist, h, substeps, fric, ws):
 
 
 @njit(cache=True, error_model="numpy")
-def measure(x, n, N, gauge_rows, enc_res, noise_k, gb, ga, live, vb, va, zf, k, y, ix):
+def measure(
+    x, n, N, gauge_rows, enc_res, noise_k, gb, ga, live, vb, va, rb, ra, rlow, goff, gbias, zf, k, y, ix
+):
     """Sensors at sample k: theta_i, alpha_i, theta_i', alpha_i' written to y at ix[0..3, i].
 
     Encoders quantise theta to ``enc_res`` (0 = exact); the gauges report
     gauge_rows . q through their low-pass (b = gb[i], a = ga[i], state zf[2N + i])
     plus ``noise_k``, or exactly 0 before sample ``live[i]`` (the filter runs
-    on); velocities come from the filtered differentiator (b = vb,
-    a = va, state zf[2i + ch]). All filters are transposed direct form II
-    (zf is (3N, 2)), started at rest on the first sample (k = 0).
+    on); hub rates come from the filtered differentiator (b = vb, a = va,
+    state zf[2i]), gauge rates from (b = rb[i], a = ra[i], state zf[2i + 1])
+    on the channel as read, or where ``rlow[i]`` on the channel before its
+    low-pass (the low-pass's derivative, without the noise; 0 before ``live[i]``).
+    A gauge's filters get the channel less ``goff[i]``; where ``gbias[i]``
+    the noise is added to that input (an ADC's, before the software), before
+    ``live[i]`` the filters get 0 while zf[3N + i, 0] sums the channel, and
+    from then on the channel less its mean over those samples, and the readings
+    are the filters' (no zeroing). All filters are transposed direct form II
+    (zf is (4N, 2): the filters' states, then the bias sums), started at rest
+    on the first sample (k = 0).
     """
     first = k == 0
     for i in range(N):
         th = x[i]
         if enc_res[i] > 0.0:
             th = enc_res[i] * math.floor(th / enc_res[i] + 0.5)
-        g = 0.0
+        g = -goff[i]
         for r in range(n):
             g += gauge_rows[i, r] * x[r]
+        if gbias[i]:  # the software's bias removal at the filters' input, the ADC's noise before it
+            g += noise_k[i]
+            acc = zf[3 * N + i]
+            if first:
+                acc[0] = 0.0
+            if k < live[i]:
+                acc[0] += g
+                g = 0.0
+            elif live[i] > 0:
+                g -= acc[0] / live[i]
         z = zf[2 * N + i]
         if first:  # at rest: the output equals the input (unit DC gain)
             z[0] = (gb[i, 1] + gb[i, 2] - ga[i, 1] - ga[i, 2]) * g
@@ -494,18 +519,24 @@ def measure(x, n, N, gauge_rows, enc_res, noise_k, gb, ga, live, vb, va, zf, k, 
         al = gb[i, 0] * g + z[0]
         z[0] = gb[i, 1] * g - ga[i, 1] * al + z[1]
         z[1] = gb[i, 2] * g - ga[i, 2] * al
-        al += noise_k[i]
-        if k < live[i]:  # the channel is not live yet (Sensors.gauge_zero_until_s)
-            al = 0.0
+        if not gbias[i]:
+            al += noise_k[i]
+            if k < live[i]:  # the channel is not live yet (Sensors.gauge_zero_until_s)
+                al = 0.0
         for ch in range(2):
-            u = th if ch == 0 else al
+            if ch == 0:
+                u, fb, fa = th, vb, va
+            else:
+                u, fb, fa = (g if rlow[i] else al), rb[i], ra[i]
             z = zf[2 * i + ch]
-            if first:
-                z[0] = (vb[1] + vb[2]) * u - (va[1] + va[2]) * 0.0
-                z[1] = vb[2] * u
-            v = vb[0] * u + z[0]
-            z[0] = vb[1] * u - va[1] * v + z[1]
-            z[1] = vb[2] * u - va[2] * v
+            if first:  # at rest: output 0 (sum(fb) = 0, a differentiator)
+                z[0] = (fb[1] + fb[2]) * u
+                z[1] = fb[2] * u
+            v = fb[0] * u + z[0]
+            z[0] = fb[1] * u - fa[1] * v + z[1]
+            z[1] = fb[2] * u - fa[2] * v
+            if ch == 1 and rlow[i] and k < live[i] and not gbias[i]:  # not live: its rate reads 0 too
+                v = 0.0
             y[ix[ch + 2, i]] = v
         y[ix[0, i]] = th
         y[ix[1, i]] = al
@@ -581,6 +612,7 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg,
     )
     gauge_rows, enc_res, noise, vb, va = inp.gauge_rows, inp.enc_res, inp.noise, inp.vb, inp.va
     gb, ga, live = inp.gb, inp.ga, inp.gauge_live
+    rb, ra, rlow, goff, gbias = inp.rb, inp.ra, inp.rlow, inp.goff, inp.gbias
     ref, dist, limits, ix = inp.ref, inp.dist, inp.limits, inp.ix
     igain, idelay, ilag = inp.igain, inp.idelay, inp.ilag
     X, Z, R, Y, U, I_app, TAU, W = out.X, out.Z, out.R, out.Y, out.U, out.I_app, out.TAU, out.W
@@ -613,7 +645,28 @@ def run_loop(d, inp, Ac, Bc, Cc, Dc, xc0, observe, obs_step, par, st0, ctrl_ktg,
     nfev = 0
     h = Ts / substeps
     for k in range(n_samples + 1):
-        measure(x, n, N, gauge_rows, enc_res, noise[k], gb, ga, live, vb, va, ws.zf, k, yr[:ny], ix)
+        measure(
+            x,
+            n,
+            N,
+            gauge_rows,
+            enc_res,
+            noise[k],
+            gb,
+            ga,
+            live,
+            vb,
+            va,
+            rb,
+            ra,
+            rlow,
+            goff,
+            gbias,
+            ws.zf,
+            k,
+            yr[:ny],
+            ix,
+        )
         for i in range(N):
             yr[ny + i] = ref[k, i]
         if observe:

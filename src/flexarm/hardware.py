@@ -11,8 +11,10 @@
   reporting the gauge deflection angle (docs/design.md, section 2) times a
   calibration scale per link, with Gaussian noise,
   and velocities of both by a second-order filtered differentiator
-  wc^2 s / (s^2 + 2 zeta wc s + wc^2), discretised by Tustin at the sample rate,
-  as on the Quanser rig.
+  wc^2 s / (s^2 + 2 zeta wc s + wc^2), discretised by Tustin at the sample rate
+  or, as Quanser's controller runs its filters (Simulink's fixed-step forward
+  Euler, ode1), by s = (z - 1) fs; a gauge's rate may be the derivative of its
+  low-pass, as on the Quanser rig (``gauge_rate = "lowpass"``).
 * :class:`Hardware`: the drives and sensors of one rig together, as a preset
   carries them (:func:`flexarm.presets.preset_hardware`).
 
@@ -65,6 +67,7 @@ Hub friction has three laws (``Drive.friction_law``):
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -256,6 +259,25 @@ class Sensors:
         Cut-off of the filtered differentiator, Hz.
     velocity_damping : float
         Its damping ratio.
+    discretisation : {"tustin", "euler"}
+        How the continuous filters (the differentiator and the gauge
+        low-passes) become discrete at the sample rate fs: ``"tustin"`` (the
+        default), s = 2 fs (z - 1) / (z + 1) without pre-warping; ``"euler"``,
+        forward Euler, s = fs (z - 1): a continuous transfer function in a
+        Simulink model run by the fixed-step ode1 solver, as Quanser's
+        controller is (its recorded commands are reproduced to 1e-8 A with
+        it, docs/design.md, "Quanser's controller chain"). Under Euler a
+        second-order low-pass has no direct path: an input reaches its output
+        two samples later. Euler is stable only for a cut-off well below fs
+        (refused in one line where it is not).
+    gauge_rate : {"differentiator", "lowpass"}
+        Where each gauge channel's rate comes from: ``"differentiator"`` (the
+        default), the filtered differentiator above on the channel as read;
+        ``"lowpass"``, the derivative of the channel's low-pass, wc^2 s /
+        (s^2 + 2 zeta wc s + wc^2) (wc s / (s + wc) for a first-order one) on
+        the channel before it, as Quanser's controller computes the deflection
+        rate (the rate is then exactly the time derivative of the filtered
+        deflection). A gauge without a low-pass keeps the differentiator.
     gauge_scale : tuple of float
         Calibration scale of each strain gauge, dimensionless (> 0; empty, the
         default, means 1 on every joint):
@@ -285,6 +307,23 @@ class Sensors:
         from 0 at the first live sample (a spike in the deflection rate, as on
         the rig). A replay sets it from the record
         (:meth:`flexarm.rig.RigRecord.gauge_zero_until_s`).
+    gauge_bias_removal : bool
+        False (default): as above, the channel reads 0 before
+        ``gauge_zero_until_s`` while its filters run on the deflection. True:
+        the zeros are a bias-removal window at the filters' input, as QUARC's
+        Bias Removal block in Quanser's controller: before
+        ``gauge_zero_until_s`` the channel's filters get 0 while the software
+        averages the channel, from then on they get the channel less that
+        average (the reading is what the filters give: under Euler a
+        second-order low-pass reads exactly 0 for two samples more). Where
+        the arm moves during the window the average is not 0, and the channel
+        reads the deflection less it for the rest of the run. The gauge noise
+        then enters before the filters, as an ADC's does.
+    gauge_offset : tuple of float
+        Subtracted from each gauge channel (after its scale, before its
+        filters), rad (empty, the default: 0): a bias removed before the
+        simulated span, as when a replay starts after the record's
+        bias-removal window (:func:`flexarm.validate.replay` sets it).
     """
 
     encoder_resolution: tuple[float, ...] = field(default=(0.0, 0.0))
@@ -295,16 +334,31 @@ class Sensors:
     gauge_cutoff_hz: tuple[float, ...] = field(default=())
     gauge_damping: float | None = None
     gauge_zero_until_s: tuple[float, ...] = field(default=())
+    discretisation: str = "tustin"
+    gauge_rate: str = "differentiator"
+    gauge_bias_removal: bool = False
+    gauge_offset: tuple[float, ...] = field(default=())
+
+    #: The allowed values of the choice fields.
+    CHOICES = {"discretisation": ("tustin", "euler"), "gauge_rate": ("differentiator", "lowpass")}
 
     #: The per-joint fields (one entry per joint each; ``gauge_scale``, ``gauge_cutoff_hz`` and
     #: ``gauge_zero_until_s`` may also be empty).
-    PER_JOINT = ("encoder_resolution", "gauge_noise", "gauge_scale", "gauge_cutoff_hz", "gauge_zero_until_s")
+    PER_JOINT = (
+        "encoder_resolution",
+        "gauge_noise",
+        "gauge_scale",
+        "gauge_cutoff_hz",
+        "gauge_zero_until_s",
+        "gauge_offset",
+    )
     #: The per-joint fields that may be left empty, with what empty means: (the value on every
     #: joint, in words).
     EMPTY_MEANS = {
         "gauge_scale": (1.0, "1"),
         "gauge_cutoff_hz": (0.0, "no filter"),
         "gauge_zero_until_s": (0.0, "live from the start"),
+        "gauge_offset": (0.0, "0"),
     }
     MAY_BE_EMPTY = tuple(EMPTY_MEANS)
 
@@ -319,10 +373,21 @@ class Sensors:
                 _pos("sensors", f"{name}[{i}]", v, allow_zero=True)
         for i, v in enumerate(self.gauge_scale):
             _pos("sensors", f"gauge_scale[{i}]", v)
+        for i, v in enumerate(self.gauge_offset):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ConfigError(f"sensors.gauge_offset[{i}] = {v!r}: must be a finite number (rad)")
+        if not isinstance(self.gauge_bias_removal, bool):
+            raise ConfigError(
+                f"sensors.gauge_bias_removal = {self.gauge_bias_removal!r}: must be true or false"
+            )
         if self.gauge_damping is not None:
             _pos("sensors", "gauge_damping", self.gauge_damping)
         _pos("sensors", "velocity_cutoff_hz", self.velocity_cutoff_hz)
         _pos("sensors", "velocity_damping", self.velocity_damping)
+        for name, allowed in self.CHOICES.items():
+            v = getattr(self, name)
+            if not (isinstance(v, str) and v in allowed):
+                raise unknown_choice(f"sensors.{name}", v, allowed)
 
     @classmethod
     def ideal(cls, n_joints: int, velocity_cutoff_hz: float = 40.0, velocity_damping: float = 0.9) -> Sensors:
@@ -366,8 +431,16 @@ class Sensors:
         # 1e-9 of a sample: t = k / sample_rate in floating point is sample k; capped below int64's end
         return np.minimum(np.ceil(t0 * sample_rate - 1e-9), 2.0**62).astype(np.int64)
 
-    #: The gauge elements a rig's identification sets (calibration scale and low-pass).
-    GAUGE_ELEMENTS = ("gauge_scale", "gauge_cutoff_hz", "gauge_damping")
+    #: A rig's gauge elements, which a preset carries and a replay takes from it (calibration
+    #: scale and low-pass, and the chain they run in: discretisation, rate path, bias removal).
+    GAUGE_ELEMENTS = (
+        "gauge_scale",
+        "gauge_cutoff_hz",
+        "gauge_damping",
+        "discretisation",
+        "gauge_rate",
+        "gauge_bias_removal",
+    )
 
     def with_gauges_of(self, other: Sensors) -> Sensors:
         """These sensors with ``other``'s gauge elements (:attr:`GAUGE_ELEMENTS`): a record's
@@ -377,54 +450,125 @@ class Sensors:
     def gauge_filter(
         self, n_joints: int, sample_rate: float
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Discrete (b, a) of each gauge's low-pass (Tustin at ``sample_rate`` Hz), each (n_joints, 3),
-        a[:, 0] = 1; a joint without a filter gets b = a = (1, 0, 0).
+        """Discrete (b, a) of each gauge's low-pass (:attr:`discretisation` at ``sample_rate`` Hz),
+        each (n_joints, 3), a[:, 0] = 1; a joint without a filter gets b = a = (1, 0, 0).
 
-        Any cut-off is allowed: the gauges' filter is analog, before the sampling, and Tustin maps
-        a cut-off at or above the Nyquist frequency to a stable filter that tends to no filter as
-        the cut-off grows (unlike the velocity filter, a differentiator the controller runs).
+        Under Tustin any cut-off is allowed: it maps a cut-off at or above the Nyquist frequency
+        to a stable filter that tends to no filter as the cut-off grows. Under Euler a cut-off
+        whose discrete filter would be unstable is refused in one line.
         """
+        return self._gauge_filters(n_joints, sample_rate, derivative=False)
+
+    def gauge_filter_delay(self, n_joints: int, sample_rate: float) -> NDArray[np.int64]:
+        """Samples before an input reaches each gauge's reading through its low-pass (the leading
+        zeros of its numerator: 2 for a second-order low-pass under Euler, 0 under Tustin or
+        without one), an (n_joints,) array."""
+        b, _ = self.gauge_filter(n_joints, sample_rate)
+        return np.array([int(np.argmax(row != 0)) for row in b], dtype=np.int64)
+
+    def gauge_rate_filter(
+        self, n_joints: int, sample_rate: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+        """(b, a, from_lowpass) of each gauge channel's rate: where ``from_lowpass[i]``
+        (:attr:`gauge_rate` ``"lowpass"`` and a low-pass on joint i), the discrete derivative of
+        the low-pass (b, a each (n_joints, 3), a[:, 0] = 1), applied to the channel before the
+        low-pass; elsewhere the rows are the differentiator's (:meth:`velocity_filter`), applied
+        to the channel as read."""
+        vb, va = self.velocity_filter(sample_rate)
+        db, da = self._gauge_filters(n_joints, sample_rate, derivative=True)
+        on = (self.per_joint("gauge_cutoff_hz", n_joints) > 0) & (self.gauge_rate == "lowpass")
+        b = np.where(on[:, None], db, vb[None, :])
+        a = np.where(on[:, None], da, va[None, :])
+        return b, a, on
+
+    def _gauge_filters(
+        self, n_joints: int, sample_rate: float, *, derivative: bool
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The gauge low-passes' (b, a), or with ``derivative`` their derivatives' (s times the
+        low-pass); a joint without a low-pass gets (1, 0, 0) / (1, 0, 0)."""
         fc = self.per_joint("gauge_cutoff_hz", n_joints)
         b = np.zeros((n_joints, 3))
         a = np.zeros((n_joints, 3))
-        k = 2.0 * sample_rate
         for i, f in enumerate(fc):
             if f == 0:
                 b[i, 0] = a[i, 0] = 1.0
                 continue
             wc = 2 * np.pi * f
-            if self.gauge_damping is None:  # s = k (z - 1)/(z + 1) in wc / (s + wc)
-                b[i, :2] = wc / (k + wc)
-                a[i, :2] = 1.0, (wc - k) / (k + wc)
-            else:  # in wc^2 / (s^2 + 2 zeta wc s + wc^2)
-                a0, a[i] = _tustin_second_order(wc, self.gauge_damping, k)
-                b[i] = np.array([1.0, 2.0, 1.0]) * wc * wc / a0
+            if self.gauge_damping is None:  # wc / (s + wc), or wc s / (s + wc)
+                num, den = ([wc, 0.0] if derivative else [wc]), [1.0, wc]
+            else:  # wc^2 / (s^2 + 2 zeta wc s + wc^2), or wc^2 s / (...)
+                num = [wc * wc, 0.0] if derivative else [wc * wc]
+                den = [1.0, 2 * self.gauge_damping * wc, wc * wc]
+            b[i], a[i] = discretise(num, den, sample_rate, self.discretisation)
+            _stable_or_refuse(a[i], "gauge_cutoff_hz", f, sample_rate, self.discretisation)
         return b, a
 
     def velocity_filter(self, sample_rate: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Discrete (b, a) of the filtered differentiator (Tustin at ``sample_rate`` Hz), a[0] = 1.
+        """Discrete (b, a) of the filtered differentiator (:attr:`discretisation` at
+        ``sample_rate`` Hz), each (3,), a[0] = 1.
 
-        Plain Tustin without pre-warping, as in Quanser's controller (the rig
-        record's velocities are reproduced with it).
+        Tustin is plain, without pre-warping; Euler is Simulink's ode1, as Quanser's controller
+        runs it (the rig records' commands are reproduced with it to 1e-8 A).
         """
         if self.velocity_cutoff_hz >= sample_rate / 2:
             raise ConfigError(
                 f"sensors.velocity_cutoff_hz = {self.velocity_cutoff_hz}: must be below the "
                 f"Nyquist frequency {sample_rate / 2} Hz"
             )
-        # s = k (z - 1)/(z + 1), k = 2 fs, in wc^2 s / (s^2 + 2 zeta wc s + wc^2)
         wc = 2 * np.pi * self.velocity_cutoff_hz
-        k = 2.0 * sample_rate
-        a0, a = _tustin_second_order(wc, self.velocity_damping, k)
-        b = np.array([wc * wc * k, 0.0, -wc * wc * k]) / a0
+        b, a = discretise(
+            [wc * wc, 0.0], [1.0, 2 * self.velocity_damping * wc, wc * wc], sample_rate, self.discretisation
+        )
+        _stable_or_refuse(a, "velocity_cutoff_hz", self.velocity_cutoff_hz, sample_rate, self.discretisation)
         return b, a
 
 
-def _tustin_second_order(wc: float, zeta: float, k: float) -> tuple[float, NDArray[np.float64]]:
-    """Tustin's s = k (z - 1) / (z + 1) in the denominator s^2 + 2 zeta wc s + wc^2 (wc rad/s,
-    k = 2 fs 1/s): its z^2 coefficient a0 and the denominator normalised to a0 (a[0] = 1)."""
-    a0 = k * k + 2 * zeta * wc * k + wc * wc
-    return a0, np.array([a0, 2 * (wc * wc - k * k), k * k - 2 * zeta * wc * k + wc * wc]) / a0
+def discretise(
+    num: Sequence[float], den: Sequence[float], sample_rate: float, method: str
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """A continuous transfer function num(s) / den(s) (coefficients highest power first, at most
+    second order, proper) as discrete (b, a) in powers of 1/z, each (3,), a[0] = 1.
+
+    ``method`` ``"tustin"``: s = 2 fs (z - 1) / (z + 1); ``"euler"``: s = fs (z - 1) (forward
+    Euler: the state-space x' = A x + B u stepped as x_{k+1} = x_k + (A x_k + B u_k) / fs, output
+    from the state before the step, which is what Simulink's ode1 does with a TransferFcn block).
+    """
+    order = len(den) - 1
+    num_p = np.polynomial.Polynomial(np.asarray(num, dtype=float)[::-1])
+    den_p = np.polynomial.Polynomial(np.asarray(den, dtype=float)[::-1])
+    if method == "tustin":  # s = k (z - 1)/(z + 1), times (z + 1)^order
+        k = 2.0 * sample_rate
+        s_num, s_den = np.polynomial.Polynomial([-k, k]), np.polynomial.Polynomial([1.0, 1.0])
+    elif method == "euler":  # s = fs (z - 1)
+        s_num, s_den = np.polynomial.Polynomial([-sample_rate, sample_rate]), np.polynomial.Polynomial([1.0])
+    else:
+        raise ConfigError(f"discretisation = {method!r}: must be 'tustin' or 'euler'")
+
+    def in_z(p: np.polynomial.Polynomial) -> NDArray[np.float64]:
+        c = p.coef
+        out = np.polynomial.Polynomial([0.0])
+        for j, cj in enumerate(c):
+            out = out + cj * s_num**j * s_den ** (order - j)
+        z = np.zeros(order + 1)
+        z[: out.coef.size] = out.coef
+        return z[::-1]  # highest power of z first: z^order ... z^0, i.e. 1/z^0 ... 1/z^order
+
+    bz, az = in_z(num_p), in_z(den_p)
+    b, a = np.zeros(3), np.zeros(3)
+    b[: order + 1], a[: order + 1] = bz / az[0], az / az[0]
+    return b, a
+
+
+def _stable_or_refuse(
+    a: NDArray[np.float64], name: str, value: float, sample_rate: float, method: str
+) -> None:
+    """Refuse, in one line, a discrete filter whose poles (roots of a) are not inside the unit circle."""
+    poles = np.roots(np.trim_zeros(a, "b"))
+    if poles.size and np.max(np.abs(poles)) >= 1.0:
+        raise ConfigError(
+            f"sensors.{name} = {value}: its {method} filter at {sample_rate} Hz is unstable "
+            f"(pole radius {np.max(np.abs(poles)):.3g}); lower the cut-off or use discretisation = 'tustin'"
+        )
 
 
 @dataclass(frozen=True)

@@ -1198,6 +1198,22 @@ def judge(
     return {"metrics": metrics, "goals": goals(metrics)}
 
 
+def judge_continued(
+    arm: Arm, record: RigRecord, values: dict[str, float], window: tuple[float, float]
+) -> dict[str, Any]:
+    """:func:`judge` on ``window`` (s) of a replay from the record's start: the model enters the
+    window in its own state (where the rig was still ringing, so is the model), not at rest.
+
+    Nothing of the window is used but its references, as in :func:`judge`.
+    """
+    w = record.window(*window)
+    res = simulate_record(arm, record, values, slice(0, w.stop), quantise=True).samples(
+        slice(w.start, w.stop)
+    )
+    metrics = compare(record, res, w)
+    return {"metrics": metrics, "goals": goals(metrics)}
+
+
 def per_record_values(values: dict[str, float], tag: str) -> dict[str, float]:
     """``values`` as one record's plain names (shared ones as they are, ``name@tag`` without the tag)."""
     out = {k: v for k, v in values.items() if "@" not in k}

@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import math
 import zipfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -150,6 +150,25 @@ class SimulationResult:
     def n_joints(self) -> int:
         """N, the number of joints."""
         return int(self.reference.shape[1])
+
+    def samples(self, window: slice) -> SimulationResult:
+        """This run over the samples ``window`` (a slice with a start and stop), its time from 0 at
+        the window's first sample: every per-sample array cut to it (the work is still counted
+        from the run's start)."""
+        k = self.t.size
+        start, stop, _ = window.indices(k)
+
+        def cut(v: Any) -> Any:
+            return v[start:stop] if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == k else v
+
+        arrays: dict[str, Any] = {
+            f.name: cut(getattr(self, f.name))
+            for f in fields(self)
+            if f.name not in ("estimates", "t") and isinstance(getattr(self, f.name), np.ndarray)
+        }
+        arrays["t"] = self.t[start:stop] - self.t[start]
+        arrays["estimates"] = {n: cut(v) for n, v in self.estimates.items()}
+        return replace(self, **arrays)
 
     def energy(self, model: ArmModel) -> FloatArray:
         """Kinetic plus potential energy of the arm at every sample, J."""

@@ -137,7 +137,7 @@ def load_record(path: str | Path | None = None) -> RigRecord:
     time increasing in uniform steps of 1 / ``sample_rate_hz``), and the
     sidecar (a JSON object; ``sample_rate_hz`` a number in (0,
     :data:`MAX_SAMPLE_RATE_HZ`] Hz; ``controller.K1`` and ``K2`` 4 finite
-    gains each; the optional ``controller.current_limit_A`` (A),
+    gains each; the optional ``controller.current_limit_A`` (A, one or one per joint),
     ``controller.velocity_filter.cutoff_hz`` (Hz) and ``damping``,
     ``rig_parameters_recorded_with_the_run.Ktg_N_m_per_A`` (N m/A) and
     ``encoder_rad_per_count_at_load`` (rad) of the right types and signs).
@@ -221,11 +221,12 @@ def _check_sidecar(side: Any, source: str) -> float:
         )
     if "current_limit_A" in c:
         v = c["current_limit_A"]
+        vs = v if isinstance(v, list) and len(v) == 2 else [v]
         need(
-            isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0,
+            all(isinstance(x, (int, float)) and not isinstance(x, bool) and x > 0 for x in vs),
             "controller.current_limit_A",
             v,
-            "a number > 0 (A)",
+            "a number > 0 (A), or one per joint",
         )
     if "velocity_filter" in c:
         vf = c["velocity_filter"]

@@ -278,6 +278,24 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
             "a number from 0 to 1e3",
             "damping ratio of a second-order gauge low-pass, - (0: first order; absent: the plant preset's)",
         ),
+        "discretisation": (
+            lambda v: v in Sensors.CHOICES["discretisation"],
+            " or ".join(map(repr, Sensors.CHOICES["discretisation"])),
+            "how the velocity and gauge filters are discretised (absent: the plant preset's; 'euler' is "
+            "Quanser's controller, run by Simulink's ode1)",
+        ),
+        "gauge_rate": (
+            lambda v: v in Sensors.CHOICES["gauge_rate"],
+            " or ".join(map(repr, Sensors.CHOICES["gauge_rate"])),
+            "each gauge's rate: the differentiator on the read channel, or the derivative of its "
+            "low-pass (absent: the plant preset's)",
+        ),
+        "gauge_bias_removal": (
+            lambda v: isinstance(v, bool),
+            "true or false",
+            "a gauge's not-live window is a bias-removal window at its filters' input (absent: the "
+            "plant preset's)",
+        ),
     },
     "reference": {
         "amplitude_deg": (
@@ -503,6 +521,9 @@ class Scenario:
         if "gauge_damping" in self.data.get("sensors", {}):
             zeta = float(self.data["sensors"]["gauge_damping"])
             sensors = replace(sensors, gauge_damping=zeta if zeta > 0 else None)  # 0: first order
+        for key in ("discretisation", "gauge_rate", "gauge_bias_removal"):
+            if key in self.data.get("sensors", {}):
+                sensors = replace(sensors, **{key: self.data["sensors"][key]})
         return sensors
 
     def _drives(self, N: int) -> tuple[Drive, ...]:
@@ -610,7 +631,7 @@ def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
         raise ConfigError(
             f"hardware_sections: {', '.join(lost)} differ from Quanser's, and no scenario key sets them "
             "(allowed: current_limit_a, friction_law, the [drives] keys, gauge_scale, gauge_cutoff_hz, "
-            "gauge_damping)"
+            "gauge_damping, discretisation, gauge_rate, gauge_bias_removal)"
         )
     plant = []
     if any(d.current_limit != b.current_limit for d, b in zip(drives, base_d)):
@@ -627,6 +648,9 @@ def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
         fc = [float(x) for x in sensors.gauge_cutoff_hz] or [0.0] * n
         sens.append(f"gauge_cutoff_hz = {toml_value(fc)}")
         sens.append(f"gauge_damping = {toml_value(float(sensors.gauge_damping or 0.0))}")
+    for key in ("discretisation", "gauge_rate", "gauge_bias_removal"):
+        if getattr(sensors, key) != getattr(base_s, key):
+            sens.append(f"{key} = {toml_value(getattr(sensors, key))}")
     out = []
     for head, body in (("[plant]", plant), ("[drives]", lines), ("[sensors]", sens)):
         if body:

@@ -329,6 +329,7 @@ def simulate(
     gauge_rows = np.ascontiguousarray(gauge_rows * gauge_scale[:, None])  # the gauges' calibration
     vb, va = sensors.velocity_filter(fs)
     gb, ga = sensors.gauge_filter(N, fs)
+    rb, ra, rlow = sensors.gauge_rate_filter(N, fs)
     fric = friction_parameters(drives)
     limits = np.concatenate(
         [
@@ -359,6 +360,11 @@ def simulate(
         gauge_live=sensors.gauge_live_samples(N, fs),
         vb=vb,
         va=va,
+        rb=np.ascontiguousarray(rb),
+        ra=np.ascontiguousarray(ra),
+        rlow=np.ascontiguousarray(rlow),
+        goff=np.ascontiguousarray(sensors.per_joint("gauge_offset", N)),
+        gbias=np.full(N, sensors.gauge_bias_removal),
         ref=ref,
         dist=dist,
         limits=limits,
@@ -387,6 +393,10 @@ def simulate(
                 "gauge_cutoff_hz",
                 "gauge_damping",
                 "gauge_zero_until_s",
+                "discretisation",
+                "gauge_rate",
+                "gauge_bias_removal",
+                "gauge_offset",
             )
         },
         "sample_rate_hz": fs,

@@ -62,6 +62,9 @@ GOALS: dict[str, tuple[float, str]] = {
     "ringing_frequency_error_pct": (5.0, "%"),
     "current_rmse_A": (0.05, "A"),
 }
+#: The saturation of Quanser's position controller (q_2dsfl_pos_cntrl) on each stage's current
+#: command, A (its Saturation blocks: 0.94 A on stage 1, 1.2 A on stage 2).
+QUANSER_CURRENT_LIMIT_A = (0.94, 1.2)
 #: Free-ringing window after an edge of the outermost joint: start (s after the edge) and length (s).
 RINGING_START_S, RINGING_LENGTH_S = 0.6, 1.6
 
@@ -71,17 +74,26 @@ FloatArray = NDArray[np.float64]
 def rig_drives(
     record: RigRecord, viscous: Sequence[float] = (0.0, 0.0), coulomb: Sequence[float] = (0.0, 0.0)
 ) -> tuple[Drive, ...]:
-    """The record's drives (Ktg and current limit from the sidecar) with the given friction."""
+    """The record's drives (Ktg and current limit from the sidecar) with the given friction.
+
+    The sidecar's ``current_limit_A`` is one limit or one per joint (A); Quanser's controller
+    model saturates at :data:`QUANSER_CURRENT_LIMIT_A`, which a sidecar may give as a list.
+    """
     ktg = record.meta.get("rig_parameters_recorded_with_the_run", {}).get("Ktg_N_m_per_A", [8.925, 0.87])
-    ilim = float(record.meta["controller"].get("current_limit_A", 0.94))
+    lim = record.meta["controller"].get("current_limit_A", 0.94)
+    lims = [float(x) for x in lim] if isinstance(lim, list) else [float(lim)] * len(ktg)
     return tuple(
         Drive(ktg=float(k), current_limit=ilim, viscous_friction=float(v), coulomb_friction=float(c))
-        for k, v, c in zip(ktg, viscous, coulomb)
+        for k, ilim, v, c in zip(ktg, lims, viscous, coulomb)
     )
 
 
 def rig_sensors(record: RigRecord, *, quantise: bool = True) -> Sensors:
     """The record's sensors: encoder quanta and velocity filter from the sidecar, no added noise.
+
+    The filter's discretisation is forward Euler where the sidecar's
+    ``velocity_filter.discretisation`` says Euler (as Quanser's controller runs it, Simulink's
+    ode1: docs/design.md, "Quanser's controller chain"), else Tustin.
 
     ``quantise=False`` drops the encoder quantisation (1.5e-5 rad, far below
     any RMSE of interest): identification uses it, because quantisation makes
@@ -92,11 +104,13 @@ def rig_sensors(record: RigRecord, *, quantise: bool = True) -> Sensors:
     vf = record.meta["controller"].get("velocity_filter", {})
     base = quanser_sensors()
     enc = tuple(rp.get("encoder_rad_per_count_at_load", base.encoder_resolution)) if quantise else (0.0, 0.0)
+    disc = str(vf.get("discretisation", "tustin")).lower()
     return Sensors(
         encoder_resolution=enc,
         gauge_noise=(0.0, 0.0),
         velocity_cutoff_hz=float(vf.get("cutoff_hz", 40.0)),
         velocity_damping=float(vf.get("damping", 0.9)),
+        discretisation="euler" if "euler" in disc else "tustin",
     )
 
 
@@ -129,6 +143,8 @@ def replay(
     sl = window or slice(0, record.t.size)
     ref = record.reference[sl]
     sensors = sensors if sensors is not None else rig_sensors(record, quantise=quantise)
+    if sensors.gauge_bias_removal and not sensors.gauge_zero_until_s:
+        sensors = _bias_removal(record, model, drives, sensors, sl, substeps)
     dead = record.gauge_zero_until_s(sl)
     if any(dead) and not sensors.gauge_zero_until_s:  # not live yet: the model's read 0 there too
         sensors = replace(sensors, gauge_zero_until_s=dead)
@@ -147,6 +163,47 @@ def replay(
         raise_on_divergence=False,
         seed=0,
     )
+
+
+def _bias_removal(
+    record: RigRecord,
+    model: ArmModel,
+    drives: Sequence[Drive] | None,
+    sensors: Sensors,
+    sl: slice,
+    substeps: int | None,
+) -> Sensors:
+    """``sensors`` for a replay of ``record`` over ``sl`` where the rig's software removed the
+    gauges' bias over the record's leading zeros (:attr:`Sensors.gauge_bias_removal`).
+
+    Each gauge's bias window is its leading zeros less the low-pass's delay
+    (:meth:`Sensors.gauge_filter_delay`: the zeros the filter adds after the window). A replay
+    from the record's start removes the bias itself (one that starts inside a window, over the
+    rest of it); a replay that starts after the windows gets
+    the bias as :attr:`Sensors.gauge_offset`: the model's own mean gauge reading over the window,
+    from a replay of the record's start.
+    """
+    N, fs = model.n_links, record.sample_rate
+    dead = np.array(record.gauge_dead_samples())
+    window = np.maximum(dead - sensors.gauge_filter_delay(N, fs), 0)
+    start = sl.start or 0
+    if not window.any():
+        return sensors
+    if start < window.max():  # from the record's start (or inside a window): the model removes it
+        left = np.maximum(window - start, 0)
+        return replace(sensors, gauge_zero_until_s=tuple(float(w) / fs for w in left))
+    pre = replay(
+        record,
+        model,
+        drives=drives,
+        sensors=replace(sensors, gauge_bias_removal=False, gauge_zero_until_s=(0.0,) * N),
+        substeps=substeps,
+        window=slice(0, int(window.max()) + 1),
+    )
+    rows, _ = model.output_matrix(("gauge_deflection_angle",))
+    raw = pre.q @ (rows * sensors.gauge_scales(N)[:, None]).T  # what each gauge read, rad
+    offset = [float(raw[: window[j], j].mean()) if window[j] else 0.0 for j in range(N)]
+    return replace(sensors, gauge_offset=tuple(offset), gauge_zero_until_s=(0.0,) * N)
 
 
 def ringing(

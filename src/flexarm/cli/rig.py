@@ -212,6 +212,7 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
         format_table,
         identify,
         judge,
+        judge_continued,
         per_record_values,
         record_tag,
     )
@@ -265,11 +266,15 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
         print(f"  correlation {a} - {b}: {c:+.2f}")
     rows: dict[str, Any] = {}
     judged: dict[str, Any] = {}
+    continued: dict[str, Any] = {}
     for r, tag in zip(records, tags):
         w = (r.duration / 2, r.duration)
         key = f"{tag} {w[0]:.4g}-{w[1]:.4g} s (fitted: first halves of all)"
         judged[key] = judge(arm, r, res.values, w)
         rows[key] = judged[key]["goals"]
+        continued[f"{tag} {w[0]:.4g}-{w[1]:.4g} s, replayed from the record's start"] = judge_continued(
+            arm, r, res.values, w
+        )
     cross: dict[str, Any] = {}
     if len(records) > 1:
         shared = [n for n, p in expanded(tags) if not p.per_record]
@@ -312,6 +317,12 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
     md = goal_matrix_markdown(rows)
     print("\njudged only on what was not fitted (link 1 / link 2):")
     print(md)
+    md_cont = goal_matrix_markdown({k: v["goals"] for k, v in continued.items()})
+    print(
+        "\nthe same second halves with the model entering them in its own state, replayed from each "
+        "record's start (above: from rest at the half's start, where the rig may still ring):"
+    )
+    print(md_cont)
     doc = res.to_dict()
     doc["provenance"].update(
         command=getattr(args, "command_line", "flexarm identify"),
@@ -324,6 +335,8 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
         "cross_record_fits": cross,
         "judged": judged,
         "goal_matrix": {"markdown": md, "csv": goal_matrix_csv(rows)},
+        "judged_continued": continued,
+        "goal_matrix_continued": {"markdown": md_cont},
     }
 
 
