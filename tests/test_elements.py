@@ -268,8 +268,9 @@ def test_euler_filters_are_scipys_forward_euler_and_the_gauge_rate_is_the_low_pa
     def euler(num, den, x, at_rest_output):
         b, a, _ = cont2discrete((num, den), 1 / fs, method="euler")
         b = np.ravel(b)
-        zi = lfilter_zi(b, a) * x[0] if at_rest_output else lfilter_zi(b, a) * 0.0
-        if not at_rest_output:  # a differentiator at rest on a constant input reads 0
+        if at_rest_output:  # a low-pass at rest reads its input
+            zi = lfilter_zi(b, a) * x[0]
+        else:  # a differentiator at rest on a constant input reads 0
             zi = np.array([(b[1] + b[2]) * x[0], b[2] * x[0]])
         return lfilter(b, a, x, zi=zi)[0]
 
@@ -380,20 +381,37 @@ def test_a_replay_of_quansers_2011_record_starts_as_the_rig_did():
     got, rig = a[502:506, 0], rec.deflection_angle[502:506, 0]
     np.testing.assert_allclose(got[1:] / got[:-1], rig[1:] / rig[:-1], rtol=0.01)
     np.testing.assert_allclose(got, rig, rtol=0.1)
-    half = replay(rec, preset(name), drives=hw.drives, sensors=sens, window=slice(4910, 5000))
-    off = half.config["sensors"]["gauge_offset"]
-    assert half.config["sensors"]["gauge_zero_until_s"] == (0.0, 0.0) and off[1] != 0.0
-    # the offset is the model's own mean over the windows, from a replay of the record's start
-    whole = replay(
-        rec,
+    # A replay from the second half gets the bias as an offset: the mean reading over each window
+    # of the replay from the record's start, which the controller ran through (here with the
+    # 2022 record's full-state gains, so the deflection it fed back during the windows was the
+    # rig's zeros, not the deflection); a replay starting between the two windows keeps the
+    # rest of gauge 1's window and gauge 2's offset
+    from flexarm.identify import packaged_records as _pr
+
+    K = _pr()[0].meta["controller"]
+    fsf = dataclasses.replace(
+        rec, meta={**rec.meta, "controller": {**rec.meta["controller"], "K1": K["K1"], "K2": K["K2"]}}
+    )
+    whole = replay(fsf, preset(name), drives=hw.drives, sensors=sens, window=slice(0, 600))
+    C, _ = ArmModel(preset(name)).output_matrix(("gauge_deflection_angle",))
+    raw = whole.q @ (C * np.array(sens.gauge_scale)[:, None]).T
+    means = (raw[:500, 0].mean(), raw[:100, 1].mean())
+    half = replay(fsf, preset(name), drives=hw.drives, sensors=sens, window=slice(4910, 5000))
+    assert half.config["sensors"]["gauge_zero_until_s"] == (0.0, 0.0)
+    assert half.config["sensors"]["gauge_offset"] == pytest.approx(means, rel=1e-12)
+    between = replay(fsf, preset(name), drives=hw.drives, sensors=sens, window=slice(300, 320))
+    assert between.config["sensors"]["gauge_zero_until_s"] == (0.4, 0.0)
+    assert between.config["sensors"]["gauge_offset"] == pytest.approx((0.0, means[1]), rel=1e-12)
+    # the controller saw zeros in the windows: without the bias removal the means differ
+    live = replay(
+        fsf,
         preset(name),
         drives=hw.drives,
         sensors=dataclasses.replace(sens, gauge_bias_removal=False, gauge_zero_until_s=(0.0, 0.0)),
-        window=slice(0, 501),
+        window=slice(0, 600),
     )
-    C, _ = ArmModel(preset(name)).output_matrix(("gauge_deflection_angle",))
-    raw = whole.q @ (C * np.array(sens.gauge_scale)[:, None]).T
-    assert off == pytest.approx((raw[:500, 0].mean(), raw[:100, 1].mean()), rel=1e-12)
+    raw_live = live.q @ (C * np.array(sens.gauge_scale)[:, None]).T
+    assert abs(raw_live[:100, 1].mean() - means[1]) > 0.01 * abs(means[1])
 
 
 def test_scenario_sensors_section_sets_the_gauge_scale():

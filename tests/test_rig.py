@@ -38,7 +38,7 @@ def test_recorded_controller_reproduces_recorded_commands_exactly(records, which
     # the 40 Hz differentiator on the hub angle, the logged (2 Hz low-passed) deflection as it is,
     # and its rate, the low-pass's derivative, which under Euler is the logged deflection's
     # forward difference (the identity the next test checks). The recorded commands (saturated at
-    # the sidecar's per-joint limits) are reproduced to CSV rounding: the controller is known.
+    # Quanser's 0.94 / 1.2 A) are reproduced to CSV rounding: the controller is known.
     import scipy.signal
 
     from flexarm.validate import QUANSER_CURRENT_LIMIT_A, rig_sensors
@@ -238,6 +238,7 @@ def test_a_records_rig_from_its_sidecar(tmp_path, capsys):
         "software/quanser_original/QUARC 2.1/run.mat",  # another last folder
         "software/quanser_updated/Results/run.mat",  # Results, but of the updated software
         "quanser_original/Results/run.mat",  # another first folder
+        "software/Results/run.mat",  # a folder of the packaged path left out: not its folder
     ):
         moved = {**lqr_source, "path": other}
         copied = _copy(tmp_path, edit_json=lambda s, m=moved: {**s, "source": m})
@@ -551,3 +552,47 @@ def test_a_window_inside_a_records_dead_gauge_run_and_a_gauge_dead_throughout():
     res = replay(psf, plant, sensors=live, window=slice(0, 300))
     assert res.config["sensors"]["gauge_zero_until_s"] == (0.0, 0.0)
     assert np.count_nonzero(res.measurement[:, 1] == 0.0) < 5
+
+
+def test_a_sidecars_velocity_filter_discretisation_is_read_or_refused(tmp_path):
+    from flexarm.validate import rig_sensors
+
+    def with_disc(text):
+        return lambda s: {
+            **s,
+            "controller": {
+                **s["controller"],
+                "velocity_filter": {**s["controller"]["velocity_filter"], "discretisation": text},
+            },
+        }
+
+    euler = load_record(_copy(tmp_path, edit_json=with_disc("forward Euler at the sample rate (ode1)")))
+    assert rig_sensors(euler).discretisation == "euler"
+    assert rig_sensors(load_record()).discretisation == "tustin"  # the packaged sidecar's text
+    backward = load_record(_copy(tmp_path, edit_json=with_disc("backward Euler")))
+    with pytest.raises(ConfigError, match=r"discretisation = 'backward Euler': must begin with 'tustin' or"):
+        rig_sensors(backward)
+
+
+def test_the_held_out_halves_continued_from_the_records_start(records):
+    # judge_continued replays from the record's start and judges the window cut from it
+    # (SimulationResult.samples): the same metrics as compare on the window of that replay by hand
+    from flexarm import preset
+    from flexarm.identify import judge_continued, record_tag, simulate_record
+    from flexarm.presets import identified_values, rig_values
+    from flexarm.validate import compare
+
+    rec = records[1]
+    values = rig_values(identified_values()["values"], record_tag(rec))
+    w = rec.window(rec.duration / 2, rec.duration)
+    got = judge_continued(preset("quanser-2dsfl"), rec, values, (rec.duration / 2, rec.duration))
+    full = simulate_record(preset("quanser-2dsfl"), rec, values, slice(0, w.stop), quantise=True)
+    part = full.samples(w)
+    assert part.t[0] == 0.0 and part.t.size == w.stop - w.start
+    np.testing.assert_array_equal(part.measurement, full.measurement[w])
+    np.testing.assert_array_equal(part.current_command, full.current_command[w])
+    assert got["metrics"]["hub_angle_rmse_deg"] == compare(rec, part, w)["hub_angle_rmse_deg"]
+    # a run that ended before the window gives an empty cut, not an error
+    assert full.samples(slice(w.stop + 10, w.stop + 20)).t.size == 0
+    with pytest.raises(ConfigError, match="give a slice of step 1"):
+        full.samples(slice(0, 10, 2))

@@ -4,7 +4,9 @@
 linearised arm (zero-order hold at the sample rate, ``scipy.linalg.expm``)
 under decentralised or centralised state feedback on the rig's measurement
 [theta_i, alpha_i, theta_i', alpha_i'], with the velocities from the rig's
-Tustin filtered differentiator and hub viscous friction included. Its
+filtered differentiator (Tustin or forward Euler, the sensors' ``discretisation``;
+a gauge's rate from its low-pass where ``gauge_rate`` says so) and hub viscous
+friction included. A gauge's bias removal and offset are constants and left out. Its
 spectral radius says whether the sampled loop is stable (< 1), which the
 continuous-time closed-loop poles do not: a loop can be stable in continuous
 time and unstable at 500 Hz. Coulomb friction, saturation and quantisation
@@ -81,7 +83,8 @@ def sampled_loop(
         not its stability.
     gains : (N, 4) per-link rows or (N, 4N), A/rad and A s/rad
     drives : one Drive per joint (Ktg, viscous friction used)
-    sensors : Sensors (the velocity filter, the gauge scales and the gauge low-passes used)
+    sensors : Sensors (the velocity filter, the gauge scales, the gauge low-passes and their
+        discretisation and rate path used)
     sample_rate : Hz
 
     The loop's state is [q; q'], two velocity-filter states per filtered

@@ -444,7 +444,9 @@ class Sensors:
 
     def with_gauges_of(self, other: Sensors) -> Sensors:
         """These sensors with ``other``'s gauge elements (:attr:`GAUGE_ELEMENTS`): a record's
-        encoders and filters with an identified rig's gauge calibration and low-pass."""
+        encoders and velocity filter with an identified rig's gauge calibration, low-pass and
+        chain; ``other``'s :attr:`discretisation` wins, for the velocity filter too (a rig's
+        controller runs all its filters one way)."""
         return replace(self, **{k: getattr(other, k) for k in self.GAUGE_ELEMENTS})
 
     def gauge_filter(
@@ -461,8 +463,8 @@ class Sensors:
 
     def gauge_filter_delay(self, n_joints: int, sample_rate: float) -> NDArray[np.int64]:
         """Samples before an input reaches each gauge's reading through its low-pass (the leading
-        zeros of its numerator: 2 for a second-order low-pass under Euler, 0 under Tustin or
-        without one), an (n_joints,) array."""
+        zeros of its numerator: under Euler 2 for a second-order low-pass and 1 for a first-order
+        one; 0 under Tustin or without one), an (n_joints,) array."""
         b, _ = self.gauge_filter(n_joints, sample_rate)
         return np.array([int(np.argmax(row != 0)) for row in b], dtype=np.int64)
 
@@ -499,7 +501,10 @@ class Sensors:
             else:  # wc^2 / (s^2 + 2 zeta wc s + wc^2), or wc^2 s / (...)
                 num = [wc * wc, 0.0] if derivative else [wc * wc]
                 den = [1.0, 2 * self.gauge_damping * wc, wc * wc]
-            b[i], a[i] = discretise(num, den, sample_rate, self.discretisation)
+            if self.discretisation == "tustin" and not derivative:
+                b[i], a[i] = _tustin_low_pass(wc, self.gauge_damping, sample_rate)
+            else:
+                b[i], a[i] = discretise(num, den, sample_rate, self.discretisation)
             _stable_or_refuse(a[i], "gauge_cutoff_hz", f, sample_rate, self.discretisation)
         return b, a
 
@@ -516,9 +521,17 @@ class Sensors:
                 f"Nyquist frequency {sample_rate / 2} Hz"
             )
         wc = 2 * np.pi * self.velocity_cutoff_hz
-        b, a = discretise(
-            [wc * wc, 0.0], [1.0, 2 * self.velocity_damping * wc, wc * wc], sample_rate, self.discretisation
-        )
+        if self.discretisation == "tustin":  # s = k (z - 1)/(z + 1), k = 2 fs, in wc^2 s / (...)
+            k = 2.0 * sample_rate
+            a0, a = _tustin_second_order(wc, self.velocity_damping, k)
+            b = np.array([wc * wc * k, 0.0, -wc * wc * k]) / a0
+        else:
+            b, a = discretise(
+                [wc * wc, 0.0],
+                [1.0, 2 * self.velocity_damping * wc, wc * wc],
+                sample_rate,
+                self.discretisation,
+            )
         _stable_or_refuse(a, "velocity_cutoff_hz", self.velocity_cutoff_hz, sample_rate, self.discretisation)
         return b, a
 
@@ -556,6 +569,29 @@ def discretise(
     bz, az = in_z(num_p), in_z(den_p)
     b, a = np.zeros(3), np.zeros(3)
     b[: order + 1], a[: order + 1] = bz / az[0], az / az[0]
+    return b, a
+
+
+def _tustin_second_order(wc: float, zeta: float, k: float) -> tuple[float, NDArray[np.float64]]:
+    """Tustin's s = k (z - 1) / (z + 1) in the denominator s^2 + 2 zeta wc s + wc^2 (wc rad/s,
+    k = 2 fs 1/s): its z^2 coefficient a0 and the denominator normalised to a0 (a[0] = 1).
+    (:func:`discretise` gives the same to rounding; these closed forms keep earlier runs' digits.)"""
+    a0 = k * k + 2 * zeta * wc * k + wc * wc
+    return a0, np.array([a0, 2 * (wc * wc - k * k), k * k - 2 * zeta * wc * k + wc * wc]) / a0
+
+
+def _tustin_low_pass(
+    wc: float, zeta: float | None, sample_rate: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Tustin's (b, a) of wc / (s + wc) (``zeta`` None) or wc^2 / (s^2 + 2 zeta wc s + wc^2)."""
+    k = 2.0 * sample_rate
+    b, a = np.zeros(3), np.zeros(3)
+    if zeta is None:
+        b[:2] = wc / (k + wc)
+        a[:2] = 1.0, (wc - k) / (k + wc)
+    else:
+        a0, a = _tustin_second_order(wc, zeta, k)
+        b = np.array([1.0, 2.0, 1.0]) * wc * wc / a0
     return b, a
 
 

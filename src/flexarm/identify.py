@@ -509,14 +509,17 @@ def _source_folder(meta: Mapping[str, Any]) -> tuple[str, str] | None:
 
 
 def _same_folder(a: tuple[str, str], b: tuple[str, str]) -> bool:
-    """Whether two :func:`_source_folder` results name one folder of one repository, up to folders
-    inserted between its parts (``software/quanser_original/Results`` and
-    ``software/quanser_original/QUARC 2.1/Results``: a repository that moved its runs into a version
-    folder). The first and last parts must be the same."""
+    """Whether :func:`_source_folder` result ``b`` (a record's) names the folder ``a`` (a packaged
+    record's) of the same repository (compared without case), up to folders inserted into ``b``
+    between ``a``'s parts (``software/quanser_original/QUARC 2.1/Results`` for
+    ``software/quanser_original/Results``: a repository that moved its runs into a version folder).
+    The first and last parts must be the same; folders left out of ``a``'s do not match."""
     if a[0].lower() != b[0].lower():
         return False
-    short, long = sorted((PurePosixPath(a[1]).parts, PurePosixPath(b[1]).parts), key=len)
-    if not short or short[0] != long[0] or short[-1] != long[-1]:
+    if a[1] == b[1]:
+        return True
+    short, long = PurePosixPath(a[1]).parts, PurePosixPath(b[1]).parts
+    if not short or len(long) <= len(short) or short[0] != long[0] or short[-1] != long[-1]:
         return False
     rest = iter(long)
     return all(part in rest for part in short)  # in order, others between
@@ -1210,6 +1213,15 @@ def judge_continued(
     res = simulate_record(arm, record, values, slice(0, w.stop), quantise=True).samples(
         slice(w.start, w.stop)
     )
+    if res.t.size < 2:  # diverged before the window: nothing of it to judge, no goal met
+        n = record.hub_angle.shape[1]
+        return {
+            "metrics": None,
+            "goals": {
+                name: {"values": [None] * n, "met": [False] * n, "goal": limit, "unit": unit}
+                for name, (limit, unit) in GOALS.items()
+            },
+        }
     metrics = compare(record, res, w)
     return {"metrics": metrics, "goals": goals(metrics)}
 

@@ -152,11 +152,15 @@ class SimulationResult:
         return int(self.reference.shape[1])
 
     def samples(self, window: slice) -> SimulationResult:
-        """This run over the samples ``window`` (a slice with a start and stop), its time from 0 at
-        the window's first sample: every per-sample array cut to it (the work is still counted
-        from the run's start)."""
+        """This run over the samples ``window`` (a slice of step 1), its time from 0 at the
+        window's first sample: every per-sample array cut to it, empty where the run ended
+        before the window (a run that diverged); the work is still counted from the run's start,
+        and ``config`` describes the whole run."""
+        if window.step not in (None, 1):
+            raise ConfigError(f"samples: window step {window.step}: give a slice of step 1")
         k = self.t.size
         start, stop, _ = window.indices(k)
+        stop = max(stop, start)
 
         def cut(v: Any) -> Any:
             return v[start:stop] if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == k else v
@@ -166,7 +170,7 @@ class SimulationResult:
             for f in fields(self)
             if f.name not in ("estimates", "t") and isinstance(getattr(self, f.name), np.ndarray)
         }
-        arrays["t"] = self.t[start:stop] - self.t[start]
+        arrays["t"] = self.t[start:stop] - (self.t[start] if start < k else 0.0)
         arrays["estimates"] = {n: cut(v) for n, v in self.estimates.items()}
         return replace(self, **arrays)
 

@@ -290,12 +290,6 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
             "each gauge's rate: the differentiator on the read channel, or the derivative of its "
             "low-pass (absent: the plant preset's)",
         ),
-        "gauge_bias_removal": (
-            lambda v: isinstance(v, bool),
-            "true or false",
-            "a gauge's not-live window is a bias-removal window at its filters' input (absent: the "
-            "plant preset's)",
-        ),
     },
     "reference": {
         "amplitude_deg": (
@@ -507,8 +501,8 @@ class Scenario:
 
     def _sensors(self, N: int) -> Sensors:
         """The plant preset's sensors; for an arm file Quanser's on 2 joints (the rig this scenario
-        format was written for), ideal ones otherwise; with [sensors] gauge_scale, gauge_cutoff_hz
-        and gauge_damping."""
+        format was written for), ideal ones otherwise; with [sensors] gauge_scale, gauge_cutoff_hz,
+        gauge_damping, discretisation and gauge_rate."""
         pl = self.data["plant"]
         if "preset" in pl:
             sensors = preset_sensors(pl["preset"])
@@ -521,7 +515,7 @@ class Scenario:
         if "gauge_damping" in self.data.get("sensors", {}):
             zeta = float(self.data["sensors"]["gauge_damping"])
             sensors = replace(sensors, gauge_damping=zeta if zeta > 0 else None)  # 0: first order
-        for key in ("discretisation", "gauge_rate", "gauge_bias_removal"):
+        for key in ("discretisation", "gauge_rate"):
             if key in self.data.get("sensors", {}):
                 sensors = replace(sensors, **{key: self.data["sensors"][key]})
         return sensors
@@ -594,6 +588,10 @@ DRIVE_KEYS: tuple[tuple[str, str], ...] = (
 )
 
 
+#: The Sensors fields a scenario's [sensors] section sets.
+_SENSOR_KEYS = ("gauge_scale", "gauge_cutoff_hz", "gauge_damping", "discretisation", "gauge_rate")
+
+
 def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
     """The ``[plant]`` current limit, ``[drives]`` and ``[sensors]`` keys that give a scenario whose
     ``[plant] arm`` is a 2-joint arm file these ``drives`` and ``sensors`` (TOML text, one key per
@@ -625,13 +623,13 @@ def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
     ] + [
         f"sensors.{f.name}"
         for f in dataclasses.fields(sensors)
-        if f.name not in Sensors.GAUGE_ELEMENTS and not _same_sensor_field(sensors, base_s, f.name, n)
+        if f.name not in _SENSOR_KEYS and not _same_sensor_field(sensors, base_s, f.name, n)
     ]
     if lost:
         raise ConfigError(
             f"hardware_sections: {', '.join(lost)} differ from Quanser's, and no scenario key sets them "
             "(allowed: current_limit_a, friction_law, the [drives] keys, gauge_scale, gauge_cutoff_hz, "
-            "gauge_damping, discretisation, gauge_rate, gauge_bias_removal)"
+            "gauge_damping, discretisation, gauge_rate)"
         )
     plant = []
     if any(d.current_limit != b.current_limit for d, b in zip(drives, base_d)):
@@ -648,7 +646,7 @@ def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
         fc = [float(x) for x in sensors.gauge_cutoff_hz] or [0.0] * n
         sens.append(f"gauge_cutoff_hz = {toml_value(fc)}")
         sens.append(f"gauge_damping = {toml_value(float(sensors.gauge_damping or 0.0))}")
-    for key in ("discretisation", "gauge_rate", "gauge_bias_removal"):
+    for key in ("discretisation", "gauge_rate"):
         if getattr(sensors, key) != getattr(base_s, key):
             sens.append(f"{key} = {toml_value(getattr(sensors, key))}")
     out = []

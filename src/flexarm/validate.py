@@ -105,12 +105,17 @@ def rig_sensors(record: RigRecord, *, quantise: bool = True) -> Sensors:
     base = quanser_sensors()
     enc = tuple(rp.get("encoder_rad_per_count_at_load", base.encoder_resolution)) if quantise else (0.0, 0.0)
     disc = str(vf.get("discretisation", "tustin")).lower()
+    if not (disc.startswith(("tustin", "forward euler", "euler"))):
+        raise ConfigError(
+            f"{record.source}: controller.velocity_filter.discretisation = {vf['discretisation']!r}: must "
+            "begin with 'tustin' or 'forward euler'"
+        )
     return Sensors(
         encoder_resolution=enc,
         gauge_noise=(0.0, 0.0),
         velocity_cutoff_hz=float(vf.get("cutoff_hz", 40.0)),
         velocity_damping=float(vf.get("damping", 0.9)),
-        discretisation="euler" if "euler" in disc else "tustin",
+        discretisation="tustin" if disc.startswith("tustin") else "euler",
     )
 
 
@@ -178,10 +183,11 @@ def _bias_removal(
 
     Each gauge's bias window is its leading zeros less the low-pass's delay
     (:meth:`Sensors.gauge_filter_delay`: the zeros the filter adds after the window). A replay
-    from the record's start removes the bias itself (one that starts inside a window, over the
-    rest of it); a replay that starts after the windows gets
-    the bias as :attr:`Sensors.gauge_offset`: the model's own mean gauge reading over the window,
-    from a replay of the record's start.
+    from the record's start removes the bias itself; on a replay that starts later, a channel
+    whose window has ended gets the bias as :attr:`Sensors.gauge_offset` (the model's own mean
+    reading over the window, from a replay of the record's start through the same bias removal,
+    so that a controller that feeds the gauges back saw the zeros the rig's saw), and a channel
+    still in its window the rest of it (the model averages from the replay's start).
     """
     N, fs = model.n_links, record.sample_rate
     dead = np.array(record.gauge_dead_samples())
@@ -189,21 +195,27 @@ def _bias_removal(
     start = sl.start or 0
     if not window.any():
         return sensors
-    if start < window.max():  # from the record's start (or inside a window): the model removes it
-        left = np.maximum(window - start, 0)
-        return replace(sensors, gauge_zero_until_s=tuple(float(w) / fs for w in left))
-    pre = replay(
-        record,
-        model,
-        drives=drives,
-        sensors=replace(sensors, gauge_bias_removal=False, gauge_zero_until_s=(0.0,) * N),
-        substeps=substeps,
-        window=slice(0, int(window.max()) + 1),
+    if start == 0:
+        return replace(sensors, gauge_zero_until_s=tuple(float(w) / fs for w in window))
+    left = np.maximum(window - start, 0)  # the channels still in their window
+    ended = (window > 0) & (left == 0)
+    offset = np.zeros(N)
+    if ended.any():
+        pre = replay(
+            record,
+            model,
+            drives=drives,
+            sensors=replace(sensors, gauge_zero_until_s=tuple(float(w) / fs for w in window)),
+            substeps=substeps,
+            window=slice(0, int(window[ended].max())),
+        )
+        rows, _ = model.output_matrix(("gauge_deflection_angle",))
+        raw = pre.q @ (rows * sensors.gauge_scales(N)[:, None]).T  # what each gauge read, rad
+        for j in np.flatnonzero(ended):
+            offset[j] = float(raw[: window[j], j].mean())
+    return replace(
+        sensors, gauge_offset=tuple(offset.tolist()), gauge_zero_until_s=tuple(float(w) / fs for w in left)
     )
-    rows, _ = model.output_matrix(("gauge_deflection_angle",))
-    raw = pre.q @ (rows * sensors.gauge_scales(N)[:, None]).T  # what each gauge read, rad
-    offset = [float(raw[: window[j], j].mean()) if window[j] else 0.0 for j in range(N)]
-    return replace(sensors, gauge_offset=tuple(offset), gauge_zero_until_s=(0.0,) * N)
 
 
 def ringing(
