@@ -68,14 +68,11 @@ def sampled_parts(
     Z0 = np.zeros((2 * N, nx))
     for c in range(2 * N):
         Z0[c, 2 * n + 2 * c] = 1.0
-    # each channel's rate filter: its input (the gauge before its low-pass where the rate is the
-    # low-pass's derivative) and coefficients
-    rin = pos.copy()
-    fbs, fas = [b] * N + list(rb), [a] * N + list(ra)
-    for i in range(N):
-        if rlow[i]:
-            rin[N + i] = gauge[i]
-    vel = np.array([fbs[c][0] for c in range(2 * N)])[:, None] * rin + Z0  # v = b0 u + z0 (TDF II)
+    # each channel's rate filter (the hubs', then the gauges') and its input: the channel as read,
+    # or the gauge before its low-pass where the rate is the low-pass's derivative
+    fbs, fas = np.vstack([np.broadcast_to(b, (N, 3)), rb]), np.vstack([np.broadcast_to(a, (N, 3)), ra])
+    rin = np.where(np.r_[np.zeros(N, dtype=bool), rlow][:, None], np.vstack([pos[:N], gauge]), pos)
+    vel = fbs[:, :1] * rin + Z0  # filter output v = b0 u + z0 (transposed direct form II)
     Y = np.zeros((lay.size, nx))
     Y[lay.hub_angle], Y[lay.deflection] = pos[:N], pos[N:]
     Y[lay.hub_rate], Y[lay.deflection_rate] = vel[:N], vel[N:]

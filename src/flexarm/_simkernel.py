@@ -519,9 +519,10 @@ def measure(
         al = gb[i, 0] * g + z[0]
         z[0] = gb[i, 1] * g - ga[i, 1] * al + z[1]
         z[1] = gb[i, 2] * g - ga[i, 2] * al
+        dead = k < live[i] and not gbias[i]  # not live yet (Sensors.gauge_zero_until_s): reads 0
         if not gbias[i]:
             al += noise_k[i]
-            if k < live[i]:  # the channel is not live yet (Sensors.gauge_zero_until_s)
+            if dead:
                 al = 0.0
         for ch in range(2):
             if ch == 0:
@@ -535,7 +536,7 @@ def measure(
             v = fb[0] * u + z[0]
             z[0] = fb[1] * u - fa[1] * v + z[1]
             z[1] = fb[2] * u - fa[2] * v
-            if ch == 1 and rlow[i] and k < live[i] and not gbias[i]:  # not live: its rate reads 0 too
+            if ch == 1 and rlow[i] and dead:  # its rate from the low-pass reads 0 too
                 v = 0.0
             y[ix[ch + 2, i]] = v
         y[ix[0, i]] = th

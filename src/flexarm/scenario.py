@@ -515,7 +515,7 @@ class Scenario:
         if "gauge_damping" in self.data.get("sensors", {}):
             zeta = float(self.data["sensors"]["gauge_damping"])
             sensors = replace(sensors, gauge_damping=zeta if zeta > 0 else None)  # 0: first order
-        for key in ("discretisation", "gauge_rate"):
+        for key in Sensors.CHOICES:
             if key in self.data.get("sensors", {}):
                 sensors = replace(sensors, **{key: self.data["sensors"][key]})
         return sensors
@@ -588,8 +588,8 @@ DRIVE_KEYS: tuple[tuple[str, str], ...] = (
 )
 
 
-#: The Sensors fields a scenario's [sensors] section sets.
-_SENSOR_KEYS = ("gauge_scale", "gauge_cutoff_hz", "gauge_damping", "discretisation", "gauge_rate")
+#: The Sensors fields a scenario's [sensors] section sets (its keys are the fields' names).
+_SENSOR_KEYS = tuple(SCHEMA["sensors"])
 
 
 def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
@@ -646,7 +646,7 @@ def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
         fc = [float(x) for x in sensors.gauge_cutoff_hz] or [0.0] * n
         sens.append(f"gauge_cutoff_hz = {toml_value(fc)}")
         sens.append(f"gauge_damping = {toml_value(float(sensors.gauge_damping or 0.0))}")
-    for key in ("discretisation", "gauge_rate"):
+    for key in Sensors.CHOICES:
         if getattr(sensors, key) != getattr(base_s, key):
             sens.append(f"{key} = {toml_value(getattr(sensors, key))}")
     out = []

@@ -31,6 +31,7 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import inspect
 import math
@@ -382,23 +383,7 @@ def simulate(
         "controller": getattr(controller, "name", type(controller).__name__),
         "observer": None if observer is None else getattr(observer, "name", type(observer).__name__),
         "drives": [vars(d) for d in drives],
-        "sensors": {
-            k: getattr(sensors, k)
-            for k in (
-                "encoder_resolution",
-                "gauge_noise",
-                "velocity_cutoff_hz",
-                "velocity_damping",
-                "gauge_scale",
-                "gauge_cutoff_hz",
-                "gauge_damping",
-                "gauge_zero_until_s",
-                "discretisation",
-                "gauge_rate",
-                "gauge_bias_removal",
-                "gauge_offset",
-            )
-        },
+        "sensors": {f.name: getattr(sensors, f.name) for f in dataclasses.fields(sensors)},
         "sample_rate_hz": fs,
         "duration_s": duration,
         "substeps": substeps,
