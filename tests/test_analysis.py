@@ -22,6 +22,8 @@ GAINS = [load_record().meta["controller"]["K1"], load_record().meta["controller"
 IDEAL = Sensors(encoder_resolution=(0.0, 0.0), gauge_noise=(0.0, 0.0))
 
 
+#: the identified rig's own sensors: ideal encoders and its gauges (calibration scales, Quanser's chain)
+RIG = IDEAL.with_gauges_of(preset_sensors("quanser-2dsfl-identified"))
 #: the identified rig's gauges: its calibration scales, Quanser's 2 Hz low-pass (by Tustin here)
 GAUGES = replace(
     IDEAL.with_gauges_of(preset_sensors("quanser-2dsfl-identified")),
@@ -89,22 +91,27 @@ def test_sampled_loop_predicts_the_simulator(name, sensors):
         assert np.abs(x[:n] - res.q[k]).max() < 1e-6 * scale + 1e-15, k
 
 
-def test_rig_gains_are_unstable_on_the_plain_preset_and_stable_on_the_identified_one():
+def test_rig_gains_are_unstable_on_the_plain_preset_and_stable_on_the_identified_rig():
     plain = sampled_loop(
         ArmModel(preset("quanser-2dsfl").with_modes(2)), GAINS, (Drive(8.925), Drive(0.87)), IDEAL
     )
-    ident = sampled_loop(
-        ArmModel(preset("quanser-2dsfl-identified").with_modes(2)), GAINS, identified_drives(), IDEAL
-    )
-    assert plain.spectral_radius > 1 and ident.spectral_radius < 1
+    assert plain.spectral_radius > 1
     freqs = [f for f, _ in plain.unstable_modes()]
     assert any(30 < f < 45 for f in freqs)  # the velocity loop near the 40 Hz filter
+    # the identified rig through its own sensors (Quanser's chain: the deflection rate from the 2 Hz
+    # low-pass) is stable; through ideal ones (the rate from the 40 Hz differentiator) the deflection
+    # rate gains reach link 1's second mode (63 Hz with the hubs held), which goes unstable
+    model = ArmModel(preset("quanser-2dsfl-identified").with_modes(2))
+    ident = sampled_loop(model, GAINS, identified_drives(), RIG)
+    assert ident.spectral_radius < 1
+    ideal = sampled_loop(model, GAINS, identified_drives(), IDEAL)
+    assert ideal.spectral_radius > 1 and all(55 < f < 75 for f, _ in ideal.unstable_modes())
 
 
-def test_paper_sfc_gains_stabilise_the_identified_model_with_negative_feedback():
+def test_paper_sfc_gains_stabilise_the_identified_rig_with_negative_feedback():
     # eq. 23 printed as u = G x is unstable; u = -G (x - x_d), Quanser's convention, is stable
     model = ArmModel(preset("quanser-2dsfl-identified").with_modes(2))
     G = np.array(paper_sfc_gains())
-    neg = sampled_loop(model, G, identified_drives(), IDEAL).spectral_radius
-    pos = sampled_loop(model, -G, identified_drives(), IDEAL).spectral_radius
+    neg = sampled_loop(model, G, identified_drives(), RIG).spectral_radius
+    pos = sampled_loop(model, -G, identified_drives(), RIG).spectral_radius
     assert neg < 1 < pos

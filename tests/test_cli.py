@@ -90,6 +90,8 @@ def test_hardware_sections_refuse_what_no_scenario_key_carries():
     d, s = quanser_drives(), quanser_sensors()
     assert hardware_sections(d, s) == ""
     assert hardware_sections(d, replace(s, gauge_scale=(2.0, 1.0))) == "[sensors]\ngauge_scale = [2.0, 1.0]\n"
+    bias = hardware_sections(d, replace(s, gauge_bias_removal=True))
+    assert bias == "[sensors]\ngauge_bias_removal = true\n"  # the identified rigs' chain carries it
     with pytest.raises(ConfigError, match=r"drive 1 coulomb_velocity differ .* no scenario key sets"):
         hardware_sections((replace(d[0], coulomb_velocity=0.5), d[1]), s)
     with pytest.raises(ConfigError, match=r"sensors.gauge_noise differ .* no scenario key sets"):

@@ -158,19 +158,19 @@ def test_gauge_noise_is_added_after_the_low_pass():
     np.testing.assert_allclose(two["measured_alpha1"], clean["measured_alpha1"] + noise, rtol=0, atol=1e-15)
 
 
-def test_identified_presets_carry_their_fitted_gauge_low_pass_and_a_record_takes_it():
-    import math
-
+def test_identified_presets_carry_quansers_gauge_chain_and_a_record_takes_it():
     from flexarm.presets import IDENTIFIED_RIGS, identified_values, preset_sensors
     from flexarm.rig import load_record
     from flexarm.validate import rig_sensors
 
     values = identified_values()["values"]
-    for name, tag in IDENTIFIED_RIGS.items():
+    for name in IDENTIFIED_RIGS:
         s = preset_sensors(name)
-        fc = 1.0 / (2 * math.pi * values[f"gauge_filter_time_constant@{tag}"])
-        assert 1.0 < fc < 5.0  # the fits' 2.1-2.3 Hz, near Quanser's 2 Hz
-        assert s.gauge_cutoff_hz == pytest.approx((fc, fc), rel=1e-12) and s.gauge_damping == 0.9
+        # Quanser's chain (docs/design.md), not fitted: its 2 Hz low-pass of damping 0.9 by forward
+        # Euler, the deflection rate from it, the bias removal over a record's leading zeros
+        assert not any(k.startswith("gauge_filter_time_constant") for k in values)
+        assert s.gauge_cutoff_hz == (2.0, 2.0) and s.gauge_damping == 0.9
+        assert (s.discretisation, s.gauge_rate, s.gauge_bias_removal) == ("euler", "lowpass", True)
         rec = rig_sensors(load_record())
         took = rec.with_gauges_of(s)
         for k in Sensors.GAUGE_ELEMENTS:
@@ -936,8 +936,15 @@ def test_lugre_replay_at_the_default_substeps_converges_to_the_bristles_in_rk4(t
     # fit packaged 2026-12-15 before the gauge filter) n = 1 was not: RMS hub-angle errors 2.4e-7,
     # 1.6e-7, 1.5e-8, 4.1e-9 rad at 1, 2, 4, 8 substeps (its stick-slip transitions), and n vs 2n
     # under-estimated 2.8x; there the error must instead be below a floor at the rig's resolution: 5 %
-    # of an encoder count, 1e-4 A (0.2 % of the current goal)
-    floor = {"theta": 0.05 * enc, "alpha": np.zeros(2), "current": np.full(2, 1e-4)}
+    # of an encoder count, 5 % of the gauge ADC's quantum (tests/test_rig.py proves both rigs' grids),
+    # 1e-4 A (0.2 % of the current goal). On the fit through Quanser's chain (2026-12-24) the 2011
+    # rig's deflections at n = 2 were not asymptotic either: RMS errors 4.5e-8 / 6.3e-8 rad, n vs 2n
+    # 2.2e-8 / 3.2e-8 rad (0.3 % of the quantum)
+    rec, _, _ = _first_seconds(tag)
+    bits = {"lqr": 16, "psf": 14}[tag]
+    per_strain = rec.meta["rig_parameters_recorded_with_the_run"]["strain_to_deflection_angle_rad_per_strain"]
+    quantum = 20.0 / 2**bits * np.array([1.286e-4, 1.235e-4]) * np.array(per_strain)  # rad
+    floor = {"theta": 0.05 * enc, "alpha": 0.05 * quantum, "current": np.full(2, 1e-4)}
     for name in a:
         err, est = a[name] - r[name], a[name] - b[name]
         ok = (_rms(err) <= 2 * _rms(est)) | (_rms(err) < floor[name])
@@ -1207,7 +1214,8 @@ def test_replay_runs_the_record_with_the_elements():
     model = ArmModel(preset("quanser-2dsfl"))
     res = replay(rec, model, drives=drives, sensors=sensors, window=slice(0, 500))
     assert res.success and res.config["sensors"]["gauge_scale"] == (0.8, 1.3)
-    lim = drives[0].current_limit
+    lim = np.array([d.current_limit for d in drives])  # Quanser's 0.94 / 1.2 A (the sidecar)
+    assert lim.tolist() == [0.94, 1.2]
     np.testing.assert_array_equal(res.current[1:], np.clip(0.95 * res.current_command[:-1], -lim, lim))
     lay = MeasurementLayout(2)
     C, _ = model.output_matrix(("gauge_deflection_angle",))

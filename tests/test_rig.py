@@ -41,7 +41,8 @@ def test_recorded_controller_reproduces_recorded_commands_exactly(records, which
     # Quanser's 0.94 / 1.2 A) are reproduced to CSV rounding: the controller is known.
     import scipy.signal
 
-    from flexarm.validate import QUANSER_CURRENT_LIMIT_A, rig_sensors
+    from flexarm.hardware import QUANSER_CURRENT_LIMIT_A
+    from flexarm.validate import rig_sensors
 
     rec = records[which]
     sensors = replace(rig_sensors(rec), discretisation="euler")
@@ -451,7 +452,8 @@ def test_the_2011_rigs_cable_gives_the_static_bend_of_its_held_out_holds():
     # -0.17 deg over the hold's last second); nothing else in the model bends a link at rest. The
     # identified cable (fitted on the first half) must give the second half's two such holds the
     # rig's sign and at most half the error of the same rig without it (measured: rig -0.169 /
-    # -0.128 deg, with the cable -0.147 / -0.060, without it -0.024 / +0.072).
+    # -0.128 deg, with the cable -0.155 / -0.062, without it -0.030 / +0.075; on the fit before the
+    # chain, -0.147 / -0.060 and -0.024 / +0.072).
     from dataclasses import replace
 
     from flexarm import ArmModel, preset
@@ -462,7 +464,7 @@ def test_the_2011_rigs_cable_gives_the_static_bend_of_its_held_out_holds():
 
     (rec,) = [r for r in packaged_records() if record_tag(r) == "psf"]
     arm, drives, sensors = apply(preset("quanser-2dsfl"), rec, identified_values()["values"])
-    assert arm.hubs[1].cable_stiffness > 0 and arm.hubs[1].cable_preload < 0
+    assert arm.hubs[1].cable_stiffness > 0  # a spring (its preload's sign is the fit's: 0 at some angle)
     assert replace(arm, name="quanser-2dsfl-identified-2011") == preset("quanser-2dsfl-identified-2011")
     bare = replace(arm, hubs=(arm.hubs[0], replace(arm.hubs[1], cable_stiffness=0.0, cable_preload=0.0)))
     gauge1 = MeasurementLayout(2).deflection[0]
@@ -510,7 +512,9 @@ def test_a_record_whose_gauges_were_not_live_yet_is_replayed_and_judged_on_the_l
     alpha = res.measurement[:, MeasurementLayout(2).deflection]
     for j, d in enumerate(psf.gauge_dead_samples()):
         assert np.all(alpha[:d, j] == 0.0) and np.all(alpha[d:, j] != 0.0)
-    assert res.config["sensors"]["gauge_zero_until_s"] == (1.004, 0.204)
+    # the rig's bias windows at the low-pass's input (Quanser's 1 s and 0.2 s): its Euler low-pass
+    # reads 0 for the 2 samples more that make the record's 502 / 102
+    assert res.config["sensors"]["gauge_zero_until_s"] == (1.0, 0.2)
     m = compare(psf, res)
     for j, d in enumerate(psf.gauge_dead_samples()):
         live = np.sqrt(np.mean((alpha[d:, j] - psf.deflection_angle[d:, j]) ** 2))
@@ -568,7 +572,9 @@ def test_a_sidecars_velocity_filter_discretisation_is_read_or_refused(tmp_path):
 
     euler = load_record(_copy(tmp_path, edit_json=with_disc("forward Euler at the sample rate (ode1)")))
     assert rig_sensors(euler).discretisation == "euler"
-    assert rig_sensors(load_record()).discretisation == "tustin"  # the packaged sidecar's text
+    assert rig_sensors(load_record()).discretisation == "euler"  # the packaged sidecar, corrected
+    tustin = load_record(_copy(tmp_path, edit_json=with_disc("tustin at the sample rate")))
+    assert rig_sensors(tustin).discretisation == "tustin"
     backward = load_record(_copy(tmp_path, edit_json=with_disc("backward Euler")))
     with pytest.raises(ConfigError, match=r"discretisation = 'backward Euler': must begin with 'tustin' or"):
         rig_sensors(backward)

@@ -23,9 +23,34 @@ def paper():
 
 def test_paper_ranking_sfc_eso_smo_on_both_links(paper):
     # the paper's claim (Table III), on the full 20 s scenario: SFC > SFC+ESO > SFC+SMO
+    assert not paper.failed
     r = {c: np.array(run.metrics["hub_angle_rmse_deg"]) for c, run in paper.runs.items()}
     assert np.all(r["SFC"] > r["SFC+ESO"])
     assert np.all(r["SFC+ESO"] > r["SFC+SMO"])
+
+
+def test_an_smo_whose_injection_filter_passes_link_2s_mode_pumps_it_until_the_loop_diverges(paper):
+    # The scenario's SMO filters its equivalent injection at 0.02 s (its comment says why). At
+    # 0.01 s (16 Hz) on the identified truth, whose link 2 is damped 0.3 %, the SFC+SMO loop
+    # diverges (measured at 13.2 s) through a 4-5 Hz oscillation of the links' modes, which grow
+    # 4-6 fold from 5-7 s to the last 2 s (the hubs' slow motion does not grow)
+    sc = paper.scenario
+    assert sc.data["observers"]["SMO"]["filter_time"] == 0.02
+    obs = {k: dict(v) for k, v in sc.data["observers"].items()}
+    obs["SMO"]["filter_time"] = 0.01
+    setup = sc.with_values("observers", **obs).build()
+    smo = setup.controllers["SFC+SMO"]
+    res = simulate(setup.plant, controller=smo, raise_on_divergence=False, **setup.simulate_kwargs())
+    assert not res.success and res.message.startswith("diverged at t = ")
+    assert 5.0 < res.t[-1] < 19.0
+    fs = setup.sample_rate
+    mid = slice(int(5 * fs), int(7 * fs))
+    for j in (setup.plant.mode_slice(0).start, setup.plant.mode_slice(1).start):  # each link's mode 1
+        last = res.q[-int(2 * fs) :, j] - res.q[-int(2 * fs) :, j].mean()
+        spectrum = np.abs(np.fft.rfft(last * np.hanning(last.size)))
+        peak = np.fft.rfftfreq(last.size, 1 / fs)[1 + np.argmax(spectrum[1:])]
+        assert 3.0 < peak < 7.0, peak  # measured 4.5 Hz
+        assert np.std(last) > 3 * np.std(res.q[mid, j])  # measured 6.1 and 5.2
 
 
 def test_shipped_calibration_reproduces_its_targets(paper):

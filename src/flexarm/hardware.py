@@ -76,7 +76,15 @@ from numpy.typing import NDArray
 from ._checks import finite_real as _pos
 from .errors import ConfigError, unknown_choice
 
-__all__ = ["Drive", "Hardware", "Sensors", "quanser_drives", "quanser_hardware", "quanser_sensors"]
+__all__ = [
+    "QUANSER_CURRENT_LIMIT_A",
+    "Drive",
+    "Hardware",
+    "Sensors",
+    "quanser_drives",
+    "quanser_hardware",
+    "quanser_sensors",
+]
 
 
 @dataclass(frozen=True)
@@ -636,13 +644,20 @@ class Hardware:
                 )
 
 
+#: The saturation of Quanser's position controller (q_2dsfl_pos_cntrl) on each stage's current
+#: command, A (its Saturation blocks: 0.94 A on stage 1, 1.2 A on stage 2; docs/design.md, section 1).
+QUANSER_CURRENT_LIMIT_A = (0.94, 1.2)
+
+
 def quanser_drives() -> tuple[Drive, Drive]:
-    """The Quanser 2DSFL drives (docs/design.md, section 1): Ktg 8.925 and 0.87 N m/A, 0.94 A limit.
+    """The Quanser 2DSFL drives (docs/design.md, section 1): Ktg 8.925 and 0.87 N m/A, current limits
+    0.94 and 1.2 A (:data:`QUANSER_CURRENT_LIMIT_A`, the saturations of Quanser's controller).
 
     Friction is not known from the rig's documentation: 0 here, identified
     from rig data in the validation.
     """
-    return (Drive(ktg=8.925, current_limit=0.94), Drive(ktg=0.87, current_limit=0.94))
+    lim1, lim2 = QUANSER_CURRENT_LIMIT_A
+    return (Drive(ktg=8.925, current_limit=lim1), Drive(ktg=0.87, current_limit=lim2))
 
 
 def quanser_sensors() -> Sensors:

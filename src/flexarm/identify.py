@@ -88,6 +88,7 @@ from .params import Arm
 from .presets import (
     BRISTLE_DAMPING,
     BRISTLE_STIFFNESS,
+    GAUGE_FILTER_CUTOFF_HZ,
     GAUGE_FILTER_DAMPING,
     IDENTIFIED_RIGS,
     M22_BLOCK,
@@ -254,19 +255,6 @@ PARAMETERS: tuple[Parameter, ...] = (
         for i in (1, 2)
     ),
     Parameter(
-        "gauge_filter_time_constant",
-        "s",
-        0.04,
-        0.0,
-        0.16,
-        "1 / wc of the second-order low-pass on both gauge channels (the rig's analog inputs), per rig: "
-        "Quanser's setup file names an 'analog signal filter' of 2 Hz (0.080 s), zeta 0.9, its use not "
-        "stated; the records' gauges lag a model without it by 50-140 ms where the hubs lag by 0-16 ms. "
-        "0 is physical (no filter); 0.16 s: 1 Hz, half Quanser's cut-off",
-        per_record=True,
-        lower_physical=True,
-    ),
-    Parameter(
         "hub2_housing_inertia",
         "kg m^2",
         0.04,
@@ -385,11 +373,12 @@ PARAMETERS: tuple[Parameter, ...] = (
         "N m",
         0.04,
         0.01,
-        1.1,
-        "physical limit: a hub whose sliding friction exceeds the most its drive gives (0.94 A x "
-        "1.17 N m/A, the catalogue Kt Kg = 1.34 x Quanser's 0.87, = 1.1 N m) could never move, and "
-        "hub 2 moves on every edge; LuGre needs F_c > 0 (0.01). The hub equation's 0.03-0.05 N m is "
-        "the start. Was 0.3 until 2026-12-23, where the PSF rig's fit ended",
+        1.4,
+        "physical limit: a hub whose sliding friction exceeds the most its drive gives (1.2 A, "
+        "Quanser's stage-2 saturation, x 1.17 N m/A, the catalogue Kt Kg = 1.34 x Quanser's 0.87, = "
+        "1.4 N m) could never move, and hub 2 moves on every edge; LuGre needs F_c > 0 (0.01). The "
+        "hub equation's 0.03-0.05 N m is the start. Was 0.3 until 2026-12-23, where the PSF rig's fit "
+        "ended, and 1.1 (0.94 A) until the stage-2 saturation was read from Quanser's model",
         per_record=True,
         upper_physical=True,
     ),
@@ -398,11 +387,14 @@ PARAMETERS: tuple[Parameter, ...] = (
         "N m",
         0.1,
         0.0,
-        0.3,
-        "F_s - F_c; 0 is physical (F_s >= F_c); 0.3 N m is a judgment: the PSF holds bound the "
-        "breakaway from below only (docs/design.md, section 1), nothing in the records from above",
+        1.39,
+        "F_s - F_c; 0 is physical (F_s >= F_c); 1.39 N m is physical: hub 2 breaks away on every "
+        "edge, so F_s is below the 1.4 N m its drive gives (1.2 A x 1.17 N m/A) and, with F_c >= "
+        "0.01, the excess below 1.39. Was 0.3, a judgment (the PSF holds bound the breakaway from "
+        "below only, docs/design.md, section 1), until the PSF rig's fit ended on it",
         per_record=True,
         lower_physical=True,
+        upper_physical=True,
     ),
 )
 
@@ -445,6 +437,15 @@ FIXED: tuple[tuple[str, float, str, str], ...] = (
         "LuGre sigma1, as hub 1 scaled by the bristle stiffness",
     ),
     ("stribeck_velocity", STRIBECK_VELOCITY, "rad/s", "LuGre v_s, the hold phases' hub rates"),
+    (
+        "gauge_filter_cutoff",
+        GAUGE_FILTER_CUTOFF_HZ,
+        "Hz",
+        "Quanser's controller model (q_2dsfl_pos_cntrl): wcfa = 2 pi 2 rad/s on each gauge before the "
+        "state feedback and the log, forward Euler at 2 ms, the deflection rate its derivative; the "
+        "logged deflections inverted through it fall on the gauge ADC's grid at 2.000 Hz and zeta 0.900 "
+        "only (fitted free until this was known: 2.11 / 2.22 Hz)",
+    ),
     (
         "gauge_filter_damping",
         GAUGE_FILTER_DAMPING,

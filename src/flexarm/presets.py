@@ -129,9 +129,12 @@ STRIBECK_VELOCITY = 0.01  # rad/s, both LuGre hubs
 BRISTLE_STIFFNESS = (1e4, 300.0)  # N m/rad, hubs 1 and 2
 #: The LuGre bristle damping the identification holds fixed, N m s/rad (hubs 1 and 2).
 BRISTLE_DAMPING = (5.0, 0.3)  # N m s/rad, hubs 1 and 2
-#: The damping of the identified gauge low-pass (:attr:`flexarm.hardware.Sensors.gauge_damping`):
-#: second order, zeta 0.9 as Quanser's filters (its setup file's zetaf); its cut-off is identified.
+#: The damping of the identified rigs' gauge low-pass (:attr:`flexarm.hardware.Sensors.gauge_damping`):
+#: second order, zeta 0.9, Quanser's zetaf.
 GAUGE_FILTER_DAMPING = 0.9
+#: Its cut-off, Hz: Quanser's "analog signal filter" wcfa = 2 pi 2 rad/s, which its controller model
+#: runs on each gauge (forward Euler at 2 ms) before the state feedback and the log (docs/design.md).
+GAUGE_FILTER_CUTOFF_HZ = 2.0
 
 
 def gauge_cutoff_hz(time_constant: float) -> float:
@@ -171,8 +174,11 @@ def apply_identified(
     times each joint's torque scale, LuGre hubs
     (viscous sigma2 N m s/rad, F_c and F_s = F_c + stiction excess N m, the
     fixed :data:`STRIBECK_VELOCITY`, :data:`BRISTLE_STIFFNESS`, :data:`BRISTLE_DAMPING`),
-    a gauge scale per link and the gauges' low-pass (time constant s, the same on both gauges, of
-    damping :data:`GAUGE_FILTER_DAMPING`; absent from ``v``: ``sensors``' own, unchanged).
+    a gauge scale per link, and Quanser's controller chain: the gauges' low-pass of
+    :data:`GAUGE_FILTER_CUTOFF_HZ` and :data:`GAUGE_FILTER_DAMPING` (or of time constant
+    ``gauge_filter_time_constant`` s where ``v`` has one, a fit that frees it), the filters by forward
+    Euler, the gauge rates from the low-pass and the bias removal over a record's leading zeros
+    (:class:`flexarm.hardware.Sensors`).
     """
     h1, h2 = arm.hubs
     pl = arm.payload
@@ -209,10 +215,18 @@ def apply_identified(
         )
         for j, d in enumerate(drives)
     )
-    sensors = replace(sensors, gauge_scale=(v["gauge1_scale"], v["gauge2_scale"]))
-    if "gauge_filter_time_constant" in v:  # absent (an older fit): the sensors' own (none on Quanser's)
+    fc = GAUGE_FILTER_CUTOFF_HZ
+    if "gauge_filter_time_constant" in v:  # a fit that frees the cut-off
         fc = gauge_cutoff_hz(v["gauge_filter_time_constant"])
-        sensors = replace(sensors, gauge_cutoff_hz=(fc,) * len(drives), gauge_damping=GAUGE_FILTER_DAMPING)
+    sensors = replace(
+        sensors,
+        gauge_scale=(v["gauge1_scale"], v["gauge2_scale"]),
+        gauge_cutoff_hz=(fc,) * len(drives),
+        gauge_damping=GAUGE_FILTER_DAMPING,
+        discretisation="euler",
+        gauge_rate="lowpass",
+        gauge_bias_removal=True,
+    )
     return arm, drives, sensors
 
 

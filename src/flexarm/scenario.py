@@ -290,6 +290,14 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
             "each gauge's rate: the differentiator on the read channel, or the derivative of its "
             "low-pass (absent: the plant preset's)",
         ),
+        "gauge_bias_removal": (
+            lambda v: isinstance(v, bool),
+            "true or false",
+            "the rig's software removes the gauges' bias at the filters' input (QUARC's Bias Removal, "
+            "as Quanser's controller): the gauge noise enters before the filters, as an ADC's (a "
+            "scenario's gauges are live from the start, so there is no bias window; absent: the plant "
+            "preset's)",
+        ),
     },
     "reference": {
         "amplitude_deg": (
@@ -502,7 +510,7 @@ class Scenario:
     def _sensors(self, N: int) -> Sensors:
         """The plant preset's sensors; for an arm file Quanser's on 2 joints (the rig this scenario
         format was written for), ideal ones otherwise; with [sensors] gauge_scale, gauge_cutoff_hz,
-        gauge_damping, discretisation and gauge_rate."""
+        gauge_damping, discretisation, gauge_rate and gauge_bias_removal."""
         pl = self.data["plant"]
         if "preset" in pl:
             sensors = preset_sensors(pl["preset"])
@@ -515,7 +523,7 @@ class Scenario:
         if "gauge_damping" in self.data.get("sensors", {}):
             zeta = float(self.data["sensors"]["gauge_damping"])
             sensors = replace(sensors, gauge_damping=zeta if zeta > 0 else None)  # 0: first order
-        for key in Sensors.CHOICES:
+        for key in (*Sensors.CHOICES, "gauge_bias_removal"):
             if key in self.data.get("sensors", {}):
                 sensors = replace(sensors, **{key: self.data["sensors"][key]})
         return sensors
@@ -628,8 +636,7 @@ def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
     if lost:
         raise ConfigError(
             f"hardware_sections: {', '.join(lost)} differ from Quanser's, and no scenario key sets them "
-            "(allowed: current_limit_a, friction_law, the [drives] keys, gauge_scale, gauge_cutoff_hz, "
-            "gauge_damping, discretisation, gauge_rate)"
+            f"(allowed: current_limit_a, friction_law, the [drives] keys, {', '.join(_SENSOR_KEYS)})"
         )
     plant = []
     if any(d.current_limit != b.current_limit for d, b in zip(drives, base_d)):
@@ -646,7 +653,7 @@ def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
         fc = [float(x) for x in sensors.gauge_cutoff_hz] or [0.0] * n
         sens.append(f"gauge_cutoff_hz = {toml_value(fc)}")
         sens.append(f"gauge_damping = {toml_value(float(sensors.gauge_damping or 0.0))}")
-    for key in Sensors.CHOICES:
+    for key in (*Sensors.CHOICES, "gauge_bias_removal"):
         if getattr(sensors, key) != getattr(base_s, key):
             sens.append(f"{key} = {toml_value(getattr(sensors, key))}")
     out = []

@@ -62,9 +62,6 @@ GOALS: dict[str, tuple[float, str]] = {
     "ringing_frequency_error_pct": (5.0, "%"),
     "current_rmse_A": (0.05, "A"),
 }
-#: The saturation of Quanser's position controller (q_2dsfl_pos_cntrl) on each stage's current
-#: command, A (its Saturation blocks: 0.94 A on stage 1, 1.2 A on stage 2).
-QUANSER_CURRENT_LIMIT_A = (0.94, 1.2)
 #: Free-ringing window after an edge of the outermost joint: start (s after the edge) and length (s).
 RINGING_START_S, RINGING_LENGTH_S = 0.6, 1.6
 
@@ -77,7 +74,7 @@ def rig_drives(
     """The record's drives (Ktg and current limit from the sidecar) with the given friction.
 
     The sidecar's ``current_limit_A`` is one limit or one per joint (A); Quanser's controller
-    model saturates at :data:`QUANSER_CURRENT_LIMIT_A`, which a sidecar may give as a list.
+    model saturates at :data:`flexarm.hardware.QUANSER_CURRENT_LIMIT_A`, which a sidecar may give as a list.
     """
     ktg = record.meta.get("rig_parameters_recorded_with_the_run", {}).get("Ktg_N_m_per_A", [8.925, 0.87])
     lim = record.meta["controller"].get("current_limit_A", 0.94)
