@@ -142,6 +142,93 @@ def test_quansers_gauge_filter_is_the_one_both_rigs_ran(records, which, bits):
         assert off_grid(other) > 0.1
 
 
+def test_unfiltered_gauges_invert_the_euler_low_pass_exactly():
+    # scipy's lfilter through the Sensors' Euler low-pass (first and second order), then
+    # validate.unfiltered_gauges: the input again, but for the filter's 2 leading samples and its d
+    # trailing ones; a Tustin low-pass, whose zeros sit at z = -1, is refused in one line
+    import scipy.signal
+
+    from flexarm.hardware import Sensors
+    from flexarm.validate import unfiltered_gauges
+
+    u = np.random.default_rng(3).standard_normal((400, 2))
+    for zeta in (0.9, None):
+        s = Sensors(gauge_cutoff_hz=(2.0, 7.0), gauge_damping=zeta, discretisation="euler")
+        b, a = s.gauge_filter(2, 500.0)
+        y = np.column_stack([scipy.signal.lfilter(b[j], a[j], u[:, j]) for j in range(2)])
+        back = unfiltered_gauges(y, s, 500.0)
+        d = 2 if zeta else 1
+        assert np.all(np.isnan(back[:2])) and np.all(np.isnan(back[-d:]))
+        np.testing.assert_allclose(back[2:-d], u[2:-d], rtol=0, atol=1e-9)
+    plain = Sensors(discretisation="euler")  # no low-pass: the channels as they are
+    np.testing.assert_array_equal(unfiltered_gauges(u, plain, 500.0), u)
+    with pytest.raises(ConfigError, match=r"^sensors: gauge 1's low-pass \(tustin\) has zeros and no stable"):
+        unfiltered_gauges(u, Sensors(gauge_cutoff_hz=(2.0, 2.0), gauge_damping=0.9), 500.0)
+
+
+def test_both_rigs_link_2_rings_at_its_held_hub_mode_in_every_hold(records):
+    # The raw gauge-2 readings (the logged channel inverted through Quanser's Euler low-pass) ring in
+    # every hold at link 2's first mode with the hubs held, which the 2 Hz low-pass keeps an eighth
+    # of in the log: the same frequency on both rigs (the same strip and end block), measured 5.449
+    # Hz (2022) and 5.454 Hz (2011) as the median of 8 holds; on the 2011 rig within 5.41-5.54 Hz in
+    # each; the 2022 rig's holds scatter more (4.71-5.77 Hz), where its hubs hunt more
+    from flexarm.hardware import Sensors
+    from flexarm.validate import hold_ringing, hold_windows, unfiltered_gauges
+
+    chain = Sensors(gauge_cutoff_hz=(2.0, 2.0), gauge_damping=0.9, discretisation="euler")
+    med = []
+    for rec in records:
+        raw = unfiltered_gauges(rec.deflection_angle, chain, rec.sample_rate)[:, 1]
+        holds = hold_windows(rec.t, rec.reference, start=max(rec.gauge_zero_until_s(), default=0.0))
+        assert len(holds) == 8
+        f = hold_ringing(raw, holds, rec.sample_rate)
+        med.append(float(np.median(f)))
+        # it is a ringing, not the band's edge: well inside the 4-7.5 Hz band in every hold
+        assert np.all((4.5 < f) & (f < 6.0)), f
+    assert 5.35 < min(med) and max(med) < 5.55 and abs(med[0] / med[1] - 1) < 0.01, med
+    f11 = hold_ringing(
+        unfiltered_gauges(records[1].deflection_angle, chain, 500.0)[:, 1],
+        hold_windows(records[1].t, records[1].reference, start=1.004),
+        500.0,
+    )
+    assert np.all((5.35 < f11) & (f11 < 5.6)), f11
+
+
+def test_validate_reports_link_2s_held_hub_ringing_of_rig_and_model(records):
+    # compare's held_hub_ringing: the record's raw gauge 2 through the sidecar's low-pass, the
+    # model's through the run's sensors, per hold. The model's equals the same estimate on its gauge
+    # reading computed from q (scale times the gauge deflection angle: no inversion). Measured on the
+    # identified presets: 2022 rig 5.45 / model 5.63 Hz, 2011 rig 5.45 / model 4.61 Hz (the 2011 rig's
+    # model puts link 2's held-hub mode 15 % low: docs/design.md, section 1)
+    from flexarm import ArmModel
+    from flexarm.identify import record_tag
+    from flexarm.presets import preset_hardware
+    from flexarm.validate import compare, hold_ringing, hold_windows, replay, rig_sensors
+
+    for rec in records:
+        name = {"lqr": "quanser-2dsfl-identified", "psf": "quanser-2dsfl-identified-2011"}[record_tag(rec)]
+        hw = preset_hardware(name)
+        model = ArmModel(preset(name))
+        res = replay(rec, model, drives=hw.drives, sensors=rig_sensors(rec).with_gauges_of(hw.sensors))
+        hh = compare(rec, res)["held_hub_ringing"]
+        assert hh["link"] == 2 and len(hh["measured_hz"]) == 8
+        assert 5.35 < hh["median_measured_hz"] < 5.55
+        rows, _ = model.output_matrix(("gauge_deflection_angle",))
+        direct = res.q @ rows[1] * hw.sensors.gauge_scales(2)[1]
+        holds = hold_windows(rec.t, rec.reference, start=max(rec.gauge_zero_until_s(), default=0.0))
+        # the 2 samples at each end the inversion cannot give, filled from their neighbours, reach the
+        # first and last holds through the band-pass (measured: 1e-4 relative); the others to 1e-6
+        got, want = np.array(hh["simulated_hz"]), hold_ringing(direct, holds, 500.0)
+        np.testing.assert_allclose(got[1:-1], want[1:-1], rtol=1e-6)
+        np.testing.assert_allclose(got, want, rtol=1e-3)
+    # a record whose sidecar names no gauge filter, and a run that ended early: no such metric
+    bare = replace(records[0], meta={**records[0].meta, "controller": {**records[0].meta["controller"]}})
+    bare.meta["controller"].pop("gauge_filter")
+    assert compare(bare, replay(bare, preset("quanser-2dsfl")))["held_hub_ringing"] is None
+    early = replay(records[0], preset("quanser-2dsfl"), window=slice(0, 1500))
+    assert compare(records[0], replace(early, success=False), slice(0, 1500))["held_hub_ringing"] is None
+
+
 def _copy(tmp_path, edit_csv=None, edit_json=None):
     rec = load_record()
     from importlib import resources

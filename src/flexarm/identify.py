@@ -12,12 +12,14 @@ packaged Quanser records):
   not see the second modes, and with the gauges' low-pass the replays do not
   depend on their damping: 0.01 to 0.3 replay both records the same to 0.002
   deg and 0.5 mA);
+* Quanser's controller chain, held as its model runs it (docs/design.md, section 1): filters by
+  forward Euler, the gauges' 2 Hz, zeta 0.9 low-pass (the records' gauges lag a model without
+  it by 50-140 ms where the hubs do not; its cut-off was fitted, 2.11 / 2.25 Hz, until Quanser's
+  controller model gave it), the deflection rate from it, the Bias Removal over a record's
+  leading zeros;
 * per record (the records are likely two rigs): a gauge scale per link
   (:class:`flexarm.hardware.Sensors`; Quanser's calibrations are "estimated",
-  and each rig has its own gauges and bridge amplifiers), the time constant of
-  the gauges' second-order low-pass (zeta held at Quanser's 0.9; the records'
-  gauges lag a model without it by 50-140 ms where the hubs do not, and
-  Quanser's setup file names a 2 Hz "analog signal filter"), the payload's mass
+  and each rig has its own gauges and bridge amplifiers), the payload's mass
   (the PSF record's free ringing has two locked-joint modes, 1.8 and 5.4 Hz,
   whose gauge ratios +1.4 and -4.8 stand in a ratio no gauge scale changes;
   with Quanser's 0.157 kg block no housing inertia comes near them, a heavier

@@ -45,12 +45,15 @@ __all__ = [
     "GOALS",
     "compare",
     "free_ringing",
+    "hold_ringing",
+    "hold_windows",
     "goal_matrix_csv",
     "goal_matrix_markdown",
     "goals",
     "replay",
     "residual_spectra",
     "ringing",
+    "unfiltered_gauges",
     "validate",
 ]
 
@@ -248,6 +251,85 @@ def ringing_slices(
     return out
 
 
+#: The held-hub band, Hz: link 2's first mode with both hubs held, which the records' raw gauge 2
+#: rings at in every hold (5.43 Hz on the 2022 rig, 5.46 Hz on the 2011 one; docs/design.md).
+HOLD_BAND_HZ = (4.0, 7.5)
+#: Hold windows of :func:`hold_ringing`: from this long after each edge of any joint (s) to the next
+#: edge, when at least :data:`HOLD_MIN_S` long (s).
+HOLD_START_S, HOLD_MIN_S = 0.6, 1.0
+
+
+def unfiltered_gauges(gauges: FloatArray, sensors: Sensors, sample_rate: float) -> FloatArray:
+    """What each gauge read before its low-pass (rad, (K, N)): ``gauges`` (the filtered channels,
+    as logged or simulated) inverted through ``sensors``' gauge low-pass
+    (:meth:`~flexarm.hardware.Sensors.gauge_filter`) at ``sample_rate`` Hz.
+
+    A forward-Euler low-pass (Quanser's) has a numerator of one term, b_d z^-d, so its input
+    is its output's FIR image, u[k - d] = (y[k] + a_1 y[k-1] + a_2 y[k-2]) / b_d: exact, the
+    rigs' raw readings to their ADC's quantum (``tests/test_rig.py``). The first two samples
+    (the filter's state before the first) and the last d are NaN. A gauge without a low-pass
+    is returned as it is; a Tustin low-pass (zeros at z = -1, no stable inverse) is refused.
+    """
+    from scipy.signal import lfilter
+
+    y = np.asarray(gauges, dtype=float)
+    K, N = y.shape
+    b, a = sensors.gauge_filter(N, sample_rate)
+    out = np.full((K, N), np.nan)
+    for j in range(N):
+        nz = np.flatnonzero(b[j])
+        if nz.size != 1:
+            raise ConfigError(
+                f"sensors: gauge {j + 1}'s low-pass ({sensors.discretisation}) has zeros and no stable "
+                "inverse: its input cannot be recovered from its output ('euler' can)"
+            )
+        d = int(nz[0])
+        v = lfilter(a[j], [b[j, d]], y[:, j])  # v[k] = u[k - d]
+        out[: K - d, j] = v[d:]
+        if d or a[j, 1] or a[j, 2]:
+            out[:2, j] = np.nan
+    return out
+
+
+def hold_windows(t: FloatArray, reference: FloatArray, start: float = 0.0) -> list[slice]:
+    """The samples of each hold :func:`hold_ringing` measures: from :data:`HOLD_START_S` after
+    each edge of any joint's reference to the next edge (or the end), at least
+    :data:`HOLD_MIN_S` long, none before ``start`` s (a gauge not live yet)."""
+    edges = sorted({e for j in range(reference.shape[1]) for e in _edges(t, reference[:, j])})
+    ends = [*edges[1:], float(t[-1]) + 1e-9]
+    out = []
+    for e, nxt in zip(edges, ends):
+        a = max(e + HOLD_START_S, start)
+        if nxt - a >= HOLD_MIN_S:
+            out.append(slice(int(np.searchsorted(t, a)), int(np.searchsorted(t, nxt))))
+    return out
+
+
+def hold_ringing(raw: FloatArray, windows: Sequence[slice], sample_rate: float) -> FloatArray:
+    """The frequency (Hz) of the held-hub ringing in each hold window of one raw gauge channel.
+
+    ``raw`` (K,) is a gauge's reading before its low-pass (:func:`unfiltered_gauges`; NaN where
+    unknown, filled from the nearest known sample), band-passed over :data:`HOLD_BAND_HZ` (4th
+    order Butterworth, forward and backward); in each window, less 0.1 s at each end, the
+    frequency is the least-squares slope of the analytic signal's unwrapped phase over 2 pi.
+    """
+    from scipy.signal import butter, hilbert, sosfiltfilt
+
+    x = np.asarray(raw, dtype=float).copy()
+    known = np.flatnonzero(np.isfinite(x))
+    x[: known[0]], x[known[-1] + 1 :] = x[known[0]], x[known[-1]]
+    sos = butter(4, HOLD_BAND_HZ, btype="band", fs=sample_rate, output="sos")
+    band = sosfiltfilt(sos, x)
+    trim = int(round(0.1 * sample_rate))
+    out = []
+    for w in windows:
+        seg = band[w.start + trim : w.stop - trim]
+        phase = np.unwrap(np.angle(hilbert(seg)))
+        tt = np.arange(seg.size) / sample_rate
+        out.append(float(np.polyfit(tt, phase, 1)[0] / (2 * np.pi)))
+    return np.array(out)
+
+
 def free_ringing_windows(t: FloatArray, reference: FloatArray) -> list[slice]:
     """The samples of each window :func:`free_ringing` fits: after the outermost joint's edges."""
     edges = _edges(t, reference[:, -1])
@@ -342,7 +424,59 @@ def compare(record: RigRecord, result: SimulationResult, window: slice | None = 
         ],
     }
     out["ringing"] = free_ringing(t, record.reference[sl][:n], meas_alpha, sim_alpha)
+    out["held_hub_ringing"] = held_hub_ringing(record, result, sl)
     return out
+
+
+def record_gauge_chain(record: RigRecord) -> Sensors | None:
+    """The gauge low-pass the record's software ran (its sidecar's ``controller.gauge_filter``:
+    ``cutoff_hz``, ``damping``, ``discretisation``), or None where the sidecar gives none."""
+    gf = record.meta.get("controller", {}).get("gauge_filter")
+    if not gf:
+        return None
+    n = record.hub_angle.shape[1]
+    disc = "euler" if "euler" in str(gf.get("discretisation", "")).lower() else "tustin"
+    return Sensors(
+        gauge_cutoff_hz=(float(gf["cutoff_hz"]),) * n, gauge_damping=float(gf["damping"]), discretisation=disc
+    )
+
+
+def held_hub_ringing(record: RigRecord, result: SimulationResult, window: slice | None = None) -> dict | None:
+    """The outer gauge's held-hub ringing in each hold (:func:`hold_windows`, :func:`hold_ringing`:
+    link 2's first mode with the hubs held, Hz), measured and simulated, each in its raw reading.
+
+    The record's channel is inverted through the low-pass its sidecar names
+    (:func:`record_gauge_chain`), the simulated one through the run's own sensors
+    (:func:`unfiltered_gauges`). The logged channel keeps an eighth of this ringing through
+    Quanser's 2 Hz low-pass, so the other metrics barely see it. None where either low-pass has
+    no exact inverse (Tustin), the sidecar names none, or the run ended early.
+    """
+    sl = window or slice(0, record.t.size)
+    chain = record_gauge_chain(record)
+    if chain is None or not result.success or result.t.size != (sl.stop or record.t.size) - (sl.start or 0):
+        return None
+    lay = MeasurementLayout(result.n_joints)
+    fs = record.sample_rate
+    try:
+        sim_raw = unfiltered_gauges(
+            result.measurement[:, lay.deflection], Sensors(**result.config["sensors"]), fs
+        )
+        rig_raw = unfiltered_gauges(record.deflection_angle[sl], chain, fs)
+    except ConfigError:
+        return None
+    t = record.t[sl] - record.t[sl.start or 0]
+    holds = hold_windows(t, record.reference[sl], start=max(record.gauge_zero_until_s(sl), default=0.0))
+    if not holds:
+        return None
+    meas, sim = hold_ringing(rig_raw[:, -1], holds, fs), hold_ringing(sim_raw[:, -1], holds, fs)
+    return {
+        "link": result.n_joints,
+        "band_hz": list(HOLD_BAND_HZ),
+        "measured_hz": meas.tolist(),
+        "simulated_hz": sim.tolist(),
+        "median_measured_hz": float(np.median(meas)),
+        "median_simulated_hz": float(np.median(sim)),
+    }
 
 
 def free_ringing(t: FloatArray, reference: FloatArray, measured: FloatArray, simulated: FloatArray) -> dict:

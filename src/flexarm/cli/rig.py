@@ -130,6 +130,13 @@ def _cmd_validate(args: argparse.Namespace) -> int:
                         f"  link {j} free ringing, {kind:<9}: {np.median(fs):.3g} Hz, zeta "
                         f"{np.median(zs):.3g} (median of {len(fs)} outer-joint edges)"
                     )
+        hh = summary.get("held_hub_ringing")
+        if hh:
+            print(
+                f"  link {hh['link']} held-hub ringing (raw gauge, {hh['band_hz'][0]:g}-{hh['band_hz'][1]:g} "
+                f"Hz): measured {hh['median_measured_hz']:.3g} Hz, simulated {hh['median_simulated_hz']:.3g} "
+                f"Hz (median of {len(hh['measured_hz'])} holds)"
+            )
     print("\ngoals (link 1 / link 2):")
     print(goal_matrix_markdown({f"{k} (whole record)": v["goals"] for k, v in summaries.items()}))
     print(
