@@ -29,7 +29,7 @@ def main() -> dict[str, np.ndarray]:
     plant = ArmModel(vary(arm, payload_mass=1.5)[0])  # a 1.5 x heavier payload than the design's
     design = ArmModel(arm.with_modes(1))
     P0 = np.diag(design.reduced_hub_dynamics(design.configuration([0.0, 0.0]))[0]).copy()  # kg m^2
-    hw = preset_hardware("quanser-2dsfl-identified")  # the identified drives, Quanser's sensors
+    hw = preset_hardware("quanser-2dsfl-identified")  # the identified drives and sensors (Quanser's chain)
     drives, sensors = hw.drives, hw.sensors
     ktg, limit = [d.ktg for d in drives], [d.current_limit for d in drives]
     G, dt = paper_sfc_gains(), 1 / 500
@@ -37,7 +37,12 @@ def main() -> dict[str, np.ndarray]:
         "SFC": state_feedback(G),
         "SFC+ESO": CompositeController(G, ESO(P0=P0, dt=dt, bandwidth=30.0), ktg, limit),
         "SFC+SMO": CompositeController(
-            G, SMO(P0=P0, dt=dt, a1=[0.72, 0.24], a2=[0.8, 0.42], K=0.05, boundary_layer=0.05), ktg, limit
+            G,
+            # the injection filtered at 0.02 s, as in the paper scenario: at the default 0.01 s it
+            # can pump link 2's lightly damped mode (docs/design.md, section 5)
+            SMO(P0=P0, dt=dt, a1=[0.72, 0.24], a2=[0.8, 0.42], K=0.05, boundary_layer=0.05, filter_time=0.02),
+            ktg,
+            limit,
         ),
         "SFC+super-twisting": CompositeController(G, SuperTwistingObserver(P0=P0, dt=dt, L=50.0), ktg, limit),
     }

@@ -94,8 +94,10 @@ def test_hardware_sections_refuse_what_no_scenario_key_carries():
     assert bias == "[sensors]\ngauge_bias_removal = true\n"  # the identified rigs' chain carries it
     with pytest.raises(ConfigError, match=r"drive 1 coulomb_velocity differ .* no scenario key sets"):
         hardware_sections((replace(d[0], coulomb_velocity=0.5), d[1]), s)
-    with pytest.raises(ConfigError, match=r"sensors.gauge_noise differ .* no scenario key sets"):
-        hardware_sections(d, replace(s, gauge_noise=(1.0, 1.0)))
+    with pytest.raises(ConfigError, match=r"sensors.velocity_cutoff_hz differ .* no scenario key sets"):
+        hardware_sections(d, replace(s, velocity_cutoff_hz=30.0))
+    noise = hardware_sections(d, replace(s, gauge_noise=(1e-4, 2e-4)))  # the identified rigs' raw noise
+    assert noise == "[sensors]\ngauge_noise = [0.0001, 0.0002]\n"
     # a record's dead gauge start is not a rig's: refused, but zeros are the default (live) and pass
     with pytest.raises(ConfigError, match=r"sensors.gauge_zero_until_s differ .* no scenario key sets"):
         hardware_sections(d, replace(s, gauge_zero_until_s=(1.0, 0.0)))

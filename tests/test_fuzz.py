@@ -350,7 +350,7 @@ def short_paper_doc() -> dict[str, Any]:
     doc["scenario"].update(periods=1, sample_rate_hz=200.0)
     doc["reference"]["frequency_hz"] = 2.0
     doc["plant"]["current_limit_a"] = (
-        0.94  # the rig's: unlimited, the identified plant's SFC diverges at 2 Hz
+        0.94  # the rig's joint-1 limit on both: unlimited, the identified plant's SFC diverges at 2 Hz
     )
     doc["observers"] = {"ESO": doc["observers"]["ESO"], "SMO": doc["observers"]["SMO"]}
     return doc

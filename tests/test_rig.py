@@ -144,8 +144,8 @@ def test_quansers_gauge_filter_is_the_one_both_rigs_ran(records, which, bits):
 
 def test_unfiltered_gauges_invert_the_euler_low_pass_exactly():
     # scipy's lfilter through the Sensors' Euler low-pass (first and second order), then
-    # validate.unfiltered_gauges: the input again, but for the filter's 2 leading samples and its d
-    # trailing ones; a Tustin low-pass, whose zeros sit at z = -1, is refused in one line
+    # validate.unfiltered_gauges: the input again, but for the d trailing samples (their outputs come
+    # after the record); a Tustin low-pass, whose zeros sit at z = -1, is refused in one line
     import scipy.signal
 
     from flexarm.hardware import Sensors
@@ -156,10 +156,18 @@ def test_unfiltered_gauges_invert_the_euler_low_pass_exactly():
         s = Sensors(gauge_cutoff_hz=(2.0, 7.0), gauge_damping=zeta, discretisation="euler")
         b, a = s.gauge_filter(2, 500.0)
         y = np.column_stack([scipy.signal.lfilter(b[j], a[j], u[:, j]) for j in range(2)])
-        back = unfiltered_gauges(y, s, 500.0)
         d = 2 if zeta else 1
-        assert np.all(np.isnan(back[:2])) and np.all(np.isnan(back[-d:]))
-        np.testing.assert_allclose(back[2:-d], u[2:-d], rtol=0, atol=1e-9)
+        # from a filter not at rest (a record that starts mid-run): exact from the first sample
+        y0 = np.column_stack(
+            [
+                scipy.signal.lfilter(b[j], a[j], u[:, j], zi=[0.3, -0.2 if d == 2 else 0.0])[0]
+                for j in range(2)
+            ]
+        )
+        for out in (y, y0):
+            back = unfiltered_gauges(out, s, 500.0)
+            assert np.all(np.isnan(back[-d:])) and not np.any(np.isnan(back[:-d]))
+            np.testing.assert_allclose(back[:-d], u[:-d], rtol=0, atol=1e-9)
     plain = Sensors(discretisation="euler")  # no low-pass: the channels as they are
     np.testing.assert_array_equal(unfiltered_gauges(u, plain, 500.0), u)
     with pytest.raises(ConfigError, match=r"^sensors: gauge 1's low-pass \(tustin\) has zeros and no stable"):
@@ -168,38 +176,36 @@ def test_unfiltered_gauges_invert_the_euler_low_pass_exactly():
 
 def test_both_rigs_link_2_rings_at_its_held_hub_mode_in_every_hold(records):
     # The raw gauge-2 readings (the logged channel inverted through Quanser's Euler low-pass) ring in
-    # every hold at link 2's first mode with the hubs held, which the 2 Hz low-pass keeps an eighth
-    # of in the log: the same frequency on both rigs (the same strip and end block), measured 5.449
-    # Hz (2022) and 5.454 Hz (2011) as the median of 8 holds; on the 2011 rig within 5.41-5.54 Hz in
-    # each; the 2022 rig's holds scatter more (4.71-5.77 Hz), where its hubs hunt more
+    # every hold (the references still, from 0.6 s after they settle) at link 2's first mode with the
+    # hubs held, which the 2 Hz low-pass keeps an eighth of in the log: nearly the same frequency on
+    # both rigs (the same strip and end block), measured 5.551 Hz (2022, median of 7 holds) and 5.425
+    # Hz (2011, of 8); the 2011 rig within 5.37-5.57 Hz in each hold, the 2022 one within 5.21-5.71
     from flexarm.hardware import Sensors
     from flexarm.validate import hold_ringing, hold_windows, unfiltered_gauges
 
     chain = Sensors(gauge_cutoff_hz=(2.0, 2.0), gauge_damping=0.9, discretisation="euler")
     med = []
-    for rec in records:
+    for rec, n in zip(records, (7, 8)):
         raw = unfiltered_gauges(rec.deflection_angle, chain, rec.sample_rate)[:, 1]
         holds = hold_windows(rec.t, rec.reference, start=max(rec.gauge_zero_until_s(), default=0.0))
-        assert len(holds) == 8
+        assert len(holds) == n
+        for w in holds:  # the references are still over each
+            assert np.ptp(rec.reference[w], axis=0).max() == 0.0
         f = hold_ringing(raw, holds, rec.sample_rate)
         med.append(float(np.median(f)))
-        # it is a ringing, not the band's edge: well inside the 4-7.5 Hz band in every hold
-        assert np.all((4.5 < f) & (f < 6.0)), f
-    assert 5.35 < min(med) and max(med) < 5.55 and abs(med[0] / med[1] - 1) < 0.01, med
-    f11 = hold_ringing(
-        unfiltered_gauges(records[1].deflection_angle, chain, 500.0)[:, 1],
-        hold_windows(records[1].t, records[1].reference, start=1.004),
-        500.0,
-    )
-    assert np.all((5.35 < f11) & (f11 < 5.6)), f11
+        # a ringing well inside the 4-7.5 Hz band in every hold, not the band's edge
+        assert np.all((5.0 < f) & (f < 6.0)), f
+        if n == 8:
+            assert np.all((5.3 < f) & (f < 5.65)), f  # the 2011 rig's holds agree within 4 %
+    assert 5.35 < min(med) and max(med) < 5.65 and abs(med[0] / med[1] - 1) < 0.03, med
 
 
 def test_validate_reports_link_2s_held_hub_ringing_of_rig_and_model(records):
     # compare's held_hub_ringing: the record's raw gauge 2 through the sidecar's low-pass, the
     # model's through the run's sensors, per hold. The model's equals the same estimate on its gauge
     # reading computed from q (scale times the gauge deflection angle: no inversion). Measured on the
-    # identified presets: 2022 rig 5.45 / model 5.63 Hz, 2011 rig 5.45 / model 4.61 Hz (the 2011 rig's
-    # model puts link 2's held-hub mode 15 % low: docs/design.md, section 1)
+    # identified presets: 2022 rig 5.55 / model 5.72 Hz, 2011 rig 5.43 / model 4.58 Hz (the 2011 rig's
+    # model puts link 2's held-hub mode 16 % low: docs/design.md, section 1)
     from flexarm import ArmModel
     from flexarm.identify import record_tag
     from flexarm.presets import preset_hardware
@@ -211,15 +217,17 @@ def test_validate_reports_link_2s_held_hub_ringing_of_rig_and_model(records):
         model = ArmModel(preset(name))
         res = replay(rec, model, drives=hw.drives, sensors=rig_sensors(rec).with_gauges_of(hw.sensors))
         hh = compare(rec, res)["held_hub_ringing"]
-        assert hh["link"] == 2 and len(hh["measured_hz"]) == 8
-        assert 5.35 < hh["median_measured_hz"] < 5.55
+        assert hh["link"] == 2 and len(hh["measured_hz"]) == {"lqr": 7, "psf": 8}[record_tag(rec)]
+        assert 5.35 < hh["median_measured_hz"] < 5.65
         rows, _ = model.output_matrix(("gauge_deflection_angle",))
         direct = res.q @ rows[1] * hw.sensors.gauge_scales(2)[1]
         holds = hold_windows(rec.t, rec.reference, start=max(rec.gauge_zero_until_s(), default=0.0))
-        # the 2 samples at each end the inversion cannot give, filled from their neighbours, reach the
-        # first and last holds through the band-pass (measured: 1e-4 relative); the others to 1e-6
+        # through the band-pass, the 2 samples at the end the inversion cannot give (filled from their
+        # neighbour) reach the last two holds, and on the 2011 record the bias removal's step at 0.2 s
+        # (the reading less its window's mean, which q does not have) the first: up to 2e-4 relative
+        # (measured); the others to 1e-6
         got, want = np.array(hh["simulated_hz"]), hold_ringing(direct, holds, 500.0)
-        np.testing.assert_allclose(got[1:-1], want[1:-1], rtol=1e-6)
+        np.testing.assert_allclose(got[1:-2], want[1:-2], rtol=1e-6)
         np.testing.assert_allclose(got, want, rtol=1e-3)
     # a record whose sidecar names no gauge filter, and a run that ended early: no such metric
     bare = replace(records[0], meta={**records[0].meta, "controller": {**records[0].meta["controller"]}})
@@ -227,6 +235,29 @@ def test_validate_reports_link_2s_held_hub_ringing_of_rig_and_model(records):
     assert compare(bare, replay(bare, preset("quanser-2dsfl")))["held_hub_ringing"] is None
     early = replay(records[0], preset("quanser-2dsfl"), window=slice(0, 1500))
     assert compare(records[0], replace(early, success=False), slice(0, 1500))["held_hub_ringing"] is None
+
+
+def test_the_identified_rigs_gauge_noise_is_the_raw_readings(records):
+    # the identified presets put the gauge noise before the 2 Hz low-pass (the Bias Removal's input),
+    # at the white-noise estimate of the raw readings (second differences over sqrt(6)): within 2 %
+    # of the packaged numbers on each gauge of each record; the same estimate on the logged channels
+    # (Quanser's nominal 6e-7 / 8e-7 rad) is 100-140 times smaller
+    from flexarm.hardware import Sensors
+    from flexarm.identify import record_tag
+    from flexarm.presets import RAW_GAUGE_NOISE, preset_sensors
+    from flexarm.validate import unfiltered_gauges
+
+    chain = Sensors(gauge_cutoff_hz=(2.0, 2.0), gauge_damping=0.9, discretisation="euler")
+    for rec in records:
+        tag = record_tag(rec)
+        name = {"lqr": "quanser-2dsfl-identified", "psf": "quanser-2dsfl-identified-2011"}[tag]
+        assert preset_sensors(name).gauge_noise == RAW_GAUGE_NOISE[tag]
+        live = slice(max(rec.gauge_dead_samples()) + 10, -5)
+        raw = unfiltered_gauges(rec.deflection_angle, chain, rec.sample_rate)[live]
+        est = np.std(np.diff(raw, 2, axis=0), axis=0) / np.sqrt(6)
+        np.testing.assert_allclose(RAW_GAUGE_NOISE[tag], est, rtol=0.02)
+        logged = np.std(np.diff(rec.deflection_angle[live], 2, axis=0), axis=0) / np.sqrt(6)
+        assert np.all((80 < est / logged) & (est / logged < 160)), est / logged
 
 
 def _copy(tmp_path, edit_csv=None, edit_json=None):
@@ -445,6 +476,24 @@ def test_validate_identified_preset_uses_its_drives(tmp_path, capsys):
         (
             lambda s: {**s, "controller": {**s["controller"], "velocity_filter": {"cutoff_hz": 300.0}}},
             r"controller.velocity_filter.cutoff_hz = 300.0: must be below half the sample rate \(250 Hz\)$",
+        ),
+        (
+            lambda s: {
+                **s,
+                "controller": {**s["controller"], "gauge_filter": {"cutoff_hz": 2.0, "damping": None}},
+            },
+            r"controller.gauge_filter.damping = None: must be a finite number > 0 \(-\)$",
+        ),
+        (
+            lambda s: {
+                **s,
+                "controller": {
+                    **s["controller"],
+                    "gauge_filter": {"cutoff_hz": 2.0, "damping": 0.9, "discretisation": "backward Euler"},
+                },
+            },
+            r"controller.gauge_filter.discretisation = 'backward Euler': must be a text that begins with "
+            r"'tustin' or 'forward euler'$",
         ),
         (
             lambda s: {**s, "rig_parameters_recorded_with_the_run": {"Ktg_N_m_per_A": [8.9]}},

@@ -14,7 +14,7 @@ packaged Quanser records):
   deg and 0.5 mA);
 * Quanser's controller chain, held as its model runs it (docs/design.md, section 1): filters by
   forward Euler, the gauges' 2 Hz, zeta 0.9 low-pass (the records' gauges lag a model without
-  it by 50-140 ms where the hubs do not; its cut-off was fitted, 2.11 / 2.25 Hz, until Quanser's
+  it by 50-140 ms where the hubs do not; its cut-off was fitted, 2.11 / 2.22 Hz, until Quanser's
   controller model gave it), the deflection rate from it, the Bias Removal over a record's
   leading zeros;
 * per record (the records are likely two rigs): a gauge scale per link

@@ -230,8 +230,20 @@ def apply_identified(
     return arm, drives, sensors
 
 
+#: Each identified rig's gauge noise, rad (standard deviation per gauge), where its chain puts it:
+#: at the ADC, before the 2 Hz low-pass (the Bias Removal's input). The white-noise estimate of the
+#: raw readings (the logged channels inverted through the low-pass, flexarm.validate.unfiltered_gauges):
+#: the standard deviation of their second differences over sqrt(6), on each packaged record
+#: (``tests/test_rig.py``); the floor of their spectra over 100-250 Hz gives 5e-5 (2022) and 1.1e-4
+#: rad (2011) by its median, 6-8e-5 and 2.4-2.9e-4 by its mean: the noise is not white, and this is
+#: its size to a factor 1.5. Quanser's nominal sensors' 6e-7 / 8e-7 rad are the same estimate on the
+#: logged channels, where the low-pass leaves mostly the motion: 110-140 times too small before it.
+RAW_GAUGE_NOISE = {"lqr": (6.8e-5, 8.8e-5), "psf": (1.8e-4, 2.2e-4)}
+
+
 def _identified(name: str) -> Hardware:
-    return Hardware(*apply_identified(_quanser_2dsfl(), quanser_drives(), quanser_sensors(), _rig(name))[1:])
+    drives, sensors = apply_identified(_quanser_2dsfl(), quanser_drives(), quanser_sensors(), _rig(name))[1:]
+    return Hardware(drives, replace(sensors, gauge_noise=RAW_GAUGE_NOISE[IDENTIFIED_RIGS[name]]))
 
 
 def _rig(name: str) -> dict[str, float]:

@@ -138,7 +138,8 @@ def load_record(path: str | Path | None = None) -> RigRecord:
     sidecar (a JSON object; ``sample_rate_hz`` a number in (0,
     :data:`MAX_SAMPLE_RATE_HZ`] Hz; ``controller.K1`` and ``K2`` 4 finite
     gains each; the optional ``controller.current_limit_A`` (A, one or one per joint),
-    ``controller.velocity_filter.cutoff_hz`` (Hz) and ``damping``,
+    ``controller.velocity_filter.cutoff_hz`` (Hz) and ``damping``, ``controller.gauge_filter``
+    (``cutoff_hz`` Hz, ``damping``, ``discretisation``),
     ``rig_parameters_recorded_with_the_run.Ktg_N_m_per_A`` (N m/A) and
     ``encoder_rad_per_count_at_load`` (rad) of the right types and signs).
 
@@ -246,6 +247,23 @@ def _check_sidecar(side: Any, source: str) -> float:
                 vf["cutoff_hz"],
                 f"below half the sample rate ({fs / 2:g} Hz)",
             )
+    if "gauge_filter" in c:  # the gauges' low-pass the record's software ran (validate.record_gauge_chain)
+        gf = c["gauge_filter"]
+        need(isinstance(gf, dict), "controller.gauge_filter", gf, "a JSON object")
+        for key, unit in (("cutoff_hz", "Hz"), ("damping", "-")):
+            need(
+                is_finite_number(gf.get(key)) and gf[key] > 0,
+                f"controller.gauge_filter.{key}",
+                gf.get(key),
+                f"a finite number > 0 ({unit})",
+            )
+        disc = gf.get("discretisation")
+        need(
+            isinstance(disc, str) and disc.lower().startswith(("tustin", "forward euler", "euler")),
+            "controller.gauge_filter.discretisation",
+            disc,
+            "a text that begins with 'tustin' or 'forward euler'",
+        )
     if "rig_parameters_recorded_with_the_run" in side:
         rp = side["rig_parameters_recorded_with_the_run"]
         where = "rig_parameters_recorded_with_the_run"

@@ -263,6 +263,12 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str, str]]] = {
         ),
     },
     "sensors": {
+        "gauge_noise": (
+            _within(0.0, 1.0),
+            "numbers from 0 to 1, one per joint",
+            "standard deviation of the white noise on each gauge reading, rad (before the gauge low-pass "
+            "with gauge_bias_removal, after it otherwise; absent: the plant preset's)",
+        ),
         "gauge_scale": (
             _positive_finite,
             "numbers > 0, one per joint",
@@ -509,14 +515,14 @@ class Scenario:
 
     def _sensors(self, N: int) -> Sensors:
         """The plant preset's sensors; for an arm file Quanser's on 2 joints (the rig this scenario
-        format was written for), ideal ones otherwise; with [sensors] gauge_scale, gauge_cutoff_hz,
-        gauge_damping, discretisation, gauge_rate and gauge_bias_removal."""
+        format was written for), ideal ones otherwise; with [sensors] gauge_noise, gauge_scale,
+        gauge_cutoff_hz, gauge_damping, discretisation, gauge_rate and gauge_bias_removal."""
         pl = self.data["plant"]
         if "preset" in pl:
             sensors = preset_sensors(pl["preset"])
         else:
             sensors = quanser_sensors() if N == 2 else Sensors((0.0,) * N, (0.0,) * N)
-        for key in ("gauge_scale", "gauge_cutoff_hz"):  # one per joint
+        for key in ("gauge_noise", "gauge_scale", "gauge_cutoff_hz"):  # one per joint
             if key in self.data.get("sensors", {}):
                 per_joint: dict[str, Any] = {key: tuple(float(v) for v in self._joint("sensors", key, N))}
                 sensors = replace(sensors, **per_joint)
@@ -647,6 +653,8 @@ def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
         if any(getattr(d, attr) != getattr(b, attr) for d, b in zip(drives, base_d))
     ]
     sens = []
+    if not _same_sensor_field(sensors, base_s, "gauge_noise", n):
+        sens.append(f"gauge_noise = {toml_value([float(x) for x in sensors.gauge_noise])}")
     if not _same_sensor_field(sensors, base_s, "gauge_scale", n):
         sens.append(f"gauge_scale = {toml_value(sensors.gauge_scales(n).tolist())}")
     if (sensors.gauge_cutoff_hz, sensors.gauge_damping) != (base_s.gauge_cutoff_hz, base_s.gauge_damping):

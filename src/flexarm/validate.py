@@ -252,10 +252,10 @@ def ringing_slices(
 
 
 #: The held-hub band, Hz: link 2's first mode with both hubs held, which the records' raw gauge 2
-#: rings at in every hold (5.43 Hz on the 2022 rig, 5.46 Hz on the 2011 one; docs/design.md).
+#: rings at in every hold (5.55 Hz on the 2022 rig, 5.43 Hz on the 2011 one; docs/design.md).
 HOLD_BAND_HZ = (4.0, 7.5)
-#: Hold windows of :func:`hold_ringing`: from this long after each edge of any joint (s) to the next
-#: edge, when at least :data:`HOLD_MIN_S` long (s).
+#: Hold windows of :func:`hold_windows`: from this long (s) after the references settle to where they
+#: move again, when at least :data:`HOLD_MIN_S` long (s).
 HOLD_START_S, HOLD_MIN_S = 0.6, 1.0
 
 
@@ -266,9 +266,11 @@ def unfiltered_gauges(gauges: FloatArray, sensors: Sensors, sample_rate: float) 
 
     A forward-Euler low-pass (Quanser's) has a numerator of one term, b_d z^-d, so its input
     is its output's FIR image, u[k - d] = (y[k] + a_1 y[k-1] + a_2 y[k-2]) / b_d: exact, the
-    rigs' raw readings to their ADC's quantum (``tests/test_rig.py``). The first two samples
-    (the filter's state before the first) and the last d are NaN. A gauge without a low-pass
-    is returned as it is; a Tustin low-pass (zeros at z = -1, no stable inverse) is refused.
+    rigs' raw readings to their ADC's quantum (``tests/test_rig.py``), whatever the filter's
+    state before the first sample (u[k] needs y[k .. k + d] only, with d = 2 for a second-order
+    filter and 1 for a first-order one). The last d samples, whose outputs come after the
+    record, are NaN. A gauge without a low-pass is returned as it is; a Tustin low-pass (zeros
+    at z = -1, no stable inverse) is refused.
     """
     from scipy.signal import lfilter
 
@@ -284,24 +286,25 @@ def unfiltered_gauges(gauges: FloatArray, sensors: Sensors, sample_rate: float) 
                 "inverse: its input cannot be recovered from its output ('euler' can)"
             )
         d = int(nz[0])
-        v = lfilter(a[j], [b[j, d]], y[:, j])  # v[k] = u[k - d]
+        v = lfilter(a[j], [b[j, d]], y[:, j])  # v[k] = u[k - d]; v[:d] would need y before the first
         out[: K - d, j] = v[d:]
-        if d or a[j, 1] or a[j, 2]:
-            out[:2, j] = np.nan
     return out
 
 
 def hold_windows(t: FloatArray, reference: FloatArray, start: float = 0.0) -> list[slice]:
-    """The samples of each hold :func:`hold_ringing` measures: from :data:`HOLD_START_S` after
-    each edge of any joint's reference to the next edge (or the end), at least
-    :data:`HOLD_MIN_S` long, none before ``start`` s (a gauge not live yet)."""
-    edges = sorted({e for j in range(reference.shape[1]) for e in _edges(t, reference[:, j])})
-    ends = [*edges[1:], float(t[-1]) + 1e-9]
+    """The samples of each hold :func:`hold_ringing` measures: where no joint's reference moves,
+    from :data:`HOLD_START_S` after it settles (the arm's own transient) to where it moves again,
+    at least :data:`HOLD_MIN_S` long, none before ``start`` s (a gauge not live yet)."""
+    ref = np.asarray(reference, dtype=float)
+    tol = 1e-12 * max(float(np.abs(ref).max()), 1.0)
+    still = np.all(np.abs(np.diff(ref, axis=0)) <= tol, axis=1)  # sample k to k + 1
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], still.astype(np.int8), [0]])))
     out = []
-    for e, nxt in zip(edges, ends):
-        a = max(e + HOLD_START_S, start)
-        if nxt - a >= HOLD_MIN_S:
-            out.append(slice(int(np.searchsorted(t, a)), int(np.searchsorted(t, nxt))))
+    for s0, s1 in zip(edges[::2], edges[1::2]):  # still from sample s0 through sample s1
+        first = t[s0] + HOLD_START_S if s0 > 0 else t[0]  # the record may start in a hold
+        i = int(np.searchsorted(t, max(first, start)))
+        if i <= s1 and t[s1] - t[i] >= HOLD_MIN_S:
+            out.append(slice(i, s1 + 1))
     return out
 
 
@@ -435,7 +438,7 @@ def record_gauge_chain(record: RigRecord) -> Sensors | None:
     if not gf:
         return None
     n = record.hub_angle.shape[1]
-    disc = "euler" if "euler" in str(gf.get("discretisation", "")).lower() else "tustin"
+    disc = "euler" if str(gf["discretisation"]).lower().startswith(("forward euler", "euler")) else "tustin"
     return Sensors(
         gauge_cutoff_hz=(float(gf["cutoff_hz"]),) * n, gauge_damping=float(gf["damping"]), discretisation=disc
     )
@@ -453,7 +456,7 @@ def held_hub_ringing(record: RigRecord, result: SimulationResult, window: slice 
     """
     sl = window or slice(0, record.t.size)
     chain = record_gauge_chain(record)
-    if chain is None or not result.success or result.t.size != (sl.stop or record.t.size) - (sl.start or 0):
+    if chain is None or not result.success or result.t.size != len(range(*sl.indices(record.t.size))):
         return None
     lay = MeasurementLayout(result.n_joints)
     fs = record.sample_rate
