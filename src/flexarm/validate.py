@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from ._io import save_figure, writable_dir, write_text
 from .errors import ConfigError
-from .hardware import Drive, Sensors, quanser_sensors
+from .hardware import QUANSER_CURRENT_LIMIT_A, Drive, Sensors, quanser_sensors
 from .measurement import MeasurementLayout
 from .model import ArmModel
 from .params import Arm
@@ -76,11 +76,11 @@ def rig_drives(
 ) -> tuple[Drive, ...]:
     """The record's drives (Ktg and current limit from the sidecar) with the given friction.
 
-    The sidecar's ``current_limit_A`` is one limit or one per joint (A); Quanser's controller
-    model saturates at :data:`flexarm.hardware.QUANSER_CURRENT_LIMIT_A`, which a sidecar may give as a list.
+    The sidecar's ``current_limit_A`` is one limit or one per joint (A); without one, Quanser's
+    controller model's saturations, :data:`flexarm.hardware.QUANSER_CURRENT_LIMIT_A`.
     """
     ktg = record.meta.get("rig_parameters_recorded_with_the_run", {}).get("Ktg_N_m_per_A", [8.925, 0.87])
-    lim = record.meta["controller"].get("current_limit_A", 0.94)
+    lim = record.meta["controller"].get("current_limit_A", list(QUANSER_CURRENT_LIMIT_A))
     lims = [float(x) for x in lim] if isinstance(lim, list) else [float(lim)] * len(ktg)
     return tuple(
         Drive(ktg=float(k), current_limit=ilim, viscous_friction=float(v), coulomb_friction=float(c))
