@@ -390,13 +390,14 @@ PARAMETERS: tuple[Parameter, ...] = (
         0.1,
         0.0,
         1.39,
-        "F_s - F_c; 0 is physical (F_s >= F_c); 1.39 N m is physical: hub 2 breaks away on every "
-        "edge, so F_s is below the 1.4 N m its drive gives (1.2 A x 1.17 N m/A) and, with F_c >= "
-        "0.01, the excess below 1.39. Was 0.3, a judgment (the PSF holds bound the breakaway from "
-        "below only, docs/design.md, section 1), until the PSF rig's fit ended on it",
+        "F_s - F_c; 0 is physical (F_s >= F_c); 1.39 N m, a judgment: the 1.4 N m drive 2 gives "
+        "(Quanser's 1.2 A x the catalogue 1.17 N m/A) less F_c's lowest 0.01. Hub 2 breaks away on "
+        "every edge, but link 1's reaction at an edge adds to its drive, so F_s may exceed what the "
+        "drive gives alone (the 2011 rig's fit: F_s 1.40 N m, its drive 1.09 N m at the fitted torque "
+        "scale; docs/design.md, section 1). Was 0.3, a judgment (the PSF holds bound the breakaway "
+        "from below only), until the PSF rig's fit ended on it",
         per_record=True,
         lower_physical=True,
-        upper_physical=True,
     ),
 )
 
