@@ -120,7 +120,11 @@ class SMO:
     p : float
         Exponent in (0, 1).
     filter_time : float, s
-        Time constant of the low-pass filter on the injection (0: none).
+        Time constant of the low-pass filter on the injection (0: none; default 0.01 s, a 16 Hz
+        cut-off). The injection carries the switching's high frequencies: on a truth whose
+        unmodelled flexible mode is lightly damped near the filter's pass band the loop can pump
+        it until it diverges (the paper scenario's link 2, 0.3 % damped, at 0.01 s; it runs from
+        0.015 s: docs/design.md, section 5, and the scenario's 0.02 s).
     boundary_layer : float, rad/s
         phi of sat(S/phi) in place of sgn(S) (0: the pure sgn variant).
     substeps : int
