@@ -74,6 +74,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._checks import finite_real as _pos
+from ._checks import is_finite_number
 from .errors import ConfigError, unknown_choice
 
 __all__ = [
@@ -382,7 +383,7 @@ class Sensors:
         for i, v in enumerate(self.gauge_scale):
             _pos("sensors", f"gauge_scale[{i}]", v)
         for i, v in enumerate(self.gauge_offset):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            if not is_finite_number(v):
                 raise ConfigError(f"sensors.gauge_offset[{i}] = {v!r}: must be a finite number (rad)")
         if not isinstance(self.gauge_bias_removal, bool):
             raise ConfigError(
@@ -485,8 +486,10 @@ class Sensors:
         low-pass; elsewhere the rows are the differentiator's (:meth:`velocity_filter`), applied
         to the channel as read."""
         vb, va = self.velocity_filter(sample_rate)
-        db, da = self._gauge_filters(n_joints, sample_rate, derivative=True)
         on = (self.per_joint("gauge_cutoff_hz", n_joints) > 0) & (self.gauge_rate == "lowpass")
+        if not on.any():  # every channel's rate from the differentiator: no derivative to build
+            return np.tile(vb, (n_joints, 1)), np.tile(va, (n_joints, 1)), on
+        db, da = self._gauge_filters(n_joints, sample_rate, derivative=True)
         b = np.where(on[:, None], db, vb[None, :])
         a = np.where(on[:, None], da, va[None, :])
         return b, a, on
@@ -563,7 +566,7 @@ def discretise(
     elif method == "euler":  # s = fs (z - 1)
         s_num, s_den = np.polynomial.Polynomial([-sample_rate, sample_rate]), np.polynomial.Polynomial([1.0])
     else:
-        raise ConfigError(f"discretisation = {method!r}: must be 'tustin' or 'euler'")
+        raise unknown_choice("discretisation", method, Sensors.CHOICES["discretisation"])
 
     def in_z(p: np.polynomial.Polynomial) -> NDArray[np.float64]:
         c = p.coef

@@ -12,7 +12,6 @@ in docs/design.md, section 1.
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Callable
 from dataclasses import replace
 from importlib import resources
@@ -137,11 +136,6 @@ GAUGE_FILTER_DAMPING = 0.9
 GAUGE_FILTER_CUTOFF_HZ = 2.0
 
 
-def gauge_cutoff_hz(time_constant: float) -> float:
-    """The cut-off (Hz) of a low-pass of ``time_constant`` 1 / wc (s); 0 s: no filter (0 Hz)."""
-    return 1.0 / (2.0 * math.pi * time_constant) if time_constant > 0 else 0.0
-
-
 def identified_values() -> dict[str, Any]:
     """The packaged identification of the Quanser rigs (values, bootstrap 1-sigma, bounds, provenance).
 
@@ -175,9 +169,8 @@ def apply_identified(
     (viscous sigma2 N m s/rad, F_c and F_s = F_c + stiction excess N m, the
     fixed :data:`STRIBECK_VELOCITY`, :data:`BRISTLE_STIFFNESS`, :data:`BRISTLE_DAMPING`),
     a gauge scale per link, and Quanser's controller chain: the gauges' low-pass of
-    :data:`GAUGE_FILTER_CUTOFF_HZ` and :data:`GAUGE_FILTER_DAMPING` (or of time constant
-    ``gauge_filter_time_constant`` s where ``v`` has one, a fit that frees it), the filters by forward
-    Euler, the gauge rates from the low-pass and the bias removal over a record's leading zeros
+    :data:`GAUGE_FILTER_CUTOFF_HZ` and :data:`GAUGE_FILTER_DAMPING`, the filters by forward Euler,
+    the gauge rates from the low-pass and the bias removal over a record's leading zeros
     (:class:`flexarm.hardware.Sensors`).
     """
     h1, h2 = arm.hubs
@@ -215,13 +208,10 @@ def apply_identified(
         )
         for j, d in enumerate(drives)
     )
-    fc = GAUGE_FILTER_CUTOFF_HZ
-    if "gauge_filter_time_constant" in v:  # a fit that frees the cut-off
-        fc = gauge_cutoff_hz(v["gauge_filter_time_constant"])
     sensors = replace(
         sensors,
         gauge_scale=(v["gauge1_scale"], v["gauge2_scale"]),
-        gauge_cutoff_hz=(fc,) * len(drives),
+        gauge_cutoff_hz=(GAUGE_FILTER_CUTOFF_HZ,) * len(drives),
         gauge_damping=GAUGE_FILTER_DAMPING,
         discretisation="euler",
         gauge_rate="lowpass",

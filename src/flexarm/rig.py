@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._checks import is_finite_number
+from ._checks import is_finite_number, is_number
 from .control import LinearController, state_feedback
 from .errors import ConfigError, shown
 
@@ -192,6 +192,16 @@ def load_record(path: str | Path | None = None) -> RigRecord:
     )
 
 
+def sidecar_discretisation(text: Any) -> str | None:
+    """A sidecar filter's ``discretisation`` text as a :class:`~flexarm.hardware.Sensors` choice:
+    ``"tustin"`` where it begins with "tustin", ``"euler"`` where with "forward euler" or "euler"
+    (Quanser's controller, run by Simulink's ode1), None for anything else."""
+    t = str(text).lower()
+    if t.startswith("tustin"):
+        return "tustin"
+    return "euler" if t.startswith(("forward euler", "euler")) else None
+
+
 def _check_sidecar(side: Any, source: str) -> float:
     """The sample rate (Hz) of a sidecar checked all the way down, or a one-line ConfigError."""
 
@@ -224,7 +234,7 @@ def _check_sidecar(side: Any, source: str) -> float:
         v = c["current_limit_A"]
         vs = v if isinstance(v, list) and len(v) == 2 else [v]
         need(
-            all(isinstance(x, (int, float)) and not isinstance(x, bool) and x > 0 for x in vs),
+            all(is_number(x) and x > 0 for x in vs),
             "controller.current_limit_A",
             v,
             "a number > 0 (A), or one per joint",
@@ -259,7 +269,7 @@ def _check_sidecar(side: Any, source: str) -> float:
             )
         disc = gf.get("discretisation")
         need(
-            isinstance(disc, str) and disc.lower().startswith(("tustin", "forward euler", "euler")),
+            isinstance(disc, str) and sidecar_discretisation(disc) is not None,
             "controller.gauge_filter.discretisation",
             disc,
             "a text that begins with 'tustin' or 'forward euler'",

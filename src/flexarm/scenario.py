@@ -529,7 +529,7 @@ class Scenario:
         if "gauge_damping" in self.data.get("sensors", {}):
             zeta = float(self.data["sensors"]["gauge_damping"])
             sensors = replace(sensors, gauge_damping=zeta if zeta > 0 else None)  # 0: first order
-        for key in (*Sensors.CHOICES, "gauge_bias_removal"):
+        for key in _SENSOR_VERBATIM:
             if key in self.data.get("sensors", {}):
                 sensors = replace(sensors, **{key: self.data["sensors"][key]})
         return sensors
@@ -604,6 +604,8 @@ DRIVE_KEYS: tuple[tuple[str, str], ...] = (
 
 #: The Sensors fields a scenario's [sensors] section sets (its keys are the fields' names).
 _SENSOR_KEYS = tuple(SCHEMA["sensors"])
+#: Those taken as they are (not one per joint): the choices and the bias removal.
+_SENSOR_VERBATIM = (*Sensors.CHOICES, "gauge_bias_removal")
 
 
 def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
@@ -619,7 +621,7 @@ def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
     ------
     ConfigError
         Not 2 drives, or a value that differs from Quanser's but has no scenario key (the encoder
-        quanta, gauge noise or velocity filter, a tanh Coulomb velocity): refused rather than
+        quanta or velocity filter, a tanh Coulomb velocity): refused rather than
         dropped.
     """
     base_d, base_s = quanser_drives(), quanser_sensors()
@@ -661,7 +663,7 @@ def hardware_sections(drives: tuple[Drive, ...], sensors: Sensors) -> str:
         fc = [float(x) for x in sensors.gauge_cutoff_hz] or [0.0] * n
         sens.append(f"gauge_cutoff_hz = {toml_value(fc)}")
         sens.append(f"gauge_damping = {toml_value(float(sensors.gauge_damping or 0.0))}")
-    for key in (*Sensors.CHOICES, "gauge_bias_removal"):
+    for key in _SENSOR_VERBATIM:
         if getattr(sensors, key) != getattr(base_s, key):
             sens.append(f"{key} = {toml_value(getattr(sensors, key))}")
     out = []

@@ -38,7 +38,7 @@ from .measurement import MeasurementLayout
 from .model import ArmModel
 from .params import Arm
 from .results import SimulationResult
-from .rig import RigRecord
+from .rig import RigRecord, sidecar_discretisation
 from .simulate import simulate
 
 __all__ = [
@@ -104,8 +104,8 @@ def rig_sensors(record: RigRecord, *, quantise: bool = True) -> Sensors:
     vf = record.meta["controller"].get("velocity_filter", {})
     base = quanser_sensors()
     enc = tuple(rp.get("encoder_rad_per_count_at_load", base.encoder_resolution)) if quantise else (0.0, 0.0)
-    disc = str(vf.get("discretisation", "tustin")).lower()
-    if not (disc.startswith(("tustin", "forward euler", "euler"))):
+    disc = sidecar_discretisation(vf.get("discretisation", "tustin"))
+    if disc is None:
         raise ConfigError(
             f"{record.source}: controller.velocity_filter.discretisation = {vf['discretisation']!r}: must "
             "begin with 'tustin' or 'forward euler'"
@@ -115,7 +115,7 @@ def rig_sensors(record: RigRecord, *, quantise: bool = True) -> Sensors:
         gauge_noise=(0.0, 0.0),
         velocity_cutoff_hz=float(vf.get("cutoff_hz", 40.0)),
         velocity_damping=float(vf.get("damping", 0.9)),
-        discretisation="tustin" if disc.startswith("tustin") else "euler",
+        discretisation=disc,
     )
 
 
@@ -438,9 +438,10 @@ def record_gauge_chain(record: RigRecord) -> Sensors | None:
     if not gf:
         return None
     n = record.hub_angle.shape[1]
-    disc = "euler" if str(gf["discretisation"]).lower().startswith(("forward euler", "euler")) else "tustin"
     return Sensors(
-        gauge_cutoff_hz=(float(gf["cutoff_hz"]),) * n, gauge_damping=float(gf["damping"]), discretisation=disc
+        gauge_cutoff_hz=(float(gf["cutoff_hz"]),) * n,
+        gauge_damping=float(gf["damping"]),
+        discretisation=sidecar_discretisation(gf["discretisation"]) or "tustin",  # checked on load
     )
 
 
