@@ -200,16 +200,57 @@ def test_both_rigs_link_2_rings_at_its_held_hub_mode_in_every_hold(records):
     assert 5.35 < min(med) and max(med) < 5.65 and abs(med[0] / med[1] - 1) < 0.03, med
 
 
+def test_hold_ringing_gives_a_sines_frequency_and_size_and_rejects_what_is_outside_its_band():
+    # a sine in the held-hub band: its frequency from the phase slope to 1e-4, its RMS A / sqrt(2)
+    # through the forward-backward Butterworth to 0.2 % at the band's centre sqrt(4 x 7.5) Hz and
+    # 1 % at 5 and 6.5 Hz (measured: 0.13 %, 0.05 %, 0.56 %); the locked-joint ringing at 2 Hz and
+    # a link-1 mode at 10 Hz, as large, leave under 1 % of theirs in the band
+    from flexarm.validate import hold_ringing, hold_ringing_rms
+
+    fs, amp = 500.0, 0.01
+    t = np.arange(5000) / fs
+    hold = [slice(500, 4500)]
+    for f, tol in ((np.sqrt(30.0), 2e-3), (5.0, 1e-2), (6.5, 1e-2)):
+        x = amp * np.sin(2 * np.pi * f * t + 0.3)
+        assert abs(hold_ringing(x, hold, fs)[0] / f - 1) < 1e-4
+        assert abs(hold_ringing_rms(x, hold, fs)[0] / (amp / np.sqrt(2)) - 1) < tol
+    for f in (2.0, 10.0):
+        x = amp * np.sin(2 * np.pi * f * t)
+        assert hold_ringing_rms(x, hold, fs)[0] < 0.01 * amp / np.sqrt(2)
+
+
+def test_hold_spectrum_reads_a_sines_amplitude_at_its_frequency():
+    # two holds of different lengths, each a sine of amplitude A at 5.3 Hz on an offset (removed)
+    # and, on a second channel, 2A at 2 Hz: the Hann window's gain undone, the padded spectrum's
+    # peak is A (2A) at 5.3 (2) Hz, to the scalloping of the 8192-point padding (measured 0.03 % and
+    # 0.13 %)
+    from flexarm.validate import hold_spectrum
+
+    fs, amp = 500.0, 0.01
+    t = np.arange(6000) / fs
+    raw = np.column_stack([0.3 + amp * np.sin(2 * np.pi * 5.3 * t), 2 * amp * np.cos(2 * np.pi * 2.0 * t)])
+    raw[-2:] = np.nan  # the inversion's last samples: filled from the last known one
+    f, a = hold_spectrum(raw, [slice(200, 900), slice(2000, 3500)], fs)
+    assert a.shape == (f.size, 2) and f[1] - f[0] <= fs / 8192
+    for j, (f0, a0) in enumerate(((5.3, amp), (2.0, 2 * amp))):
+        k = int(np.argmax(a[:, j]))
+        assert abs(f[k] - f0) < 0.1 and abs(a[k, j] / a0 - 1) < 0.01, (f[k], a[k, j])
+    _, one = hold_spectrum(raw[:, 0], [slice(200, 900), slice(2000, 3500)], fs)  # one channel, (K,)
+    np.testing.assert_allclose(one, a[:, 0], rtol=1e-12, atol=1e-15)
+    assert np.isnan(raw[-1, 0])  # the caller's array untouched
+
+
 def test_validate_reports_link_2s_held_hub_ringing_of_rig_and_model(records):
     # compare's held_hub_ringing: the record's raw gauge 2 through the sidecar's low-pass, the
     # model's through the run's sensors, per hold. The model's equals the same estimate on its gauge
     # reading computed from q (scale times the gauge deflection angle: no inversion). Measured on the
     # identified presets: 2022 rig 5.55 / model 5.72 Hz, 2011 rig 5.43 / model 4.58 Hz (the 2011 rig's
-    # model puts link 2's held-hub mode 16 % low: docs/design.md, section 1)
+    # model puts link 2's held-hub mode 16 % low), at 0.066 / 0.022 and 0.13 / 0.12 deg RMS (the
+    # 2022 rig's model holds a third of the rig's ringing: docs/design.md, section 1)
     from flexarm import ArmModel
     from flexarm.identify import record_tag
     from flexarm.presets import preset_hardware
-    from flexarm.validate import compare, hold_ringing, hold_windows, replay, rig_sensors
+    from flexarm.validate import compare, hold_ringing, hold_ringing_rms, hold_windows, replay, rig_sensors
 
     for rec in records:
         name = {"lqr": "quanser-2dsfl-identified", "psf": "quanser-2dsfl-identified-2011"}[record_tag(rec)]
@@ -229,6 +270,13 @@ def test_validate_reports_link_2s_held_hub_ringing_of_rig_and_model(records):
         got, want = np.array(hh["simulated_hz"]), hold_ringing(direct, holds, 500.0)
         np.testing.assert_allclose(got[1:-2], want[1:-2], rtol=1e-6)
         np.testing.assert_allclose(got, want, rtol=1e-3)
+        # its size the same way (deg RMS of the band-passed reading); the measured one in each hold
+        # between 0.01 and 0.3 deg (measured: 0.010-0.091 deg on the 2022 rig, 0.060-0.27 on the 2011)
+        rms = np.array(hh["simulated_rms_deg"])
+        want_rms = np.degrees(hold_ringing_rms(direct, holds, 500.0))
+        np.testing.assert_allclose(rms[1:-2], want_rms[1:-2], rtol=1e-5)
+        assert hh["median_simulated_rms_deg"] == np.median(rms)
+        assert np.all((0.01 < np.array(hh["measured_rms_deg"])) & (np.array(hh["measured_rms_deg"]) < 0.3))
     # a record whose sidecar names no gauge filter, and a run that ended early: no such metric
     bare = replace(records[0], meta={**records[0].meta, "controller": {**records[0].meta["controller"]}})
     bare.meta["controller"].pop("gauge_filter")
@@ -419,10 +467,11 @@ def test_validate_command_writes_summary(tmp_path, capsys):
     for stem in ("quanser-2dsfl-lqr-square-20s", "quanser-2dsfl-psf-square-2011"):
         assert (tmp_path / f"spectra-{stem}.png").stat().st_size > 10_000
         assert (tmp_path / f"validation-{stem}.png").stat().st_size > 10_000
+        assert (tmp_path / f"holds-{stem}.png").stat().st_size > 10_000  # the raw gauges in the holds
     goals_md = (tmp_path / "goals.md").read_text()
     assert goals_md.count("(whole record)") == 2
     html = (tmp_path / "report.html").read_text()
-    assert "Goals" in html and html.count("data:image/png") == 4
+    assert "Goals" in html and html.count("data:image/png") == 6
     assert preset("quanser-2dsfl").n_links == 2
 
 

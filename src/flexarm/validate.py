@@ -46,6 +46,8 @@ __all__ = [
     "compare",
     "free_ringing",
     "hold_ringing",
+    "hold_ringing_rms",
+    "hold_spectrum",
     "hold_windows",
     "goal_matrix_csv",
     "goal_matrix_markdown",
@@ -308,6 +310,25 @@ def hold_windows(t: FloatArray, reference: FloatArray, start: float = 0.0) -> li
     return out
 
 
+def _hold_band(raw: FloatArray, sample_rate: float) -> FloatArray:
+    """A raw gauge channel (K,) band-passed over :data:`HOLD_BAND_HZ` (4th order Butterworth,
+    forward and backward), NaN filled from the nearest known sample first."""
+    from scipy.signal import butter, sosfiltfilt
+
+    x = np.asarray(raw, dtype=float).copy()
+    known = np.flatnonzero(np.isfinite(x))
+    x[: known[0]], x[known[-1] + 1 :] = x[known[0]], x[known[-1]]
+    sos = butter(4, HOLD_BAND_HZ, btype="band", fs=sample_rate, output="sos")
+    return np.asarray(sosfiltfilt(sos, x))
+
+
+def _hold_segments(raw: FloatArray, windows: Sequence[slice], sample_rate: float) -> list[FloatArray]:
+    """Each hold window's samples of the band-passed channel, less 0.1 s at each end."""
+    band = _hold_band(raw, sample_rate)
+    trim = int(round(0.1 * sample_rate))
+    return [band[w.start + trim : w.stop - trim] for w in windows]
+
+
 def hold_ringing(raw: FloatArray, windows: Sequence[slice], sample_rate: float) -> FloatArray:
     """The frequency (Hz) of the held-hub ringing in each hold window of one raw gauge channel.
 
@@ -315,22 +336,24 @@ def hold_ringing(raw: FloatArray, windows: Sequence[slice], sample_rate: float) 
     unknown, filled from the nearest known sample), band-passed over :data:`HOLD_BAND_HZ` (4th
     order Butterworth, forward and backward); in each window, less 0.1 s at each end, the
     frequency is the least-squares slope of the analytic signal's unwrapped phase over 2 pi.
+    Read it with :func:`hold_ringing_rms`: where the band holds little ringing, the phase slope
+    is a mixture of the neighbouring modes' tails, not a frequency of its own.
     """
-    from scipy.signal import butter, hilbert, sosfiltfilt
+    from scipy.signal import hilbert
 
-    x = np.asarray(raw, dtype=float).copy()
-    known = np.flatnonzero(np.isfinite(x))
-    x[: known[0]], x[known[-1] + 1 :] = x[known[0]], x[known[-1]]
-    sos = butter(4, HOLD_BAND_HZ, btype="band", fs=sample_rate, output="sos")
-    band = sosfiltfilt(sos, x)
-    trim = int(round(0.1 * sample_rate))
     out = []
-    for w in windows:
-        seg = band[w.start + trim : w.stop - trim]
+    for seg in _hold_segments(raw, windows, sample_rate):
         phase = np.unwrap(np.angle(hilbert(seg)))
         tt = np.arange(seg.size) / sample_rate
         out.append(float(np.polyfit(tt, phase, 1)[0] / (2 * np.pi)))
     return np.array(out)
+
+
+def hold_ringing_rms(raw: FloatArray, windows: Sequence[slice], sample_rate: float) -> FloatArray:
+    """The size of the held-hub ringing in each hold window: the RMS of the channel band-passed
+    as in :func:`hold_ringing`, over the same samples, in ``raw``'s unit (a sine of amplitude A at
+    the band's centre, sqrt(4 x 7.5) Hz, gives A / sqrt(2))."""
+    return np.array([float(np.sqrt(np.mean(seg**2))) for seg in _hold_segments(raw, windows, sample_rate)])
 
 
 def free_ringing_windows(t: FloatArray, reference: FloatArray) -> list[slice]:
@@ -445,16 +468,12 @@ def record_gauge_chain(record: RigRecord) -> Sensors | None:
     )
 
 
-def held_hub_ringing(record: RigRecord, result: SimulationResult, window: slice | None = None) -> dict | None:
-    """The outer gauge's held-hub ringing in each hold (:func:`hold_windows`, :func:`hold_ringing`:
-    link 2's first mode with the hubs held, Hz), measured and simulated, each in its raw reading.
-
-    The record's channel is inverted through the low-pass its sidecar names
-    (:func:`record_gauge_chain`), the simulated one through the run's own sensors
-    (:func:`unfiltered_gauges`). The logged channel keeps an eighth of this ringing through
-    Quanser's 2 Hz low-pass, so the other metrics barely see it. None where either low-pass has
-    no exact inverse (Tustin), the sidecar names none, or the run ended early.
-    """
+def _held_raw_gauges(
+    record: RigRecord, result: SimulationResult, window: slice | None = None
+) -> tuple[FloatArray, FloatArray, list[slice]] | None:
+    """The rig's and the model's raw gauge readings (K, N) rad and the hold windows
+    (:func:`held_hub_ringing`), or None where either low-pass has no exact inverse, the sidecar
+    names none, the run ended early or the record has no hold."""
     sl = window or slice(0, record.t.size)
     chain = record_gauge_chain(record)
     if chain is None or not result.success or result.t.size != len(range(*sl.indices(record.t.size))):
@@ -470,9 +489,90 @@ def held_hub_ringing(record: RigRecord, result: SimulationResult, window: slice 
         return None
     t = record.t[sl] - record.t[sl.start or 0]
     holds = hold_windows(t, record.reference[sl], start=max(record.gauge_zero_until_s(sl), default=0.0))
-    if not holds:
+    return (rig_raw, sim_raw, holds) if holds else None
+
+
+def hold_spectrum(
+    raw: FloatArray, windows: Sequence[slice], sample_rate: float
+) -> tuple[FloatArray, FloatArray]:
+    """Amplitude spectrum of raw gauge channels over the hold windows: (frequency Hz (F,),
+    amplitude (F, N), or (F,) for a (K,) ``raw``, in ``raw``'s unit), each window's mean
+    removed, Hann-windowed and scaled so that a sine of amplitude A reads A at its frequency,
+    the windows' spectra combined as an RMS.
+
+    ``raw`` is (K,) or (K, N); NaN samples (:func:`unfiltered_gauges`'s last ones) are filled from
+    the nearest known one, as in :func:`hold_ringing`.
+    """
+    x = np.array(raw, dtype=float)  # a copy: the caller's NaN stay
+    x = x[:, None] if x.ndim == 1 else x
+    for j in range(x.shape[1]):
+        known = np.flatnonzero(np.isfinite(x[:, j]))
+        x[: known[0], j], x[known[-1] + 1 :, j] = x[known[0], j], x[known[-1], j]
+    nfft = max(8192, 1 << int(np.ceil(np.log2(max(w.stop - w.start for w in windows)))))
+    power = np.zeros((nfft // 2 + 1, x.shape[1]))
+    for w in windows:
+        seg = x[w] - x[w].mean(axis=0)
+        hann = np.hanning(seg.shape[0])[:, None]
+        power += (2.0 * np.abs(np.fft.rfft(seg * hann, nfft, axis=0)) / hann.sum()) ** 2
+    amp = np.sqrt(power / len(windows))
+    freq = np.asarray(np.fft.rfftfreq(nfft, 1.0 / sample_rate), dtype=np.float64)
+    return freq, amp[:, 0] if np.ndim(raw) == 1 else amp
+
+
+def _holds_figure(record: RigRecord, result: SimulationResult, window: slice, path: Path, title: str) -> bool:
+    """Both raw gauges' amplitude spectra over the holds, rig and model (:func:`hold_spectrum`),
+    the held-hub band shaded; False (nothing written) where :func:`_held_raw_gauges` gives none."""
+    held = _held_raw_gauges(record, result, window)
+    if held is None:
+        return False
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rig_raw, sim_raw, holds = held
+    f, rig = hold_spectrum(np.degrees(rig_raw), holds, record.sample_rate)
+    _, sim = hold_spectrum(np.degrees(sim_raw), holds, record.sample_rate)
+    fig, axes = plt.subplots(1, rig.shape[1], figsize=(12, 3.8), squeeze=False)
+    for j, ax in enumerate(axes[0]):
+        ax.semilogy(f[1:], rig[1:, j], color="k", lw=1.0, label="measured (rig)")
+        ax.semilogy(f[1:], sim[1:, j], color="C1", lw=0.9, label="simulated")
+        ax.axvspan(*HOLD_BAND_HZ, color="C0", alpha=0.1, label="held-hub band")
+        shown = f <= 20.0
+        low = min(rig[1:][shown[1:], j].min(), sim[1:][shown[1:], j].min())
+        ax.set_xlim(0, 20)
+        if low > 0:  # log scale over what is shown (a model without gauge noise falls far lower above)
+            ax.set_ylim(bottom=0.5 * low)
+        ax.set_xlabel("frequency (Hz)")
+        ax.set_ylabel("amplitude (deg)")
+        ax.set_title(f"raw gauge {j + 1}, over {len(holds)} holds")
+        ax.grid(alpha=0.3, which="both")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    save_figure(fig, path)
+    return True
+
+
+def held_hub_ringing(record: RigRecord, result: SimulationResult, window: slice | None = None) -> dict | None:
+    """The outer gauge's held-hub ringing in each hold (:func:`hold_windows`): its frequency
+    (:func:`hold_ringing`: link 2's first mode with the hubs held, Hz) and its size
+    (:func:`hold_ringing_rms`, deg RMS), measured and simulated, each in its raw reading.
+
+    The record's channel is inverted through the low-pass its sidecar names
+    (:func:`record_gauge_chain`), the simulated one through the run's own sensors
+    (:func:`unfiltered_gauges`). The logged channel keeps an eighth of this ringing through
+    Quanser's 2 Hz low-pass, so the other metrics barely see it. None where either low-pass has
+    no exact inverse (Tustin), the sidecar names none, or the run ended early.
+    """
+    held = _held_raw_gauges(record, result, window)
+    if held is None:
         return None
+    rig_raw, sim_raw, holds = held
+    fs = record.sample_rate
     meas, sim = hold_ringing(rig_raw[:, -1], holds, fs), hold_ringing(sim_raw[:, -1], holds, fs)
+    meas_rms = np.degrees(hold_ringing_rms(rig_raw[:, -1], holds, fs))
+    sim_rms = np.degrees(hold_ringing_rms(sim_raw[:, -1], holds, fs))
     return {
         "link": result.n_joints,
         "band_hz": list(HOLD_BAND_HZ),
@@ -480,6 +580,10 @@ def held_hub_ringing(record: RigRecord, result: SimulationResult, window: slice 
         "simulated_hz": sim.tolist(),
         "median_measured_hz": float(np.median(meas)),
         "median_simulated_hz": float(np.median(sim)),
+        "measured_rms_deg": meas_rms.tolist(),
+        "simulated_rms_deg": sim_rms.tolist(),
+        "median_measured_rms_deg": float(np.median(meas_rms)),
+        "median_simulated_rms_deg": float(np.median(sim_rms)),
     }
 
 
@@ -730,8 +834,9 @@ def validate_records(
     under ``records``, keyed by record source), ``goals.md`` and
     ``goals.csv`` (the goal matrix, one row per record), ``validation.png``
     (first record) and ``validation-<record>.png`` (overlays of rig and model),
-    ``spectra-<record>.png`` (:func:`residual_spectra`), and ``report.html``
-    with all of them and the ``parameters`` table (rows of plain values).
+    ``spectra-<record>.png`` (:func:`residual_spectra`), ``holds-<record>.png`` (the raw
+    gauges' :func:`hold_spectrum`, rig and model, where the record's gauge low-pass can be
+    inverted), and ``report.html`` with all of them and the ``parameters`` table (rows of plain values).
     """
     from .report import Section, write_report
 
@@ -761,6 +866,14 @@ def validate_records(
             (out / names[0], f"rig and model, {stem}"),
             (out / names[1], f"Welch PSD of model - rig, {stem}"),
         ]
+        holds_png = out / f"holds-{stem}.png"
+        if _holds_figure(record, res, sl, holds_png, f"the gauges' raw readings in the holds, {title}"):
+            figures.append(
+                (
+                    holds_png,
+                    f"raw gauges' amplitude spectra over the holds (the 2 Hz low-pass inverted), {stem}",
+                )
+            )
     first = next(iter(summaries.values()))  # at the top level as before; every record under "records"
     doc = {**first, "records": summaries}
     write_text(out / "summary.json", json.dumps(doc, indent=2, default=_json_default))

@@ -134,13 +134,15 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         if hh:
             print(
                 f"  link {hh['link']} held-hub ringing (raw gauge, {hh['band_hz'][0]:g}-{hh['band_hz'][1]:g} "
-                f"Hz): measured {hh['median_measured_hz']:.3g} Hz, simulated {hh['median_simulated_hz']:.3g} "
-                f"Hz (median of {len(hh['measured_hz'])} holds)"
+                f"Hz): measured {hh['median_measured_hz']:.3g} Hz at {hh['median_measured_rms_deg']:.2g} deg "
+                f"RMS, simulated {hh['median_simulated_hz']:.3g} Hz at {hh['median_simulated_rms_deg']:.2g} "
+                f"deg RMS (medians of {len(hh['measured_hz'])} holds)"
             )
     print("\ngoals (link 1 / link 2):")
     print(goal_matrix_markdown({f"{k} (whole record)": v["goals"] for k, v in summaries.items()}))
     print(
-        f"written: {args.out}/summary.json, goals.md, goals.csv, validation*.png, spectra-*.png, report.html"
+        f"written: {args.out}/summary.json, goals.md, goals.csv, validation*.png, spectra-*.png, "
+        "holds-*.png, report.html"
     )
     return 0
 
