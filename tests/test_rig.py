@@ -760,9 +760,14 @@ def test_a_sidecars_velocity_filter_discretisation_is_read_or_refused(tmp_path):
     assert rig_sensors(load_record()).discretisation == "euler"  # the packaged sidecar, corrected
     tustin = load_record(_copy(tmp_path, edit_json=with_disc("tustin at the sample rate")))
     assert rig_sensors(tustin).discretisation == "tustin"
-    backward = load_record(_copy(tmp_path, edit_json=with_disc("backward Euler")))
-    with pytest.raises(ConfigError, match=r"discretisation = 'backward Euler': must begin with 'tustin' or"):
-        rig_sensors(backward)
+    # refused on load, before any replay, in one line (as the gauge filter's)
+    for bad in ("backward Euler", 3):
+        with pytest.raises(
+            ConfigError,
+            match=rf"controller.velocity_filter.discretisation = {bad!r}: must be a text that begins with "
+            r"'tustin' or 'forward euler'$",
+        ):
+            load_record(_copy(tmp_path, edit_json=with_disc(bad)))
 
 
 def test_the_held_out_halves_continued_from_the_records_start(records):

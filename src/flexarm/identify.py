@@ -1200,9 +1200,7 @@ def judge(
     angles, with the encoders quantised as on the rig.
     """
     w = record.window(*window) if window is not None else slice(0, record.t.size)
-    res = simulate_record(arm, record, values, w, quantise=True)
-    metrics = compare(record, res, w)
-    return {"metrics": metrics, "goals": goals(metrics)}
+    return _judged(record, simulate_record(arm, record, values, w, quantise=True), w)
 
 
 def judge_continued(
@@ -1217,7 +1215,13 @@ def judge_continued(
     res = simulate_record(arm, record, values, slice(0, w.stop), quantise=True).samples(
         slice(w.start, w.stop)
     )
-    if res.t.size < 2:  # diverged before the window: nothing of it to judge, no goal met
+    return _judged(record, res, w)
+
+
+def _judged(record: RigRecord, result: Any, window: slice) -> dict[str, Any]:
+    """``{"metrics", "goals"}`` of a replay over ``window`` of ``record``; a replay that diverged
+    before the window (fewer than 2 samples in it): no metrics, no goal met."""
+    if result.t.size < 2:
         n = record.hub_angle.shape[1]
         return {
             "metrics": None,
@@ -1226,7 +1230,7 @@ def judge_continued(
                 for name, (limit, unit) in GOALS.items()
             },
         }
-    metrics = compare(record, res, w)
+    metrics = compare(record, result, window)
     return {"metrics": metrics, "goals": goals(metrics)}
 
 

@@ -257,6 +257,14 @@ def _check_sidecar(side: Any, source: str) -> float:
                 vf["cutoff_hz"],
                 f"below half the sample rate ({fs / 2:g} Hz)",
             )
+        if "discretisation" in vf:  # absent: Tustin (validate.rig_sensors)
+            need(
+                isinstance(vf["discretisation"], str)
+                and sidecar_discretisation(vf["discretisation"]) is not None,
+                "controller.velocity_filter.discretisation",
+                vf["discretisation"],
+                "a text that begins with 'tustin' or 'forward euler'",
+            )
     if "gauge_filter" in c:  # the gauges' low-pass the record's software ran (validate.record_gauge_chain)
         gf = c["gauge_filter"]
         need(isinstance(gf, dict), "controller.gauge_filter", gf, "a JSON object")

@@ -106,12 +106,7 @@ def rig_sensors(record: RigRecord, *, quantise: bool = True) -> Sensors:
     vf = record.meta["controller"].get("velocity_filter", {})
     base = quanser_sensors()
     enc = tuple(rp.get("encoder_rad_per_count_at_load", base.encoder_resolution)) if quantise else (0.0, 0.0)
-    disc = sidecar_discretisation(vf.get("discretisation", "tustin"))
-    if disc is None:
-        raise ConfigError(
-            f"{record.source}: controller.velocity_filter.discretisation = {vf['discretisation']!r}: must "
-            "begin with 'tustin' or 'forward euler'"
-        )
+    disc = sidecar_discretisation(vf.get("discretisation", "tustin")) or "tustin"  # checked on load
     return Sensors(
         encoder_resolution=enc,
         gauge_noise=(0.0, 0.0),
