@@ -217,27 +217,38 @@ def test_hold_ringing_gives_a_sines_frequency_and_size_and_rejects_what_is_outsi
     for f in (2.0, 10.0):
         x = amp * np.sin(2 * np.pi * f * t)
         assert hold_ringing_rms(x, hold, fs)[0] < 0.01 * amp / np.sqrt(2)
+    # what it cannot measure, refused in one line: two channels at once, a hold the trims eat
+    with pytest.raises(ConfigError, match=r"^raw: shape \(5000, 2\): must be one gauge channel, \(K,\)$"):
+        hold_ringing(np.column_stack([x, x]), hold, fs)
+    with pytest.raises(ConfigError, match=r"^windows: the hold 500:600 leaves 0 samples after the 0.1 s"):
+        hold_ringing_rms(x, [slice(500, 600)], fs)
 
 
 def test_hold_spectrum_reads_a_sines_amplitude_at_its_frequency():
-    # two holds of different lengths, each a sine of amplitude A at 5.3 Hz on an offset (removed)
-    # and, on a second channel, 2A at 2 Hz: the Hann window's gain undone, the padded spectrum's
-    # peak is A (2A) at 5.3 (2) Hz, to the scalloping of the 8192-point padding (measured 0.03 % and
-    # 0.13 %)
+    # two holds of different lengths, a sine at 5.3 Hz on an offset (removed) of amplitude A in the
+    # first and 3A in the second, and on a second channel 2A at 2 Hz in both: the Hann window's gain
+    # undone, the padded spectrum's peak is the holds' RMS amplitude, sqrt((A^2 + 9 A^2) / 2) (not
+    # their mean, 2A), and 2A, at 5.3 and 2 Hz, to the scalloping of the 8192-point padding
+    # (measured 0.03 % and 0.13 %); the last hold ends on the inversion's unknown last samples (NaN),
+    # filled from the last known one
     from flexarm.validate import hold_spectrum
 
     fs, amp = 500.0, 0.01
     t = np.arange(6000) / fs
-    raw = np.column_stack([0.3 + amp * np.sin(2 * np.pi * 5.3 * t), 2 * amp * np.cos(2 * np.pi * 2.0 * t)])
-    raw[-2:] = np.nan  # the inversion's last samples: filled from the last known one
-    f, a = hold_spectrum(raw, [slice(200, 900), slice(2000, 3500)], fs)
-    assert a.shape == (f.size, 2) and f[1] - f[0] <= fs / 8192
-    for j, (f0, a0) in enumerate(((5.3, amp), (2.0, 2 * amp))):
+    size = np.where(t < 6.0, amp, 3 * amp)
+    raw = np.column_stack([0.3 + size * np.sin(2 * np.pi * 5.3 * t), 2 * amp * np.cos(2 * np.pi * 2.0 * t)])
+    raw[-2:] = np.nan
+    holds = [slice(200, 900), slice(4500, 6000)]
+    f, a = hold_spectrum(raw, holds, fs)
+    assert a.shape == (f.size, 2) and np.all(np.isfinite(a))
+    for j, (f0, a0) in enumerate(((5.3, amp * np.sqrt(5.0)), (2.0, 2 * amp))):
         k = int(np.argmax(a[:, j]))
         assert abs(f[k] - f0) < 0.1 and abs(a[k, j] / a0 - 1) < 0.01, (f[k], a[k, j])
-    _, one = hold_spectrum(raw[:, 0], [slice(200, 900), slice(2000, 3500)], fs)  # one channel, (K,)
+    _, one = hold_spectrum(raw[:, 0], holds, fs)  # one channel, (K,)
     np.testing.assert_allclose(one, a[:, 0], rtol=1e-12, atol=1e-15)
     assert np.isnan(raw[-1, 0])  # the caller's array untouched
+    with pytest.raises(ConfigError, match=r"^windows: no hold window given"):
+        hold_spectrum(raw, [], fs)
 
 
 def test_validate_reports_link_2s_held_hub_ringing_of_rig_and_model(records):
@@ -249,7 +260,7 @@ def test_validate_reports_link_2s_held_hub_ringing_of_rig_and_model(records):
     # 2022 rig's model holds a third of the rig's ringing: docs/design.md, section 1)
     from flexarm import ArmModel
     from flexarm.identify import record_tag
-    from flexarm.presets import preset_hardware
+    from flexarm.presets import RAW_GAUGE_NOISE, preset_hardware
     from flexarm.validate import compare, hold_ringing, hold_ringing_rms, hold_windows, replay, rig_sensors
 
     for rec in records:
@@ -270,13 +281,16 @@ def test_validate_reports_link_2s_held_hub_ringing_of_rig_and_model(records):
         got, want = np.array(hh["simulated_hz"]), hold_ringing(direct, holds, 500.0)
         np.testing.assert_allclose(got[1:-2], want[1:-2], rtol=1e-6)
         np.testing.assert_allclose(got, want, rtol=1e-3)
-        # its size the same way (deg RMS of the band-passed reading); the measured one in each hold
-        # between 0.01 and 0.3 deg (measured: 0.010-0.091 deg on the 2022 rig, 0.060-0.27 on the 2011)
+        # its size the same way (deg RMS of the band-passed reading; the ends as above, 1.3e-4)
         rms = np.array(hh["simulated_rms_deg"])
         want_rms = np.degrees(hold_ringing_rms(direct, holds, 500.0))
         np.testing.assert_allclose(rms[1:-2], want_rms[1:-2], rtol=1e-5)
-        assert hh["median_simulated_rms_deg"] == np.median(rms)
-        assert np.all((0.01 < np.array(hh["measured_rms_deg"])) & (np.array(hh["measured_rms_deg"]) < 0.3))
+        np.testing.assert_allclose(rms, want_rms, rtol=1e-3)
+        # the rig's is a ringing, not its gauge's noise: in every hold over 5 times the raw noise's
+        # share of the band, sigma sqrt(3.5 Hz / 250 Hz) for white noise of RAW_GAUGE_NOISE
+        # (measured: 17 times at the least on the 2022 rig, 40 on the 2011 one)
+        noise = np.degrees(RAW_GAUGE_NOISE[record_tag(rec)][1]) * np.sqrt(3.5 / 250.0)
+        assert np.min(hh["measured_rms_deg"]) > 5 * noise, (hh["measured_rms_deg"], noise)
     # a record whose sidecar names no gauge filter, and a run that ended early: no such metric
     bare = replace(records[0], meta={**records[0].meta, "controller": {**records[0].meta["controller"]}})
     bare.meta["controller"].pop("gauge_filter")

@@ -1197,7 +1197,8 @@ def judge(
     """:func:`flexarm.validate.compare` metrics and :func:`flexarm.validate.goals` on ``window`` (s).
 
     The replay starts at the window's start from rest at the recorded hub
-    angles, with the encoders quantised as on the rig.
+    angles, with the encoders quantised as on the rig. A replay that leaves fewer than 2
+    samples (diverged at once) has no metrics and meets no goal.
     """
     w = record.window(*window) if window is not None else slice(0, record.t.size)
     return _judged(record, simulate_record(arm, record, values, w, quantise=True), w)
@@ -1219,8 +1220,9 @@ def judge_continued(
 
 
 def _judged(record: RigRecord, result: Any, window: slice) -> dict[str, Any]:
-    """``{"metrics", "goals"}`` of a replay over ``window`` of ``record``; a replay that diverged
-    before the window (fewer than 2 samples in it): no metrics, no goal met."""
+    """``{"metrics", "goals"}`` of a replay over ``window`` of ``record``; a replay with fewer than
+    2 samples in the window (it diverged before the window, or at its start): no metrics, no goal
+    met."""
     if result.t.size < 2:
         n = record.hub_angle.shape[1]
         return {

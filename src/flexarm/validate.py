@@ -307,10 +307,12 @@ def hold_windows(t: FloatArray, reference: FloatArray, start: float = 0.0) -> li
 
 def _hold_band(raw: FloatArray, sample_rate: float) -> FloatArray:
     """A raw gauge channel (K,) band-passed over :data:`HOLD_BAND_HZ` (4th order Butterworth,
-    forward and backward), NaN filled from the nearest known sample first."""
+    forward and backward), NaN at its ends filled from the nearest known sample first."""
     from scipy.signal import butter, sosfiltfilt
 
-    x = np.asarray(raw, dtype=float).copy()
+    x = np.array(raw, dtype=float)  # a copy: the caller's NaN stay
+    if x.ndim != 1:
+        raise ConfigError(f"raw: shape {x.shape}: must be one gauge channel, (K,)")
     known = np.flatnonzero(np.isfinite(x))
     x[: known[0]], x[known[-1] + 1 :] = x[known[0]], x[known[-1]]
     sos = butter(4, HOLD_BAND_HZ, btype="band", fs=sample_rate, output="sos")
@@ -318,17 +320,25 @@ def _hold_band(raw: FloatArray, sample_rate: float) -> FloatArray:
 
 
 def _hold_segments(raw: FloatArray, windows: Sequence[slice], sample_rate: float) -> list[FloatArray]:
-    """Each hold window's samples of the band-passed channel, less 0.1 s at each end."""
+    """Each hold window's samples of the band-passed channel, less 0.1 s at each end (a window
+    that leaves fewer than 2 samples is refused in one line)."""
     band = _hold_band(raw, sample_rate)
     trim = int(round(0.1 * sample_rate))
-    return [band[w.start + trim : w.stop - trim] for w in windows]
+    segs = [band[w.start + trim : w.stop - trim] for w in windows]
+    for w, seg in zip(windows, segs):
+        if seg.size < 2:
+            raise ConfigError(
+                f"windows: the hold {w.start}:{w.stop} leaves {seg.size} samples after the 0.1 s trimmed at "
+                "each end; a hold must be longer than 0.2 s (flexarm.validate.hold_windows gives >= 1 s)"
+            )
+    return segs
 
 
 def hold_ringing(raw: FloatArray, windows: Sequence[slice], sample_rate: float) -> FloatArray:
     """The frequency (Hz) of the held-hub ringing in each hold window of one raw gauge channel.
 
-    ``raw`` (K,) is a gauge's reading before its low-pass (:func:`unfiltered_gauges`; NaN where
-    unknown, filled from the nearest known sample), band-passed over :data:`HOLD_BAND_HZ` (4th
+    ``raw`` (K,) is a gauge's reading before its low-pass (:func:`unfiltered_gauges`; NaN at its
+    ends, where unknown, filled from the nearest known sample), band-passed over :data:`HOLD_BAND_HZ` (4th
     order Butterworth, forward and backward); in each window, less 0.1 s at each end, the
     frequency is the least-squares slope of the analytic signal's unwrapped phase over 2 pi.
     Read it with :func:`hold_ringing_rms`: where the band holds little ringing, the phase slope
@@ -346,8 +356,8 @@ def hold_ringing(raw: FloatArray, windows: Sequence[slice], sample_rate: float) 
 
 def hold_ringing_rms(raw: FloatArray, windows: Sequence[slice], sample_rate: float) -> FloatArray:
     """The size of the held-hub ringing in each hold window: the RMS of the channel band-passed
-    as in :func:`hold_ringing`, over the same samples, in ``raw``'s unit (a sine of amplitude A at
-    the band's centre, sqrt(4 x 7.5) Hz, gives A / sqrt(2))."""
+    as in :func:`hold_ringing`, over the same samples, in ``raw``'s unit (a sine of amplitude A
+    at 5-6.5 Hz, inside the band, gives A / sqrt(2) to 1 %)."""
     return np.array([float(np.sqrt(np.mean(seg**2))) for seg in _hold_segments(raw, windows, sample_rate)])
 
 
@@ -493,11 +503,14 @@ def hold_spectrum(
     """Amplitude spectrum of raw gauge channels over the hold windows: (frequency Hz (F,),
     amplitude (F, N), or (F,) for a (K,) ``raw``, in ``raw``'s unit), each window's mean
     removed, Hann-windowed and scaled so that a sine of amplitude A reads A at its frequency,
-    the windows' spectra combined as an RMS.
+    the windows' spectra combined as an RMS. Each window is taken whole (the Hann window tapers
+    its ends; :func:`hold_ringing` trims 0.1 s at each instead).
 
-    ``raw`` is (K,) or (K, N); NaN samples (:func:`unfiltered_gauges`'s last ones) are filled from
-    the nearest known one, as in :func:`hold_ringing`.
+    ``raw`` is (K,) or (K, N); NaN at its ends (:func:`unfiltered_gauges`'s last samples) are
+    filled from the nearest known one, as in :func:`hold_ringing`. No window: refused in one line.
     """
+    if not windows:
+        raise ConfigError("windows: no hold window given (flexarm.validate.hold_windows finds them)")
     x = np.array(raw, dtype=float)  # a copy: the caller's NaN stay
     x = x[:, None] if x.ndim == 1 else x
     for j in range(x.shape[1]):
@@ -558,7 +571,8 @@ def held_hub_ringing(record: RigRecord, result: SimulationResult, window: slice 
     (:func:`record_gauge_chain`), the simulated one through the run's own sensors
     (:func:`unfiltered_gauges`). The logged channel keeps an eighth of this ringing through
     Quanser's 2 Hz low-pass, so the other metrics barely see it. None where either low-pass has
-    no exact inverse (Tustin), the sidecar names none, or the run ended early.
+    no exact inverse (Tustin), the sidecar names none, the run ended early, or the record has no
+    hold.
     """
     held = _held_raw_gauges(record, result, window)
     if held is None:
@@ -866,7 +880,7 @@ def validate_records(
             figures.append(
                 (
                     holds_png,
-                    f"raw gauges' amplitude spectra over the holds (the 2 Hz low-pass inverted), {stem}",
+                    f"raw gauges' amplitude spectra over the holds (the gauge low-pass inverted), {stem}",
                 )
             )
     first = next(iter(summaries.values()))  # at the top level as before; every record under "records"
@@ -881,7 +895,7 @@ def validate_records(
             f"joint's edges, {RINGING_START_S:g} s after the edge, {RINGING_LENGTH_S:g} s long.",
             table=goal_matrix_rows(goal_rows),
         ),
-        Section("Rig and model, residual spectra", figures=figures),
+        Section("Rig and model, residual spectra, the raw gauges in the holds", figures=figures),
     ]
     if parameters:
         sections.append(Section("Parameters (value, bound, the bound's source)", table=list(parameters)))

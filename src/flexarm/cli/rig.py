@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -140,9 +141,10 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             )
     print("\ngoals (link 1 / link 2):")
     print(goal_matrix_markdown({f"{k} (whole record)": v["goals"] for k, v in summaries.items()}))
+    holds = ", holds-*.png" if any(Path(args.out).glob("holds-*.png")) else ""
     print(
-        f"written: {args.out}/summary.json, goals.md, goals.csv, validation*.png, spectra-*.png, "
-        "holds-*.png, report.html"
+        f"written: {args.out}/summary.json, goals.md, goals.csv, validation*.png, spectra-*.png{holds}, "
+        "report.html"
     )
     return 0
 
