@@ -291,9 +291,26 @@ def test_validate_reports_link_2s_held_hub_ringing_of_rig_and_model(records):
         # (measured: 17 times at the least on the 2022 rig, 40 on the 2011 one)
         noise = np.degrees(RAW_GAUGE_NOISE[record_tag(rec)][1]) * np.sqrt(3.5 / 250.0)
         assert np.min(hh["measured_rms_deg"]) > 5 * noise, (hh["measured_rms_deg"], noise)
-    # a record whose sidecar names no gauge filter, and a run that ended early: no such metric
+        assert hh["record_gauge_chain"] == "sidecar"
+    # a record whose sidecar names no gauge filter (an older sidecar): replayed on an identified
+    # rig, the record's channel is inverted through the replay's own chain, the same as its
+    # sidecar's here, so every number as above; replayed without a low-pass, no such metric
     bare = replace(records[0], meta={**records[0].meta, "controller": {**records[0].meta["controller"]}})
     bare.meta["controller"].pop("gauge_filter")
+    hw = preset_hardware("quanser-2dsfl-identified")
+    named, unnamed = (
+        compare(r, replay(r, preset("quanser-2dsfl-identified"), drives=hw.drives, sensors=hw_s))[
+            "held_hub_ringing"
+        ]
+        for r, hw_s in (
+            (records[0], rig_sensors(records[0]).with_gauges_of(hw.sensors)),
+            (bare, rig_sensors(bare).with_gauges_of(hw.sensors)),
+        )
+    )
+    assert unnamed["record_gauge_chain"] == "replay" and named["record_gauge_chain"] == "sidecar"
+    assert {k: v for k, v in unnamed.items() if k != "record_gauge_chain"} == {
+        k: v for k, v in named.items() if k != "record_gauge_chain"
+    }
     assert compare(bare, replay(bare, preset("quanser-2dsfl")))["held_hub_ringing"] is None
     early = replay(records[0], preset("quanser-2dsfl"), window=slice(0, 1500))
     assert compare(records[0], replace(early, success=False), slice(0, 1500))["held_hub_ringing"] is None

@@ -475,26 +475,30 @@ def record_gauge_chain(record: RigRecord) -> Sensors | None:
 
 def _held_raw_gauges(
     record: RigRecord, result: SimulationResult, window: slice | None = None
-) -> tuple[FloatArray, FloatArray, list[slice]] | None:
-    """The rig's and the model's raw gauge readings (K, N) rad and the hold windows
-    (:func:`held_hub_ringing`), or None where either low-pass has no exact inverse, the sidecar
-    names none, the run ended early or the record has no hold."""
+) -> tuple[FloatArray, FloatArray, list[slice], str] | None:
+    """The rig's and the model's raw gauge readings (K, N) rad, the hold windows and where the
+    record's low-pass came from (:func:`held_hub_ringing`), or None where either low-pass has no
+    exact inverse, neither the sidecar nor the run names one, the run ended early or the record
+    has no hold."""
     sl = window or slice(0, record.t.size)
-    chain = record_gauge_chain(record)
-    if chain is None or not result.success or result.t.size != len(range(*sl.indices(record.t.size))):
+    if not result.success or result.t.size != len(range(*sl.indices(record.t.size))):
+        return None
+    run = Sensors(**result.config["sensors"])
+    chain, source = record_gauge_chain(record), "sidecar"
+    if chain is None and run.has_gauge_lowpass:  # the replay's gauge chain stands for the rig's
+        chain, source = run, "replay"
+    if chain is None:
         return None
     lay = MeasurementLayout(result.n_joints)
     fs = record.sample_rate
     try:
-        sim_raw = unfiltered_gauges(
-            result.measurement[:, lay.deflection], Sensors(**result.config["sensors"]), fs
-        )
+        sim_raw = unfiltered_gauges(result.measurement[:, lay.deflection], run, fs)
         rig_raw = unfiltered_gauges(record.deflection_angle[sl], chain, fs)
     except ConfigError:
         return None
     t = record.t[sl] - record.t[sl.start or 0]
     holds = hold_windows(t, record.reference[sl], start=max(record.gauge_zero_until_s(sl), default=0.0))
-    return (rig_raw, sim_raw, holds) if holds else None
+    return (rig_raw, sim_raw, holds, source) if holds else None
 
 
 def hold_spectrum(
@@ -538,7 +542,7 @@ def _holds_figure(record: RigRecord, result: SimulationResult, window: slice, pa
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rig_raw, sim_raw, holds = held
+    rig_raw, sim_raw, holds, _ = held
     f, rig = hold_spectrum(np.degrees(rig_raw), holds, record.sample_rate)
     _, sim = hold_spectrum(np.degrees(sim_raw), holds, record.sample_rate)
     fig, axes = plt.subplots(1, rig.shape[1], figsize=(12, 3.8), squeeze=False)
@@ -568,16 +572,18 @@ def held_hub_ringing(record: RigRecord, result: SimulationResult, window: slice 
     (:func:`hold_ringing_rms`, deg RMS), measured and simulated, each in its raw reading.
 
     The record's channel is inverted through the low-pass its sidecar names
-    (:func:`record_gauge_chain`), the simulated one through the run's own sensors
-    (:func:`unfiltered_gauges`). The logged channel keeps an eighth of this ringing through
-    Quanser's 2 Hz low-pass, so the other metrics barely see it. None where either low-pass has
-    no exact inverse (Tustin), the sidecar names none, the run ended early, or the record has no
-    hold.
+    (:func:`record_gauge_chain`; ``record_gauge_chain`` ``"sidecar"``), or, where it names none,
+    through the run's own, which the replay then assumed the rig ran (``"replay"``: an
+    identified rig's record under an older sidecar); the simulated one through the run's own
+    sensors (:func:`unfiltered_gauges`). The logged channel keeps an eighth of this ringing
+    through Quanser's 2 Hz low-pass, so the other metrics barely see it. None where either
+    low-pass has no exact inverse (Tustin), neither the sidecar nor the run has one, the run ended
+    early, or the record has no hold.
     """
     held = _held_raw_gauges(record, result, window)
     if held is None:
         return None
-    rig_raw, sim_raw, holds = held
+    rig_raw, sim_raw, holds, source = held
     fs = record.sample_rate
     meas, sim = hold_ringing(rig_raw[:, -1], holds, fs), hold_ringing(sim_raw[:, -1], holds, fs)
     meas_rms = np.degrees(hold_ringing_rms(rig_raw[:, -1], holds, fs))
@@ -593,6 +599,7 @@ def held_hub_ringing(record: RigRecord, result: SimulationResult, window: slice 
         "simulated_rms_deg": sim_rms.tolist(),
         "median_measured_rms_deg": float(np.median(meas_rms)),
         "median_simulated_rms_deg": float(np.median(sim_rms)),
+        "record_gauge_chain": source,
     }
 
 

@@ -138,6 +138,11 @@ def _cmd_validate(args: argparse.Namespace) -> int:
                 f"Hz): measured {hh['median_measured_hz']:.3g} Hz at {hh['median_measured_rms_deg']:.2g} deg "
                 f"RMS, simulated {hh['median_simulated_hz']:.3g} Hz at {hh['median_simulated_rms_deg']:.2g} "
                 f"deg RMS (medians of {len(hh['measured_hz'])} holds)"
+                + (
+                    "; the record's gauge low-pass taken as the replay's (its sidecar names none)"
+                    if hh.get("record_gauge_chain") == "replay"
+                    else ""
+                )
             )
     print("\ngoals (link 1 / link 2):")
     print(goal_matrix_markdown({f"{k} (whole record)": v["goals"] for k, v in summaries.items()}))
