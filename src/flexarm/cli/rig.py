@@ -363,7 +363,9 @@ def add_parsers(sub: Any) -> None:
         help="replay a measured rig experiment in simulation and compare (RMSE, ringing, figures)",
         description="Replay the recorded experiment (controller, references, sensors) on an arm and "
         "compare with the measurement: RMSE of hub angles (deg), gauge deflection angles (deg) "
-        "and currents (A), peak deflections, ringing frequency (Hz) and damping after each step.",
+        "and currents (A), peak deflections, ringing frequency (Hz) and damping after each step, "
+        "and link 2's held-hub ringing in the holds (Hz, deg RMS) from the gauges' raw readings; "
+        "overlays, residual spectra and the holds' raw-gauge spectra in report.html.",
     )
     add_rig_source(pv, "folder for summary.json, goals, figures, report", default_preset=VALIDATE_PRESET)
     pv.set_defaults(func=_cmd_validate)
