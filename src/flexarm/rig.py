@@ -209,6 +209,14 @@ def _check_sidecar(side: Any, source: str) -> float:
         if not ok:
             raise ConfigError(f"{source}: {key} = {shown(value)}: must be {allowed}")
 
+    def need_discretisation(key: str, text: Any) -> None:
+        need(
+            isinstance(text, str) and sidecar_discretisation(text) is not None,
+            key,
+            text,
+            "a text that begins with 'tustin' or 'forward euler'",
+        )
+
     need(isinstance(side, dict), "the file", side, "a JSON object")
     for key in ("sample_rate_hz", "controller"):
         if key not in side:
@@ -258,13 +266,7 @@ def _check_sidecar(side: Any, source: str) -> float:
                 f"below half the sample rate ({fs / 2:g} Hz)",
             )
         if "discretisation" in vf:  # absent: Tustin (validate.rig_sensors)
-            need(
-                isinstance(vf["discretisation"], str)
-                and sidecar_discretisation(vf["discretisation"]) is not None,
-                "controller.velocity_filter.discretisation",
-                vf["discretisation"],
-                "a text that begins with 'tustin' or 'forward euler'",
-            )
+            need_discretisation("controller.velocity_filter.discretisation", vf["discretisation"])
     if "gauge_filter" in c:  # the gauges' low-pass the record's software ran (validate.record_gauge_chain)
         gf = c["gauge_filter"]
         need(isinstance(gf, dict), "controller.gauge_filter", gf, "a JSON object")
@@ -275,13 +277,7 @@ def _check_sidecar(side: Any, source: str) -> float:
                 gf.get(key),
                 f"a finite number > 0 ({unit})",
             )
-        disc = gf.get("discretisation")
-        need(
-            isinstance(disc, str) and sidecar_discretisation(disc) is not None,
-            "controller.gauge_filter.discretisation",
-            disc,
-            "a text that begins with 'tustin' or 'forward euler'",
-        )
+        need_discretisation("controller.gauge_filter.discretisation", gf.get("discretisation"))
     if "rig_parameters_recorded_with_the_run" in side:
         rp = side["rig_parameters_recorded_with_the_run"]
         where = "rig_parameters_recorded_with_the_run"

@@ -305,16 +305,24 @@ def hold_windows(t: FloatArray, reference: FloatArray, start: float = 0.0) -> li
     return out
 
 
+def _ends_filled(x: FloatArray) -> FloatArray:
+    """A copy of channels ``x`` (K,) or (K, N) with the NaN at each one's ends (where
+    :func:`unfiltered_gauges` cannot know the reading) filled from its nearest known sample."""
+    y = np.array(x, dtype=float)  # a copy: the caller's NaN stay
+    for col in y.reshape(y.shape[0], -1).T:  # views into y
+        known = np.flatnonzero(np.isfinite(col))
+        col[: known[0]], col[known[-1] + 1 :] = col[known[0]], col[known[-1]]
+    return y
+
+
 def _hold_band(raw: FloatArray, sample_rate: float) -> FloatArray:
     """A raw gauge channel (K,) band-passed over :data:`HOLD_BAND_HZ` (4th order Butterworth,
     forward and backward), NaN at its ends filled from the nearest known sample first."""
     from scipy.signal import butter, sosfiltfilt
 
-    x = np.array(raw, dtype=float)  # a copy: the caller's NaN stay
-    if x.ndim != 1:
-        raise ConfigError(f"raw: shape {x.shape}: must be one gauge channel, (K,)")
-    known = np.flatnonzero(np.isfinite(x))
-    x[: known[0]], x[known[-1] + 1 :] = x[known[0]], x[known[-1]]
+    if np.ndim(raw) != 1:
+        raise ConfigError(f"raw: shape {np.shape(raw)}: must be one gauge channel, (K,)")
+    x = _ends_filled(raw)
     sos = butter(4, HOLD_BAND_HZ, btype="band", fs=sample_rate, output="sos")
     return np.asarray(sosfiltfilt(sos, x))
 
@@ -344,21 +352,27 @@ def hold_ringing(raw: FloatArray, windows: Sequence[slice], sample_rate: float) 
     Read it with :func:`hold_ringing_rms`: where the band holds little ringing, the phase slope
     is a mixture of the neighbouring modes' tails, not a frequency of its own.
     """
+    return np.array([_phase_slope_hz(seg, sample_rate) for seg in _hold_segments(raw, windows, sample_rate)])
+
+
+def _phase_slope_hz(seg: FloatArray, sample_rate: float) -> float:
+    """The least-squares slope of a band-passed segment's analytic phase over 2 pi, Hz."""
     from scipy.signal import hilbert
 
-    out = []
-    for seg in _hold_segments(raw, windows, sample_rate):
-        phase = np.unwrap(np.angle(hilbert(seg)))
-        tt = np.arange(seg.size) / sample_rate
-        out.append(float(np.polyfit(tt, phase, 1)[0] / (2 * np.pi)))
-    return np.array(out)
+    phase = np.unwrap(np.angle(hilbert(seg)))
+    tt = np.arange(seg.size) / sample_rate
+    return float(np.polyfit(tt, phase, 1)[0] / (2 * np.pi))
 
 
 def hold_ringing_rms(raw: FloatArray, windows: Sequence[slice], sample_rate: float) -> FloatArray:
     """The size of the held-hub ringing in each hold window: the RMS of the channel band-passed
     as in :func:`hold_ringing`, over the same samples, in ``raw``'s unit (a sine of amplitude A
     at 5-6.5 Hz, inside the band, gives A / sqrt(2) to 1 %)."""
-    return np.array([float(np.sqrt(np.mean(seg**2))) for seg in _hold_segments(raw, windows, sample_rate)])
+    return np.array([_rms(seg) for seg in _hold_segments(raw, windows, sample_rate)])
+
+
+def _rms(seg: FloatArray) -> float:
+    return float(np.sqrt(np.mean(seg**2)))
 
 
 def free_ringing_windows(t: FloatArray, reference: FloatArray) -> list[slice]:
@@ -515,11 +529,8 @@ def hold_spectrum(
     """
     if not windows:
         raise ConfigError("windows: no hold window given (flexarm.validate.hold_windows finds them)")
-    x = np.array(raw, dtype=float)  # a copy: the caller's NaN stay
+    x = _ends_filled(raw)
     x = x[:, None] if x.ndim == 1 else x
-    for j in range(x.shape[1]):
-        known = np.flatnonzero(np.isfinite(x[:, j]))
-        x[: known[0], j], x[known[-1] + 1 :, j] = x[known[0], j], x[known[-1], j]
     nfft = max(8192, 1 << int(np.ceil(np.log2(max(w.stop - w.start for w in windows)))))
     power = np.zeros((nfft // 2 + 1, x.shape[1]))
     for w in windows:
@@ -585,9 +596,10 @@ def held_hub_ringing(record: RigRecord, result: SimulationResult, window: slice 
         return None
     rig_raw, sim_raw, holds, source = held
     fs = record.sample_rate
-    meas, sim = hold_ringing(rig_raw[:, -1], holds, fs), hold_ringing(sim_raw[:, -1], holds, fs)
-    meas_rms = np.degrees(hold_ringing_rms(rig_raw[:, -1], holds, fs))
-    sim_rms = np.degrees(hold_ringing_rms(sim_raw[:, -1], holds, fs))
+    # each channel band-passed once, for both the frequency and the size
+    rig_segs, sim_segs = (_hold_segments(raw[:, -1], holds, fs) for raw in (rig_raw, sim_raw))
+    meas, sim = (np.array([_phase_slope_hz(g, fs) for g in segs]) for segs in (rig_segs, sim_segs))
+    meas_rms, sim_rms = (np.degrees([_rms(g) for g in segs]) for segs in (rig_segs, sim_segs))
     return {
         "link": result.n_joints,
         "band_hz": list(HOLD_BAND_HZ),

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -146,7 +145,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             )
     print("\ngoals (link 1 / link 2):")
     print(goal_matrix_markdown({f"{k} (whole record)": v["goals"] for k, v in summaries.items()}))
-    holds = ", holds-*.png" if any(Path(args.out).glob("holds-*.png")) else ""
+    # validate_records draws a record's holds where it has the held-hub metric (the same raw readings)
+    holds = ", holds-*.png" if any(s.get("held_hub_ringing") for s in summaries.values()) else ""
     print(
         f"written: {args.out}/summary.json, goals.md, goals.csv, validation*.png, spectra-*.png{holds}, "
         "report.html"
