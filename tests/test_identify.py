@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -32,11 +33,14 @@ from flexarm.presets import IDENTIFIED_RIGS, identified_values, preset_hardware,
 from flexarm.rig import RigRecord, load_record
 from flexarm.validate import (
     GOALS,
+    _damped_sine,
+    damped_sine_fit,
     free_ringing,
     goal_matrix_csv,
     goal_matrix_markdown,
     goals,
     ringing,
+    ringing_rows,
 )
 
 SOURCES = ("catalogue", "CAD", "Quanser's file", "physical")
@@ -215,6 +219,49 @@ def test_ringing_metric_gives_the_frequency_of_a_damped_sinusoid():
     assert len(fits) == 1  # the window after 9 s runs past the data: skipped
     assert abs(fits[0]["frequency_hz"] / 1.8 - 1) < 1e-3
     assert abs(fits[0]["damping_ratio"] - 0.02) < 2e-3
+
+
+def test_damped_sine_fits_jacobian_is_the_derivative_of_its_model():
+    # the analytic Jacobian the fit uses, against central differences of the model itself
+    tt = np.arange(0, 1.6, 0.002)
+    p = np.array([0.01, 0.02, 1.8, 0.03, 0.7])
+    _, jac = _damped_sine(p, tt)
+    h = np.array([1e-7, 1e-7, 1e-6, 1e-7, 1e-6])
+    num = np.column_stack(
+        [
+            (_damped_sine(p + hk * e, tt)[0] - _damped_sine(p - hk * e, tt)[0]) / (2 * hk)
+            for hk, e in zip(h, np.eye(5))
+        ]
+    )
+    np.testing.assert_allclose(jac, num, rtol=0, atol=1e-7 * np.abs(num).max())
+    # and the fit it drives recovers a noisy damped sine's frequency and damping
+    y = _damped_sine(p, tt)[0] + np.random.default_rng(2).normal(0, 1e-4, tt.size)
+    fit = damped_sine_fit(tt, y)
+    assert fit[2] == pytest.approx(1.8, rel=1e-3) and fit[3] == pytest.approx(0.03, abs=1e-3)
+
+
+def test_ringing_rows_pair_rig_and_model_fits_edge_by_edge():
+    # one row per edge both sides fit, with the hubs' references where the ringing is fitted
+    t = np.arange(0, 10, 0.002)
+    ref = np.zeros((t.size, 2))
+    ref[t >= 1.0, 1] = math.radians(10)
+    ref[t >= 4.0, 0] = math.radians(-25)
+    rec = SimpleNamespace(source="x/rig.csv", t=t, reference=ref)
+    fit = lambda e, f, z: {"edge_s": e, "frequency_hz": f, "damping_ratio": z}  # noqa: E731
+    metrics = {
+        "ringing": {
+            "link1": {
+                "measured": [fit(1.0, 2.0, 0.05), fit(5.0, 2.0, 0.05)],
+                "simulated": [fit(1.0, 2.1, 0.04)],
+            },
+            "link2": {"measured": [fit(5.0, 1.8, 0.02)], "simulated": [fit(5.0, 1.71, 0.03)]},
+        }
+    }
+    rows = ringing_rows(rec, metrics)
+    assert [(r["gauge"], r["edge (s)"]) for r in rows] == [("1", "1.00"), ("2", "5.00")]
+    assert rows[0]["hub references (deg)"] == "+0 / +10" and rows[1]["hub references (deg)"] == "-25 / +10"
+    assert rows[0]["freq err %"] == "+5" and rows[1]["freq err %"] == "-5"
+    assert (rows[1]["rig zeta"], rows[1]["model zeta"]) == ("0.02", "0.03")
 
 
 def test_free_ringing_uses_the_outer_joints_edges():

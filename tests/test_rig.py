@@ -503,6 +503,10 @@ def test_validate_command_writes_summary(tmp_path, capsys):
     assert goals_md.count("(whole record)") == 2
     html = (tmp_path / "report.html").read_text()
     assert "Goals" in html and html.count("data:image/png") == 6
+    # the free ringing edge by edge, rig and model (the goal judges the medians)
+    assert "Free ringing after each edge" in html
+    fits = s["records"]["flexarm/data/quanser-2dsfl-psf-square-2011.csv"]["ringing"]["link2"]["measured"]
+    assert all(f"<td>{x['frequency_hz']:.4g}</td>" in html for x in fits)
     assert preset("quanser-2dsfl").n_links == 2
 
 

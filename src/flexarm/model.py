@@ -147,11 +147,17 @@ class ArmModel:
         self._ws = K_.make_workspace(self.n_links, self.n_coordinates)
         ws = self._eval(None)  # the tip-frame angle rows are constant (the angles are linear in q)
         d = self.data
-        #: (k N m/rad, a (n,), M0 N m) of each hub's cable, its housing's angle a . q
+        #: (k N m/rad, a (n,), M0 N m) of each spring and constant moment on an angle a . q, potential
+        #: (1/2) k (a . q)^2 - M0 a . q: each hub's cable on its housing's angle, and each hub's
+        #: joint torque (k = 0) on its joint's angle
         self._cables: list[tuple[float, FloatArray, float]] = [
             (float(d.cable_stiffness[i]), ws.tip_angle_vec[i - 1].copy(), float(d.cable_preload[i]))
             for i in range(1, self.n_links)
             if d.cable_stiffness[i] != 0.0 or d.cable_preload[i] != 0.0
+        ] + [
+            (0.0, np.eye(self.n_coordinates)[i], float(d.joint_torque[i]))
+            for i in range(self.n_links)
+            if d.joint_torque[i] != 0.0
         ]
 
     # ------------------------------------------------------------- sizes
@@ -242,6 +248,7 @@ class ArmModel:
             payload_inertia=float(arm.payload.inertia),
             cable_stiffness=np.array([h.cable_stiffness for h in arm.hubs]),
             cable_preload=np.array([h.cable_preload for h in arm.hubs]),
+            joint_torque=np.array([h.joint_torque for h in arm.hubs]),
         )
 
     def _tension_polynomials(self) -> tuple[list[tuple[float, ...]], list[tuple[float, ...]]]:
@@ -327,8 +334,9 @@ class ArmModel:
         """K, shape (n, n): diag(m omega^2) on the modes, 0 on the joints, N/m; plus the cables.
 
         A cable spring k on hub i's housing (:class:`~flexarm.params.Hub`), whose
-        absolute angle is a . q, adds k a a^T (its preload adds the constant
-        force of :meth:`elastic_force`, not a stiffness).
+        absolute angle is a . q, adds k a a^T (its preload, and a hub's
+        ``joint_torque``, add the constant force of :meth:`elastic_force`, not a
+        stiffness).
         """
         K = np.diag(self.data.stiffness)
         for k, a, _ in self._cables:
@@ -336,7 +344,8 @@ class ArmModel:
         return K
 
     def elastic_force(self, q: ArrayLike | None) -> FloatArray:
-        """dV/dq at q, (n,): K q minus the cables' preloads M0 a, the generalised elastic force."""
+        """dV/dq at q, (n,): K q minus the cables' preloads M0 a and the hubs' joint torques, the
+        generalised elastic force."""
         qv = self._q(q)
         f = self.data.stiffness * qv
         for k, a, m0 in self._cables:
@@ -387,7 +396,8 @@ class ArmModel:
         bent links (to second order in the deflections; docs/design.md,
         section 2, and :mod:`flexarm._kernels`). Potential = (1/2) sum int
         EI w''^2 = (1/2) q^T K_links q, plus (1/2) k phi^2 - M0 phi for each
-        cable (phi = a . q its housing's angle; :meth:`stiffness_matrix`).
+        cable (phi = a . q its housing's angle; :meth:`stiffness_matrix`) and
+        -tau theta_i for each hub's ``joint_torque`` tau.
         """
         qv, qdv = self._q(q), self._q(qd, "qd")
         M = self.mass_matrix(qv)

@@ -398,9 +398,10 @@ def damped_sine_fit(
     f0 = float(freqs[1:][np.argmax(spec[1:])])
 
     def res(p: FloatArray) -> FloatArray:
-        c, a, f, z, ph = p
-        w = 2 * np.pi * f
-        return c + a * np.exp(-z * w * tt) * np.cos(w * math.sqrt(max(1 - z * z, 1e-12)) * tt + ph) - yy
+        return _damped_sine(p, tt)[0] - yy
+
+    def jac(p: FloatArray) -> FloatArray:
+        return _damped_sine(p, tt)[1]
 
     lo, hi = [-np.inf, 0, 0.2 * f0, 0, -10], [np.inf, np.inf, 5 * f0, 0.9, 20]
     starts = (
@@ -412,13 +413,32 @@ def damped_sine_fit(
     )
     best = None
     for p0 in starts:
-        r = least_squares(res, p0, bounds=(lo, hi))
+        r = least_squares(res, p0, jac=jac, bounds=(lo, hi))
         if best is None or r.cost < best.cost:
             best = r
     on_bound = best is not None and not (0.21 * f0 < best.x[2] < 4.9 * f0)
     if best is None or not best.success or on_bound:  # a fit on its frequency bound is no result
         return None
     return np.asarray(best.x, dtype=float)
+
+
+def _damped_sine(p: Sequence[float] | FloatArray, tt: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The model of :func:`damped_sine_fit` at ``p`` = [c, A, f (Hz), zeta, phi] on ``tt`` (s), and
+    its Jacobian (K, 5) in those parameters (analytic: the fit's finite differences cost five more
+    evaluations per step, about half of an identification's residual)."""
+    c, a, f, z, ph = (float(v) for v in p)
+    w = 2 * np.pi * f
+    s = math.sqrt(max(1 - z * z, 1e-12))
+    e = np.exp(-z * w * tt)
+    th = w * s * tt + ph
+    ec, es = e * np.cos(th), e * np.sin(th)
+    jac = np.empty((tt.size, 5))
+    jac[:, 0] = 1.0
+    jac[:, 1] = ec
+    jac[:, 2] = -2 * np.pi * a * tt * (z * ec + s * es)  # d/df: the decay's rate and the phase's
+    jac[:, 3] = a * w * tt * (z / s * es - ec)  # d/dzeta, d sqrt(1 - z^2)/dz = -z / s
+    jac[:, 4] = -a * es
+    return c + a * ec, jac
 
 
 def _edges(t: FloatArray, ref: FloatArray) -> list[float]:
@@ -648,6 +668,44 @@ def free_ringing(t: FloatArray, reference: FloatArray, measured: FloatArray, sim
     return ring
 
 
+def ringing_rows(
+    record: RigRecord, metrics: dict[str, Any], window: slice | None = None
+) -> list[dict[str, Any]]:
+    """One row per outer-joint edge and link of :func:`free_ringing`'s fits in ``metrics``
+    (:func:`compare` of ``record`` over ``window``, edge times from the window's start): the hubs'
+    references where the ringing is fitted (deg), rig and model frequency (Hz) and damping ratio,
+    and the frequency error (%); an edge that one side has no fit for is left out.
+
+    The goal judges the medians; these rows show what the medians hide, such as a rig that rings at
+    another frequency in each of two mirror-image holds.
+    """
+    sl = window or slice(0, record.t.size)
+    t, ref = record.t[sl] - record.t[sl][0], record.reference[sl]
+    rows = []
+    for link, r in metrics["ringing"].items():
+        sim = {x["edge_s"]: x for x in r["simulated"]}
+        for m in r["measured"]:
+            s = sim.get(m["edge_s"])
+            if s is None:
+                continue
+            k = min(int(np.searchsorted(t, m["edge_s"] + RINGING_START_S)), t.size - 1)
+            hubs = " / ".join(f"{math.degrees(v):+.3g}" for v in ref[k])
+            rows.append(
+                {
+                    "record": Path(record.source).name,
+                    "edge (s)": f"{m['edge_s']:.2f}",
+                    "hub references (deg)": hubs,
+                    "gauge": link.replace("link", ""),
+                    "rig Hz": f"{m['frequency_hz']:.4g}",
+                    "model Hz": f"{s['frequency_hz']:.4g}",
+                    "freq err %": f"{100 * (s['frequency_hz'] / m['frequency_hz'] - 1):+.2g}",
+                    "rig zeta": f"{m['damping_ratio']:.3g}",
+                    "model zeta": f"{s['damping_ratio']:.3g}",
+                }
+            )
+    return rows
+
+
 def goals(metrics: dict[str, Any]) -> dict[str, dict[str, Any]]:
     """Each goal of :data:`GOALS` for a :func:`compare` result: per link, value and met or not.
 
@@ -872,6 +930,7 @@ def validate_records(
     summaries: dict[str, Any] = {}
     goal_rows: dict[str, Any] = {}
     figures: list[tuple[Path, str]] = []
+    rings: list[dict[str, Any]] = []
     labels = [label] * len(cases) if isinstance(label, str) else list(label)
     if len(labels) != len(cases):
         raise ConfigError(f"label: {len(labels)} labels for {len(cases)} cases (give one, or one per case)")
@@ -881,6 +940,7 @@ def validate_records(
         res = replay(record, model, drives=drives, sensors=sensors, window=sl)
         metrics = compare(record, res, sl)
         g = goals(metrics)
+        rings += ringing_rows(record, metrics, sl)
         stem = Path(record.source).stem
         summaries[record.source] = {"record": record.source, "arm": labels[k], **metrics, "goals": g}
         goal_rows[f"{stem} (whole record)"] = g
@@ -915,6 +975,12 @@ def validate_records(
             table=goal_matrix_rows(goal_rows),
         ),
         Section("Rig and model, residual spectra, the raw gauges in the holds", figures=figures),
+        Section(
+            "Free ringing after each edge",
+            text="The damped-sine fit of each gauge after each of the outermost joint's edges, rig "
+            "and model (the goal judges their medians), with the hubs' references where it is fitted.",
+            table=rings,
+        ),
     ]
     if parameters:
         sections.append(Section("Parameters (value, bound, the bound's source)", table=list(parameters)))
