@@ -33,8 +33,6 @@ from flexarm.presets import IDENTIFIED_RIGS, identified_values, preset_hardware,
 from flexarm.rig import RigRecord, load_record
 from flexarm.validate import (
     GOALS,
-    _damped_sine,
-    damped_sine_fit,
     free_ringing,
     goal_matrix_csv,
     goal_matrix_markdown,
@@ -221,27 +219,9 @@ def test_ringing_metric_gives_the_frequency_of_a_damped_sinusoid():
     assert abs(fits[0]["damping_ratio"] - 0.02) < 2e-3
 
 
-def test_damped_sine_fits_jacobian_is_the_derivative_of_its_model():
-    # the analytic Jacobian the fit uses, against central differences of the model itself
-    tt = np.arange(0, 1.6, 0.002)
-    p = np.array([0.01, 0.02, 1.8, 0.03, 0.7])
-    _, jac = _damped_sine(p, tt)
-    h = np.array([1e-7, 1e-7, 1e-6, 1e-7, 1e-6])
-    num = np.column_stack(
-        [
-            (_damped_sine(p + hk * e, tt)[0] - _damped_sine(p - hk * e, tt)[0]) / (2 * hk)
-            for hk, e in zip(h, np.eye(5))
-        ]
-    )
-    np.testing.assert_allclose(jac, num, rtol=0, atol=1e-7 * np.abs(num).max())
-    # and the fit it drives recovers a noisy damped sine's frequency and damping
-    y = _damped_sine(p, tt)[0] + np.random.default_rng(2).normal(0, 1e-4, tt.size)
-    fit = damped_sine_fit(tt, y)
-    assert fit[2] == pytest.approx(1.8, rel=1e-3) and fit[3] == pytest.approx(0.03, abs=1e-3)
-
-
 def test_ringing_rows_pair_rig_and_model_fits_edge_by_edge():
-    # one row per edge both sides fit, with the hubs' references where the ringing is fitted
+    # one row per edge and gauge either side fits ("-" where one has none), with the hubs'
+    # references where the ringing is fitted
     t = np.arange(0, 10, 0.002)
     ref = np.zeros((t.size, 2))
     ref[t >= 1.0, 1] = math.radians(10)
@@ -258,10 +238,11 @@ def test_ringing_rows_pair_rig_and_model_fits_edge_by_edge():
         }
     }
     rows = ringing_rows(rec, metrics)
-    assert [(r["gauge"], r["edge (s)"]) for r in rows] == [("1", "1.00"), ("2", "5.00")]
-    assert rows[0]["hub references (deg)"] == "+0 / +10" and rows[1]["hub references (deg)"] == "-25 / +10"
-    assert rows[0]["freq err %"] == "+5" and rows[1]["freq err %"] == "-5"
-    assert (rows[1]["rig zeta"], rows[1]["model zeta"]) == ("0.02", "0.03")
+    assert [(r["gauge"], r["edge (s)"]) for r in rows] == [("1", "1.00"), ("1", "5.00"), ("2", "5.00")]
+    assert rows[0]["hub references (deg)"] == "+0 / +10" and rows[2]["hub references (deg)"] == "-25 / +10"
+    assert rows[0]["freq err %"] == "+5" and rows[2]["freq err %"] == "-5"
+    assert (rows[2]["rig zeta"], rows[2]["model zeta"]) == ("0.02", "0.03")
+    assert (rows[1]["rig Hz"], rows[1]["model Hz"], rows[1]["freq err %"]) == ("2", "-", "-")
 
 
 def test_free_ringing_uses_the_outer_joints_edges():

@@ -232,8 +232,9 @@ def test_an_edit_to_the_model_kernel_reaches_the_cached_simulator_loop(tmp_path)
     before = run()
     kernels = site / "flexarm" / "_kernels.py"
     text = kernels.read_text()
-    assert text.count("        f[r] += tau[r]\n") == 1
-    kernels.write_text(text.replace("        f[r] += tau[r]\n", "        f[r] += 2.0 * tau[r]\n"))
+    line = "        f[r] += tau[r] + d.joint_preload[r]\n"  # no preload here: the torque alone
+    assert text.count(line) == 1
+    kernels.write_text(text.replace(line, "        f[r] += 2.0 * tau[r] + d.joint_preload[r]\n"))
     assert list((site / "flexarm" / "__pycache__").glob("_simkernel.run_loop-*.nbi"))  # it was cached
     # a small displacement from rest, linear in the torque to 1e-10 (measured): the stale loop gives 1x
     assert run() == pytest.approx(2.0 * before, rel=1e-6)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -505,8 +506,13 @@ def test_validate_command_writes_summary(tmp_path, capsys):
     assert "Goals" in html and html.count("data:image/png") == 6
     # the free ringing edge by edge, rig and model (the goal judges the medians)
     assert "Free ringing after each edge" in html
-    fits = s["records"]["flexarm/data/quanser-2dsfl-psf-square-2011.csv"]["ringing"]["link2"]["measured"]
-    assert all(f"<td>{x['frequency_hz']:.4g}</td>" in html for x in fits)
+    cells = r"<tr><td>quanser-2dsfl-psf-square-2011\.csv</td><td>([\d.]+)</td><td>[^<]*</td><td>2</td>"
+    table = {e: (rig, sim) for e, rig, sim in re.findall(cells + r"<td>([^<]*)</td><td>([^<]*)</td>", html)}
+    psf = s["records"]["flexarm/data/quanser-2dsfl-psf-square-2011.csv"]["ringing"]["link2"]
+    assert len(table) == len({x["edge_s"] for x in psf["measured"] + psf["simulated"]}) > 0
+    for col, kind in enumerate(("measured", "simulated")):  # each fit in its edge's row
+        for x in psf[kind]:
+            assert table[f"{x['edge_s']:.2f}"][col] == f"{x['frequency_hz']:.4g}"
     assert preset("quanser-2dsfl").n_links == 2
 
 
@@ -827,3 +833,42 @@ def test_the_held_out_halves_continued_from_the_records_start(records):
     assert full.samples(slice(w.stop + 10, w.stop + 20)).t.size == 0
     with pytest.raises(ConfigError, match="give a slice of step 1"):
         full.samples(slice(0, 10, 2))
+
+
+def test_the_2022_rigs_hub_2_draws_a_mean_hold_current_a_constant_joint_preload_gives(records):
+    # The 2022 LQR rig's hub 2 draws +0.038 A on average over its first four holds, two
+    # mirror-image pairs ((-25, -10) / (+25, +10) and (+25, -10) / (-25, +10) deg), where a
+    # mirror-symmetric rig would average 0; the packaged model averages 0.000 A. A constant torque on
+    # joint 2 of minus that current times the identified Ktg (Hub.joint_preload, -0.020 N m), the
+    # rest unchanged, gives every hold's current to 0.01 A (measured 0.006 A at worst) and cuts joint
+    # 2's current RMSE over the whole record from 0.039 to 0.022 A (measured), its hub RMSE
+    # unchanged to 0.01 deg (0.257 -> 0.250). Not in the packaged fit (docs/design.md, section 1).
+    from flexarm import ArmModel
+    from flexarm.presets import preset_hardware
+    from flexarm.validate import compare, hold_windows, replay, rig_sensors
+
+    rec = records[0]
+    hw = preset_hardware("quanser-2dsfl-identified")
+    sensors = rig_sensors(rec).with_gauges_of(hw.sensors)
+    holds = hold_windows(rec.t, rec.reference)[:4]
+    rig = np.array([rec.current_command[w, 1].mean() for w in holds])
+    assert sorted(np.round(np.degrees([rec.reference[w.start] for w in holds])).tolist()) == [
+        [-25.0, -10.0],
+        [-25.0, 10.0],
+        [25.0, -10.0],
+        [25.0, 10.0],
+    ]
+    assert 0.03 < rig.mean() < 0.045
+    arm = preset("quanser-2dsfl-identified")
+    tau = -rig.mean() * hw.drives[1].ktg
+    runs = {}
+    for tj in (0.0, tau):
+        model = ArmModel(replace(arm, hubs=(arm.hubs[0], replace(arm.hubs[1], joint_preload=tj))))
+        res = replay(rec, model, drives=hw.drives, sensors=sensors)
+        runs[tj] = (np.array([res.current_command[w, 1].mean() for w in holds]), compare(rec, res))
+    assert abs(runs[0.0][0].mean()) < 0.01
+    np.testing.assert_allclose(runs[tau][0], rig, atol=0.01)
+    assert runs[tau][1]["current_rmse_A"][1] < 0.6 * runs[0.0][1]["current_rmse_A"][1]
+    np.testing.assert_allclose(
+        runs[tau][1]["hub_angle_rmse_deg"], runs[0.0][1]["hub_angle_rmse_deg"], atol=0.01
+    )

@@ -148,7 +148,7 @@ class ArmData(NamedTuple):
     payload_inertia: float  # kg m^2
     cable_stiffness: FloatArray  # (N,) base-to-housing torsional springs k, N m/rad (0 for hub 0)
     cable_preload: FloatArray  # (N,) their moments M0 on the housings at angle 0, N m
-    joint_torque: FloatArray  # (N,) constant torques on the joints (what crosses them), N m
+    joint_preload: FloatArray  # (N,) constant torques on the joints (what crosses them), N m
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -503,7 +503,7 @@ def accelerations(
     """q'' from M q'' = [tau + tau_j; 0] - c - K q - D q' - f_cable (the right-hand side of the model).
 
     ``tau`` (N,) are the joint torques, N m, and tau_j the hubs' constant joint
-    torques (``joint_torque``). ``qdd`` (n,) is written. A cable
+    torques (``joint_preload``). ``qdd`` (n,) is written. A cable
     on hub i's housing (i >= 1), whose absolute angle is the row
     a = tip_angle_vec[i - 1] times q, adds f_cable = (k_i a . q - M0_i) a.
     """
@@ -516,7 +516,7 @@ def accelerations(
     for r in range(n):
         f[r] = -c[r] - stiff[r] * q[r] - damp[r] * qd[r]
     for r in range(N):
-        f[r] += tau[r] + d.joint_torque[r]
+        f[r] += tau[r] + d.joint_preload[r]
     for i in range(1, N):
         kc = d.cable_stiffness[i]
         m0 = d.cable_preload[i]

@@ -79,7 +79,7 @@ def sampled_loop(
     model : ArmModel
         The plant, linearised about joint angles ``theta`` (rad). A cable's
         preload (:class:`~flexarm.params.Hub` ``cable_preload``) and a hub's
-        ``joint_torque`` are constant forces, not part of the linearisation:
+        ``joint_preload`` are constant forces, not part of the linearisation:
         they move the loop's equilibrium, not its stability.
     gains : (N, 4) per-link rows or (N, 4N), A/rad and A s/rad
     drives : one Drive per joint (Ktg, viscous friction used)

@@ -155,9 +155,9 @@ class ArmModel:
             for i in range(1, self.n_links)
             if d.cable_stiffness[i] != 0.0 or d.cable_preload[i] != 0.0
         ] + [
-            (0.0, np.eye(self.n_coordinates)[i], float(d.joint_torque[i]))
+            (0.0, np.eye(self.n_coordinates)[i], float(d.joint_preload[i]))
             for i in range(self.n_links)
-            if d.joint_torque[i] != 0.0
+            if d.joint_preload[i] != 0.0
         ]
 
     # ------------------------------------------------------------- sizes
@@ -248,7 +248,7 @@ class ArmModel:
             payload_inertia=float(arm.payload.inertia),
             cable_stiffness=np.array([h.cable_stiffness for h in arm.hubs]),
             cable_preload=np.array([h.cable_preload for h in arm.hubs]),
-            joint_torque=np.array([h.joint_torque for h in arm.hubs]),
+            joint_preload=np.array([h.joint_preload for h in arm.hubs]),
         )
 
     def _tension_polynomials(self) -> tuple[list[tuple[float, ...]], list[tuple[float, ...]]]:
@@ -335,7 +335,7 @@ class ArmModel:
 
         A cable spring k on hub i's housing (:class:`~flexarm.params.Hub`), whose
         absolute angle is a . q, adds k a a^T (its preload, and a hub's
-        ``joint_torque``, add the constant force of :meth:`elastic_force`, not a
+        ``joint_preload``, add the constant force of :meth:`elastic_force`, not a
         stiffness).
         """
         K = np.diag(self.data.stiffness)
@@ -397,7 +397,7 @@ class ArmModel:
         section 2, and :mod:`flexarm._kernels`). Potential = (1/2) sum int
         EI w''^2 = (1/2) q^T K_links q, plus (1/2) k phi^2 - M0 phi for each
         cable (phi = a . q its housing's angle; :meth:`stiffness_matrix`) and
-        -tau theta_i for each hub's ``joint_torque`` tau.
+        -tau theta_i for each hub's ``joint_preload`` tau.
         """
         qv, qdv = self._q(q), self._q(qd, "qd")
         M = self.mass_matrix(qv)
@@ -414,7 +414,8 @@ class ArmModel:
 
         P = M11 - M12 M22^-1 M21 (Schur complement) and
         h = c1 + f1 - M12 M22^-1 (c2 + f2 + D delta'), f the elastic force
-        (:meth:`elastic_force`: K delta on the modes, and the cables' on both), so
+        (:meth:`elastic_force`: K delta on the modes, the cables' on both, and
+        minus the hubs' ``joint_preload`` on the joints), so
         that the joint accelerations of the full model satisfy P theta'' + h = tau.
 
         Returns
@@ -560,9 +561,9 @@ class ArmModel:
             A = [[0, I], [-M^-1 K, -M^-1 D]],  B = [[0], [M^-1 [I; 0]]]
 
         K is :meth:`stiffness_matrix`, cable springs included; a cable that is
-        not relaxed at ``theta`` also pushes with a constant force, which is not
-        part of (A, B): the matrices are then those of the motion about a point
-        held there by that force.
+        not relaxed at ``theta``, or a hub's ``joint_preload``, also pushes with
+        a constant force, which is not part of (A, B): the matrices are then
+        those of the motion about a point held there by that force.
 
         Parameters
         ----------

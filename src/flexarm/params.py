@@ -226,13 +226,14 @@ class Hub:
     cable_preload : float
         M0, the cable's moment on the housing at phi = 0, N m (default 0; the
         cable is relaxed at phi = M0 / k). Must be 0 for hub 0.
-    joint_torque : float
+    joint_preload : float
         A constant torque on the joint this hub drives, N m (default 0): what
-        crosses the joint and pulls one way at every angle (the leads of a
-        motor or a gauge, a tilted table's gravity on the link beyond). It
-        acts as the drive's torque does, between the housing and the link
-        (positive turns theta_i up), and adds the potential -tau theta_i; a
-        hub held by its drive carries it as a constant current.
+        crosses the joint and pulls one way over the arm's range (the leads
+        of a motor or a gauge). It acts as the drive's torque does, between
+        the housing and the link (positive turns theta_i up), and adds the
+        potential -tau theta_i; a hub held by its drive carries it as a
+        constant current. Not part of the result's ``joint_torque`` (the
+        drive's torque less friction), as a cable's moment is not.
     """
 
     inertia: float
@@ -241,7 +242,7 @@ class Hub:
     rotor_inertia: float = 0.0
     cable_stiffness: float = 0.0
     cable_preload: float = 0.0
-    joint_torque: float = 0.0
+    joint_preload: float = 0.0
 
     def __post_init__(self) -> None:
         _check_real("hub", "inertia", self.inertia, nonneg=True, limits="inertia")
@@ -251,8 +252,8 @@ class Hub:
         _check_real("hub", "cable_stiffness", self.cable_stiffness, nonneg=True, limits="torsional_stiffness")
         if abs(_check_real("hub", "cable_preload", self.cable_preload)) > 1e6:
             raise ConfigError(f"hub.cable_preload = {self.cable_preload!r}: must be between -1e6 and 1e6 N m")
-        if abs(_check_real("hub", "joint_torque", self.joint_torque)) > 1e6:
-            raise ConfigError(f"hub.joint_torque = {self.joint_torque!r}: must be between -1e6 and 1e6 N m")
+        if abs(_check_real("hub", "joint_preload", self.joint_preload)) > 1e6:
+            raise ConfigError(f"hub.joint_preload = {self.joint_preload!r}: must be between -1e6 and 1e6 N m")
 
 
 @dataclass(frozen=True)
@@ -436,7 +437,7 @@ class Arm:
             "rotor_inertia": "kg m^2, on the relative joint angle",
             "cable_stiffness": "N m/rad, base to this hub's housing",
             "cable_preload": "N m, the cable's moment on the housing at angle 0",
-            "joint_torque": "N m, a constant torque on the joint (what crosses it)",
+            "joint_preload": "N m, a constant torque on the joint (what crosses it)",
         }
         d = self.to_dict()
         stiff = _toml_line(

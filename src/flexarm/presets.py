@@ -113,7 +113,7 @@ _QUANSER_COMMENTS = {
     "hubs[1].housing_inertia": "kg m^2, not given by the rig: identified from rig data later",
     "hubs[1].cable_stiffness": "N m/rad, none in Quanser's models: identified from rig data later",
     "hubs[1].cable_preload": "N m, with the cable",
-    "hubs[1].joint_torque": "N m, none in Quanser's models (docs/design.md, section 1: the 2022 rig's holds)",
+    "hubs[1].joint_preload": "N m, none in Quanser's models (the 2022 rig's holds: docs/design.md)",
     "payload": "end-effector block at link 2's tip (Quanser M22)",
     "payload.mass": "kg, Quanser M22",
     "payload.inertia": "kg m^2, m_p (a^2 + b^2)/12, a x b = 44.5 x 22.4 mm",

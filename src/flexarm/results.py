@@ -62,7 +62,8 @@ class SimulationResult:
     joint_torque : (K+1, N) N m
         The torque acting on each joint at t_k: motor torque plus external
         disturbance minus hub friction at the joint's rate (and bristle
-        state; :func:`flexarm._simkernel.friction`).
+        state; :func:`flexarm._simkernel.friction`). A hub's constant
+        ``joint_preload`` (:class:`~flexarm.params.Hub`) acts too and is not in it.
     friction_state : (K+1, N) rad
         The bristle deflection z of each LuGre or elasto-plastic hub (0 on a tanh hub).
     rotor : (K+1, 2N)

@@ -55,6 +55,7 @@ __all__ = [
     "replay",
     "residual_spectra",
     "ringing",
+    "ringing_rows",
     "unfiltered_gauges",
     "validate",
 ]
@@ -398,10 +399,9 @@ def damped_sine_fit(
     f0 = float(freqs[1:][np.argmax(spec[1:])])
 
     def res(p: FloatArray) -> FloatArray:
-        return _damped_sine(p, tt)[0] - yy
-
-    def jac(p: FloatArray) -> FloatArray:
-        return _damped_sine(p, tt)[1]
+        c, a, f, z, ph = p
+        w = 2 * np.pi * f
+        return c + a * np.exp(-z * w * tt) * np.cos(w * math.sqrt(max(1 - z * z, 1e-12)) * tt + ph) - yy
 
     lo, hi = [-np.inf, 0, 0.2 * f0, 0, -10], [np.inf, np.inf, 5 * f0, 0.9, 20]
     starts = (
@@ -413,32 +413,13 @@ def damped_sine_fit(
     )
     best = None
     for p0 in starts:
-        r = least_squares(res, p0, jac=jac, bounds=(lo, hi))
+        r = least_squares(res, p0, bounds=(lo, hi))
         if best is None or r.cost < best.cost:
             best = r
     on_bound = best is not None and not (0.21 * f0 < best.x[2] < 4.9 * f0)
     if best is None or not best.success or on_bound:  # a fit on its frequency bound is no result
         return None
     return np.asarray(best.x, dtype=float)
-
-
-def _damped_sine(p: Sequence[float] | FloatArray, tt: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """The model of :func:`damped_sine_fit` at ``p`` = [c, A, f (Hz), zeta, phi] on ``tt`` (s), and
-    its Jacobian (K, 5) in those parameters (analytic: the fit's finite differences cost five more
-    evaluations per step, about half of an identification's residual)."""
-    c, a, f, z, ph = (float(v) for v in p)
-    w = 2 * np.pi * f
-    s = math.sqrt(max(1 - z * z, 1e-12))
-    e = np.exp(-z * w * tt)
-    th = w * s * tt + ph
-    ec, es = e * np.cos(th), e * np.sin(th)
-    jac = np.empty((tt.size, 5))
-    jac[:, 0] = 1.0
-    jac[:, 1] = ec
-    jac[:, 2] = -2 * np.pi * a * tt * (z * ec + s * es)  # d/df: the decay's rate and the phase's
-    jac[:, 3] = a * w * tt * (z / s * es - ec)  # d/dzeta, d sqrt(1 - z^2)/dz = -z / s
-    jac[:, 4] = -a * es
-    return c + a * ec, jac
 
 
 def _edges(t: FloatArray, ref: FloatArray) -> list[float]:
@@ -674,33 +655,39 @@ def ringing_rows(
     """One row per outer-joint edge and link of :func:`free_ringing`'s fits in ``metrics``
     (:func:`compare` of ``record`` over ``window``, edge times from the window's start): the hubs'
     references where the ringing is fitted (deg), rig and model frequency (Hz) and damping ratio,
-    and the frequency error (%); an edge that one side has no fit for is left out.
+    and the frequency error (%); where one side has no fit at an edge, its cells and the error read
+    "-".
 
     The goal judges the medians; these rows show what the medians hide, such as a rig that rings at
     another frequency in each of two mirror-image holds.
     """
     sl = window or slice(0, record.t.size)
     t, ref = record.t[sl] - record.t[sl][0], record.reference[sl]
+
+    def cell(fit: dict[str, float] | None, key: str, fmt: str) -> str:
+        return "-" if fit is None else format(fit[key], fmt)
+
     rows = []
     for link, r in metrics["ringing"].items():
-        sim = {x["edge_s"]: x for x in r["simulated"]}
-        for m in r["measured"]:
-            s = sim.get(m["edge_s"])
-            if s is None:
-                continue
-            k = min(int(np.searchsorted(t, m["edge_s"] + RINGING_START_S)), t.size - 1)
-            hubs = " / ".join(f"{math.degrees(v):+.3g}" for v in ref[k])
+        meas = {x["edge_s"]: x for x in r["measured"]}
+        sim = {x["edge_s"]: x for x in r["simulated"]}  # the same edges (one reference)
+        for edge in sorted(meas.keys() | sim.keys()):
+            m, s = meas.get(edge), sim.get(edge)
+            k = min(int(np.searchsorted(t, edge + RINGING_START_S)), t.size - 1)
+            err = "-"
+            if m is not None and s is not None:
+                err = f"{100 * (s['frequency_hz'] / m['frequency_hz'] - 1):+.2g}"
             rows.append(
                 {
                     "record": Path(record.source).name,
-                    "edge (s)": f"{m['edge_s']:.2f}",
-                    "hub references (deg)": hubs,
+                    "edge (s)": f"{edge:.2f}",
+                    "hub references (deg)": " / ".join(f"{math.degrees(v):+.3g}" for v in ref[k]),
                     "gauge": link.replace("link", ""),
-                    "rig Hz": f"{m['frequency_hz']:.4g}",
-                    "model Hz": f"{s['frequency_hz']:.4g}",
-                    "freq err %": f"{100 * (s['frequency_hz'] / m['frequency_hz'] - 1):+.2g}",
-                    "rig zeta": f"{m['damping_ratio']:.3g}",
-                    "model zeta": f"{s['damping_ratio']:.3g}",
+                    "rig Hz": cell(m, "frequency_hz", ".4g"),
+                    "model Hz": cell(s, "frequency_hz", ".4g"),
+                    "freq err %": err,
+                    "rig zeta": cell(m, "damping_ratio", ".3g"),
+                    "model zeta": cell(s, "damping_ratio", ".3g"),
                 }
             )
     return rows

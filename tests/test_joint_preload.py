@@ -1,4 +1,4 @@
-"""A constant torque on a joint (params.Hub.joint_torque): physical facts.
+"""A constant torque on a joint (params.Hub.joint_preload): physical facts.
 
 Oracles: the drive's own torque (the joint torque enters the equations of motion
 exactly as a drive torque does), the potential -tau theta_i it derives from, and
@@ -18,16 +18,16 @@ from flexarm.hardware import Drive, Sensors
 from flexarm.simulate import simulate
 
 
-def _with_joint_torque(arm, tau1: float, tau2: float):
+def _with_joint_preload(arm, tau1: float, tau2: float):
     return replace(
-        arm, hubs=(replace(arm.hubs[0], joint_torque=tau1), replace(arm.hubs[1], joint_torque=tau2))
+        arm, hubs=(replace(arm.hubs[0], joint_preload=tau1), replace(arm.hubs[1], joint_preload=tau2))
     )
 
 
-def test_a_joint_torque_acts_as_the_drives_own_torque_and_derives_from_its_potential():
+def test_a_joint_preload_acts_as_the_drives_own_torque_and_derives_from_its_potential():
     base = ArmModel(preset("quanser-2dsfl"))
     tj = np.array([0.07, -0.02])
-    model = ArmModel(_with_joint_torque(preset("quanser-2dsfl"), *tj))
+    model = ArmModel(_with_joint_preload(preset("quanser-2dsfl"), *tj))
     rng = np.random.default_rng(5)
     n, N = model.n_coordinates, model.n_links
     q = np.concatenate([[0.4, -0.9], rng.normal(0, 2e-3, n - N)])
@@ -53,12 +53,12 @@ def test_a_joint_torque_acts_as_the_drives_own_torque_and_derives_from_its_poten
 
 
 @pytest.mark.parametrize("tau2", [-0.02, 0.05])
-def test_a_hub_held_by_its_servo_carries_a_joint_torque_as_a_constant_current(tau2):
+def test_a_hub_held_by_its_servo_carries_a_joint_preload_as_a_constant_current(tau2):
     # A PD servo on each hub of the rigid arm, no friction: at rest the drive cancels the joint
     # torque, so the current is -tau / Ktg and the hub sits tau / (Ktg Kp) off its reference (pushed
     # the torque's way), and
     # hub 1, which the torque's reaction on link 1's tip would turn, carries none of it.
-    arm = _with_joint_torque(preset("quanser-2dsfl").with_modes(0), 0.0, tau2)
+    arm = _with_joint_preload(preset("quanser-2dsfl").with_modes(0), 0.0, tau2)
     kp, kd, ktg = 20.0, 2.0, 0.87
     drives = (Drive(ktg=8.925, viscous_friction=4.0), Drive(ktg=ktg, viscous_friction=0.1))
     res = simulate(
@@ -75,13 +75,15 @@ def test_a_hub_held_by_its_servo_carries_a_joint_torque_as_a_constant_current(ta
     assert abs(res.current[-1, 0]) < 1e-6 * abs(res.current[-1, 1])
 
 
-def test_a_joint_torque_round_trips_through_toml_and_bad_values_are_refused_in_one_line(tmp_path):
-    arm = _with_joint_torque(preset("quanser-2dsfl"), 0.0, -0.0189)
+def test_a_joint_preload_round_trips_through_toml_and_bad_values_are_refused_in_one_line(tmp_path):
+    arm = _with_joint_preload(preset("quanser-2dsfl"), 0.0, -0.0189)
     path = tmp_path / "arm.toml"
     arm.save(path)
-    assert "joint_torque = -0.0189" in path.read_text()
+    assert "joint_preload = -0.0189" in path.read_text()
     assert load_arm(path) == arm
-    with pytest.raises(ConfigError, match=r"^hub\.joint_torque = nan: must be finite$"):
-        Hub(inertia=0.01, joint_torque=float("nan"))
-    with pytest.raises(ConfigError, match=r"^hub\.joint_torque = 1e\+300: must be between -1e6 and 1e6 N m$"):
-        Hub(inertia=0.01, joint_torque=1e300)
+    with pytest.raises(ConfigError, match=r"^hub\.joint_preload = nan: must be finite$"):
+        Hub(inertia=0.01, joint_preload=float("nan"))
+    with pytest.raises(
+        ConfigError, match=r"^hub\.joint_preload = 1e\+300: must be between -1e6 and 1e6 N m$"
+    ):
+        Hub(inertia=0.01, joint_preload=1e300)
