@@ -150,7 +150,7 @@ class ArmModel:
         #: (k N m/rad, a (n,), M0 N m) of each spring and constant moment on an angle a . q, potential
         #: (1/2) k (a . q)^2 - M0 a . q: each hub's cable on its housing's angle, and each hub's
         #: joint torque (k = 0) on its joint's angle
-        self._cables: list[tuple[float, FloatArray, float]] = [
+        self._angle_loads: list[tuple[float, FloatArray, float]] = [
             (float(d.cable_stiffness[i]), ws.tip_angle_vec[i - 1].copy(), float(d.cable_preload[i]))
             for i in range(1, self.n_links)
             if d.cable_stiffness[i] != 0.0 or d.cable_preload[i] != 0.0
@@ -339,7 +339,7 @@ class ArmModel:
         stiffness).
         """
         K = np.diag(self.data.stiffness)
-        for k, a, _ in self._cables:
+        for k, a, _ in self._angle_loads:
             K += k * np.outer(a, a)
         return K
 
@@ -348,7 +348,7 @@ class ArmModel:
         generalised elastic force."""
         qv = self._q(q)
         f = self.data.stiffness * qv
-        for k, a, m0 in self._cables:
+        for k, a, m0 in self._angle_loads:
             f = f + (k * (a @ qv) - m0) * a
         return f
 
@@ -402,7 +402,7 @@ class ArmModel:
         qv, qdv = self._q(q), self._q(qd, "qd")
         M = self.mass_matrix(qv)
         pot = 0.5 * float(np.sum(self.data.stiffness * qv**2))
-        for k, a, m0 in self._cables:
+        for k, a, m0 in self._angle_loads:
             phi = float(a @ qv)
             pot += 0.5 * k * phi**2 - m0 * phi
         return 0.5 * float(qdv @ M @ qdv), pot
@@ -544,7 +544,7 @@ class ArmModel:
         """
         q = self.configuration(theta)
         N = self.n_links
-        if self._cables and self.n_modes:
+        if self._angle_loads and self.n_modes:
             K = self.stiffness_matrix()
             q[N:] = np.linalg.solve(K[N:, N:], -self.elastic_force(q)[N:])
         return q

@@ -250,10 +250,9 @@ class Hub:
         _check_real("hub", "housing_inertia", self.housing_inertia, nonneg=True, limits="inertia")
         _check_real("hub", "rotor_inertia", self.rotor_inertia, nonneg=True, limits="inertia")
         _check_real("hub", "cable_stiffness", self.cable_stiffness, nonneg=True, limits="torsional_stiffness")
-        if abs(_check_real("hub", "cable_preload", self.cable_preload)) > 1e6:
-            raise ConfigError(f"hub.cable_preload = {self.cable_preload!r}: must be between -1e6 and 1e6 N m")
-        if abs(_check_real("hub", "joint_preload", self.joint_preload)) > 1e6:
-            raise ConfigError(f"hub.joint_preload = {self.joint_preload!r}: must be between -1e6 and 1e6 N m")
+        for name in ("cable_preload", "joint_preload"):  # moments, either sign
+            if abs(_check_real("hub", name, getattr(self, name))) > 1e6:
+                raise ConfigError(f"hub.{name} = {getattr(self, name)!r}: must be between -1e6 and 1e6 N m")
 
 
 @dataclass(frozen=True)
