@@ -167,6 +167,48 @@ def test_a_passed_deadline_stops_the_fit_at_its_best_point_and_says_so():
     assert res.singular_values.size == 1 and res.singular_values[0] > 0  # the Jacobian at the point
 
 
+def test_restarts_go_on_from_the_best_point_and_the_cheapest_point_wins():
+    # the oracle: a noise-free synthetic record and its known damping. A local fit cut short (two
+    # evaluations) stops well short of it; two restarts, each from the best point so far nudged by
+    # 3 % of the bound's width, go on to it, and the result is the cheapest point evaluated
+    truth = {"link1_first_mode_damping": 0.03}
+    synth = _synthetic(truth, 1.0)
+    kw = dict(
+        names=list(truth),
+        start={"link1_first_mode_damping": 0.015},
+        starts=0,
+        local_starts=0,
+        max_nfev=2,
+        workers=1,
+        bootstrap=0,
+        progress=False,
+    )
+    arm = preset("quanser-2dsfl")
+    once = identify(arm, [synth], [(0.0, synth.duration)], **kw)
+    again = identify(arm, [synth], [(0.0, synth.duration)], restarts=2, **kw)
+    width = {n: p.upper - p.lower for n, p in expanded(["synthetic"])}["link1_first_mode_damping"]
+    prov = again.provenance
+    assert once.provenance["restarts"] == [] and len(prov["restarts"]) == 2
+    assert prov["local_fit_cost"] == once.cost  # the same first fit
+    assert again.cost == min(prov["local_fit_cost"], *(r["cost"] for r in prov["restarts"]))
+    assert abs(once.values["link1_first_mode_damping"] - 0.03) > 0.05 * width
+    assert abs(again.values["link1_first_mode_damping"] - 0.03) < 0.01 * width
+
+
+@pytest.mark.parametrize(
+    ("kw", "msg"),
+    [
+        ({"restarts": -1}, r"^restarts -1: must be a whole number >= 0 \(0: none\)$"),
+        ({"restarts": 1.5}, r"^restarts 1.5: must be a whole number >= 0"),
+        ({"restart_scale": float("nan")}, r"^restart_scale nan: must be in \(0, 1\]"),
+        ({"restart_scale": 0.0}, r"^restart_scale 0.0: must be in \(0, 1\]"),
+    ],
+)
+def test_bad_restarts_are_refused_in_one_line_before_any_replay(kw, msg):
+    with pytest.raises(ConfigError, match=msg):
+        identify(preset("quanser-2dsfl"), packaged_records(), workers=1, progress=False, **kw)
+
+
 def test_the_spectral_residuals_see_amplitude_and_frequency_but_not_phase():
     from flexarm.identify import SPECTRUM_PADDING, amplitude_spectrum, spectrum_bins
 

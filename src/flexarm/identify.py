@@ -47,7 +47,9 @@ gauge's free-ringing frequency relative to the rig's, scaled by the 5 % goal
 windows of :func:`ringing_windows`);
 a multi-start search (a scrambled Sobol sample of the bounded box scored in a
 process pool, then short bounded least-squares runs from the best points)
-before the local bounded least squares (trf). Identifiability: singular values
+before the local bounded least squares (trf), then restarts of that least
+squares from the best point, nudged (its end depends on its path, on residuals
+that stick and slip). Identifiability: singular values
 of the Jacobian on bound-scaled parameters and the parameter correlations.
 Uncertainty: a bootstrap over segments (each record's fitted window cut into
 :data:`SEGMENT_S` pieces, resampled with replacement within each record; each
@@ -139,12 +141,17 @@ PACKAGED_RECORDS = {
 #: Bootstrap segment length, s, and the number of resamples.
 SEGMENT_S = 2.5
 #: The number of bootstrap resamples (of SEGMENT_S-long segments), each refitted.
-BOOTSTRAP_RESAMPLES = 30
+BOOTSTRAP_RESAMPLES = 20
 #: Central-difference step of the Jacobian, as a fraction of each parameter's bound width.
 JACOBIAN_STEP = 5e-3
 #: Least-squares evaluations of each bootstrap refit (scipy's max_nfev: the start, whose weighted
 #: Jacobian is the optimum's, counts as one; 3 allow two trust-region steps).
 BOOTSTRAP_NFEV = 3
+#: The step of :func:`identify`'s restarts, a fraction of each bound's width.
+RESTART_SCALE = 0.03
+#: The least damping ratio a steel strip can have: steel's own loss factor, 1e-4 at the least
+#: (zeta = eta / 2), with nothing lost at its root or to the air.
+STEEL_DAMPING_FLOOR = 5e-5
 #: Residual scales per channel: the validation goals, rad, rad, A.
 SCALES = (
     math.radians(GOALS["hub_angle_rmse_deg"][0]),
@@ -226,20 +233,23 @@ PARAMETERS: tuple[Parameter, ...] = (
         "link1_first_mode_damping",
         "-",
         0.015,
-        0.002,
+        STEEL_DAMPING_FLOOR,
         0.05,
-        "physical limit: structural damping of a steel strip with a bolted root, 0.2-5 % (the PSF "
-        "rig's free ringing says 1-2 %); the link's ratio on every mode (a constant loss factor)",
+        "physical limits: no strip is damped less than its steel (a loss factor of 1e-4 at the least, "
+        "zeta = 0.005 %), and 5 % is the most a steel strip with a bolted root has (the PSF rig's free "
+        "ringing says 1-2 %); the link's ratio on every mode (a constant loss factor). Was 0.2 .. 5 % "
+        "until 2026-12-24, whose lower end was a judgment link 2's fits ended near",
+        lower_physical=True,
         upper_physical=True,
     ),
     Parameter(
         "link2_first_mode_damping",
         "-",
         0.015,
-        0.002,
+        STEEL_DAMPING_FLOOR,
         0.05,
-        "physical limit: structural damping of a steel strip with a bolted root, 0.2-5 %; the link's "
-        "ratio on every mode (a constant loss factor)",
+        "physical limits as link 1's; the link's ratio on every mode (a constant loss factor)",
+        lower_physical=True,
         upper_physical=True,
     ),
     *(
@@ -911,6 +921,8 @@ def identify(
     local_starts: int = 2,
     search_nfev: int = 3,
     max_nfev: int = 10,
+    restarts: int = 0,
+    restart_scale: float = RESTART_SCALE,
     workers: int = 2,
     bootstrap: int = BOOTSTRAP_RESAMPLES,
     bootstrap_nfev: int = BOOTSTRAP_NFEV,
@@ -936,6 +948,12 @@ def identify(
         Short least-squares runs (``search_nfev`` evaluations each) from the best points.
     max_nfev : int
         Evaluations of the final local least squares.
+    restarts : int
+        Further local least squares (``max_nfev`` evaluations each) after the final one, each from
+        the best point so far with every value moved by a normal draw of ``restart_scale`` of its
+        bound's width (clipped to the bounds); the cheapest point evaluated is the result.
+    restart_scale : float
+        The restarts' step, a fraction of each bound's width.
     workers : int
         Processes for the replays (2: the two cores).
     bootstrap : int
@@ -954,6 +972,12 @@ def identify(
     from scipy.stats import qmc
     from tqdm import tqdm
 
+    if isinstance(restarts, bool) or not (isinstance(restarts, (int, np.integer)) and restarts >= 0):
+        raise ConfigError(f"restarts {restarts!r}: must be a whole number >= 0 (0: none)")
+    if not (isinstance(restart_scale, (int, float, np.number)) and 0 < restart_scale <= 1):
+        raise ConfigError(
+            f"restart_scale {restart_scale!r}: must be in (0, 1] (a fraction of each bound's width)"
+        )
     records = list(records)
     tags = [record_tag(r) for r in records]
     if len(set(tags)) != len(tags):
@@ -1004,7 +1028,8 @@ def identify(
     ev = _Evaluator(arm, records, windows, workers)
     p = len(fnames)
     bar = tqdm(
-        total=starts + (local_starts * search_nfev + max_nfev + bootstrap * bootstrap_nfev) * (2 * p + 1),
+        total=starts
+        + (local_starts * search_nfev + (1 + restarts) * max_nfev + bootstrap * bootstrap_nfev) * (2 * p + 1),
         desc="identify",
         unit="eval",
         disable=not progress,
@@ -1098,6 +1123,8 @@ def identify(
     status, nfev, converged = "", 0, False
     draws: list[FloatArray] = []
     search: list[dict[str, float]] = []
+    restart_log: list[dict[str, Any]] = []
+    local_cost = math.nan
     costs: list[float] = [math.inf]
     try:
         try:
@@ -1120,6 +1147,19 @@ def identify(
                 search.append({"start_cost": costs[k], "cost": float(s.cost)})
             sol = lsq(best["x"], max_nfev)
             status, nfev, converged = sol.message, int(sol.nfev), bool(sol.status > 0)
+            local_cost = float(best["cost"])
+            # restarts: the local fit ends where residuals that stick and slip stop it (its xtol),
+            # which depends on its path (docs/design.md, section 1); the cheapest point evaluated wins
+            kick = np.random.default_rng([seed, 1])
+            for _ in range(restarts):
+                x0 = np.clip(best["x"] + restart_scale * width * kick.standard_normal(p), lo, hi)
+                c0 = best["cost"]
+                s = lsq(x0, max_nfev)
+                restart_log.append(
+                    {"cost": float(s.cost), "nfev": int(s.nfev), "improved": best["cost"] < c0}
+                )
+                if best["cost"] < c0:
+                    status, nfev, converged = s.message, int(s.nfev), bool(s.status > 0)
         except _OutOfTime:
             status = "stopped by the time budget at the best point evaluated"
         x = np.array(best["x"], copy=True)
@@ -1162,6 +1202,8 @@ def identify(
         "stopped_by_deadline": stopped,
         "bootstrap_refits": len(draws),
         "search": {"sobol_points": starts, "best_sobol_cost": float(min(costs)), "short_runs": search},
+        "local_fit_cost": local_cost,
+        "restarts": restart_log,
         "nfev": nfev,
         "replays": ev.calls,
         "status": status,
@@ -1169,7 +1211,9 @@ def identify(
         "workers": workers,
         "strongest_correlations": _strongest_correlations(fnames, corr),
         "method": "multi-start (scrambled Sobol points scored, short bounded least squares from the best) "
-        "then scipy.optimize.least_squares (trf, bounds, central-difference Jacobian in a process pool); "
+        "then scipy.optimize.least_squares (trf, bounds, central-difference Jacobian in a process pool), "
+        f"restarted {restarts} times from the best point so far with each value moved by a normal draw "
+        f"of {restart_scale:g} of its bound's width; "
         "residuals scaled per channel by 0.4 deg, 0.2 deg, 0.05 A and 1/sqrt(K), and the gauges' "
         f"amplitude spectra over {SPECTRUM_BAND_HZ[0]:g}-{SPECTRUM_BAND_HZ[1]:g} Hz scaled by "
         f"{SPECTRUM_SCALE:g} of their measured peak and 1/sqrt(F), and each gauge's free-ringing "

@@ -184,6 +184,8 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         raise ConfigError(f"--budget {args.budget}: must be a finite number > 0 (seconds)")
     if args.starts < 0:
         raise ConfigError(f"--starts {args.starts}: must be a whole number >= 0 (Sobol points)")
+    if args.restarts < 0:
+        raise ConfigError(f"--restarts {args.restarts}: must be a whole number >= 0 (0: none)")
     for p in args.data or []:
         not_a_folder(p, _RECORD, "--data")
     with output_dir(args.out, command=args.command_line) as out:  # before the fit: a typo must not cost it
@@ -244,8 +246,9 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
     print(format_table(bound_table(tags)), flush=True)
     halves = [(0.0, r.duration / 2) for r in records]
     print(f"\nfitting on the first halves of {', '.join(r.source for r in records)} ...", flush=True)
-    # the time budget: the joint fit (search, local fit, bootstrap) gets 70 %, the single-record fits
-    # of the cross-record judgement share the next 25 %, the judging replays the rest
+    # the time budget: the joint fit (search, local fit, restarts, bootstrap) gets 85 %, the
+    # single-record fits of the cross-record judgement share the next 10 %, the judging replays the
+    # rest (on the packaged records, 2 cores: 493 s, 22 s and 14 s of a 529 s run)
     start_clock = time.monotonic()
     res = identify(
         arm,
@@ -253,14 +256,22 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
         halves,
         starts=args.starts,
         max_nfev=args.max_nfev,
+        restarts=args.restarts,
         workers=args.workers,
         bootstrap=args.bootstrap,
-        deadline=start_clock + 0.70 * args.budget,
+        deadline=start_clock + 0.85 * args.budget,
     )
     prov = res.provenance
     print(
         f"  local fit: {prov['status']} ({'converged' if prov['converged'] else 'NOT converged'}); "
-        f"bootstrap: {prov['bootstrap_refits']} refits"
+        + (
+            f"cost {prov['local_fit_cost']:.7g}, then restarts: "
+            + ", ".join(f"{r['cost']:.7g}" for r in prov["restarts"])
+            + "; "
+            if prov["restarts"]
+            else ""
+        )
+        + f"bootstrap: {prov['bootstrap_refits']} refits"
         + (
             f"; stopped by the --budget in: {', '.join(prov['stopped_by_deadline'])}"
             if prov["stopped_by_deadline"]
@@ -309,7 +320,7 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
                 max_nfev=args.cross_nfev,
                 workers=args.workers,
                 bootstrap=0,
-                deadline=start_clock + (0.70 + 0.25 * (len(cross) + 1) / len(records)) * args.budget,
+                deadline=start_clock + (0.85 + 0.10 * (len(cross) + 1) / len(records)) * args.budget,
             )
             va = per_record_values(alone.values, ta)
             ap = alone.provenance
@@ -390,13 +401,21 @@ def add_parsers(sub: Any) -> None:
     pi.add_argument(
         "--cross-nfev", type=int, default=3, help="evaluations of each single-record fit (default 3)"
     )
+    pi.add_argument(
+        "--restarts",
+        type=int,
+        default=3,
+        help="restarts of the local least squares, each from the best point so far with each value "
+        "moved by a normal draw of 3 %% of its bound's width; the cheapest point wins (default 3; 0: "
+        "none)",
+    )
     pi.add_argument("--starts", type=int, default=8, help="Sobol points of the global search (default 8)")
     pi.add_argument("--workers", type=int, default=2, help="processes for the replays (default 2)")
     pi.add_argument(
         "--bootstrap",
         type=int,
-        default=30,
-        help="bootstrap resamples over 2.5 s segments, each refitted (default 30; 0: none)",
+        default=20,  # flexarm.identify.BOOTSTRAP_RESAMPLES
+        help="bootstrap resamples over 2.5 s segments, each refitted (default 20; 0: none)",
     )
     pi.add_argument(
         "--budget",
