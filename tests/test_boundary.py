@@ -659,6 +659,7 @@ def test_a_bug_in_a_command_is_one_line_and_a_log(tmp_path, monkeypatch, capsys)
     [
         (["identify", "--max-nfev", "0"], "--max-nfev 0: must be a whole number >= 1"),
         (["identify", "--max-nfev", "-5"], "--max-nfev -5: must be a whole number >= 1"),
+        (["identify", "--restarts", "-1"], "--restarts -1: must be a whole number >= 0"),
         (["animate", "{tmp}/r.npz", "--out", "{tmp}/a.gif", "--fps", "inf"], "--fps inf: must be finite"),
         (["animate", "{tmp}/r.npz", "--out", "{tmp}/a.gif", "--speed", "nan"], "--speed nan: must be"),
         (["animate", "{tmp}/r.npz", "--out", "{tmp}/a.gif", "--magnify", "inf"], "--magnify inf: must be"),

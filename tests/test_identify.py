@@ -170,7 +170,8 @@ def test_a_passed_deadline_stops_the_fit_at_its_best_point_and_says_so():
 def test_restarts_go_on_from_the_best_point_and_the_cheapest_point_wins():
     # the oracle: a noise-free synthetic record and its known damping. A local fit cut short (two
     # evaluations) stops well short of it; two restarts, each from the best point so far nudged by
-    # 3 % of the bound's width, go on to it, and the result is the cheapest point evaluated
+    # 3 % of the bound's width, go on to it, and the result is the cheapest point evaluated. The
+    # nudge moves each restart's start in proportion to restart_scale
     truth = {"link1_first_mode_damping": 0.03}
     synth = _synthetic(truth, 1.0)
     kw = dict(
@@ -189,8 +190,12 @@ def test_restarts_go_on_from_the_best_point_and_the_cheapest_point_wins():
     width = {n: p.upper - p.lower for n, p in expanded(["synthetic"])}["link1_first_mode_damping"]
     prov = again.provenance
     assert once.provenance["restarts"] == [] and len(prov["restarts"]) == 2
-    assert prov["local_fit_cost"] == once.cost  # the same first fit
-    assert again.cost == min(prov["local_fit_cost"], *(r["cost"] for r in prov["restarts"]))
+    local = prov["local_fit"]["cost"]
+    assert local == once.cost and prov["local_fit"]["nfev"] == once.provenance["nfev"]  # the same first fit
+    assert again.cost == min(local, *(r["cost"] for r in prov["restarts"]))
+    assert abs(prov["restarts"][0]["start_cost"] - local) > 1e-3 * local
+    tiny = identify(arm, [synth], [(0.0, synth.duration)], restarts=1, restart_scale=1e-9, **kw)
+    assert tiny.provenance["restarts"][0]["start_cost"] == pytest.approx(local, rel=1e-6)
     assert abs(once.values["link1_first_mode_damping"] - 0.03) > 0.05 * width
     assert abs(again.values["link1_first_mode_damping"] - 0.03) < 0.01 * width
 

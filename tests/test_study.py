@@ -31,8 +31,8 @@ def test_paper_ranking_sfc_eso_smo_on_both_links(paper):
 
 def test_an_smo_whose_injection_filter_passes_link_2s_mode_pumps_it_until_the_loop_diverges(paper):
     # The scenario's SMO filters its equivalent injection at 0.02 s (its comment says why). At
-    # 0.01 s (16 Hz) on the identified truth, whose link 2 is damped 0.3 %, the SFC+SMO loop
-    # diverges (measured at 13.2 s) through a 4-5 Hz oscillation of the links' modes, which grow
+    # 0.01 s (16 Hz) on the identified truth, whose link 2 is damped 0.25 %, the SFC+SMO loop
+    # diverges (measured at 13.0 s) through a 4-5 Hz oscillation of the links' modes, which grow
     # 4-6 fold from 5-7 s to the last 2 s (the hubs' slow motion does not grow)
     sc = paper.scenario
     assert sc.data["observers"]["SMO"]["filter_time"] == 0.02

@@ -962,9 +962,10 @@ def identify(
         Least-squares evaluations (scipy's ``max_nfev``) of each bootstrap refit, from the optimum.
     deadline : float, optional
         A :func:`time.monotonic` time, s, by which to stop (soft: checked before
-        each replay batch of the fit and the bootstrap): the final fit then
+        each replay batch of the fit, its restarts and the bootstrap): the fit then
         ends at the best point it has evaluated and the bootstrap at the
-        resamples done (``provenance["stopped_by_deadline"]`` says where).
+        resamples done (``provenance["stopped_by_deadline"]`` says where; a restart cut
+        short is marked so in ``provenance["restarts"]``).
     progress : bool
         A tqdm progress bar on stderr.
     """
@@ -974,7 +975,9 @@ def identify(
 
     if isinstance(restarts, bool) or not (isinstance(restarts, (int, np.integer)) and restarts >= 0):
         raise ConfigError(f"restarts {restarts!r}: must be a whole number >= 0 (0: none)")
-    if not (isinstance(restart_scale, (int, float, np.number)) and 0 < restart_scale <= 1):
+    if isinstance(restart_scale, bool) or not (
+        isinstance(restart_scale, (int, float, np.number)) and 0 < restart_scale <= 1
+    ):
         raise ConfigError(
             f"restart_scale {restart_scale!r}: must be in (0, 1] (a fraction of each bound's width)"
         )
@@ -1124,7 +1127,7 @@ def identify(
     draws: list[FloatArray] = []
     search: list[dict[str, float]] = []
     restart_log: list[dict[str, Any]] = []
-    local_cost = math.nan
+    local_fit: dict[str, Any] = {}  # the final local fit's own end, before any restart
     costs: list[float] = [math.inf]
     try:
         try:
@@ -1147,17 +1150,24 @@ def identify(
                 search.append({"start_cost": costs[k], "cost": float(s.cost)})
             sol = lsq(best["x"], max_nfev)
             status, nfev, converged = sol.message, int(sol.nfev), bool(sol.status > 0)
-            local_cost = float(best["cost"])
+            local_fit.update(cost=float(best["cost"]), nfev=nfev, status=status, converged=converged)
             # restarts: the local fit ends where residuals that stick and slip stop it (its xtol),
             # which depends on its path (docs/design.md, section 1); the cheapest point evaluated wins
-            kick = np.random.default_rng([seed, 1])
+            kick = np.random.default_rng(None if seed is None else [seed, 1])  # not the bootstrap's
             for _ in range(restarts):
                 x0 = np.clip(best["x"] + restart_scale * width * kick.standard_normal(p), lo, hi)
                 c0 = best["cost"]
-                s = lsq(x0, max_nfev)
-                restart_log.append(
-                    {"cost": float(s.cost), "nfev": int(s.nfev), "improved": best["cost"] < c0}
-                )
+                r0 = np.concatenate(fun_blocks(x0))  # cached: the fit's first evaluation
+                entry: dict[str, Any] = {"start_cost": 0.5 * float(r0 @ r0)}
+                restart_log.append(entry)
+                try:
+                    s = lsq(x0, max_nfev)
+                except _OutOfTime:
+                    entry.update(cost=None, nfev=None, improved=best["cost"] < c0, stopped_by_deadline=True)
+                    if best["cost"] < c0:  # the result is a point of a restart cut short
+                        converged = False
+                    raise
+                entry.update(cost=float(s.cost), nfev=int(s.nfev), improved=best["cost"] < c0)
                 if best["cost"] < c0:
                     status, nfev, converged = s.message, int(s.nfev), bool(s.status > 0)
         except _OutOfTime:
@@ -1180,6 +1190,8 @@ def identify(
                 break
     finally:
         weight["w"] = None
+        bar.total = bar.n  # the total was the most the fits could take; they stop on their tolerances
+        bar.refresh()
         bar.close()
         ev.close()
     # identifiability on bound-scaled parameters
@@ -1202,7 +1214,7 @@ def identify(
         "stopped_by_deadline": stopped,
         "bootstrap_refits": len(draws),
         "search": {"sobol_points": starts, "best_sobol_cost": float(min(costs)), "short_runs": search},
-        "local_fit_cost": local_cost,
+        "local_fit": local_fit,
         "restarts": restart_log,
         "nfev": nfev,
         "replays": ev.calls,
@@ -1212,8 +1224,8 @@ def identify(
         "strongest_correlations": _strongest_correlations(fnames, corr),
         "method": "multi-start (scrambled Sobol points scored, short bounded least squares from the best) "
         "then scipy.optimize.least_squares (trf, bounds, central-difference Jacobian in a process pool), "
-        f"restarted {restarts} times from the best point so far with each value moved by a normal draw "
-        f"of {restart_scale:g} of its bound's width; "
+        f"restarted {len(restart_log)} times from the best point so far with each value moved by a normal "
+        f"draw of {restart_scale:g} of its bound's width; "
         "residuals scaled per channel by 0.4 deg, 0.2 deg, 0.05 A and 1/sqrt(K), and the gauges' "
         f"amplitude spectra over {SPECTRUM_BAND_HZ[0]:g}-{SPECTRUM_BAND_HZ[1]:g} Hz scaled by "
         f"{SPECTRUM_SCALE:g} of their measured peak and 1/sqrt(F), and each gauge's free-ringing "

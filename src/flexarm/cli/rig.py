@@ -265,8 +265,10 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
     print(
         f"  local fit: {prov['status']} ({'converged' if prov['converged'] else 'NOT converged'}); "
         + (
-            f"cost {prov['local_fit_cost']:.7g}, then restarts: "
-            + ", ".join(f"{r['cost']:.7g}" for r in prov["restarts"])
+            f"cost {prov['local_fit']['cost']:.7g}, then restarts: "
+            + ", ".join(
+                "cut by the --budget" if r["cost"] is None else f"{r['cost']:.7g}" for r in prov["restarts"]
+            )
             + "; "
             if prov["restarts"]
             else ""
