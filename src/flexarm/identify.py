@@ -1164,11 +1164,10 @@ def identify(
                     s = lsq(x0, max_nfev)
                 except _OutOfTime:
                     entry.update(cost=None, nfev=None, improved=best["cost"] < c0, stopped_by_deadline=True)
-                    if best["cost"] < c0:  # the result is a point of a restart cut short
-                        converged = False
+                    converged = converged and not entry["improved"]  # a cut restart's point: not converged
                     raise
                 entry.update(cost=float(s.cost), nfev=int(s.nfev), improved=best["cost"] < c0)
-                if best["cost"] < c0:
+                if entry["improved"]:
                     status, nfev, converged = s.message, int(s.nfev), bool(s.status > 0)
         except _OutOfTime:
             status = "stopped by the time budget at the best point evaluated"

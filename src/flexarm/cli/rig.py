@@ -262,24 +262,14 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
         deadline=start_clock + 0.85 * args.budget,
     )
     prov = res.provenance
-    print(
-        f"  local fit: {prov['status']} ({'converged' if prov['converged'] else 'NOT converged'}); "
-        + (
-            f"cost {prov['local_fit']['cost']:.7g}, then restarts: "
-            + ", ".join(
-                "cut by the --budget" if r["cost"] is None else f"{r['cost']:.7g}" for r in prov["restarts"]
-            )
-            + "; "
-            if prov["restarts"]
-            else ""
-        )
-        + f"bootstrap: {prov['bootstrap_refits']} refits"
-        + (
-            f"; stopped by the --budget in: {', '.join(prov['stopped_by_deadline'])}"
-            if prov["stopped_by_deadline"]
-            else ""
-        )
-    )
+    parts = [f"local fit: {prov['status']} ({'converged' if prov['converged'] else 'NOT converged'})"]
+    if prov["restarts"]:
+        ends = ("cut by the --budget" if r["cost"] is None else f"{r['cost']:.7g}" for r in prov["restarts"])
+        parts.append(f"cost {prov['local_fit']['cost']:.7g}, then restarts: {', '.join(ends)}")
+    parts.append(f"bootstrap: {prov['bootstrap_refits']} refits")
+    if prov["stopped_by_deadline"]:
+        parts.append(f"stopped by the --budget in: {', '.join(prov['stopped_by_deadline'])}")
+    print("  " + "; ".join(parts))
     print(format_table(res.table()))
     for b in res.on_bounds:
         print(
