@@ -11,6 +11,7 @@ import numpy as np
 
 from .._outdir import output_dir
 from ..errors import ConfigError
+from ..identify import BOOTSTRAP_RESAMPLES, RESTART_SCALE
 from ..presets import preset_hardware
 from ._args import add_rig_source, arm_from_args, not_a_folder
 
@@ -398,16 +399,17 @@ def add_parsers(sub: Any) -> None:
         type=int,
         default=3,
         help="restarts of the local least squares, each from the best point so far with each value "
-        "moved by a normal draw of 3 %% of its bound's width; the cheapest point wins (default 3; 0: "
-        "none)",
+        f"moved by a normal draw of {100 * RESTART_SCALE:g} %% of its bound's width; the cheapest point "
+        "wins (default 3; 0: none)",
     )
     pi.add_argument("--starts", type=int, default=8, help="Sobol points of the global search (default 8)")
     pi.add_argument("--workers", type=int, default=2, help="processes for the replays (default 2)")
     pi.add_argument(
         "--bootstrap",
         type=int,
-        default=20,  # flexarm.identify.BOOTSTRAP_RESAMPLES
-        help="bootstrap resamples over 2.5 s segments, each refitted (default 20; 0: none)",
+        default=BOOTSTRAP_RESAMPLES,
+        help=f"bootstrap resamples over 2.5 s segments, each refitted (default {BOOTSTRAP_RESAMPLES}; 0: "
+        "none)",
     )
     pi.add_argument(
         "--budget",
