@@ -78,6 +78,51 @@ def test_recorded_controller_reproduces_recorded_commands_exactly(records, which
     assert np.sqrt(np.mean((u_t[250:] - rec.current_command[250:-1]) ** 2, axis=0)).max() > 1e-3
 
 
+def test_both_records_gains_are_quansers_lqr_design(records):
+    # Quanser's 2011 setup file (setup_2dsfl.m with config_2dslf.m and eqn_2DSFL_Stage1/2.m, in the
+    # records' source repository; the numbers restated here) designs each stage's gains by an LQR on
+    # a two-inertia model: hub J1 = Kg^2 Jm + Jfix, link-end J2, spring Ks = E w t^3 / (4 L), the
+    # hub's viscous B1 and the link's B2, Ktg = 0.75 Kt Kg, state [theta, alpha, theta', alpha'].
+    # python-control's LQR on it gives the 2022 record's full-state gains to 8 decimals, and the
+    # same hub gains as the 2011 PSF record's, whose deflection gains its mask zeroes: one design,
+    # so the 2011 rig's full-state law is the 2022 record's (docs/design.md).
+    import control
+
+    E, inch = 2.068427e11, 0.0254  # Pa (30e6 psi), m
+
+    def stage(w, t, length, j1, j2, b1, b2, ktg, q):
+        ks = E * w * t**3 / (4 * length)
+        a = np.array(
+            [
+                [0, 0, 1, 0],
+                [0, 0, 0, 1],
+                [0, ks / j1, -b1 / j1, b2 / j1],
+                [0, -(j1 + j2) / j1 / j2 * ks, b1 / j1, -b2 * (j1 + j2) / j1 / j2],
+            ]
+        )
+        b = np.array([[0.0], [0.0], [ktg / j1], [-ktg / j1]])
+        return control.lqr(a, b, np.diag(q), 10.0)[0].ravel()
+
+    m22, a22, b22 = 0.157, 44.5e-3, 22.4e-3  # kg, m, m: the end block
+    k1 = stage(
+        3.0 * inch, 0.050 * inch, 0.202, 100**2 * 6.28e-6 + 7.3616e-4, 0.18028257 - 1.578 * 0.079**2,
+        4.0, 0.0, 0.75 * 0.119 * 100, [2500, 1, 1, 100],
+    )  # fmt: skip
+    k2 = stage(
+        1.5 * inch, 0.035 * inch, 0.20185, 50**2 * 1.03e-6 + 4.4455e-4,
+        m22 * (a22**2 + b22**2) / 12 + m22 * 0.202**2, 1.5, 0.085608, 0.75 * 0.0232 * 50, [2500, 1, 1, 50],
+    )  # fmt: skip
+    lqr, psf = (r.meta["controller"] for r in records)
+    # to the sidecars' 8 decimals (random relative changes of 1e-9 in the model's numbers move the
+    # gains by at most 8e-9 of themselves: a well-conditioned oracle, whatever the BLAS)
+    design = np.array([k1, k2])
+    np.testing.assert_allclose(np.array([lqr["K1"], lqr["K2"]]), design, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(
+        np.array([psf["K1"], psf["K2"]])[:, [0, 2]], design[:, [0, 2]], rtol=0, atol=1e-8
+    )
+    assert np.all(np.array([psf["K1"], psf["K2"]])[:, [1, 3]] == 0.0)
+
+
 def test_the_gauge_rate_of_an_euler_lowpass_is_the_forward_difference_of_its_output():
     # s times the low-pass under s = fs (z - 1) is fs (z - 1) times the low-pass: exactly the
     # forward difference of the low-pass's output, for any input
