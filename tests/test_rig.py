@@ -558,6 +558,13 @@ def test_validate_command_writes_summary(tmp_path, capsys):
     for col, kind in enumerate(("measured", "simulated")):  # each fit in its edge's row
         for x in psf[kind]:
             assert table[f"{x['edge_s']:.2f}"][col] == f"{x['frequency_hz']:.4g}"
+    # the held-hub line gives each median with the span of the holds' own estimates, where a weak
+    # band shows as a wide one
+    for rec in s["records"].values():
+        hh = rec["held_hub_ringing"]
+        for kind in ("measured", "simulated"):
+            f = hh[f"{kind}_hz"]
+            assert f"{kind} {hh[f'median_{kind}_hz']:.3g} Hz (holds {min(f):.3g}-{max(f):.3g}) at" in out
     assert preset("quanser-2dsfl").n_links == 2
 
 

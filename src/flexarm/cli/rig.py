@@ -24,6 +24,13 @@ _RECORD = "a rig record (FILE.csv with its .json sidecar)"
 VALIDATE_PRESET = "quanser-2dsfl-identified"
 
 
+def _held_hub_hz(hh: dict[str, Any], kind: str) -> str:
+    """A held-hub frequency as printed: the median over the holds and the span of their own estimates
+    (``kind`` "measured" or "simulated"; a wide span is a weak band, flexarm.validate.hold_ringing)."""
+    f = hh[f"{kind}_hz"]
+    return f"{hh[f'median_{kind}_hz']:.3g} Hz (holds {min(f):.3g}-{max(f):.3g})"
+
+
 def _cmd_validate(args: argparse.Namespace) -> int:
     from ..identify import bound_table, held_values, record_rig
     from ..presets import IDENTIFIED_RIGS, identified_values, preset, rig_values
@@ -135,8 +142,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         if hh:
             print(
                 f"  link {hh['link']} held-hub ringing (raw gauge, {hh['band_hz'][0]:g}-{hh['band_hz'][1]:g} "
-                f"Hz): measured {hh['median_measured_hz']:.3g} Hz at {hh['median_measured_rms_deg']:.2g} deg "
-                f"RMS, simulated {hh['median_simulated_hz']:.3g} Hz at {hh['median_simulated_rms_deg']:.2g} "
+                f"Hz): measured {_held_hub_hz(hh, 'measured')} at {hh['median_measured_rms_deg']:.2g} deg "
+                f"RMS, simulated {_held_hub_hz(hh, 'simulated')} at {hh['median_simulated_rms_deg']:.2g} "
                 f"deg RMS (medians of {len(hh['measured_hz'])} holds)"
                 + (
                     "; the record's gauge low-pass taken as the replay's (its sidecar names none)"
