@@ -101,7 +101,7 @@ def test_both_records_gains_are_quansers_lqr_design(records):
             ]
         )
         b = np.array([[0.0], [0.0], [ktg / j1], [-ktg / j1]])
-        return control.lqr(a, b, np.diag(q), 10.0)[0].ravel()
+        return control.lqr(a, b, np.diag(q), 10.0, method="scipy")[0].ravel()
 
     m22, a22, b22 = 0.157, 44.5e-3, 22.4e-3  # kg, m, m: the end block
     k1 = stage(
@@ -112,9 +112,11 @@ def test_both_records_gains_are_quansers_lqr_design(records):
         1.5 * inch, 0.035 * inch, 0.20185, 50**2 * 1.03e-6 + 4.4455e-4,
         m22 * (a22**2 + b22**2) / 12 + m22 * 0.202**2, 1.5, 0.085608, 0.75 * 0.0232 * 50, [2500, 1, 1, 50],
     )  # fmt: skip
-    lqr, psf = (r.meta["controller"] for r in records)
-    # to the sidecars' 8 decimals (random relative changes of 1e-9 in the model's numbers move the
-    # gains by at most 8e-9 of themselves: a well-conditioned oracle, whatever the BLAS)
+    by_source = {r.source: r.meta["controller"] for r in records}
+    lqr = by_source["flexarm/data/quanser-2dsfl-lqr-square-20s.csv"]
+    psf = by_source["flexarm/data/quanser-2dsfl-psf-square-2011.csv"]
+    # to the sidecars' 8 decimals (measured: within 4.6e-9 of the rounded values, against 5e-9 of
+    # rounding; the Riccati solver's own differences across machines are ~1e-13)
     design = np.array([k1, k2])
     np.testing.assert_allclose(np.array([lqr["K1"], lqr["K2"]]), design, rtol=0, atol=1e-8)
     np.testing.assert_allclose(
@@ -564,7 +566,7 @@ def test_validate_command_writes_summary(tmp_path, capsys):
         hh = rec["held_hub_ringing"]
         for kind in ("measured", "simulated"):
             f = hh[f"{kind}_hz"]
-            assert f"{kind} {hh[f'median_{kind}_hz']:.3g} Hz (holds {min(f):.3g}-{max(f):.3g}) at" in out
+            assert f"{kind} {hh[f'median_{kind}_hz']:.3g} Hz (holds {min(f):.2f}-{max(f):.2f}) at" in out
     assert preset("quanser-2dsfl").n_links == 2
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -24,11 +24,11 @@ _RECORD = "a rig record (FILE.csv with its .json sidecar)"
 VALIDATE_PRESET = "quanser-2dsfl-identified"
 
 
-def _held_hub_hz(hh: dict[str, Any], kind: str) -> str:
-    """A held-hub frequency as printed: the median over the holds and the span of their own estimates
-    (``kind`` "measured" or "simulated"; a wide span is a weak band, flexarm.validate.hold_ringing)."""
+def _held_hub_hz_text(hh: dict[str, Any], kind: Literal["measured", "simulated"]) -> str:
+    """A held-hub ringing frequency as printed, Hz: the median over the holds and the span of the
+    holds' own estimates (a wide span is a weak band: flexarm.validate.hold_ringing)."""
     f = hh[f"{kind}_hz"]
-    return f"{hh[f'median_{kind}_hz']:.3g} Hz (holds {min(f):.3g}-{max(f):.3g})"
+    return f"{hh[f'median_{kind}_hz']:.3g} Hz (holds {min(f):.2f}-{max(f):.2f})"
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -140,11 +140,12 @@ def _cmd_validate(args: argparse.Namespace) -> int:
                     )
         hh = summary.get("held_hub_ringing")
         if hh:
+            band = f"{hh['band_hz'][0]:g}-{hh['band_hz'][1]:g} Hz"
+            meas = f"{_held_hub_hz_text(hh, 'measured')} at {hh['median_measured_rms_deg']:.2g} deg RMS"
+            sim = f"{_held_hub_hz_text(hh, 'simulated')} at {hh['median_simulated_rms_deg']:.2g} deg RMS"
             print(
-                f"  link {hh['link']} held-hub ringing (raw gauge, {hh['band_hz'][0]:g}-{hh['band_hz'][1]:g} "
-                f"Hz): measured {_held_hub_hz(hh, 'measured')} at {hh['median_measured_rms_deg']:.2g} deg "
-                f"RMS, simulated {_held_hub_hz(hh, 'simulated')} at {hh['median_simulated_rms_deg']:.2g} "
-                f"deg RMS (medians of {len(hh['measured_hz'])} holds)"
+                f"  link {hh['link']} held-hub ringing (raw gauge, {band}): measured {meas}, simulated {sim} "
+                f"(medians of {len(hh['measured_hz'])} holds)"
                 + (
                     "; the record's gauge low-pass taken as the replay's (its sidecar names none)"
                     if hh.get("record_gauge_chain") == "replay"
