@@ -78,6 +78,7 @@ def test_recorded_controller_reproduces_recorded_commands_exactly(records, which
     assert np.sqrt(np.mean((u_t[250:] - rec.current_command[250:-1]) ** 2, axis=0)).max() > 1e-3
 
 
+@pytest.mark.blas  # a Riccati solve
 def test_both_records_gains_are_quansers_lqr_design(records):
     # Quanser's 2011 setup file (setup_2dsfl.m with config_2dslf.m and eqn_2DSFL_Stage1/2.m, in the
     # records' source repository; the numbers restated here) designs each stage's gains by an LQR on
