@@ -428,6 +428,29 @@ def test_identified_rigs_lie_inside_their_bounds_and_say_where_they_came_from(na
     assert preset(name).hubs[1].housing_inertia == v["hub2_housing_inertia"]
 
 
+@pytest.mark.slow
+def test_the_packaged_judgement_is_what_its_values_give_today():
+    # the goal matrices in the packaged file (what `flexarm identify` printed when it was fitted) are
+    # recomputed from its values and its single-record fits, as `flexarm validate` recomputes them:
+    # every cell, value and verdict (a model change since the fit shows here; the nearest verdict to
+    # its goal, -14.96 % against 15 %, is 0.25 % away, far beyond the 1e-4 allowed)
+    from flexarm.identify import judged_matrices
+
+    ident = identified_values()
+    alone = {t: c["values"] for t, c in ident["cross_record_fits"].items()}
+    judged, continued = judged_matrices(
+        preset(ident["provenance"]["arm"]), packaged_records(), ident["values"], alone
+    )
+    for mine, packaged in ((judged, ident["judged"]), (continued, ident["judged_continued"])):
+        assert list(mine) == list(packaged)
+        for title, row in mine.items():
+            for metric, cell in row["goals"].items():
+                was = packaged[title]["goals"][metric]
+                assert cell["met"] == was["met"], (title, metric)
+                np.testing.assert_allclose(cell["values"], was["values"], rtol=1e-4, err_msg=title)
+    assert ident["goal_matrix"]["markdown"].count("NOT met") == 18  # 22 of the 40 judged cells met
+
+
 def test_a_held_value_is_held_whatever_the_values_say():
     # the 2022 (LQR) rig documents its end block: its payload mass is held at the block's, while the
     # 2011 (PSF) rig's is fitted; the bound table says so in a row of its own

@@ -526,6 +526,17 @@ def test_a_records_rig_from_its_sidecar(tmp_path, capsys):
     assert f"validation of {p}: quanser-2dsfl-identified " in out
 
 
+def test_validate_recomputes_the_packaged_judgement_only_on_the_records_it_was_fitted_on(records):
+    from flexarm.cli.rig import _packaged_judgement
+
+    assert [len(rows) for _, rows in _packaged_judgement(list(records))] == [4, 2]
+    assert _packaged_judgement([records[0]]) == []  # one of its two records: not its judgement
+    # the same files elsewhere are still its records (by name); renamed, they are not
+    assert len(_packaged_judgement([replace(r, source=f"elsewhere/{r.source}") for r in records])) == 2
+    renamed = [replace(r, source=f"elsewhere/copy-of-{r.source.split('/')[-1]}") for r in records]
+    assert _packaged_judgement(renamed) == []
+
+
 def test_record_too_short_for_the_window():
     with pytest.raises(ConfigError, match=r"window \[0, 30\) s: the record .* is only 19.998 s long"):
         load_record().window(0, 30)
@@ -573,6 +584,8 @@ def test_validate_command_writes_summary(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_validate_identified_preset_uses_its_drives(tmp_path, capsys):
+    from html import escape as html_escape
+
     from flexarm.presets import identified_drives, preset_drives
 
     assert preset_drives("quanser-2dsfl-identified") == identified_drives()
@@ -591,6 +604,14 @@ def test_validate_identified_preset_uses_its_drives(tmp_path, capsys):
     # the parameter table: each rig's values, the payload fitted on the 2011 rig, held on the 2022 one
     html = (tmp_path / "id" / "report.html").read_text()
     assert html.count("payload_mass") == 2 and "held 0.157" in html
+    # the packaged identification's judgement on what it did not fit, recomputed (its numbers are
+    # the packaged file's: tests/test_identify.py), printed and in the report and summary.json
+    judged = json.loads((tmp_path / "id" / "summary.json").read_text())["judged"]
+    assert [len(rows) for rows in judged.values()] == [4, 2]
+    for title, rows in judged.items():
+        assert f"{title} (link 1 / link 2):" in out
+        assert f"<h2>{html_escape(title[:1].upper() + title[1:])}</h2>" in html
+        assert all(f"| {row} |" in out for row in rows)
     assert main(["validate", "--preset", "quanser-2dsfl", "--out", str(tmp_path / "plain")]) == 0
     ident = json.loads((tmp_path / "id" / "summary.json").read_text())
     plain = json.loads((tmp_path / "plain" / "summary.json").read_text())

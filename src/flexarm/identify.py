@@ -125,6 +125,7 @@ __all__ = [
     "held_values",
     "identify",
     "judge",
+    "judged_matrices",
     "packaged_records",
     "RigMatch",
     "record_rig",
@@ -1272,6 +1273,38 @@ def judge_continued(
         slice(w.start, w.stop)
     )
     return _judged(record, res, w)
+
+
+def judged_matrices(
+    arm: Arm,
+    records: Sequence[RigRecord],
+    values: Mapping[str, float],
+    alone: Mapping[str, Mapping[str, float]] | None = None,
+) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
+    """The judgement on what was not fitted, row title -> :func:`judge` result.
+
+    ``values`` were fitted on the records' first halves together; ``alone`` maps a record's tag
+    to the values of a fit on that record alone (whole), the cross-record judgement. Returns
+    (``judged``, ``continued``). ``judged``: each record's second half, replayed from rest at
+    its start (:func:`judge`), then each other record whole, predicted from each fit in
+    ``alone`` with that fit's per-record values. ``continued``: the same second halves replayed
+    from each record's start (:func:`judge_continued`). The rows of ``flexarm identify``'s goal
+    matrices, which ``flexarm validate`` recomputes from the packaged fit.
+    """
+    tags = [record_tag(r) for r in records]
+    judged: dict[str, dict[str, Any]] = {}
+    continued: dict[str, dict[str, Any]] = {}
+    for r, tag in zip(records, tags):
+        w = (r.duration / 2, r.duration)
+        span = f"{tag} {w[0]:.4g}-{w[1]:.4g} s"
+        judged[f"{span} (fitted: first halves of all)"] = judge(arm, r, dict(values), w)
+        continued[f"{span}, replayed from the record's start"] = judge_continued(arm, r, dict(values), w)
+    for ta, va in (alone or {}).items():
+        plain = per_record_values(dict(va), ta)
+        for rb, tb in zip(records, tags):
+            if tb != ta:
+                judged[f"{tb} whole record (predicted from the fit on {ta} alone)"] = judge(arm, rb, plain)
+    return judged, continued
 
 
 def _judged(record: RigRecord, result: Any, window: slice) -> dict[str, Any]:

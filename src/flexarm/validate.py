@@ -896,6 +896,7 @@ def validate_records(
     *,
     label: str | Sequence[str] = "model",
     parameters: Sequence[dict[str, Any]] = (),
+    judged: Sequence[tuple[str, dict[str, Any]]] = (),
 ) -> dict[str, Any]:
     """Replay each (record, plant, drives, sensors) case and write its overlay, spectra and the report.
 
@@ -910,6 +911,9 @@ def validate_records(
     ``spectra-<record>.png`` (:func:`residual_spectra`), ``holds-<record>.png`` (the raw
     gauges' :func:`hold_spectrum`, rig and model, where the record's gauge low-pass can be
     inverted), and ``report.html`` with all of them and the ``parameters`` table (rows of plain values).
+    ``judged``: further goal matrices, (title, row title -> :func:`goals` result), each a section
+    of the report after the whole records' goals and under ``judged`` in ``summary.json`` (``flexarm
+    validate``: the packaged identification's judgement on what it did not fit).
     """
     from .report import Section, write_report
 
@@ -951,6 +955,8 @@ def validate_records(
             )
     first = next(iter(summaries.values()))  # at the top level as before; every record under "records"
     doc = {**first, "records": summaries}
+    if judged:
+        doc["judged"] = {title: rows for title, rows in judged}
     write_text(out / "summary.json", json.dumps(doc, indent=2, default=_json_default))
     write_text(out / "goals.md", goal_matrix_markdown(goal_rows))
     write_text(out / "goals.csv", goal_matrix_csv(goal_rows))
@@ -961,6 +967,7 @@ def validate_records(
             f"joint's edges, {RINGING_START_S:g} s after the edge, {RINGING_LENGTH_S:g} s long.",
             table=goal_matrix_rows(goal_rows),
         ),
+        *(Section(title[:1].upper() + title[1:], table=goal_matrix_rows(rows)) for title, rows in judged),
         Section("Rig and model, residual spectra, the raw gauges in the holds", figures=figures),
         Section(
             "Free ringing after each edge",

@@ -99,7 +99,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
                             "source": b.get("source", ""),
                         }
                     )
-        summaries = validate_records(cases, out, label=arms, parameters=params)
+        judged = _packaged_judgement(records) if not args.config and source in IDENTIFIED_RIGS else []
+        summaries = validate_records(cases, out, label=arms, parameters=params, judged=judged)
     for name, (record, *_rest) in zip(arms, cases):
         summary = summaries[record.source]
         n = summary["samples"]
@@ -154,6 +155,9 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             )
     print("\ngoals (link 1 / link 2):")
     print(goal_matrix_markdown({f"{k} (whole record)": v["goals"] for k, v in summaries.items()}))
+    for title, rows in judged:
+        print(f"{title} (link 1 / link 2):")
+        print(goal_matrix_markdown(rows))
     # validate_records draws a record's holds where it has the held-hub metric (the same raw readings)
     holds = ", holds-*.png" if any(s.get("held_hub_ringing") for s in summaries.values()) else ""
     print(
@@ -161,6 +165,38 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         "report.html"
     )
     return 0
+
+
+def _packaged_judgement(records: list[Any]) -> list[tuple[str, dict[str, Any]]]:
+    """The packaged identification's judgement on what it did not fit (issue 13's goal matrices),
+    recomputed here from its values where ``records`` hold every record it was fitted on: (title,
+    goal rows) for the second halves replayed from rest and across records, then for the second
+    halves replayed from each record's start (:func:`flexarm.identify.judged_matrices`); else none."""
+    from ..identify import judged_matrices, record_rig, record_tag
+    from ..presets import identified_values, preset
+
+    ident = identified_values()
+    prov = ident["provenance"]
+    fitted = sorted({k.split("@")[1] for k in ident["values"] if "@" in k})  # its records' tags
+    mine = [r for r in records if (m := record_rig(r)) is not None and m.packaged]
+    if sorted(record_tag(r) for r in mine) != fitted:
+        return []
+    alone = {t: c["values"] for t, c in ident.get("cross_record_fits", {}).items()}
+    judged, continued = judged_matrices(preset(prov["arm"]), mine, ident["values"], alone)
+    when = f"`{prov['command']}`, {prov['date']}"
+    return [
+        (
+            f"judged only on what was not fitted: the packaged identification ({when}), its fit on the "
+            "first halves replayed on the second halves from rest, and its fit on each record alone on "
+            "the other record",
+            {k: v["goals"] for k, v in judged.items()},
+        ),
+        (
+            "the same second halves replayed from each record's start (the model enters them in its own "
+            "state)",
+            {k: v["goals"] for k, v in continued.items()},
+        ),
+    ]
 
 
 def _records(paths: list[str] | None) -> list[Any]:
@@ -238,8 +274,7 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
         expanded,
         format_table,
         identify,
-        judge,
-        judge_continued,
+        judged_matrices,
         per_record_values,
         record_tag,
     )
@@ -292,17 +327,6 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
     )
     for a, b, c in res.provenance["strongest_correlations"][:5]:
         print(f"  correlation {a} - {b}: {c:+.2f}")
-    rows: dict[str, Any] = {}
-    judged: dict[str, Any] = {}
-    continued: dict[str, Any] = {}
-    for r, tag in zip(records, tags):
-        w = (r.duration / 2, r.duration)
-        key = f"{tag} {w[0]:.4g}-{w[1]:.4g} s (fitted: first halves of all)"
-        judged[key] = judge(arm, r, res.values, w)
-        rows[key] = judged[key]["goals"]
-        continued[f"{tag} {w[0]:.4g}-{w[1]:.4g} s, replayed from the record's start"] = judge_continued(
-            arm, r, res.values, w
-        )
     cross: dict[str, Any] = {}
     if len(records) > 1:
         shared = [n for n, p in expanded(tags) if not p.per_record]
@@ -323,7 +347,6 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
                 bootstrap=0,
                 deadline=start_clock + (0.85 + 0.10 * (len(cross) + 1) / len(records)) * args.budget,
             )
-            va = per_record_values(alone.values, ta)
             ap = alone.provenance
             print(
                 f"  {ap['status']} ({'converged' if ap['converged'] else 'NOT converged'})"
@@ -336,12 +359,8 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
                 "converged": ap["converged"],
                 "stopped_by_deadline": ap["stopped_by_deadline"],
             }
-            for rb, tb in zip(records, tags):
-                if rb is ra:
-                    continue
-                key = f"{tb} whole record (predicted from the fit on {ta} alone)"
-                judged[key] = judge(arm, rb, va)
-                rows[key] = judged[key]["goals"]
+    judged, continued = judged_matrices(arm, records, res.values, {t: c["values"] for t, c in cross.items()})
+    rows = {k: v["goals"] for k, v in judged.items()}
     md = goal_matrix_markdown(rows)
     print("\njudged only on what was not fitted (link 1 / link 2):")
     print(md)
@@ -377,7 +396,9 @@ def add_parsers(sub: Any) -> None:
         "compare with the measurement: RMSE of hub angles (deg), gauge deflection angles (deg) "
         "and currents (A), peak deflections, ringing frequency (Hz) and damping after each step, "
         "and link 2's held-hub ringing in the holds (Hz, deg RMS) from the gauges' raw readings; "
-        "overlays, residual spectra and the holds' raw-gauge spectra in report.html.",
+        "overlays, residual spectra and the holds' raw-gauge spectra in report.html. On the identified "
+        "presets with both packaged records (the default), also the packaged identification's goal "
+        "matrices on what it did not fit (second halves, across records), recomputed from its values.",
     )
     add_rig_source(pv, "folder for summary.json, goals, figures, report", default_preset=VALIDATE_PRESET)
     pv.set_defaults(func=_cmd_validate)
