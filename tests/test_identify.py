@@ -429,6 +429,7 @@ def test_identified_rigs_lie_inside_their_bounds_and_say_where_they_came_from(na
 
 
 @pytest.mark.slow
+@pytest.mark.blas  # the ringing's damped-sine fits are least squares
 def test_the_packaged_judgement_is_what_its_values_give_today():
     # the goal matrices in the packaged file (what `flexarm identify` printed when it was fitted) are
     # recomputed from its values and its single-record fits, as `flexarm validate` recomputes them:
@@ -448,7 +449,9 @@ def test_the_packaged_judgement_is_what_its_values_give_today():
                 was = packaged[title]["goals"][metric]
                 assert cell["met"] == was["met"], (title, metric)
                 np.testing.assert_allclose(cell["values"], was["values"], rtol=1e-4, err_msg=title)
-    assert ident["goal_matrix"]["markdown"].count("NOT met") == 18  # 22 of the 40 judged cells met
+    met = sum(m for row in judged.values() for cell in row["goals"].values() for m in cell["met"])
+    assert met == 22  # of the 40 judged cells (the continued rows: 20 of 20)
+    assert sum(m for row in continued.values() for cell in row["goals"].values() for m in cell["met"]) == 20
 
 
 def test_a_held_value_is_held_whatever_the_values_say():

@@ -526,15 +526,29 @@ def test_a_records_rig_from_its_sidecar(tmp_path, capsys):
     assert f"validation of {p}: quanser-2dsfl-identified " in out
 
 
-def test_validate_recomputes_the_packaged_judgement_only_on_the_records_it_was_fitted_on(records):
+def test_validate_recomputes_the_packaged_judgement_only_on_the_records_it_was_fitted_on(
+    records, monkeypatch
+):
+    import flexarm.identify
     from flexarm.cli.rig import _packaged_judgement
 
-    assert [len(rows) for _, rows in _packaged_judgement(list(records))] == [4, 2]
+    calls = []  # the replays themselves are tested in tests/test_identify.py; here, which records
+
+    def judged_matrices(arm, recs, values, alone):
+        calls.append([r.source for r in recs])
+        return {"a": {"goals": {}}, "b": {"goals": {}}}, {"c": {"goals": {}}}
+
+    monkeypatch.setattr(flexarm.identify, "judged_matrices", judged_matrices)
+    assert [len(rows) for _, rows in _packaged_judgement(list(records)[::-1])] == [2, 1]
+    assert calls[-1] == [r.source for r in records]  # in the packaged order, whatever the given one
     assert _packaged_judgement([records[0]]) == []  # one of its two records: not its judgement
-    # the same files elsewhere are still its records (by name); renamed, they are not
+    # the same data elsewhere under the same names is its records; renamed, or with other data, not
     assert len(_packaged_judgement([replace(r, source=f"elsewhere/{r.source}") for r in records])) == 2
     renamed = [replace(r, source=f"elsewhere/copy-of-{r.source.split('/')[-1]}") for r in records]
     assert _packaged_judgement(renamed) == []
+    other = replace(records[1], hub_angle=records[1].hub_angle + 1e-6)
+    assert _packaged_judgement([records[0], other]) == []
+    assert len(calls) == 2
 
 
 def test_record_too_short_for_the_window():
@@ -616,6 +630,7 @@ def test_validate_identified_preset_uses_its_drives(tmp_path, capsys):
     ident = json.loads((tmp_path / "id" / "summary.json").read_text())
     plain = json.loads((tmp_path / "plain" / "summary.json").read_text())
     assert all(a < b for a, b in zip(ident["current_rmse_A"], plain["current_rmse_A"]))
+    assert "judged" not in plain  # the plain preset is not the identification
 
 
 @pytest.mark.parametrize(

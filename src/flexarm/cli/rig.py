@@ -169,26 +169,38 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 def _packaged_judgement(records: list[Any]) -> list[tuple[str, dict[str, Any]]]:
     """The packaged identification's judgement on what it did not fit (issue 13's goal matrices),
-    recomputed here from its values where ``records`` hold every record it was fitted on: (title,
-    goal rows) for the second halves replayed from rest and across records, then for the second
-    halves replayed from each record's start (:func:`flexarm.identify.judged_matrices`); else none."""
-    from ..identify import judged_matrices, record_rig, record_tag
-    from ..presets import identified_values, preset
+    recomputed here from its values where ``records`` hold every record it was fitted on, data and
+    all: (title, goal rows) for the second halves replayed from rest and across records, then for
+    the second halves replayed from each record's start (:func:`flexarm.identify.judged_matrices`);
+    else none. About 6 replays (a few seconds)."""
+    from ..identify import judged_matrices, packaged_records, record_tag
+    from ..presets import PRESETS, identified_values, preset
 
     ident = identified_values()
-    prov = ident["provenance"]
-    fitted = sorted({k.split("@")[1] for k in ident["values"] if "@" in k})  # its records' tags
-    mine = [r for r in records if (m := record_rig(r)) is not None and m.packaged]
-    if sorted(record_tag(r) for r in mine) != fitted:
+    prov = ident.get("provenance", {})
+    arm = prov.get("arm", "quanser-2dsfl")
+    if arm not in PRESETS:  # fitted on a user's arm: not one to replay here
+        return []
+
+    def data(r: Any) -> tuple[Any, ...]:
+        return (r.t, r.reference, r.hub_angle, r.deflection_angle, r.current_command, r.current)
+
+    fitted = {record_tag(r): r for r in packaged_records()}
+    fitted = {t: r for t, r in fitted.items() if any(k.endswith(f"@{t}") for k in ident["values"])}
+    given = {record_tag(r): r for r in records}
+    if not fitted or any(
+        t not in given or not all(np.array_equal(x, y) for x, y in zip(data(given[t]), data(r)))
+        for t, r in fitted.items()
+    ):
         return []
     alone = {t: c["values"] for t, c in ident.get("cross_record_fits", {}).items()}
-    judged, continued = judged_matrices(preset(prov["arm"]), mine, ident["values"], alone)
-    when = f"`{prov['command']}`, {prov['date']}"
+    judged, continued = judged_matrices(preset(arm), [given[t] for t in fitted], ident["values"], alone)
+    when = ", ".join(str(prov[k]) for k in ("command", "date") if k in prov)
+    across = ", and its fit on each record alone on the other record" if alone else ""
     return [
         (
-            f"judged only on what was not fitted: the packaged identification ({when}), its fit on the "
-            "first halves replayed on the second halves from rest, and its fit on each record alone on "
-            "the other record",
+            f"judged only on what was not fitted: the packaged identification ({when or 'packaged'}), its "
+            f"fit on the first halves replayed on the second halves from rest{across}",
             {k: v["goals"] for k, v in judged.items()},
         ),
         (
