@@ -433,8 +433,12 @@ def test_identified_rigs_lie_inside_their_bounds_and_say_where_they_came_from(na
 def test_the_packaged_judgement_is_what_its_values_give_today():
     # the goal matrices in the packaged file (what `flexarm identify` printed when it was fitted) are
     # recomputed from its values and its single-record fits, as `flexarm validate` recomputes them:
-    # every cell, value and verdict (a model change since the fit shows here; the nearest verdict to
-    # its goal, -14.96 % against 15 %, is 0.25 % away, far beyond the 1e-4 allowed)
+    # every verdict, and every value to 2 % of its goal. The replays carry the model set-up's LAPACK
+    # rounding through the hubs' stick-slip: on OpenBLAS's Prescott kernels instead of Haswell's
+    # (where the file was written) the values move by up to 0.45 % of their goal (the 2022 half
+    # replayed from the record's start rings -0.560 % off instead of -0.583 %), so 2 % is four times
+    # what the CPU gives, and a model change shows. The nearest verdict to its goal, -14.96 % against
+    # 15 %, is 0.25 % of it away; the kernels move that cell by less than 1e-5 of it.
     from flexarm.identify import judged_matrices
 
     ident = identified_values()
@@ -448,7 +452,9 @@ def test_the_packaged_judgement_is_what_its_values_give_today():
             for metric, cell in row["goals"].items():
                 was = packaged[title]["goals"][metric]
                 assert cell["met"] == was["met"], (title, metric)
-                np.testing.assert_allclose(cell["values"], was["values"], rtol=1e-4, err_msg=title)
+                np.testing.assert_allclose(
+                    cell["values"], was["values"], rtol=0, atol=0.02 * cell["goal"], err_msg=title
+                )
     met = sum(m for row in judged.values() for cell in row["goals"].values() for m in cell["met"])
     assert met == 22  # of the 40 judged cells (the continued rows: 20 of 20)
     assert sum(m for row in continued.values() for cell in row["goals"].values() for m in cell["met"]) == 20
