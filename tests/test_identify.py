@@ -455,9 +455,11 @@ def test_the_packaged_judgement_is_what_its_values_give_today():
                 np.testing.assert_allclose(
                     cell["values"], was["values"], rtol=0, atol=0.02 * cell["goal"], err_msg=title
                 )
-    met = sum(m for row in judged.values() for cell in row["goals"].values() for m in cell["met"])
-    assert met == 22  # of the 40 judged cells (the continued rows: 20 of 20)
-    assert sum(m for row in continued.values() for cell in row["goals"].values() for m in cell["met"]) == 20
+
+    def met(rows):
+        return sum(m for row in rows.values() for cell in row["goals"].values() for m in cell["met"])
+
+    assert met(judged) == 22 and met(continued) == 20  # of the 40 judged cells, and of the 20 continued
 
 
 def test_a_held_value_is_held_whatever_the_values_say():

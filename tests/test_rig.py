@@ -531,6 +531,9 @@ def test_validate_recomputes_the_packaged_judgement_only_on_the_records_it_was_f
 ):
     import flexarm.identify
     from flexarm.cli.rig import _packaged_judgement
+    from flexarm.presets import identified_values
+
+    ident = identified_values()
 
     calls = []  # the replays themselves are tested in tests/test_identify.py; here, which records
 
@@ -539,15 +542,15 @@ def test_validate_recomputes_the_packaged_judgement_only_on_the_records_it_was_f
         return {"a": {"goals": {}}, "b": {"goals": {}}}, {"c": {"goals": {}}}
 
     monkeypatch.setattr(flexarm.identify, "judged_matrices", judged_matrices)
-    assert [len(rows) for _, rows in _packaged_judgement(list(records)[::-1])] == [2, 1]
+    assert [len(rows) for _, rows in _packaged_judgement(list(records)[::-1], ident)] == [2, 1]
     assert calls[-1] == [r.source for r in records]  # in the packaged order, whatever the given one
-    assert _packaged_judgement([records[0]]) == []  # one of its two records: not its judgement
+    assert _packaged_judgement([records[0]], ident) == []  # one of its two records: not its judgement
     # the same data elsewhere under the same names is its records; renamed, or with other data, not
-    assert len(_packaged_judgement([replace(r, source=f"elsewhere/{r.source}") for r in records])) == 2
+    assert len(_packaged_judgement([replace(r, source=f"elsewhere/{r.source}") for r in records], ident)) == 2
     renamed = [replace(r, source=f"elsewhere/copy-of-{r.source.split('/')[-1]}") for r in records]
-    assert _packaged_judgement(renamed) == []
+    assert _packaged_judgement(renamed, ident) == []
     other = replace(records[1], hub_angle=records[1].hub_angle + 1e-6)
-    assert _packaged_judgement([records[0], other]) == []
+    assert _packaged_judgement([records[0], other], ident) == []
     assert len(calls) == 2
 
 

@@ -1294,11 +1294,12 @@ def judged_matrices(
     tags = [record_tag(r) for r in records]
     judged: dict[str, dict[str, Any]] = {}
     continued: dict[str, dict[str, Any]] = {}
+    joint = dict(values)
     for r, tag in zip(records, tags):
         w = (r.duration / 2, r.duration)
         span = f"{tag} {w[0]:.4g}-{w[1]:.4g} s"
-        judged[f"{span} (fitted: first halves of all)"] = judge(arm, r, dict(values), w)
-        continued[f"{span}, replayed from the record's start"] = judge_continued(arm, r, dict(values), w)
+        judged[f"{span} (fitted: first halves of all)"] = judge(arm, r, joint, w)
+        continued[f"{span}, replayed from the record's start"] = judge_continued(arm, r, joint, w)
     for ta, va in (alone or {}).items():
         plain = per_record_values(dict(va), ta)
         for rb, tb in zip(records, tags):

@@ -79,8 +79,10 @@ def _cmd_validate(args: argparse.Namespace) -> int:
                     flush=True,
                 )
         params: list[dict[str, Any]] = []
+        judged: list[tuple[str, dict[str, Any]]] = []
         if not args.config and source in IDENTIFIED_RIGS:
             ident = identified_values()
+            judged = _packaged_judgement(records, ident)
             for name, tag in IDENTIFIED_RIGS.items():
                 # the fitted values, then what this rig documents and the fit held (its own bound row)
                 v = rig_values(ident["values"], tag) | held_values(tag)
@@ -99,7 +101,6 @@ def _cmd_validate(args: argparse.Namespace) -> int:
                             "source": b.get("source", ""),
                         }
                     )
-        judged = _packaged_judgement(records) if not args.config and source in IDENTIFIED_RIGS else []
         summaries = validate_records(cases, out, label=arms, parameters=params, judged=judged)
     for name, (record, *_rest) in zip(arms, cases):
         summary = summaries[record.source]
@@ -167,16 +168,16 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _packaged_judgement(records: list[Any]) -> list[tuple[str, dict[str, Any]]]:
-    """The packaged identification's judgement on what it did not fit (issue 13's goal matrices),
+def _packaged_judgement(records: list[Any], ident: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    """The packaged identification's (``ident``, :func:`flexarm.presets.identified_values`) judgement
+    on what it did not fit (issue 13's goal matrices),
     recomputed here from its values where ``records`` hold every record it was fitted on, data and
     all: (title, goal rows) for the second halves replayed from rest and across records, then for
     the second halves replayed from each record's start (:func:`flexarm.identify.judged_matrices`);
     else none. About 6 replays (a few seconds)."""
     from ..identify import judged_matrices, packaged_records, record_tag
-    from ..presets import PRESETS, identified_values, preset
+    from ..presets import PRESETS, preset
 
-    ident = identified_values()
     prov = ident.get("provenance", {})
     arm = prov.get("arm", "quanser-2dsfl")
     if arm not in PRESETS:  # fitted on a user's arm: not one to replay here
