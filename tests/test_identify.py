@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import replace
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -16,6 +17,7 @@ from flexarm.errors import ConfigError
 from flexarm.identify import (
     FIXED,
     HELD,
+    PACKAGED_RECORDS,
     PARAMETERS,
     apply,
     bound_table,
@@ -491,3 +493,8 @@ def test_the_payload_starts_from_the_arms_own_and_a_held_name_cannot_be_fitted()
         identify(arm, [lqr, psf], names=["payload_mass@lqr"], workers=1, progress=False)
     assert record_tag(replace(lqr, source="somewhere/lqr.csv")) == "lqr-file"
     assert record_tag(replace(lqr, source="somewhere/my-run.csv")) == "my-run"
+    # a packaged record is its name and its data: a copy anywhere is it, other data under its name not
+    assert record_tag(replace(lqr, source=f"elsewhere/{PACKAGED_RECORDS['lqr']}")) == "lqr"
+    mine = replace(lqr, current=lqr.current * (1 + 1e-9))
+    assert record_tag(mine) == Path(PACKAGED_RECORDS["lqr"]).stem
+    assert apply(heavy, mine, {})[0].payload.mass == 0.25  # not the packaged rig's held block

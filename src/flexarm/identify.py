@@ -493,13 +493,32 @@ def held_values(tag: str) -> dict[str, float]:
 HELD_OUT_WINDOW_S = (10.0, 19.998)
 
 
+def _data_digest(record: RigRecord) -> str:
+    """A digest of what ``record`` measured and commanded (its time, reference, angle, deflection and
+    current channels), to tell a packaged record from other data under its name."""
+    h = hashlib.blake2b(digest_size=16)
+    channels = (record.t, record.reference, record.hub_angle, record.deflection_angle)
+    for x in (*channels, record.current_command, record.current):
+        h.update(np.ascontiguousarray(x, dtype=float).tobytes())
+    return h.hexdigest()
+
+
+@functools.cache
+def _packaged_digests() -> dict[str, str]:
+    """:func:`_data_digest` of each packaged record, by tag."""
+    return {tag: _data_digest(r) for tag, r in zip(PACKAGED_RECORDS, packaged_records())}
+
+
 def record_tag(record: RigRecord) -> str:
-    """A short tag for a record: ``lqr`` / ``psf`` for the packaged ones, else the file's stem
-    (``STEM-file`` for a file whose stem is a packaged tag: it is not that rig, and gets none of its
-    :data:`HELD` values)."""
+    """A short tag for a record: ``lqr`` / ``psf`` for the packaged ones, else the file's stem.
+
+    A packaged record is known by its file name *and* its data: a copy of it anywhere is it, while
+    other data under its name (a user's own run saved as ``quanser-2dsfl-psf-square-2011.csv``, or a
+    packaged record edited) is not that rig, and gets none of its :data:`HELD` values; nor does a file
+    whose stem is a packaged tag (``lqr.csv`` is ``lqr-file``)."""
     name = Path(record.source).name
     for tag, packaged in PACKAGED_RECORDS.items():
-        if name == packaged:
+        if name == packaged and _data_digest(record) == _packaged_digests()[tag]:
             return tag
     stem = Path(record.source).stem
     return f"{stem}-file" if stem in PACKAGED_RECORDS else stem

@@ -175,7 +175,7 @@ def _packaged_judgement(records: list[Any], ident: dict[str, Any]) -> list[tuple
     all: (title, goal rows) for the second halves replayed from rest and across records, then for
     the second halves replayed from each record's start (:func:`flexarm.identify.judged_matrices`);
     else none. About 6 replays (a few seconds)."""
-    from ..identify import judged_matrices, packaged_records, record_tag
+    from ..identify import PACKAGED_RECORDS, judged_matrices, record_tag
     from ..presets import PRESETS, preset
 
     prov = ident.get("provenance", {})
@@ -183,16 +183,10 @@ def _packaged_judgement(records: list[Any], ident: dict[str, Any]) -> list[tuple
     if arm not in PRESETS:  # fitted on a user's arm: not one to replay here
         return []
 
-    def data(r: Any) -> tuple[Any, ...]:
-        return (r.t, r.reference, r.hub_angle, r.deflection_angle, r.current_command, r.current)
-
-    fitted = {record_tag(r): r for r in packaged_records()}
-    fitted = {t: r for t, r in fitted.items() if any(k.endswith(f"@{t}") for k in ident["values"])}
+    # record_tag knows a packaged record by its name and its data (other data under its name is not it)
+    fitted = [t for t in PACKAGED_RECORDS if any(k.endswith(f"@{t}") for k in ident["values"])]
     given = {record_tag(r): r for r in records}
-    if not fitted or any(
-        t not in given or not all(np.array_equal(x, y) for x, y in zip(data(given[t]), data(r)))
-        for t, r in fitted.items()
-    ):
+    if not fitted or any(t not in given for t in fitted):
         return []
     alone = {t: c["values"] for t, c in ident.get("cross_record_fits", {}).items()}
     judged, continued = judged_matrices(preset(arm), [given[t] for t in fitted], ident["values"], alone)
