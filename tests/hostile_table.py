@@ -347,6 +347,7 @@ CASES: list[Case] = [
     ("identify --max-nfev 0", lambda d: ["identify", "--max-nfev", "0", "--out", str(d / "o")]),
     ("identify --max-nfev -5", lambda d: ["identify", "--max-nfev", "-5", "--out", str(d / "o")]),
     ("identify --restarts -1", lambda d: ["identify", "--restarts", "-1", "--out", str(d / "o")]),
+    ("identify --cross-start bogus", lambda d: ["identify", "--cross-start", "bogus", "--out", str(d / "o")]),
     (
         "observer column name of 300 characters",
         lambda d: [

@@ -127,6 +127,15 @@ def test_bad_usage_exit_2(capsys):
     assert exc.value.code == 2
 
 
+def test_an_unknown_cross_start_is_refused_in_one_line_naming_the_choices(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["identify", "--cross-start", "bogus", "--out", str(tmp_path / "o")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--cross-start: invalid choice: 'bogus'" in err
+    assert "'joint', 'initial'" in err and not (tmp_path / "o").exists()
+
+
 @pytest.mark.slow
 @pytest.mark.xdist_group("reproduce")  # on one worker: one session fixture, one run
 def test_reproduce_writes_the_study_consistently(reproduced):

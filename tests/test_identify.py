@@ -498,3 +498,26 @@ def test_the_payload_starts_from_the_arms_own_and_a_held_name_cannot_be_fitted()
     mine = replace(lqr, current=lqr.current * (1 + 1e-9))
     assert record_tag(mine) == Path(PACKAGED_RECORDS["lqr"]).stem
     assert apply(heavy, mine, {})[0].payload.mass == 0.25  # not the packaged rig's held block
+
+
+def test_a_fit_on_one_record_alone_fits_its_own_values_from_the_joint_fit_or_from_nothing_fitted():
+    # the cross-record judgement's fit on one record alone: the shared values and that record's own,
+    # none of the other record's; it starts from the joint fit's values or, asked so, from the
+    # parameters' start values (nothing fitted on the other record reaches it). With the deadline
+    # already past no step is taken, so each result is its start.
+    import time
+
+    from flexarm.identify import fit_alone
+
+    synth = _synthetic({}, 1.0)
+    arm = preset("quanser-2dsfl")
+    tags = ["synthetic", "psf"]
+    joint = {n: p.lower + 0.37 * (p.upper - p.lower) for n, p in expanded(tags)}
+    kw = dict(max_nfev=1, workers=1, deadline=time.monotonic(), progress=False)
+    from_joint = fit_alone(arm, synth, tags, joint, **kw)
+    from_start = fit_alone(arm, synth, tags, None, **kw)
+    own = {n: p for n, p in expanded(tags) if not n.endswith("@psf")}
+    assert sorted(from_joint.values) == sorted(from_start.values) == sorted(own)
+    assert from_joint.values == {n: joint[n] for n in own}
+    assert from_start.values == {n: p.start(arm) for n, p in own.items()}
+    assert from_joint.values != from_start.values

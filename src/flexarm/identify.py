@@ -122,6 +122,7 @@ __all__ = [
     "apply",
     "bound_table",
     "bounds_reached",
+    "fit_alone",
     "held_values",
     "identify",
     "judge",
@@ -1325,6 +1326,45 @@ def judged_matrices(
             if tb != ta:
                 judged[f"{tb} whole record (predicted from the fit on {ta} alone)"] = judge(arm, rb, plain)
     return judged, continued
+
+
+def fit_alone(
+    arm: Arm,
+    record: RigRecord,
+    tags: Sequence[str],
+    values: Mapping[str, float] | None = None,
+    *,
+    max_nfev: int = 3,
+    workers: int = 2,
+    deadline: float | None = None,
+    progress: bool = True,
+) -> IdentificationResult:
+    """Fit ``record`` alone, whole, for the cross-record judgement (:func:`judged_matrices`).
+
+    It fits the shared values of a fit over the records tagged ``tags`` and ``record``'s own
+    per-record values, and nothing of the other records. ``values``: where the fit starts, the
+    joint fit's values (fast: :func:`identify`'s local fit, ``max_nfev`` evaluations, from near
+    where it ends); ``None``: the parameters' start values (the documented ones: gauge scales 1,
+    Quanser's frictions, ...), so nothing fitted on another record reaches it, not even through an
+    unconverged fit's start. No global search, restarts or bootstrap.
+    """
+    tag = record_tag(record)
+    names = [n for n, p in expanded(tags) if not p.per_record] + [n for n, _ in expanded([tag]) if "@" in n]
+    start = None if values is None else {n: values[n] for n in names if n in values}
+    return identify(
+        arm,
+        [record],
+        [(0.0, record.duration)],
+        names=names,
+        start=start,
+        starts=0,
+        local_starts=0,
+        max_nfev=max_nfev,
+        workers=workers,
+        bootstrap=0,
+        deadline=deadline,
+        progress=progress,
+    )
 
 
 def _judged(record: RigRecord, result: Any, window: slice) -> dict[str, Any]:

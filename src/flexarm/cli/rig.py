@@ -278,11 +278,10 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
     from .. import __version__
     from ..identify import (
         bound_table,
-        expanded,
+        fit_alone,
         format_table,
         identify,
         judged_matrices,
-        per_record_values,
         record_tag,
     )
     from ..validate import goal_matrix_csv, goal_matrix_markdown
@@ -336,22 +335,16 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
         print(f"  correlation {a} - {b}: {c:+.2f}")
     cross: dict[str, Any] = {}
     if len(records) > 1:
-        shared = [n for n, p in expanded(tags) if not p.per_record]
+        frm = "the joint fit's values" if args.cross_start == "joint" else "the parameters' start values"
         for ra, ta in zip(records, tags):
-            names = shared + [n for n, _ in expanded([ta]) if "@" in n]
-            print(f"\nfitting on {ra.source} alone (whole record) ...", flush=True)
-            alone = identify(
+            print(f"\nfitting on {ra.source} alone (whole record, from {frm}) ...", flush=True)
+            alone = fit_alone(
                 arm,
-                [ra],
-                [(0.0, ra.duration)],
-                names=names,
-                start=per_record_values(res.values, ta)
-                | {n: res.values[n] for n in names if n in res.values},
-                starts=0,
-                local_starts=0,
+                ra,
+                tags,
+                res.values if args.cross_start == "joint" else None,
                 max_nfev=args.cross_nfev,
                 workers=args.workers,
-                bootstrap=0,
                 deadline=start_clock + (0.85 + 0.10 * (len(cross) + 1) / len(records)) * args.budget,
             )
             ap = alone.provenance
@@ -361,6 +354,7 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
             )
             cross[ta] = {
                 "values": alone.values,
+                "start": args.cross_start,
                 "cost": alone.cost,
                 "status": ap["status"],
                 "converged": ap["converged"],
@@ -429,6 +423,14 @@ def add_parsers(sub: Any) -> None:
     )
     pi.add_argument(
         "--cross-nfev", type=int, default=3, help="evaluations of each single-record fit (default 3)"
+    )
+    pi.add_argument(
+        "--cross-start",
+        choices=("joint", "initial"),
+        default="joint",
+        help="where each single-record fit starts: the joint fit's values (default: near its end, "
+        "so 3 evaluations do) or the parameters' start values (nothing fitted on the other record; "
+        "give it --cross-nfev 60 and a --budget of 900 to converge)",
     )
     pi.add_argument(
         "--restarts",
