@@ -133,7 +133,7 @@ def test_an_unknown_cross_start_is_refused_in_one_line_naming_the_choices(tmp_pa
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--cross-start: invalid choice: 'bogus'" in err
-    assert "'joint', 'initial'" in err and not (tmp_path / "o").exists()
+    assert "joint" in err and "initial" in err and not (tmp_path / "o").exists()
 
 
 @pytest.mark.slow

@@ -500,24 +500,36 @@ def test_the_payload_starts_from_the_arms_own_and_a_held_name_cannot_be_fitted()
     assert apply(heavy, mine, {})[0].payload.mass == 0.25  # not the packaged rig's held block
 
 
-def test_a_fit_on_one_record_alone_fits_its_own_values_from_the_joint_fit_or_from_nothing_fitted():
-    # the cross-record judgement's fit on one record alone: the shared values and that record's own,
-    # none of the other record's; it starts from the joint fit's values or, asked so, from the
-    # parameters' start values (nothing fitted on the other record reaches it). With the deadline
-    # already past no step is taken, so each result is its start.
+def test_a_fit_on_one_record_alone_fits_its_own_values_from_the_joint_fit_or_from_nothing_fitted(
+    monkeypatch,
+):
+    # the cross-record judgement's fit on one record alone: every value that record has (the shared
+    # ones and its own), the local least squares only, started from the joint fit's values (of
+    # them, that record's only) or, asked so, from each parameter's own start, where nothing fitted
+    # on the other record reaches it
     import time
 
+    import flexarm.identify
     from flexarm.identify import fit_alone
 
     synth = _synthetic({}, 1.0)
     arm = preset("quanser-2dsfl")
-    tags = ["synthetic", "psf"]
-    joint = {n: p.lower + 0.37 * (p.upper - p.lower) for n, p in expanded(tags)}
+    joint = {n: p.lower + 0.37 * (p.upper - p.lower) for n, p in expanded(["synthetic", "psf"])}
+    own = {n: p for n, p in expanded(["synthetic"])}
+    calls = []
+    monkeypatch.setattr(flexarm.identify, "identify", lambda *a, **kw: calls.append((a, kw)))
+    fit_alone(arm, synth, start=joint, max_nfev=7, workers=1, deadline=123.0, progress=False)
+    fit_alone(arm, synth, max_nfev=7, workers=1, progress=False)
+    for (args, kw), start in zip(calls, ({n: joint[n] for n in own}, None)):
+        assert args == (arm, [synth], [(0.0, synth.duration)])
+        assert sorted(kw["names"]) == sorted(own) and kw["start"] == start
+        assert (kw["starts"], kw["local_starts"], kw["bootstrap"], kw["max_nfev"]) == (0, 0, 0, 7)
+    assert calls[0][1]["deadline"] == 123.0 and calls[1][1]["deadline"] is None
+    monkeypatch.undo()
+    # and identify starts there: with the deadline already past no step is taken, each result its start
     kw = dict(max_nfev=1, workers=1, deadline=time.monotonic(), progress=False)
-    from_joint = fit_alone(arm, synth, tags, joint, **kw)
-    from_start = fit_alone(arm, synth, tags, None, **kw)
-    own = {n: p for n, p in expanded(tags) if not n.endswith("@psf")}
-    assert sorted(from_joint.values) == sorted(from_start.values) == sorted(own)
+    from_joint = fit_alone(arm, synth, start=joint, **kw)
+    from_start = fit_alone(arm, synth, **kw)
     assert from_joint.values == {n: joint[n] for n in own}
     assert from_start.values == {n: p.start(arm) for n, p in own.items()}
-    assert from_joint.values != from_start.values
+    assert from_joint.provenance["stopped_by_deadline"] == ["fit"]

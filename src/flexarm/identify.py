@@ -1331,9 +1331,8 @@ def judged_matrices(
 def fit_alone(
     arm: Arm,
     record: RigRecord,
-    tags: Sequence[str],
-    values: Mapping[str, float] | None = None,
     *,
+    start: Mapping[str, float] | None = None,
     max_nfev: int = 3,
     workers: int = 2,
     deadline: float | None = None,
@@ -1341,22 +1340,37 @@ def fit_alone(
 ) -> IdentificationResult:
     """Fit ``record`` alone, whole, for the cross-record judgement (:func:`judged_matrices`).
 
-    It fits the shared values of a fit over the records tagged ``tags`` and ``record``'s own
-    per-record values, and nothing of the other records. ``values``: where the fit starts, the
-    joint fit's values (fast: :func:`identify`'s local fit, ``max_nfev`` evaluations, from near
-    where it ends); ``None``: the parameters' start values (the documented ones: gauge scales 1,
-    Quanser's frictions, ...), so nothing fitted on another record reaches it, not even through an
-    unconverged fit's start. No global search, restarts or bootstrap.
+    It fits every parameter the record has (:func:`expanded` of its tag: the shared ones and its
+    own ``name@tag`` ones), by :func:`identify`'s local least squares alone: no global search,
+    restarts or bootstrap.
+
+    Parameters
+    ----------
+    arm : Arm
+        The catalogue/CAD arm, as for :func:`identify`.
+    record : RigRecord
+    start : mapping, optional
+        Where the fit starts, by expanded name: the joint fit's values (``flexarm identify``'s
+        default; of them only this record's names are read). ``None``: each parameter's own start
+        (:meth:`Parameter.start`: gauge scales 1, the arm's own end block and cable, each other
+        parameter's ``initial`` in :data:`PARAMETERS`), so that nothing fitted on another record
+        reaches the fit, not even through the start of a fit that stops before it converges.
+    max_nfev : int
+        Evaluations of the local least squares (scipy's ``max_nfev``).
+    workers : int
+        Processes for the replays.
+    deadline : float, optional
+        A :func:`time.monotonic` time, s, by which to stop (soft, as for :func:`identify`).
+    progress : bool
+        A tqdm progress bar on stderr.
     """
-    tag = record_tag(record)
-    names = [n for n, p in expanded(tags) if not p.per_record] + [n for n, _ in expanded([tag]) if "@" in n]
-    start = None if values is None else {n: values[n] for n in names if n in values}
+    names = [n for n, _ in expanded([record_tag(record)])]
     return identify(
         arm,
         [record],
         [(0.0, record.duration)],
         names=names,
-        start=start,
+        start=None if start is None else {n: start[n] for n in names if n in start},
         starts=0,
         local_starts=0,
         max_nfev=max_nfev,

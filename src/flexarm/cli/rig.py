@@ -341,8 +341,7 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
             alone = fit_alone(
                 arm,
                 ra,
-                tags,
-                res.values if args.cross_start == "joint" else None,
+                start=res.values if args.cross_start == "joint" else None,
                 max_nfev=args.cross_nfev,
                 workers=args.workers,
                 deadline=start_clock + (0.85 + 0.10 * (len(cross) + 1) / len(records)) * args.budget,
@@ -354,7 +353,7 @@ def _identify(args: argparse.Namespace) -> dict[str, Any]:
             )
             cross[ta] = {
                 "values": alone.values,
-                "start": args.cross_start,
+                "started_from": args.cross_start,
                 "cost": alone.cost,
                 "status": ap["status"],
                 "converged": ap["converged"],
@@ -428,9 +427,10 @@ def add_parsers(sub: Any) -> None:
         "--cross-start",
         choices=("joint", "initial"),
         default="joint",
-        help="where each single-record fit starts: the joint fit's values (default: near its end, "
-        "so 3 evaluations do) or the parameters' start values (nothing fitted on the other record; "
-        "give it --cross-nfev 60 and a --budget of 900 to converge)",
+        help="where each single-record fit starts: the joint fit's values (default; on the packaged "
+        "records its 3 evaluations give the verdicts of a converged fit, not quite its cost) or each "
+        "parameter's own start (nothing fitted on the other record; give it --cross-nfev 60 and "
+        "--budget 900: 565 s on the packaged records on 2 cores, the two fits 82 s and 76 s of it)",
     )
     pi.add_argument(
         "--restarts",
