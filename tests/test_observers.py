@@ -164,6 +164,28 @@ def test_observer_contract(name):
 
 
 @pytest.mark.parametrize("name", sorted(REGISTRY))
+@pytest.mark.parametrize(
+    ("P0", "says"),
+    [
+        ([np.nan, 0.012], r"P0 = \[nan, 0.012\]: must be finite and > 0 \(kg m\^2\)"),
+        ([0.3, np.inf], r"P0 = \[0.3, inf\]: must be finite and > 0"),
+        ([0.3, -0.012], r"P0 = \[0.3, -0.012\]: must be finite and > 0"),
+        ([0.3, 0.0], r"P0 = \[0.3, 0.0\]: must be finite and > 0"),
+        ("0.3", r"P0 = '0.3': must be numbers, one per joint"),
+        (None, r"P0 = None: must be numbers, one per joint"),
+        ([[0.3, 0.012]], r"P0: shape \(1, 2\); need one inertia per joint"),
+        ([], r"P0: shape \(0,\); need one inertia per joint"),
+    ],
+)
+def test_every_observer_refuses_nominal_inertias_that_are_not_one_positive_number_per_joint(name, P0, says):
+    # the nominal inertias divide the torque in every observer's model, P0 theta'' = tau + d: a NaN,
+    # a sign or a shape slipped through would be a silent NaN or a wrong estimate, not an error
+    with pytest.raises(ConfigError, match=says) as err:
+        REGISTRY[name](P0, 0.002)
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("name", sorted(REGISTRY))
 def test_compiled_step_equals_python_step(name):
     # every registered observer's compiled step (kept beside its Python one) against the reference
     from flexarm.observers import compiled_series

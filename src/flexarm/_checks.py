@@ -27,6 +27,22 @@ def per_joint(where: str, value: Any, N: int, *, allow_zero: bool = False) -> ND
     return a
 
 
+def inertias(where: str, value: Any) -> NDArray[np.float64]:
+    """``value`` as nominal inertias: a finite (N,) float array > 0, kg m^2, N >= 1 (one number: N = 1)."""
+    bad = ConfigError(f"{where} = {shown(value)}: must be numbers, one per joint (kg m^2)")
+    if value is None or isinstance(value, (str, bytes, bool)):
+        raise bad
+    try:
+        a = np.atleast_1d(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        raise bad from None
+    if a.ndim != 1 or a.size == 0:
+        raise ConfigError(f"{where}: shape {a.shape}; need one inertia per joint, (N,) with N >= 1 (kg m^2)")
+    if not np.all(np.isfinite(a)) or np.any(a <= 0):
+        raise ConfigError(f"{where} = {a.tolist()}: must be finite and > 0 (kg m^2)")
+    return a
+
+
 def scalar(where: str, value: Any, *, allow_zero: bool = False) -> float:
     """A finite number > 0 (or >= 0)."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):

@@ -12,7 +12,8 @@ Adding an observer
    ((N,) nominal hub inertias, kg m^2) and ``dt`` (the sample period, s),
    followed by its own options with defaults, and a ``name`` field. Bad
    options raise a one-line :class:`~flexarm.errors.ConfigError` naming the
-   option (use :mod:`flexarm._checks`).
+   option (use :mod:`flexarm._checks`: ``inertias`` for ``P0``, which every
+   observer checks alike; the registry's tests feed each kind bad ones).
 3. ``initial_state()`` returns the state (any array; for a compiled step,
    an array (rows, N)); ``step(state, theta, theta_dot, tau) -> (d_hat,
    new_state)`` takes the measured hub angles theta (N,) rad, their filtered

@@ -20,7 +20,7 @@ import scipy.linalg
 from numba import cfunc
 from numpy.typing import ArrayLike, NDArray
 
-from .._checks import per_joint, scalar
+from .._checks import inertias, per_joint, scalar
 from .._observer_abi import OBSERVER_STEP
 from ..errors import ConfigError
 from .base import register
@@ -81,9 +81,7 @@ class ESO:
     _Bd: FloatArray = field(init=False, repr=False, compare=False, default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
-        P0 = np.atleast_1d(np.asarray(self.P0, dtype=float))
-        if np.any(P0 <= 0) or not np.all(np.isfinite(P0)):
-            raise ConfigError(f"ESO.P0 = {P0.tolist()}: must be finite and > 0 (kg m^2)")
+        P0 = inertias("ESO.P0", self.P0)
         scalar("ESO.dt", self.dt)
         N = P0.size
         if self.betas is None:

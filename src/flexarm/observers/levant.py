@@ -31,7 +31,7 @@ import numpy as np
 from numba import cfunc, njit
 from numpy.typing import ArrayLike, NDArray
 
-from .._checks import count, per_joint, scalar
+from .._checks import count, inertias, per_joint, scalar
 from .._observer_abi import OBSERVER_STEP
 from ..errors import ConfigError
 from .base import register
@@ -104,9 +104,7 @@ class LevantObserver:
     name: str = "levant"
 
     def __post_init__(self) -> None:
-        P0 = np.atleast_1d(np.asarray(self.P0, dtype=float))
-        if np.any(P0 <= 0) or not np.all(np.isfinite(P0)):
-            raise ConfigError(f"LevantObserver.P0 = {P0.tolist()}: must be finite and > 0 (kg m^2)")
+        P0 = inertias("LevantObserver.P0", self.P0)
         L = per_joint("LevantObserver.L", self.L, P0.size)
         scalar("LevantObserver.dt", self.dt)
         count("LevantObserver.substeps", self.substeps)

@@ -35,7 +35,7 @@ import numpy as np
 from numba import cfunc, njit
 from numpy.typing import ArrayLike, NDArray
 
-from .._checks import count, per_joint, scalar
+from .._checks import count, inertias, per_joint, scalar
 from .._observer_abi import OBSERVER_STEP
 from ..errors import ConfigError
 from .base import register
@@ -145,10 +145,8 @@ class SMO:
     name: str = "smo"
 
     def __post_init__(self) -> None:
-        P0 = np.atleast_1d(np.asarray(self.P0, dtype=float))
+        P0 = inertias("SMO.P0", self.P0)
         N = P0.size
-        if np.any(P0 <= 0):
-            raise ConfigError(f"SMO.P0 = {P0.tolist()}: must be > 0 (kg m^2)")
         p = scalar("SMO.p", self.p)
         if not 0 < p < 1:
             raise ConfigError(f"SMO.p = {self.p}: must be in (0, 1) (the paper's d1/d2 with d1 < d2)")

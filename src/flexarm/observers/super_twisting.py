@@ -27,7 +27,7 @@ import numpy as np
 from numba import cfunc, njit
 from numpy.typing import ArrayLike, NDArray
 
-from .._checks import count, per_joint, scalar
+from .._checks import count, inertias, per_joint, scalar
 from .._observer_abi import OBSERVER_STEP
 from ..errors import ConfigError
 from .base import register
@@ -100,9 +100,7 @@ class SuperTwistingObserver:
     name: str = "super-twisting"
 
     def __post_init__(self) -> None:
-        P0 = np.atleast_1d(np.asarray(self.P0, dtype=float))
-        if np.any(P0 <= 0):
-            raise ConfigError(f"SuperTwistingObserver.P0 = {P0.tolist()}: must be > 0 (kg m^2)")
+        P0 = inertias("SuperTwistingObserver.P0", self.P0)
         L = per_joint("SuperTwistingObserver.L", self.L, P0.size)
         scalar("SuperTwistingObserver.dt", self.dt)
         count("SuperTwistingObserver.substeps", self.substeps)
