@@ -533,8 +533,14 @@ def test_amplifier_fields_are_validated_in_one_line():
     for kw, msg in (
         ({"current_gain": 0.0}, r"^drive.current_gain = 0.0: must be > 0$"),
         ({"current_lag": -1e-3}, r"^drive.current_lag = -0.001: must be >= 0$"),
-        ({"current_delay": 1.5}, r"^drive.current_delay = 1.5: must be an integer >= 0 \(samples\)$"),
-        ({"current_delay": -1}, r"^drive.current_delay = -1: must be an integer >= 0 \(samples\)$"),
+        (
+            {"current_delay": 1.5},
+            r"^drive.current_delay = 1.5: must be an integer from 0 to 1e\+09 \(samples\)$",
+        ),
+        (
+            {"current_delay": -1},
+            r"^drive.current_delay = -1: must be an integer from 0 to 1e\+09 \(samples\)$",
+        ),
     ):
         with pytest.raises(ConfigError, match=msg):
             Drive(ktg=1.0, **kw)
@@ -1152,7 +1158,10 @@ def test_compliant_drive_rings_at_the_two_inertia_frequency():
 def test_compliant_drive_fields_are_validated_in_one_line():
     with pytest.raises(ConfigError, match=r"^drive.rotor_inertia = 0.0: must be > 0 \(kg m\^2, Kg\^2 Jm\)"):
         Drive(ktg=1.0, drive_stiffness=100.0)
-    with pytest.raises(ConfigError, match=r"^drive.drive_stiffness = 0.0: must be > 0 \(N m/rad; inf"):
+    with pytest.raises(
+        ConfigError,
+        match=r"^drive.drive_stiffness = 0.0: must be a number > 0 \(N m/rad\), or inf \(a rigid drive\)",
+    ):
         Drive(ktg=1.0, drive_stiffness=0.0, rotor_inertia=0.1)
     with pytest.raises(ConfigError, match=r"^drive.drive_damping = -1.0: must be >= 0$"):
         Drive(ktg=1.0, drive_damping=-1.0)

@@ -11,30 +11,38 @@ from numpy.typing import NDArray
 from .errors import ConfigError, shown
 
 
-def per_joint(where: str, value: Any, N: int, *, allow_zero: bool = False) -> NDArray[np.float64]:
-    """``value`` as a finite (N,) float array, > 0 (or >= 0): one number for all joints, or N."""
+def per_joint(
+    where: str, value: Any, N: int, *, allow_zero: bool = False, allow_inf: bool = False
+) -> NDArray[np.float64]:
+    """``value`` as a finite (N,) float array, > 0 (or >= 0): one number for all joints, or N.
+
+    With ``allow_inf`` an entry may also be +inf (a limit that is not there)."""
+    bad = ConfigError(f"{where} = {shown(value)}: must be a number or {N} numbers (one per joint)")
+    if value is None or isinstance(value, (str, bytes, bool)) or np.iscomplexobj(value):
+        raise bad
     try:
         a = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
-    except (TypeError, ValueError):
-        raise ConfigError(f"{where} = {value!r}: must be a number or {N} numbers (one per joint)") from None
+    except (TypeError, ValueError, OverflowError):
+        raise bad from None
     if a.size == 1:
         a = np.full(N, a[0])
     if a.size != N:
         raise ConfigError(f"{where} = {value!r}: give one value or {N} (one per joint)")
-    bad = ~np.isfinite(a) | ((a < 0) if allow_zero else (a <= 0))
+    bad = ~(np.isfinite(a) | ((a == np.inf) if allow_inf else False)) | ((a < 0) if allow_zero else (a <= 0))
     if bad.any():
-        raise ConfigError(f"{where} = {a.tolist()}: must be finite and {'>= 0' if allow_zero else '> 0'}")
+        what = "finite or inf" if allow_inf else "finite"
+        raise ConfigError(f"{where} = {a.tolist()}: must be {what} and {'>= 0' if allow_zero else '> 0'}")
     return a
 
 
 def inertias(where: str, value: Any) -> NDArray[np.float64]:
     """``value`` as nominal inertias: a finite (N,) float array > 0, kg m^2, N >= 1 (one number: N = 1)."""
     bad = ConfigError(f"{where} = {shown(value)}: must be numbers, one per joint (kg m^2)")
-    if value is None or isinstance(value, (str, bytes, bool)):
+    if value is None or isinstance(value, (str, bytes, bool)) or np.iscomplexobj(value):
         raise bad
     try:
         a = np.atleast_1d(np.asarray(value, dtype=float))
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise bad from None
     if a.ndim != 1 or a.size == 0:
         raise ConfigError(f"{where}: shape {a.shape}; need one inertia per joint, (N,) with N >= 1 (kg m^2)")
@@ -46,10 +54,10 @@ def inertias(where: str, value: Any) -> NDArray[np.float64]:
 def scalar(where: str, value: Any, *, allow_zero: bool = False) -> float:
     """A finite number > 0 (or >= 0)."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ConfigError(f"{where} = {value!r}: must be a number")
-    v = float(value)
+        raise ConfigError(f"{where} = {shown(value)}: must be a number")
+    v = as_float(value)
     if not math.isfinite(v) or (v < 0 if allow_zero else v <= 0):
-        raise ConfigError(f"{where} = {value!r}: must be finite and {'>= 0' if allow_zero else '> 0'}")
+        raise ConfigError(f"{where} = {shown(value)}: must be finite and {'>= 0' if allow_zero else '> 0'}")
     return v
 
 
@@ -62,8 +70,8 @@ def count(where: str, value: Any) -> int:
 
 def finite_real(where: str, name: str, v: Any, *, allow_zero: bool = False) -> None:
     """``where.name`` must be a finite real number > 0 (or >= 0)."""
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ConfigError(f"{where}.{name} = {v!r}: must be a finite real number")
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(as_float(v)):
+        raise ConfigError(f"{where}.{name} = {shown(v)}: must be a finite real number")
     if (v < 0) if allow_zero else (v <= 0):
         raise ConfigError(f"{where}.{name} = {v!r}: must be {'>= 0' if allow_zero else '> 0'}")
 
@@ -73,10 +81,10 @@ def positive(name: str, value: Any, unit: str) -> float:
     if (
         isinstance(value, bool)
         or not isinstance(value, (int, float))
-        or not math.isfinite(value)
+        or not math.isfinite(as_float(value))
         or value <= 0
     ):
-        raise ConfigError(f"{name} = {value!r}: must be a finite number > 0 ({unit})")
+        raise ConfigError(f"{name} = {shown(value)}: must be a finite number > 0 ({unit})")
     return float(value)
 
 
@@ -87,7 +95,12 @@ def vector(
     with ``broadcast`` one number stands for all n."""
     if v is None:
         return np.full(n, default)
-    a = np.asarray(v, dtype=float)
+    if isinstance(v, (str, bytes, bool)) or np.iscomplexobj(v):
+        raise ConfigError(f"{name} = {shown(v)}: must be {n} real numbers")
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ConfigError(f"{name} = {shown(v)}: must be {n} real numbers") from None
     if broadcast and a.ndim == 0:
         a = np.full(n, float(a))
     if a.shape != (n,):

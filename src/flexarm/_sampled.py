@@ -14,7 +14,8 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import ConfigError
+from ._checks import positive
+from .errors import ConfigError, shown
 from .hardware import Drive, Sensors
 from .measurement import MeasurementLayout
 from .model import ArmModel
@@ -37,6 +38,13 @@ def sampled_parts(
     theta: ArrayLike | None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(Phi, Gamma, Y) of :func:`flexarm.analysis.sampled_open_loop`."""
+    if not isinstance(model, ArmModel):
+        raise ConfigError(f"model = {shown(model)}: give a flexarm.ArmModel (ArmModel(arm))")
+    if not isinstance(sensors, Sensors):
+        raise ConfigError(f"sensors = {shown(sensors)}: give a flexarm.hardware.Sensors")
+    if drives is None or not all(isinstance(d, Drive) for d in drives):
+        raise ConfigError(f"drives = {shown(drives)}: give one flexarm.hardware.Drive per joint")
+    positive("sample_rate", sample_rate, "Hz")
     N, n = model.n_links, model.n_coordinates
     lay = MeasurementLayout(N)
     if len(drives) != N:

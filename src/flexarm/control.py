@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._checks import finite_real as _finite_real
-from .errors import ConfigError
+from .errors import ConfigError, shown
 from .hardware import Drive, Sensors
 from .measurement import MeasurementLayout
 from .model import ArmModel
@@ -343,17 +343,34 @@ def lqr(
     """
     import control
 
+    if not isinstance(design, ArmModel):
+        raise ConfigError(
+            f"lqr: design = {shown(design)}: give a flexarm.ArmModel (ArmModel(arm.with_modes(1)))"
+        )
+    if drives is None or not all(isinstance(d, Drive) for d in drives):
+        raise ConfigError(f"lqr: drives = {shown(drives)}: give one flexarm.hardware.Drive per joint")
     if sensors is not None and not isinstance(sensors, Sensors):
         raise ConfigError(f"lqr: sensors = {sensors!r}: give a flexarm.hardware.Sensors or None")
     _finite_real("lqr", "sample_rate", sample_rate)
     N = design.n_links
     Az, Bz = measured_state_model(design, drives, theta)
-    Qm = np.diag(np.tile([1 / 0.05**2, 1 / 0.01**2, 1.0, 1.0], N)) if Q is None else np.asarray(Q, float)
-    Rm = np.diag(np.full(N, 1 / 0.5**2)) if R is None else np.asarray(R, float)
+    Qm = (
+        np.diag(np.tile([1 / 0.05**2, 1 / 0.01**2, 1.0, 1.0], N))
+        if Q is None
+        else _matrix("Q", Q, 4 * N, 4 * N, "lqr")
+    )
+    Rm = np.diag(np.full(N, 1 / 0.5**2)) if R is None else _matrix("R", R, N, N, "lqr")
     if Qm.shape != (4 * N, 4 * N) or Rm.shape != (N, N):
         raise ConfigError(
             f"Q: shape {Qm.shape} (expected {(4 * N, 4 * N)}); R: shape {Rm.shape} (expected {(N, N)})"
         )
+    for label, M, need in (("Q", Qm, "positive semi-definite"), ("R", Rm, "positive definite")):
+        if not np.allclose(M, M.T, rtol=1e-10, atol=0.0):
+            raise ConfigError(f"lqr: {label} must be symmetric ({need})")
+        low = float(np.linalg.eigvalsh(M).min())
+        scale = float(np.abs(M).max()) or 1.0
+        if low < -1e-12 * scale or (label == "R" and not low > 1e-12 * scale):
+            raise ConfigError(f"lqr: {label} must be {need}; its smallest eigenvalue is {low:.3g}")
     if decentralised:
         G, S = np.zeros((N, 4 * N)), np.zeros((4 * N, 4 * N))
         E_blocks = []
@@ -442,17 +459,22 @@ def _lqr_through_sensors(
     return state_feedback(G, name=name), info
 
 
-def _matrix(name: str, a: ArrayLike, rows: int | None, cols: int | None) -> FloatArray:
+def _matrix(
+    name: str, a: ArrayLike, rows: int | None, cols: int | None, who: str = "output_feedback_lqr"
+) -> FloatArray:
     """``a`` as a finite 2-D float array of (rows, cols) (None: any), or a one-line ConfigError."""
+    bad = ConfigError(f"{who}: {name} = {shown(a)}: must be a matrix of real numbers")
+    if isinstance(a, (str, bytes)) or np.iscomplexobj(a):
+        raise bad
     try:
         m = np.asarray(a, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(f"output_feedback_lqr: {name} = {a!r}: must be a matrix of numbers") from None
+    except (TypeError, ValueError, OverflowError):
+        raise bad from None
     want = f"({'any' if rows is None else rows}, {'any' if cols is None else cols})"
     if m.ndim != 2 or (rows is not None and m.shape[0] != rows) or (cols is not None and m.shape[1] != cols):
-        raise ConfigError(f"output_feedback_lqr: {name} has shape {m.shape}, expected {want}")
+        raise ConfigError(f"{who}: {name} has shape {m.shape}, expected {want}")
     if not np.all(np.isfinite(m)):
-        raise ConfigError(f"output_feedback_lqr: {name} must be finite (it has NaN or inf entries)")
+        raise ConfigError(f"{who}: {name} must be finite (it has NaN or inf entries)")
     return m
 
 

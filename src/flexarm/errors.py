@@ -49,7 +49,10 @@ class PerformanceWarning(UserWarning):
 
 def shown(value: object, limit: int = 60) -> str:
     """``repr(value)``, cut to about ``limit`` characters for an error message."""
-    r = repr(value)
+    try:
+        r = repr(value)
+    except ValueError:  # an int too long for its decimal string (sys.set_int_max_str_digits)
+        r = f"<an integer of {value.bit_length()} bits>" if isinstance(value, int) else type(value).__name__
     return r if len(r) <= limit else r[:limit] + " ..."
 
 

@@ -73,9 +73,22 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from ._checks import as_float, count, is_finite_number
 from ._checks import finite_real as _pos
-from ._checks import is_finite_number
-from .errors import ConfigError, unknown_choice
+from .errors import ConfigError, shown, unknown_choice
+
+#: The longest amplifier delay a drive may have, samples (its buffer is held in memory).
+MAX_DELAY_SAMPLES = 10**9
+
+
+def _limit(name: str, v: object, unit: str, inf_means: str) -> float:
+    """A drive's ``name`` > 0 as a float, finite or exactly ``inf`` (no limit; not an integer too
+    large for a float, which would be inf by accident)."""
+    x = as_float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
+    if not x > 0 or (isinstance(v, int) and not math.isfinite(x)):
+        raise ConfigError(f"drive.{name} = {shown(v)}: must be a number > 0 ({unit}), or inf ({inf_means})")
+    return x
+
 
 __all__ = [
     "QUANSER_CURRENT_LIMIT_A",
@@ -187,16 +200,20 @@ class Drive:
 
     def __post_init__(self) -> None:
         _pos("drive", "ktg", self.ktg)
-        if not (isinstance(self.current_limit, (int, float)) and self.current_limit > 0):
-            raise ConfigError(f"drive.current_limit = {self.current_limit!r}: must be > 0 (A)")
+        object.__setattr__(
+            self, "current_limit", _limit("current_limit", self.current_limit, "A", "no saturation")
+        )
         _pos("drive", "viscous_friction", self.viscous_friction, allow_zero=True)
         _pos("drive", "coulomb_friction", self.coulomb_friction, allow_zero=True)
         _pos("drive", "coulomb_velocity", self.coulomb_velocity)
         _pos("drive", "current_gain", self.current_gain)
         _pos("drive", "current_lag", self.current_lag, allow_zero=True)
         d = self.current_delay
-        if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
-            raise ConfigError(f"drive.current_delay = {d!r}: must be an integer >= 0 (samples)")
+        if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or not 0 <= d <= MAX_DELAY_SAMPLES:
+            raise ConfigError(
+                f"drive.current_delay = {shown(d)}: must be an integer from 0 to "
+                f"{MAX_DELAY_SAMPLES:.0e} (samples)"
+            )
         object.__setattr__(self, "current_delay", int(d))
         if self.friction_law not in self.FRICTION_LAWS:
             raise unknown_choice("drive.friction_law", self.friction_law, self.FRICTION_LAWS)
@@ -215,9 +232,8 @@ class Drive:
                 f"drive.elastic_fraction = {kb!r}: only the 'elastoplastic' friction law has one, "
                 f"not {self.friction_law!r}"
             )
-        k = self.drive_stiffness
-        if isinstance(k, bool) or not isinstance(k, (int, float)) or not k > 0:
-            raise ConfigError(f"drive.drive_stiffness = {k!r}: must be > 0 (N m/rad; inf: a rigid drive)")
+        k = _limit("drive_stiffness", self.drive_stiffness, "N m/rad", "a rigid drive")
+        object.__setattr__(self, "drive_stiffness", k)
         _pos("drive", "drive_damping", self.drive_damping, allow_zero=True)
         _pos("drive", "rotor_inertia", self.rotor_inertia, allow_zero=True)
         if self.compliant and self.rotor_inertia <= 0:
@@ -402,6 +418,7 @@ class Sensors:
     def ideal(cls, n_joints: int, velocity_cutoff_hz: float = 40.0, velocity_damping: float = 0.9) -> Sensors:
         """Unquantised encoders, noise-free unit-scale unfiltered gauges on ``n_joints`` joints (the
         velocity filter as given)."""
+        count("Sensors.ideal: n_joints", n_joints)
         return cls(
             (0.0,) * n_joints,
             (0.0,) * n_joints,

@@ -84,7 +84,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import ConfigError
+from ._checks import is_finite_number
+from .errors import ConfigError, shown, unknown_choice
 from .hardware import Drive, Sensors
 from .measurement import MeasurementLayout
 from .model import ArmModel
@@ -994,6 +995,22 @@ def identify(
     from scipy.stats import qmc
     from tqdm import tqdm
 
+    for label, v, least in (
+        ("starts", starts, 0),
+        ("local_starts", local_starts, 0),
+        ("search_nfev", search_nfev, 1),
+        ("max_nfev", max_nfev, 1),
+        ("workers", workers, 1),
+        ("bootstrap", bootstrap, 0),
+        ("bootstrap_nfev", bootstrap_nfev, 1),
+        ("seed", seed, 0),
+    ):
+        if isinstance(v, bool) or not (isinstance(v, (int, np.integer)) and v >= least):
+            raise ConfigError(f"identify: {label} = {shown(v)}: must be a whole number >= {least}")
+    if deadline is not None and not is_finite_number(deadline):
+        raise ConfigError(
+            f"identify: deadline = {shown(deadline)}: must be None or a time.monotonic() time (s)"
+        )
     if isinstance(restarts, bool) or not (isinstance(restarts, (int, np.integer)) and restarts >= 0):
         raise ConfigError(f"restarts {restarts!r}: must be a whole number >= 0 (0: none)")
     if isinstance(restart_scale, bool) or not (
@@ -1003,6 +1020,13 @@ def identify(
             f"restart_scale {restart_scale!r}: must be in (0, 1] (a fraction of each bound's width)"
         )
     records = list(records)
+    if not records or not all(isinstance(r, RigRecord) for r in records):
+        raise ConfigError("identify: records: give one or more RigRecord (flexarm.rig.load_record)")
+    if fit_windows is not None and len(fit_windows) != len(records):
+        raise ConfigError(
+            f"identify: fit_windows: {len(fit_windows)} for {len(records)} record(s); "
+            "give one (start, stop) s each"
+        )
     tags = [record_tag(r) for r in records]
     if len(set(tags)) != len(tags):
         raise ConfigError(f"records {', '.join(r.source for r in records)}: give each record once")
@@ -1016,6 +1040,13 @@ def identify(
             f"names: {', '.join(held)} is held at {HELD[held[0]][0]:g} {HELD[held[0]][1]} "
             "(flexarm.identify.HELD: that rig documents it); leave it out"
         )
+    if names is not None:
+        if isinstance(names, str) or not len(names):
+            raise ConfigError(f"identify: names = {shown(names)}: give a list of one or more parameter names")
+        known = [n for n, _ in allp]
+        for n in names:
+            if n not in known:
+                raise unknown_choice("identify: parameter name", n, known)
     base = {n: p.start(arm) for n, p in allp}
     base.update(start or {})
     fitted = [(n, p) for n, p in allp if names is None or n in names]

@@ -40,7 +40,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
-from .errors import ConfigError
+from ._checks import real
+from .errors import ConfigError, shown
 
 __all__ = ["LinkModes", "frequency_determinant", "frequency_roots", "link_modes"]
 
@@ -101,10 +102,10 @@ def frequency_roots(n: int, mu: float = 0.0, j: float = 0.0) -> FloatArray:
     >>> frequency_roots(3).round(4).tolist()
     [1.8751, 4.6941, 7.8548]
     """
-    if n < 0:
-        raise ConfigError(f"n = {n}: must be >= 0")
-    if not (np.isfinite(mu) and np.isfinite(j) and mu >= 0 and j >= 0):
-        raise ConfigError(f"tip ratios mu = {mu}, j = {j}: must be finite and >= 0")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise ConfigError(f"frequency_roots: n = {shown(n)}: must be an integer >= 0 (the number of roots)")
+    real("frequency_roots", "mu", mu, nonneg=True)
+    real("frequency_roots", "j", j, nonneg=True)
     roots: list[float] = []
     if n == 0:
         return np.zeros(0)
@@ -263,6 +264,12 @@ def link_modes(
     tip_inertia : float
         J_L about the tip, kg m^2.
     """
+    for name, v in (("length", length), ("mass", mass), ("EI", EI)):
+        real("link_modes", name, v, positive=True)
+    for name, v in (("tip_mass", tip_mass), ("tip_inertia", tip_inertia)):
+        real("link_modes", name, v, nonneg=True)
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise ConfigError(f"link_modes: n = {shown(n)}: must be an integer >= 0 (the number of modes)")
     rho = mass / length
     mu = tip_mass / (rho * length)
     jr = tip_inertia / (rho * length**3)

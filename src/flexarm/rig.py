@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._checks import is_finite_number, is_number
+from ._checks import positive as _positive
 from .control import LinearController, state_feedback
 from .errors import ConfigError, shown
 
@@ -73,6 +74,55 @@ class RigRecord:
     meta: dict[str, Any] = field(repr=False)
     source: str = ""
 
+    def __post_init__(self) -> None:
+        """One line for a record built in memory that no loader would give: the channels (K,) and
+        (K, 2) of finite reals, t increasing from its first sample, a finite sample rate > 0, a
+        sidecar dict (:func:`load_record` checks all this and more on a file)."""
+        where = f"RigRecord {self.source}".rstrip()
+        _positive(f"{where}: sample_rate", self.sample_rate, "Hz")
+        if not isinstance(self.meta, dict):
+            raise ConfigError(f"{where}: meta = {shown(self.meta)}: must be the sidecar, a dict")
+        t = np.asarray(self.t)
+        if t.ndim != 1 or t.size < 2 or not np.issubdtype(t.dtype, np.floating):
+            raise ConfigError(
+                f"{where}: t has shape {t.shape}, dtype {t.dtype}; need (K,) floats, K >= 2 (s)"
+            )
+        K = t.size
+        if not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0):
+            raise ConfigError(f"{where}: t must be finite and increasing (s)")
+        for name in ("reference", "hub_angle", "deflection_angle", "current_command", "current"):
+            a = np.asarray(getattr(self, name))
+            if a.shape != (K, 2) or not np.issubdtype(a.dtype, np.floating):
+                raise ConfigError(
+                    f"{where}: {name} has shape {a.shape}, dtype {a.dtype}; need ({K}, 2) floats"
+                )
+            if not np.all(np.isfinite(a)):
+                k = int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])
+                raise ConfigError(
+                    f"{where}: {name} at sample {k} (t = {t[k]:g} s) is {a[k].tolist()}: must be finite"
+                )
+
+    def checked_window(self, window: slice | None) -> slice:
+        """``window`` (a slice of samples, None: the whole record) as slice(start, stop): step 1,
+        at least 2 of the record's samples (negative ends count from its end, as in Python); a
+        ConfigError in one line for anything else."""
+        K = self.t.size
+        if window is None:
+            return slice(0, K)
+        if not isinstance(window, slice):
+            raise ConfigError(
+                f"window = {shown(window)}: must be a slice of samples (record.window(start_s, stop_s))"
+            )
+        if window.step not in (None, 1):
+            raise ConfigError(f"window = {window}: step must be 1 (every sample at {self.sample_rate:g} Hz)")
+        for end in (window.start, window.stop):
+            if end is not None and (isinstance(end, bool) or not isinstance(end, (int, np.integer))):
+                raise ConfigError(f"window = {window}: its ends must be sample indices (integers)")
+        start, stop, _ = window.indices(K)
+        if not (0 <= start and start + 2 <= stop <= K):
+            raise ConfigError(f"window = {window}: need at least 2 of the record's {K} samples")
+        return slice(start, stop)
+
     @property
     def duration(self) -> float:
         """s, from the first to the last sample."""
@@ -80,7 +130,11 @@ class RigRecord:
 
     def controller(self) -> LinearController:
         """The recorded state feedback (sidecar ``K1``, ``K2``) as a flexarm controller."""
-        c = self.meta["controller"]
+        c = self.meta.get("controller")
+        if not isinstance(c, dict) or "K1" not in c or "K2" not in c:
+            raise ConfigError(
+                f"{self.source or 'RigRecord'}: its sidecar has no controller with gains K1 and K2"
+            )
         return state_feedback([c["K1"], c["K2"]], name="rig-lqr")
 
     def window(self, start: float, stop: float) -> slice:

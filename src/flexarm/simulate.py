@@ -45,14 +45,22 @@ from . import _loops, _simkernel
 from ._checks import positive as _positive
 from ._checks import vector as _vec
 from .control import Controller
-from .errors import ConfigError, SimulationError, unknown_choice
+from .errors import ConfigError, SimulationError, shown, unknown_choice
 from .hardware import Drive, Sensors
 from .measurement import MeasurementLayout
 from .model import ArmModel
 from .params import Arm
 from .results import SimulationResult, friction_parameters, joint_torque
 
-__all__ = ["DivergenceError", "SimulationResult", "default_substeps", "simulate", "simulate_batch"]
+__all__ = [
+    "RUN_MAX_MEMORY_BYTES",
+    "DivergenceError",
+    "SimulationResult",
+    "default_substeps",
+    "run_bytes",
+    "simulate",
+    "simulate_batch",
+]
 
 FloatArray = NDArray[np.float64]
 F = TypeVar("F", bound=Callable[..., Any])
@@ -94,12 +102,14 @@ def _signal_on(name: str, spec: Any, t: FloatArray, N: int) -> FloatArray:
     if spec is None:
         return np.zeros((t.size, N))
     if callable(spec):
-        v = np.asarray(spec(t), dtype=float)
+        v = _evaluated(name, spec, t)
         v = v.reshape(t.size, -1) if v.size == t.size * N else v
     elif isinstance(spec, (list, tuple)) and all(callable(s) or s is None for s in spec):
         if len(spec) != N:
             raise ConfigError(f"{name}: {len(spec)} signals for {N} joints; give one per joint")
-        v = np.column_stack([np.zeros(t.size) if s is None else np.asarray(s(t), dtype=float) for s in spec])
+        v = np.column_stack(
+            [np.zeros(t.size) if s is None else _evaluated(f"{name}[{i}]", s, t) for i, s in enumerate(spec)]
+        )
     else:
         raise ConfigError(f"{name}: must be {_SIGNAL_KINDS}; got {type(spec).__name__}")
     if v.shape != (t.size, N):
@@ -109,8 +119,27 @@ def _signal_on(name: str, spec: Any, t: FloatArray, N: int) -> FloatArray:
     return v
 
 
+def _evaluated(name: str, signal: Callable[[FloatArray], Any], t: FloatArray) -> FloatArray:
+    """``signal(t)`` as real floats, or a one-line ConfigError naming the signal."""
+    try:
+        out = signal(t)
+        if np.iscomplexobj(out):
+            raise TypeError("complex values")
+        return np.asarray(out, dtype=float)
+    except ConfigError:
+        raise
+    except Exception as exc:  # a user's callable: whatever it raises, say which signal
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        raise ConfigError(
+            f"{name}: calling it on the time grid (s) gave {type(exc).__name__}: {first}; "
+            "it must return real numbers, one per time"
+        ) from None
+
+
 def _sample_array(name: str, spec: Any, t: FloatArray, N: int) -> FloatArray:
     if isinstance(spec, np.ndarray):
+        if np.iscomplexobj(spec) or not np.issubdtype(spec.dtype, np.number) or spec.dtype == bool:
+            raise ConfigError(f"{name}: array of dtype {spec.dtype}; give real numbers (rad, N m)")
         if spec.shape != (t.size, N):
             raise ConfigError(
                 f"{name}: array of shape {spec.shape}, expected ({t.size}, {N}) "
@@ -178,6 +207,18 @@ def default_substeps(
     return max(1, math.ceil(lam / sample_rate / 1.0))
 
 
+#: The most memory (bytes) a :func:`simulate` run's arrays may take by default (``max_memory``).
+RUN_MAX_MEMORY_BYTES = 4e9
+
+
+def run_bytes(samples: int, coordinates: int, joints: int, substeps: int) -> float:
+    """About how many bytes a :func:`simulate` run of ``samples`` samples holds: its recorded
+    series and their result copies (2 (2n + 14 N + 4) floats a sample, n coordinates, N joints)
+    and the disturbance on each sample's half-step grid (3 (2 substeps + 1) N floats a sample)."""
+    n, N = coordinates, joints
+    return 8.0 * (samples + 1) * (2 * (2 * n + 14 * N + 4) + 3 * (2 * substeps + 1) * N)
+
+
 @_named_options
 def simulate(
     plant: ArmModel | Arm,
@@ -197,6 +238,7 @@ def simulate(
     seed: int | np.random.Generator | None = None,
     raise_on_divergence: bool = True,
     deflection_limit: float = 1.0,
+    max_memory: float = RUN_MAX_MEMORY_BYTES,
 ) -> SimulationResult:
     """Simulate the sampled-data closed loop.
 
@@ -249,6 +291,10 @@ def simulate(
     deflection_limit : float
         A modal coordinate beyond this multiple of its link's length counts
         as divergence (default 1).
+    max_memory : float
+        Bytes the run's arrays may take (default :data:`RUN_MAX_MEMORY_BYTES`, 4 GB):
+        a longer run is refused before any work, in one line with its estimate,
+        rather than ending in a MemoryError or the kernel's out-of-memory killer.
 
     Returns
     -------
@@ -278,6 +324,12 @@ def simulate(
         raise ConfigError(f"duration = {duration}: shorter than one sample (1/{fs} s)")
     Ts = 1.0 / fs
     for obs in (observer, getattr(controller, "observer", None)):
+        if obs is not None and np.size(getattr(obs, "P0", np.zeros(N))) != N:
+            raise ConfigError(
+                f"observer {getattr(obs, 'name', type(obs).__name__)!r}: built for "
+                f"{np.size(obs.P0)} joint(s) (P0), the plant has {N}; build it with one nominal "
+                "inertia per joint"
+            )
         odt = getattr(obs, "dt", None)
         if isinstance(odt, (int, float)) and abs(odt * fs - 1.0) > 1e-9:
             raise ConfigError(
@@ -297,6 +349,16 @@ def simulate(
                 f"kg m^2), but hubs[{j}].rotor_inertia = {hub.rotor_inertia:g} counts it on the joint "
                 "too: set one to 0"
             )
+    if sensors is not None and not isinstance(sensors, Sensors):
+        raise ConfigError(
+            f"sensors = {shown(sensors)}: give a flexarm.hardware.Sensors (Sensors.ideal({N}) for ideal ones)"
+        )
+    if observer is not None and not all(
+        callable(getattr(observer, m, None)) for m in ("initial_state", "step")
+    ):
+        raise ConfigError(
+            f"observer = {shown(observer)}: give an observer object (flexarm.observers: ESO(P0, dt), ...)"
+        )
     sensors = sensors or Sensors.ideal(N)
     if len(sensors.encoder_resolution) != N or len(sensors.gauge_noise) != N:
         raise ConfigError(f"sensors: encoder_resolution and gauge_noise need {N} entries each")
@@ -308,7 +370,22 @@ def simulate(
     if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
         raise ConfigError(f"substeps = {substeps!r}: must be an integer >= 1")
     substeps = int(substeps)
+    limit = _positive("max_memory", max_memory, "bytes")
+    need = run_bytes(K, n, N, substeps)
+    if need > limit:
+        raise ConfigError(
+            f"duration = {duration:g} s at {fs:g} Hz and {substeps} substeps: the run needs about "
+            f"{need:.3g} bytes, over max_memory = {limit:.3g}; shorten it or raise max_memory"
+        )
+    for flag, v in (("delay", delay), ("raise_on_divergence", raise_on_divergence)):
+        if not isinstance(v, (bool, np.bool_)):
+            raise ConfigError(f"{flag} = {shown(v)}: must be True or False")
     delay = bool(delay)
+    if not (seed is None or isinstance(seed, np.random.Generator)) and (
+        isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0
+    ):
+        raise ConfigError(f"seed = {shown(seed)}: must be None, an integer >= 0 or a numpy Generator")
+    deflection_limit = _positive("deflection_limit", deflection_limit, "multiples of each link's length")
     rng = np.random.default_rng(seed)
     t: FloatArray = np.arange(K + 1, dtype=np.float64) * Ts
     ref = _sample_array("reference", reference, t, N)

@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._io import save_figure, writable_dir, write_text
-from .errors import ConfigError
+from .errors import ConfigError, shown
 from .hardware import QUANSER_CURRENT_LIMIT_A, Drive, Sensors, quanser_sensors
 from .measurement import MeasurementLayout
 from .model import ArmModel
@@ -143,7 +143,7 @@ def replay(
     model's gauge reads nearly 0 there too.
     """
     model = plant if isinstance(plant, ArmModel) else ArmModel(plant)
-    sl = window or slice(0, record.t.size)
+    sl = record.checked_window(window)
     ref = record.reference[sl]
     sensors = sensors if sensors is not None else rig_sensors(record, quantise=quantise)
     if sensors.gauge_bias_removal and not sensors.gauge_zero_until_s:
@@ -431,9 +431,22 @@ def _edges(t: FloatArray, ref: FloatArray) -> list[float]:
     return [float(t[i]) for i in starts]
 
 
+def _replayed_window(record: RigRecord, result: SimulationResult, window: slice | None, who: str) -> slice:
+    """``record.checked_window(window)``, refused in one line where ``result`` (a replay over it, or
+    the part before it stopped) has more samples than the window or other joints than the record."""
+    sl = record.checked_window(window)
+    n, span = result.t.size, sl.stop - sl.start
+    if n > span or result.n_joints != record.hub_angle.shape[1]:
+        raise ConfigError(
+            f"{who}: the result has {n} samples of {result.n_joints} joints, the window {span} of "
+            f"{record.hub_angle.shape[1]}: compare a replay with the window it was run on"
+        )
+    return sl
+
+
 def compare(record: RigRecord, result: SimulationResult, window: slice | None = None) -> dict[str, Any]:
     """Metrics of simulation against measurement over ``window`` (sample slice of the record)."""
-    sl = window or slice(0, record.t.size)
+    sl = _replayed_window(record, result, window, "compare")
     n = result.t.size
     meas_theta = record.hub_angle[sl][:n]
     meas_alpha = record.deflection_angle[sl][:n]
@@ -495,7 +508,7 @@ def _held_raw_gauges(
     record's low-pass came from (:func:`held_hub_ringing`), or None where either low-pass has no
     exact inverse, neither the sidecar nor the run names one, the run ended early or the record
     has no hold."""
-    sl = window or slice(0, record.t.size)
+    sl = record.checked_window(window)
     if not result.success or result.t.size != len(range(*sl.indices(record.t.size))):
         return None
     run = Sensors(**result.config["sensors"])
@@ -791,7 +804,9 @@ def residual_spectra(
     """
     from scipy.signal import welch
 
-    sl = window or slice(0, record.t.size)
+    sl = _replayed_window(record, result, window, "residual_spectra")
+    if isinstance(nperseg, bool) or not isinstance(nperseg, (int, np.integer)) or nperseg < 8:
+        raise ConfigError(f"residual_spectra: nperseg = {shown(nperseg)}: must be an integer >= 8 (samples)")
     n = result.t.size
     lay = MeasurementLayout(result.n_joints)
     chans = {

@@ -206,6 +206,19 @@ def compiled_series(
     cs = compiled_step(observer)
     if cs is None:
         raise ConfigError(f"observer {type(observer).__name__}: has no compiled step")
-    arrays = [np.ascontiguousarray(np.atleast_2d(a), dtype=float) for a in (theta, theta_dot, tau)]
+    N = cs.par.shape[-1]
+    arrays: list[FloatArray] = []
+    for label, a in (("theta", theta), ("theta_dot", theta_dot), ("tau", tau)):
+        try:
+            x = np.ascontiguousarray(np.atleast_2d(a), dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise ConfigError(f"compiled_series: {label} must be real numbers, (K, {N})") from None
+        if x.ndim != 2 or x.shape[1] != N or (arrays and x.shape != arrays[0].shape):
+            first = f", as theta's {arrays[0].shape}" if arrays else ""
+            raise ConfigError(
+                f"compiled_series: {label} has shape {x.shape}; need (K, {N}) for this observer's {N} "
+                f"joint(s){first}"
+            )
+        arrays.append(x)
     dh, aux = run_observer(cs.step, cs.par, cs.state, *arrays)
     return np.asarray(dh), np.asarray(aux)
