@@ -18,7 +18,7 @@ from flexarm import ConfigError, preset, preset_hardware, simulate
 from flexarm.control import state_feedback
 from flexarm.hardware import Drive, Sensors
 from flexarm.modes import frequency_roots, link_modes
-from flexarm.observers import ESO, CompositeController, compiled_series
+from flexarm.observers import ESO, SMO, CompositeController, compiled_series
 from flexarm.rig import load_record
 from flexarm.validate import compare, replay, residual_spectra
 
@@ -330,3 +330,14 @@ def test_the_linear_tools_refuse_weights_and_rates_they_cannot_use(rig):
     )
     _refused(lambda: sampled_loop(arm, G, hw.drives, hw.sensors), r"model = Arm\(.*: give a flexarm.ArmModel")
     assert sampled_loop(design, G, hw.drives, hw.sensors).spectral_radius > 0  # the same call, well formed
+
+
+def test_an_observer_whose_sampled_form_diverges_or_overflows_is_refused():
+    # the SMO integrates P0 S' = -K S - ... by explicit Euler: |1 - K h / P0| > 1 beyond K h / P0 = 2,
+    # and bandwidth 1e5 gave NaN estimates with success = True
+    _refused(
+        lambda: SMO(P0=[0.02, 0.005], dt=0.002, bandwidth=1e5),
+        r"SMO: K dt / \(P0 substeps\) = 20: must be < 2, .*; give substeps >= 101",
+    )
+    assert SMO(P0=[0.02, 0.005], dt=0.002, bandwidth=1e5, substeps=101).substeps == 101
+    _refused(lambda: ESO(P0=[0.02], dt=0.002, bandwidth=1e300), r"ESO: betas .* overflow its discretisation")

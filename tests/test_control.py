@@ -188,7 +188,7 @@ def test_lqr_through_sensors_with_one_gauge_filtered(rig):
         ({"G0": np.zeros((2, 3))}, r"G0 has shape \(2, 3\), expected \(1, 3\)"),
         ({"phi": np.ones((3, 2))}, r"phi has shape \(3, 2\); it must be square"),
         ({"Q": np.full((3, 3), np.nan)}, r"Q must be finite \(it has NaN or inf entries\)"),
-        ({"R": "one"}, r"R = 'one': must be a matrix of numbers"),
+        ({"R": "one"}, r"R = 'one': must be a matrix of real numbers"),
         ({"mask": np.ones((1, 2), bool)}, r"mask: shape \(1, 2\), expected the gain's \(1, 3\)"),
     ],
 )

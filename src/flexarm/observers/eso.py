@@ -86,7 +86,8 @@ class ESO:
         N = P0.size
         if self.betas is None:
             w0 = per_joint("ESO.bandwidth", self.bandwidth, N)
-            b = np.array([3 * w0, 3 * w0**2, w0**3])
+            with np.errstate(over="ignore"):  # an overflow is refused below, in one line
+                b = np.array([3 * w0, 3 * w0**2, w0**3])
         else:
             try:
                 b = np.asarray(self.betas, dtype=float)
@@ -112,6 +113,11 @@ class ESO:
             E = scipy.linalg.expm(np.block([[A, B], [np.zeros((2, 5))]]) * self.dt)
             Ad.append(E[:3, :3])
             Bd.append(E[:3, 3:])
+        if not (np.all(np.isfinite(Ad)) and np.all(np.isfinite(Bd))):
+            raise ConfigError(
+                f"ESO: betas {b[:, 0].tolist()} (1/s, 1/s^2, 1/s^3) over dt = {self.dt:g} s overflow its "
+                "discretisation; lower the bandwidth or the betas"
+            )
         object.__setattr__(self, "_Ad", np.array(Ad))
         object.__setattr__(self, "_Bd", np.array(Bd))
 

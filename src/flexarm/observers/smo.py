@@ -159,6 +159,15 @@ class SMO:
             object.__setattr__(self, "K", P0 * self.bandwidth)
         for nm in ("a1", "a2", "K"):
             object.__setattr__(self, nm, per_joint(f"SMO.{nm}", getattr(self, nm), N))
+        # Euler on P0 S' = -K S - ...: S is multiplied by 1 - K h / P0 each step (h = dt / substeps),
+        # which diverges beyond 2 (the estimates went to NaN with success = True)
+        r = float(np.max(np.asarray(self.K) * (self.dt / self.substeps) / P0))
+        if not r < 2.0:
+            need = math.floor(r * self.substeps / 2.0) + 1
+            raise ConfigError(
+                f"SMO: K dt / (P0 substeps) = {r:.3g}: must be < 2, or its explicit Euler steps diverge; "
+                f"give substeps >= {need} or a lower bandwidth (or K)"
+            )
         object.__setattr__(self, "P0", P0)
 
     def finite_time_bound(self, S0: ArrayLike) -> float:
