@@ -14,7 +14,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from flexarm import ConfigError, preset, preset_hardware, simulate
+from flexarm import ConfigError, preset, preset_hardware, signals, simulate
 from flexarm.control import state_feedback
 from flexarm.hardware import Drive, Sensors
 from flexarm.modes import frequency_roots, link_modes
@@ -341,3 +341,57 @@ def test_an_observer_whose_sampled_form_diverges_or_overflows_is_refused():
     )
     assert SMO(P0=[0.02, 0.005], dt=0.002, bandwidth=1e5, substeps=101).substeps == 101
     _refused(lambda: ESO(P0=[0.02], dt=0.002, bandwidth=1e300), r"ESO: betas .* overflow its discretisation")
+
+
+@pytest.mark.parametrize(
+    ("call", "says"),
+    [
+        (lambda: signals.Constant(math.nan), r"constant.value = nan: must be a finite"),
+        (lambda: signals.Constant(HUGE), r"constant.value = 1000.*: must be a finite"),
+        (
+            lambda: signals.SmoothSquare(1.0, 0.1, offset=math.nan),
+            r"smooth_square.offset = nan: must be a finite",
+        ),
+        (
+            lambda: signals.SmoothSquare(1.0, 0.1, phase=math.inf),
+            r"smooth_square.phase = inf: must be a finite",
+        ),
+        (
+            lambda: signals.SmoothStep(1.0, offset=math.nan),
+            r"smooth_step.offset = nan: must be a finite",
+        ),
+        (
+            lambda: signals.BandLimitedNoise(1.0, 1e6),
+            r"band_limited_noise: duration = 100 s at bandwidth_hz = 1e\+06 needs 2e\+09 grid points",
+        ),
+        (
+            lambda: signals.BandLimitedNoise(1.0, 5.0, seed=0.5),
+            r"band_limited_noise.seed = 0.5: must be an integer >= 0",
+        ),
+        (
+            lambda: signals.BandLimitedNoise(1.0, 5.0, duration=-1.0),
+            r"band_limited_noise.duration = -1.0: must be > 0",
+        ),
+    ],
+)
+def test_signals_refuse_values_that_would_be_nan_or_never_end(call, says):
+    # a NaN offset or phase gave NaN signals; bandwidth 1e6 over 100 s drew 2e9 points (a hang)
+    _refused(call, says)
+
+
+def test_the_remaining_helpers_name_their_bad_argument(record):
+    from flexarm.control import open_loop
+    from flexarm.validate import hold_spectrum, hold_windows, ringing
+
+    t = np.arange(1000) / 500.0
+    y = np.sin(2 * np.pi * 2.0 * t)
+    _refused(lambda: record.window("1.0", 2.0), r"window start = '1.0': must be a finite number of seconds")
+    _refused(lambda: preset("quanser-2dsfl").with_modes(None), r"modes = None: give one count or 2 counts")
+    _refused(lambda: state_feedback([[1, 2], [3]]), r"state_feedback: gains = \[\[1, 2\], \[3\]\]: must be")
+    _refused(lambda: open_loop(math.nan), r"open_loop: n_joints = nan: must be an integer >= 1")
+    _refused(lambda: ringing(t, y, [0.5], start=HUGE), r"ringing.start = 1000.*: must be finite")
+    _refused(lambda: hold_windows(t, np.zeros((1000, 2)), start=math.nan), r"hold_windows.start = nan")
+    _refused(
+        lambda: hold_spectrum(y[:, None], [slice(0, 900)], math.inf), r"sample_rate = inf: must be a finite"
+    )
+    assert preset("quanser-2dsfl").with_modes(np.int64(1)).links[1].modes == 1  # numpy's ints count

@@ -193,7 +193,7 @@ def state_feedback(
     reference_gains : (N, N), optional
         Gain on the references; default: the theta columns of G.
     """
-    G = np.asarray(gains, dtype=float)
+    G = _gain_rows(gains)
     N = G.shape[0] if G.ndim == 2 else 0
     lay = MeasurementLayout(max(N, 1))
     if G.ndim == 2 and G.shape[1] == lay.per_link and N > 1:  # per-link rows -> block diagonal
@@ -211,8 +211,25 @@ def state_feedback(
     )
 
 
+def _gain_rows(gains: Any) -> FloatArray:
+    """``gains`` as a finite 2-D float array, or a one-line ConfigError (:func:`state_feedback`
+    then checks its shape)."""
+    try:
+        ok = np.ndim(gains) == 2
+    except ValueError:  # ragged rows
+        ok = False
+    if ok:
+        return _matrix("gains", gains, None, None, "state_feedback")
+    raise ConfigError(
+        f"state_feedback: gains = {shown(gains)}: must be (N, 4) per-link rows or (N, 4N) numbers "
+        "(A/rad, A s/rad)"
+    )
+
+
 def open_loop(n_joints: int) -> LinearController:
     """Open loop: the commanded current (A) *is* the reference signal passed to the simulator."""
+    if isinstance(n_joints, bool) or not isinstance(n_joints, (int, np.integer)) or n_joints < 1:
+        raise ConfigError(f"open_loop: n_joints = {shown(n_joints)}: must be an integer >= 1")
     N = int(n_joints)
     ny = MeasurementLayout(N).size
     return LinearController(

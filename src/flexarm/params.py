@@ -306,8 +306,11 @@ class Arm:
     geometric_stiffening: bool = True
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "links", tuple(self.links))
-        object.__setattr__(self, "hubs", tuple(self.hubs))
+        for name in ("links", "hubs"):
+            v = getattr(self, name)
+            if not isinstance(v, (list, tuple)):
+                raise ConfigError(f"arm.{name} = {shown(v)}: must be a list or tuple of {name[:-1].title()}s")
+            object.__setattr__(self, name, tuple(v))
         if len(self.links) < 1:
             raise ConfigError("arm.links: at least one link is needed, got 0")
         if len(self.links) > MAX_LINKS:
@@ -362,7 +365,12 @@ class Arm:
         """
         from dataclasses import replace
 
-        per = (modes,) * self.n_links if isinstance(modes, int) else tuple(modes)
+        if hasattr(modes, "__index__") and not isinstance(modes, bool):  # an int, numpy's too
+            per = (modes.__index__(),) * self.n_links
+        elif isinstance(modes, (list, tuple)):
+            per = tuple(modes)
+        else:
+            raise ConfigError(f"modes = {shown(modes)}: give one count or {self.n_links} counts")
         if len(per) != self.n_links:
             raise ConfigError(f"modes = {modes!r}: give one count or {self.n_links} counts")
 

@@ -139,6 +139,9 @@ class RigRecord:
 
     def window(self, start: float, stop: float) -> slice:
         """Sample slice for [start, stop) s, checked against the record's length."""
+        for name, v in (("start", start), ("stop", stop)):
+            if not is_finite_number(v):
+                raise ConfigError(f"window {name} = {shown(v)}: must be a finite number of seconds")
         if not 0 <= start < stop:
             raise ConfigError(f"window [{start}, {stop}) s: need 0 <= start < stop")
         if stop > self.duration + 0.5 / self.sample_rate:

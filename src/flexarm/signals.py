@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._checks import finite
-from .errors import ConfigError
+from .errors import ConfigError, shown
 
 __all__ = ["BandLimitedNoise", "Constant", "Signal", "Sinusoid", "SmoothSquare", "SmoothStep", "Step"]
 
@@ -31,6 +31,9 @@ class Constant:
     """A constant value."""
 
     value: float = 0.0
+
+    def __post_init__(self) -> None:
+        finite("constant", value=self.value)
 
     def __call__(self, t: FloatArray) -> FloatArray:
         return np.full(np.shape(t), float(self.value))
@@ -76,7 +79,13 @@ class SmoothStep:
     offset: float = 0.0
 
     def __post_init__(self) -> None:
-        finite("smooth_step", amplitude=self.amplitude, time=self.time, rise_time=self.rise_time)
+        finite(
+            "smooth_step",
+            amplitude=self.amplitude,
+            time=self.time,
+            rise_time=self.rise_time,
+            offset=self.offset,
+        )
         if self.rise_time <= 0:
             raise ConfigError(f"smooth_step.rise_time = {self.rise_time}: must be > 0 (s)")
 
@@ -104,6 +113,8 @@ class SmoothSquare:
             amplitude=self.amplitude,
             frequency_hz=self.frequency_hz,
             rise_time=self.rise_time,
+            offset=self.offset,
+            phase=self.phase,
         )
         if self.frequency_hz <= 0:
             raise ConfigError(f"smooth_square.frequency_hz = {self.frequency_hz}: must be > 0")
@@ -132,6 +143,10 @@ class Step:
         return np.where(np.asarray(t) >= self.time, float(self.amplitude), 0.0)
 
 
+#: The most points :class:`BandLimitedNoise` draws its white noise on (about 160 MB each copy).
+MAX_NOISE_POINTS = 2e7
+
+
 @dataclass(frozen=True)
 class BandLimitedNoise:
     """Gaussian noise of standard deviation ``std`` low-passed to ``bandwidth_hz``.
@@ -147,11 +162,23 @@ class BandLimitedNoise:
     duration: float = 100.0
 
     def __post_init__(self) -> None:
-        finite("band_limited_noise", std=self.std, bandwidth_hz=self.bandwidth_hz)
+        finite("band_limited_noise", std=self.std, bandwidth_hz=self.bandwidth_hz, duration=self.duration)
         if self.std < 0 or self.bandwidth_hz <= 0:
             raise ConfigError(
                 f"band_limited_noise: std = {self.std} must be >= 0 and "
                 f"bandwidth_hz = {self.bandwidth_hz} > 0"
+            )
+        if self.duration <= 0:
+            raise ConfigError(f"band_limited_noise.duration = {self.duration}: must be > 0 (s)")
+        seed = self.seed
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ConfigError(f"band_limited_noise.seed = {shown(seed)}: must be an integer >= 0")
+        points = self.duration * 20.0 * self.bandwidth_hz
+        if points > MAX_NOISE_POINTS:
+            raise ConfigError(
+                f"band_limited_noise: duration = {self.duration:g} s at bandwidth_hz = {self.bandwidth_hz:g} "
+                f"needs {points:.3g} grid points (20 per period of the bandwidth); the most is "
+                f"{MAX_NOISE_POINTS:.0e}: shorten duration to the run's"
             )
 
     def _grid(self) -> tuple[FloatArray, FloatArray]:

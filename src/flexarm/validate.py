@@ -31,6 +31,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._checks import positive as _positive
+from ._checks import real
 from ._io import save_figure, writable_dir, write_text
 from .errors import ConfigError, shown
 from .hardware import QUANSER_CURRENT_LIMIT_A, Drive, Sensors, quanser_sensors
@@ -241,6 +243,8 @@ def ringing_slices(
     ``t`` increasing, s. A window with fewer than 50 samples, or that runs past
     the data, is skipped.
     """
+    real("ringing", "start", start)
+    real("ringing", "length", length, positive=True)
     out = []
     for te in edges:
         m = np.flatnonzero((t >= te + start) & (t < te + start + length))
@@ -270,6 +274,7 @@ def unfiltered_gauges(gauges: FloatArray, sensors: Sensors, sample_rate: float) 
     record, are NaN. A gauge without a low-pass is returned as it is; a Tustin low-pass (zeros
     at z = -1, no stable inverse) is refused.
     """
+    _positive("unfiltered_gauges: sample_rate", sample_rate, "Hz")
     from scipy.signal import lfilter
 
     y = np.asarray(gauges, dtype=float)
@@ -293,6 +298,7 @@ def hold_windows(t: FloatArray, reference: FloatArray, start: float = 0.0) -> li
     """The samples of each hold :func:`hold_ringing` measures: where no joint's reference moves,
     from :data:`HOLD_START_S` after it settles (the arm's own transient) to where it moves again,
     at least :data:`HOLD_MIN_S` long, none before ``start`` s (a gauge not live yet)."""
+    real("hold_windows", "start", start, nonneg=True)
     ref = np.asarray(reference, dtype=float)
     tol = 1e-12 * max(float(np.abs(ref).max()), 1.0)
     still = np.all(np.abs(np.diff(ref, axis=0)) <= tol, axis=1)  # sample k to k + 1
@@ -331,6 +337,7 @@ def _hold_band(raw: FloatArray, sample_rate: float) -> FloatArray:
 def _hold_segments(raw: FloatArray, windows: Sequence[slice], sample_rate: float) -> list[FloatArray]:
     """Each hold window's samples of the band-passed channel, less 0.1 s at each end (a window
     that leaves fewer than 2 samples is refused in one line)."""
+    _positive("sample_rate", sample_rate, "Hz")
     band = _hold_band(raw, sample_rate)
     trim = int(round(0.1 * sample_rate))
     segs = [band[w.start + trim : w.stop - trim] for w in windows]
@@ -541,6 +548,7 @@ def hold_spectrum(
     ``raw`` is (K,) or (K, N); NaN at its ends (:func:`unfiltered_gauges`'s last samples) are
     filled from the nearest known one, as in :func:`hold_ringing`. No window: refused in one line.
     """
+    _positive("hold_spectrum: sample_rate", sample_rate, "Hz")
     if not windows:
         raise ConfigError("windows: no hold window given (flexarm.validate.hold_windows finds them)")
     x = _ends_filled(raw)
