@@ -87,12 +87,15 @@ def test_the_composite_controller_takes_an_unlimited_current():
 @pytest.mark.parametrize(
     ("kw", "says"),
     [
-        ({"deflection_limit": math.nan}, r"deflection_limit = nan: must be a finite number > 0"),
-        ({"deflection_limit": -1.0}, r"deflection_limit = -1.0: must be a finite number > 0"),
-        ({"deflection_limit": "1.0"}, r"deflection_limit = '1.0': must be a finite number > 0"),
+        (
+            {"deflection_limit": math.nan},
+            r"deflection_limit = nan: must be a number > 0 \(multiples of each link's length\), or inf",
+        ),
+        ({"deflection_limit": -1.0}, r"deflection_limit = -1.0: must be a number > 0"),
+        ({"deflection_limit": "1.0"}, r"deflection_limit = '1.0': must be a number > 0"),
         ({"delay": "no"}, r"delay = 'no': must be True or False"),
         ({"raise_on_divergence": math.nan}, r"raise_on_divergence = nan: must be True or False"),
-        ({"seed": -1}, r"seed = -1: must be None, an integer >= 0 or a numpy Generator"),
+        ({"seed": -1}, r"seed = -1: must be None, an integer >= 0, ints or a numpy Generator"),
         ({"seed": 0.5}, r"seed = 0.5: must be None"),
         ({"duration": HUGE}, r"duration = 1000.*: must be a finite number > 0 \(s\)"),
         ({"q0": "abc"}, r"q0 = 'abc': must be \d+ real numbers"),
@@ -107,13 +110,26 @@ def test_simulate_refuses_options_that_would_run_on_silently(rig, kw, says):
     _refused(lambda: simulate(arm, **args), says)
 
 
-def test_simulate_still_takes_a_generator_as_its_seed(rig):
+def test_simulate_still_takes_every_seed_numpy_does(rig):
+    # an int, a Generator, a SeedSequence or a list of ints seed the gauges' noise alike; another
+    # seed gives other noise (so the comparison can fail)
     arm, hw, gains = rig
-    a = simulate(arm, controller=state_feedback(gains), drives=hw.drives, duration=0.05, seed=3)
-    b = simulate(
-        arm, controller=state_feedback(gains), drives=hw.drives, duration=0.05, seed=np.random.default_rng(3)
+    noisy = replace(hw.sensors, gauge_noise=(1e-4, 1e-4))
+
+    def run(seed):
+        return simulate(
+            arm, controller=state_feedback(gains), drives=hw.drives, sensors=noisy, duration=0.05, seed=seed
+        ).measurement
+
+    a = run(3)
+    np.testing.assert_array_equal(a, run(np.random.default_rng(3)))
+    np.testing.assert_array_equal(a, run(np.random.SeedSequence(3)))
+    np.testing.assert_array_equal(run([3, 1]), run(np.random.SeedSequence([3, 1])))
+    assert not np.array_equal(a, run(4))
+    res = simulate(
+        arm, controller=state_feedback(gains), drives=hw.drives, duration=0.05, deflection_limit=math.inf
     )
-    np.testing.assert_array_equal(a.q, b.q)
+    assert res.success  # inf: no deflection check, as before
 
 
 @pytest.mark.parametrize(
@@ -228,11 +244,11 @@ def test_a_replay_window_is_a_run_of_consecutive_samples(record):
         ({"names": ["zzz"]}, r"identify: parameter name .*zzz"),
         ({"names": "gauge1_scale@lqr"}, r"identify: names = 'gauge1_scale@lqr': give a list"),
         ({"names": []}, r"identify: names = \[\]: give a list of one or more"),
-        ({"starts": -1}, r"identify: starts = -1: must be a whole number >= 0"),
-        ({"workers": 0}, r"identify: workers = 0: must be a whole number >= 1"),
-        ({"bootstrap": math.nan}, r"identify: bootstrap = nan: must be a whole number >= 0"),
-        ({"search_nfev": 0}, r"identify: search_nfev = 0: must be a whole number >= 1"),
-        ({"seed": -1}, r"identify: seed = -1: must be a whole number >= 0"),
+        ({"starts": -1}, r"identify: starts = -1: must be an integer >= 0"),
+        ({"workers": 0}, r"identify: workers = 0: must be an integer >= 1"),
+        ({"bootstrap": math.nan}, r"identify: bootstrap = nan: must be an integer >= 0"),
+        ({"search_nfev": 0}, r"identify: search_nfev = 0: must be an integer >= 1"),
+        ({"seed": -1}, r"identify: seed = -1: must be an integer >= 0"),
         ({"deadline": math.nan}, r"identify: deadline = nan: must be None or a time.monotonic\(\) time"),
         ({"fit_windows": [(0.0, 5.0), (0.0, 5.0)]}, r"identify: fit_windows: 2 for 1 record\(s\)"),
         ({"records": []}, r"identify: records: give one or more RigRecord"),
@@ -256,18 +272,30 @@ def test_a_run_too_large_for_memory_is_refused_before_any_work(rig):
     )
     _refused(
         lambda: simulate(arm, controller=state_feedback(gains), drives=hw.drives, duration=0.1, max_memory=0),
-        r"max_memory = 0: must be a finite number > 0 \(bytes\)",
+        r"max_memory = 0: must be a number of bytes > 0, or inf \(no cap\)",
     )
 
 
-def test_the_memory_estimate_covers_what_a_run_returns(rig):
+def test_the_memory_estimate_covers_a_runs_peak(rig):
+    # tracemalloc sees NumPy's allocations: the run's peak, with the disturbance on its half-step grid
+    # at 20 substeps (the largest term), stays under the estimate the refusal is made on
+    import tracemalloc
+
     from flexarm.simulate import run_bytes
 
     arm, hw, gains = rig
-    res = simulate(arm, controller=state_feedback(gains), drives=hw.drives, duration=0.4, seed=1)
-    held = sum(v.nbytes for v in vars(res).values() if isinstance(v, np.ndarray))
-    est = run_bytes(res.t.size - 1, res.q.shape[1], 2, res.substeps)
-    assert held <= est <= 20 * held, (held, est)
+    kw = {"controller": state_feedback(gains), "drives": hw.drives, "duration": 4.0, "seed": 1}
+    dist = [signals.Sinusoid(0.1, 1.0), signals.Sinusoid(0.05, 2.0)]
+    simulate(arm, **(kw | {"duration": 0.05}))  # compiled and cached before the count
+    for extra in ({"substeps": 2}, {"substeps": 20, "disturbance": dist}):
+        tracemalloc.start()
+        try:
+            res = simulate(arm, **(kw | extra))
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        est = run_bytes(res.t.size - 1, res.q.shape[1], 2, res.substeps)
+        assert peak <= est <= 3 * peak, (extra, peak, est)
 
 
 def _boom(t):
@@ -278,7 +306,7 @@ def _boom(t):
     ("kw", "says"),
     [
         ({"sensors": "ideal"}, r"sensors = 'ideal': give a flexarm.hardware.Sensors \(Sensors.ideal\(2\)"),
-        ({"observer": "eso"}, r"observer = 'eso': give an observer object"),
+        ({"observer": "eso"}, r"observer = 'eso': give an observer with initial_state\(\) and step\(\)"),
         (
             {"reference": _boom},
             r"reference: calling it on the time grid \(s\) gave ZeroDivisionError: float div",
@@ -340,7 +368,10 @@ def test_an_observer_whose_sampled_form_diverges_or_overflows_is_refused():
         r"SMO: K dt / \(P0 substeps\) = 20: must be < 2, .*; give substeps >= 101",
     )
     assert SMO(P0=[0.02, 0.005], dt=0.002, bandwidth=1e5, substeps=101).substeps == 101
-    _refused(lambda: ESO(P0=[0.02], dt=0.002, bandwidth=1e300), r"ESO: betas .* overflow its discretisation")
+    _refused(
+        lambda: ESO(P0=[0.02, 0.005], dt=0.002, bandwidth=[30.0, 1e300]),
+        r"ESO: joint 2's betas \[3e\+300, inf, inf\] .* overflow its discretisation",
+    )
 
 
 @pytest.mark.parametrize(
@@ -395,3 +426,33 @@ def test_the_remaining_helpers_name_their_bad_argument(record):
         lambda: hold_spectrum(y[:, None], [slice(0, 900)], math.inf), r"sample_rate = inf: must be a finite"
     )
     assert preset("quanser-2dsfl").with_modes(np.int64(1)).links[1].modes == 1  # numpy's ints count
+
+
+def test_what_was_taken_before_is_still_taken(rig, record):
+    # the second reading's list: numpy scalars, a symmetric weight with round-off, None and inf
+    from flexarm import ArmModel
+    from flexarm.analysis import sampled_loop
+    from flexarm.control import lqr
+    from flexarm.identify import identify
+
+    arm, hw, _ = rig
+    design = ArmModel(arm.with_modes(1))
+    rng = np.random.default_rng(0)
+    U, _r = np.linalg.qr(rng.normal(size=(8, 8)))
+    Q = U @ np.diag(rng.uniform(1.0, 100.0, 8)) @ U.T  # symmetric to round-off only
+    assert not np.array_equal(Q, Q.T)
+    ctrl, info = lqr(design, hw.drives, Q=Q)
+    assert np.all(np.real(info["closed_loop_poles"]) < 0)
+    assert (
+        sampled_loop(
+            design, np.zeros((2, 8)), hw.drives, hw.sensors, sample_rate=np.int64(500)
+        ).spectral_radius
+        > 0
+    )
+    assert replace(record, sample_rate=np.float32(500.0)).sample_rate == 500.0
+    assert frequency_roots(2, mu=np.float32(0.1)).size == 2
+    # seed None and an endless deadline pass identify's checks (the empty records are refused next)
+    _refused(
+        lambda: identify(arm, [], seed=None, deadline=math.inf, progress=False),
+        r"identify: records: give one or more RigRecord",
+    )

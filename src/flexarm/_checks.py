@@ -17,17 +17,14 @@ def per_joint(
     """``value`` as a finite (N,) float array, > 0 (or >= 0): one number for all joints, or N.
 
     With ``allow_inf`` an entry may also be +inf (a limit that is not there)."""
-    bad = ConfigError(f"{where} = {shown(value)}: must be a number or {N} numbers (one per joint)")
-    if value is None or isinstance(value, (str, bytes, bool)) or np.iscomplexobj(value):
-        raise bad
-    try:
-        a = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
-    except (TypeError, ValueError, OverflowError):
-        raise bad from None
+    r = real_array(value)
+    if r is None:
+        raise ConfigError(f"{where} = {shown(value)}: must be a number or {N} numbers (one per joint)")
+    a = np.atleast_1d(r).ravel()
     if a.size == 1:
         a = np.full(N, a[0])
     if a.size != N:
-        raise ConfigError(f"{where} = {value!r}: give one value or {N} (one per joint)")
+        raise ConfigError(f"{where} = {shown(value)}: give one value or {N} (one per joint)")
     bad = ~(np.isfinite(a) | ((a == np.inf) if allow_inf else False)) | ((a < 0) if allow_zero else (a <= 0))
     if bad.any():
         what = "finite or inf" if allow_inf else "finite"
@@ -35,15 +32,26 @@ def per_joint(
     return a
 
 
+def real_array(value: Any) -> NDArray[np.float64] | None:
+    """``value`` as a float array if it is real numbers (any shape), else None: not None, a string,
+    a bool, complex, ragged or an integer too large for a float."""
+    if value is None or isinstance(value, (str, bytes, bool, np.bool_)):
+        return None
+    try:
+        raw = np.asarray(value)
+        if raw.dtype.kind not in "iuf":  # complex, bool, strings, objects (ragged lists)
+            return None
+        return np.asarray(raw, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        return None
+
+
 def inertias(where: str, value: Any) -> NDArray[np.float64]:
     """``value`` as nominal inertias: a finite (N,) float array > 0, kg m^2, N >= 1 (one number: N = 1)."""
-    bad = ConfigError(f"{where} = {shown(value)}: must be numbers, one per joint (kg m^2)")
-    if value is None or isinstance(value, (str, bytes, bool)) or np.iscomplexobj(value):
-        raise bad
-    try:
-        a = np.atleast_1d(np.asarray(value, dtype=float))
-    except (TypeError, ValueError, OverflowError):
-        raise bad from None
+    r = real_array(value)
+    if r is None:
+        raise ConfigError(f"{where} = {shown(value)}: must be numbers, one per joint (kg m^2)")
+    a = np.atleast_1d(r)
     if a.ndim != 1 or a.size == 0:
         raise ConfigError(f"{where}: shape {a.shape}; need one inertia per joint, (N,) with N >= 1 (kg m^2)")
     if not np.all(np.isfinite(a)) or np.any(a <= 0):
@@ -61,16 +69,19 @@ def scalar(where: str, value: Any, *, allow_zero: bool = False) -> float:
     return v
 
 
-def count(where: str, value: Any) -> int:
-    """An integer >= 1."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ConfigError(f"{where} = {value!r}: must be an integer >= 1")
+def count(where: str, value: Any, *, least: int = 1, most: float = math.inf, unit: str = "") -> int:
+    """An integer from ``least`` (default 1) to ``most`` (numpy's integers too; not a bool)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not least <= value <= most:
+        span = f">= {least}" if most == math.inf else f"from {least} to {most:.0e}"
+        raise ConfigError(
+            f"{where} = {shown(value)}: must be an integer {span}{f' ({unit})' if unit else ''}"
+        )
     return int(value)
 
 
 def finite_real(where: str, name: str, v: Any, *, allow_zero: bool = False) -> None:
     """``where.name`` must be a finite real number > 0 (or >= 0)."""
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(as_float(v)):
+    if not is_number(v) or not math.isfinite(as_float(v)):
         raise ConfigError(f"{where}.{name} = {shown(v)}: must be a finite real number")
     if (v < 0) if allow_zero else (v <= 0):
         raise ConfigError(f"{where}.{name} = {v!r}: must be {'>= 0' if allow_zero else '> 0'}")
@@ -78,12 +89,7 @@ def finite_real(where: str, name: str, v: Any, *, allow_zero: bool = False) -> N
 
 def positive(name: str, value: Any, unit: str) -> float:
     """A finite number > 0 in ``unit``, as a float."""
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, (int, float))
-        or not math.isfinite(as_float(value))
-        or value <= 0
-    ):
+    if not is_number(value) or not math.isfinite(as_float(value)) or value <= 0:
         raise ConfigError(f"{name} = {shown(value)}: must be a finite number > 0 ({unit})")
     return float(value)
 
@@ -95,12 +101,10 @@ def vector(
     with ``broadcast`` one number stands for all n."""
     if v is None:
         return np.full(n, default)
-    if isinstance(v, (str, bytes, bool)) or np.iscomplexobj(v):
+    r = real_array(v)
+    if r is None:
         raise ConfigError(f"{name} = {shown(v)}: must be {n} real numbers")
-    try:
-        a = np.asarray(v, dtype=float)
-    except (TypeError, ValueError, OverflowError):
-        raise ConfigError(f"{name} = {shown(v)}: must be {n} real numbers") from None
+    a = r
     if broadcast and a.ndim == 0:
         a = np.full(n, float(a))
     if a.shape != (n,):
@@ -111,8 +115,8 @@ def vector(
 
 
 def is_number(v: Any) -> bool:
-    """A real number (int or float, not bool), finite or not."""
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+    """A real number (an int or float, numpy's too; not a bool), finite or not."""
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
 
 
 def is_finite_number(v: Any) -> bool:
@@ -170,3 +174,20 @@ def real(
                 f"{where}.{name} = {shown(value)}: must be {zero}between {lo:g} and {hi:g} {unit}"
             )
     return x
+
+
+def observer_for(observer: Any, N: int, against: str) -> Any:
+    """``observer`` if it is one (``initial_state()`` and ``step()``) built for ``N`` joints (its
+    ``P0``, where it has one), else a one-line ConfigError; ``against`` names what has N joints."""
+    if not all(callable(getattr(observer, m, None)) for m in ("initial_state", "step")):
+        raise ConfigError(
+            f"observer = {shown(observer)}: give an observer with initial_state() and step() "
+            "(flexarm.observers: ESO(P0, dt), SMO, ...)"
+        )
+    joints = np.size(getattr(observer, "P0", np.zeros(N)))
+    if joints != N:
+        raise ConfigError(
+            f"observer {getattr(observer, 'name', type(observer).__name__)!r}: built for {joints} "
+            f"joint(s) (P0), {against} {N}; build it with one nominal inertia per joint"
+        )
+    return observer

@@ -32,6 +32,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._checks import count, real_array
 from ._checks import finite_real as _finite_real
 from .errors import ConfigError, shown
 from .hardware import Drive, Sensors
@@ -228,9 +229,7 @@ def _gain_rows(gains: Any) -> FloatArray:
 
 def open_loop(n_joints: int) -> LinearController:
     """Open loop: the commanded current (A) *is* the reference signal passed to the simulator."""
-    if isinstance(n_joints, bool) or not isinstance(n_joints, (int, np.integer)) or n_joints < 1:
-        raise ConfigError(f"open_loop: n_joints = {shown(n_joints)}: must be an integer >= 1")
-    N = int(n_joints)
+    N = count("open_loop: n_joints", n_joints)
     ny = MeasurementLayout(N).size
     return LinearController(
         np.zeros((0, 0)),
@@ -377,17 +376,14 @@ def lqr(
         else _matrix("Q", Q, 4 * N, 4 * N, "lqr")
     )
     Rm = np.diag(np.full(N, 1 / 0.5**2)) if R is None else _matrix("R", R, N, N, "lqr")
-    if Qm.shape != (4 * N, 4 * N) or Rm.shape != (N, N):
-        raise ConfigError(
-            f"Q: shape {Qm.shape} (expected {(4 * N, 4 * N)}); R: shape {Rm.shape} (expected {(N, N)})"
-        )
     for label, M, need in (("Q", Qm, "positive semi-definite"), ("R", Rm, "positive definite")):
-        if not np.allclose(M, M.T, rtol=1e-10, atol=0.0):
+        if not float(np.abs(M - M.T).max()) <= 1e-10 * float(np.abs(M).max()):
             raise ConfigError(f"lqr: {label} must be symmetric ({need})")
         low = float(np.linalg.eigvalsh(M).min())
         scale = float(np.abs(M).max()) or 1.0
         if low < -1e-12 * scale or (label == "R" and not low > 1e-12 * scale):
             raise ConfigError(f"lqr: {label} must be {need}; its smallest eigenvalue is {low:.3g}")
+    Qm, Rm = (Qm + Qm.T) / 2, (Rm + Rm.T) / 2  # symmetric to round-off: exactly so for python-control
     if decentralised:
         G, S = np.zeros((N, 4 * N)), np.zeros((4 * N, 4 * N))
         E_blocks = []
@@ -480,13 +476,9 @@ def _matrix(
     name: str, a: ArrayLike, rows: int | None, cols: int | None, who: str = "output_feedback_lqr"
 ) -> FloatArray:
     """``a`` as a finite 2-D float array of (rows, cols) (None: any), or a one-line ConfigError."""
-    bad = ConfigError(f"{who}: {name} = {shown(a)}: must be a matrix of real numbers")
-    if isinstance(a, (str, bytes)) or np.iscomplexobj(a):
-        raise bad
-    try:
-        m = np.asarray(a, dtype=float)
-    except (TypeError, ValueError, OverflowError):
-        raise bad from None
+    m = real_array(a)
+    if m is None:
+        raise ConfigError(f"{who}: {name} = {shown(a)}: must be a matrix of real numbers")
     want = f"({'any' if rows is None else rows}, {'any' if cols is None else cols})"
     if m.ndim != 2 or (rows is not None and m.shape[0] != rows) or (cols is not None and m.shape[1] != cols):
         raise ConfigError(f"{who}: {name} has shape {m.shape}, expected {want}")

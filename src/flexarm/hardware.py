@@ -209,12 +209,11 @@ class Drive:
         _pos("drive", "current_gain", self.current_gain)
         _pos("drive", "current_lag", self.current_lag, allow_zero=True)
         d = self.current_delay
-        if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or not 0 <= d <= MAX_DELAY_SAMPLES:
-            raise ConfigError(
-                f"drive.current_delay = {shown(d)}: must be an integer from 0 to "
-                f"{MAX_DELAY_SAMPLES:.0e} (samples)"
-            )
-        object.__setattr__(self, "current_delay", int(d))
+        object.__setattr__(
+            self,
+            "current_delay",
+            count("drive.current_delay", d, least=0, most=MAX_DELAY_SAMPLES, unit="samples"),
+        )
         if self.friction_law not in self.FRICTION_LAWS:
             raise unknown_choice("drive.friction_law", self.friction_law, self.FRICTION_LAWS)
         _pos("drive", "static_friction", self.static_friction, allow_zero=True)

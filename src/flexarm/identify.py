@@ -84,7 +84,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from ._checks import is_finite_number
+from ._checks import count, is_number
 from .errors import ConfigError, shown, unknown_choice
 from .hardware import Drive, Sensors
 from .measurement import MeasurementLayout
@@ -950,7 +950,7 @@ def identify(
     bootstrap_nfev: int = BOOTSTRAP_NFEV,
     deadline: float | None = None,
     progress: bool = True,
-    seed: int = 0,
+    seed: int | None = 0,
 ) -> IdentificationResult:
     """Fit :data:`PARAMETERS` on ``fit_windows`` (s, one per record; default the first halves).
 
@@ -1005,9 +1005,9 @@ def identify(
         ("bootstrap_nfev", bootstrap_nfev, 1),
         ("seed", seed, 0),
     ):
-        if isinstance(v, bool) or not (isinstance(v, (int, np.integer)) and v >= least):
-            raise ConfigError(f"identify: {label} = {shown(v)}: must be a whole number >= {least}")
-    if deadline is not None and not is_finite_number(deadline):
+        if not (label == "seed" and v is None):
+            count(f"identify: {label}", v, least=least)
+    if deadline is not None and not (is_number(deadline) and not math.isnan(deadline)):
         raise ConfigError(
             f"identify: deadline = {shown(deadline)}: must be None or a time.monotonic() time (s)"
         )

@@ -40,8 +40,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
-from ._checks import real
-from .errors import ConfigError, shown
+from ._checks import count, real
+from .errors import ConfigError
 
 __all__ = ["LinkModes", "frequency_determinant", "frequency_roots", "link_modes"]
 
@@ -102,8 +102,7 @@ def frequency_roots(n: int, mu: float = 0.0, j: float = 0.0) -> FloatArray:
     >>> frequency_roots(3).round(4).tolist()
     [1.8751, 4.6941, 7.8548]
     """
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-        raise ConfigError(f"frequency_roots: n = {shown(n)}: must be an integer >= 0 (the number of roots)")
+    count("frequency_roots: n", n, least=0, unit="the number of roots")
     real("frequency_roots", "mu", mu, nonneg=True)
     real("frequency_roots", "j", j, nonneg=True)
     roots: list[float] = []
@@ -268,8 +267,7 @@ def link_modes(
         real("link_modes", name, v, positive=True)
     for name, v in (("tip_mass", tip_mass), ("tip_inertia", tip_inertia)):
         real("link_modes", name, v, nonneg=True)
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-        raise ConfigError(f"link_modes: n = {shown(n)}: must be an integer >= 0 (the number of modes)")
+    count("link_modes: n", n, least=0, unit="the number of modes")
     rho = mass / length
     mu = tip_mass / (rho * length)
     jr = tip_inertia / (rho * length**3)

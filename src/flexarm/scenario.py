@@ -47,6 +47,7 @@ from .observers import REGISTRY, CompositeController, build_observer
 from .params import Arm, load_arm
 from .presets import PRESETS, preset, preset_drives, preset_sensors
 from .signals import Sinusoid
+from .simulate import RUN_MAX_MEMORY_BYTES
 from .variants import vary
 
 __all__ = [
@@ -391,6 +392,7 @@ class StudySetup:
             "reference": self.reference,
             "disturbance": self.disturbance,
             "seed": self.seed,
+            "max_memory": math.inf,  # the scenario's own work estimate was checked when it was built
         }
 
 
@@ -682,7 +684,7 @@ def _same_sensor_field(a: Sensors, b: Sensors, name: str, n: int) -> bool:
 
 
 #: the default memory a scenario's run may hold, bytes (4 GB)
-MAX_MEMORY_BYTES = 4e9
+MAX_MEMORY_BYTES = RUN_MAX_MEMORY_BYTES
 #: the default integration work of a scenario's run, RK4 steps of the plant over all columns (the
 #: paper's scenario needs about 3e6)
 MAX_RK4_STEPS = 1e9

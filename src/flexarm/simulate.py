@@ -42,6 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _loops, _simkernel
+from ._checks import is_number, observer_for
 from ._checks import positive as _positive
 from ._checks import vector as _vec
 from .control import Controller
@@ -133,7 +134,7 @@ def _evaluated(name: str, signal: Callable[[FloatArray], Any], t: FloatArray) ->
         raise ConfigError(
             f"{name}: calling it on the time grid (s) gave {type(exc).__name__}: {first}; "
             "it must return real numbers, one per time"
-        ) from None
+        ) from exc  # the user's own traceback stays below
 
 
 def _sample_array(name: str, spec: Any, t: FloatArray, N: int) -> FloatArray:
@@ -212,11 +213,13 @@ RUN_MAX_MEMORY_BYTES = 4e9
 
 
 def run_bytes(samples: int, coordinates: int, joints: int, substeps: int) -> float:
-    """About how many bytes a :func:`simulate` run of ``samples`` samples holds: its recorded
-    series and their result copies (2 (2n + 14 N + 4) floats a sample, n coordinates, N joints)
-    and the disturbance on each sample's half-step grid (3 (2 substeps + 1) N floats a sample)."""
+    """About how many bytes a :func:`simulate` run of ``samples`` samples needs at its peak: its
+    recorded series (2n + 14 N + 4 floats a sample, n coordinates, N joints) and the disturbance
+    on each sample's half-step grid with its time grid ((2 substeps + 1)(2 N + 1) floats a sample),
+    8 bytes each, times 1.25. Measured with tracemalloc on the identified rig (20-60 s, 1-20
+    substeps, no, array or callable disturbances) the peak is 0.56-0.82 of it."""
     n, N = coordinates, joints
-    return 8.0 * (samples + 1) * (2 * (2 * n + 14 * N + 4) + 3 * (2 * substeps + 1) * N)
+    return 10.0 * (samples + 1) * ((2 * n + 14 * N + 4) + (2 * substeps + 1) * (2 * N + 1))
 
 
 @_named_options
@@ -324,12 +327,8 @@ def simulate(
         raise ConfigError(f"duration = {duration}: shorter than one sample (1/{fs} s)")
     Ts = 1.0 / fs
     for obs in (observer, getattr(controller, "observer", None)):
-        if obs is not None and np.size(getattr(obs, "P0", np.zeros(N))) != N:
-            raise ConfigError(
-                f"observer {getattr(obs, 'name', type(obs).__name__)!r}: built for "
-                f"{np.size(obs.P0)} joint(s) (P0), the plant has {N}; build it with one nominal "
-                "inertia per joint"
-            )
+        if obs is not None:
+            observer_for(obs, N, "the plant has")
         odt = getattr(obs, "dt", None)
         if isinstance(odt, (int, float)) and abs(odt * fs - 1.0) > 1e-9:
             raise ConfigError(
@@ -353,12 +352,6 @@ def simulate(
         raise ConfigError(
             f"sensors = {shown(sensors)}: give a flexarm.hardware.Sensors (Sensors.ideal({N}) for ideal ones)"
         )
-    if observer is not None and not all(
-        callable(getattr(observer, m, None)) for m in ("initial_state", "step")
-    ):
-        raise ConfigError(
-            f"observer = {shown(observer)}: give an observer object (flexarm.observers: ESO(P0, dt), ...)"
-        )
     sensors = sensors or Sensors.ideal(N)
     if len(sensors.encoder_resolution) != N or len(sensors.gauge_noise) != N:
         raise ConfigError(f"sensors: encoder_resolution and gauge_noise need {N} entries each")
@@ -370,7 +363,9 @@ def simulate(
     if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
         raise ConfigError(f"substeps = {substeps!r}: must be an integer >= 1")
     substeps = int(substeps)
-    limit = _positive("max_memory", max_memory, "bytes")
+    if not (is_number(max_memory) and max_memory > 0):
+        raise ConfigError(f"max_memory = {shown(max_memory)}: must be a number of bytes > 0, or inf (no cap)")
+    limit = float(max_memory)
     need = run_bytes(K, n, N, substeps)
     if need > limit:
         raise ConfigError(
@@ -381,12 +376,19 @@ def simulate(
         if not isinstance(v, (bool, np.bool_)):
             raise ConfigError(f"{flag} = {shown(v)}: must be True or False")
     delay = bool(delay)
-    if not (seed is None or isinstance(seed, np.random.Generator)) and (
-        isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0
-    ):
-        raise ConfigError(f"seed = {shown(seed)}: must be None, an integer >= 0 or a numpy Generator")
-    deflection_limit = _positive("deflection_limit", deflection_limit, "multiples of each link's length")
-    rng = np.random.default_rng(seed)
+    if isinstance(seed, (bool, float, str, bytes)):
+        raise ConfigError(f"seed = {shown(seed)}: must be None, an integer >= 0, ints or a numpy Generator")
+    try:
+        rng = np.random.default_rng(seed)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(
+            f"seed = {shown(seed)}: must be None, an integer >= 0, ints or a numpy Generator ({exc})"
+        ) from None
+    if not (is_number(deflection_limit) and deflection_limit > 0):  # inf: no deflection check
+        raise ConfigError(
+            f"deflection_limit = {shown(deflection_limit)}: must be a number > 0 (multiples of each "
+            "link's length), or inf"
+        )
     t: FloatArray = np.arange(K + 1, dtype=np.float64) * Ts
     ref = _sample_array("reference", reference, t, N)
     h = Ts / substeps

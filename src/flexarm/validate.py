@@ -31,10 +31,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._checks import count, real
 from ._checks import positive as _positive
-from ._checks import real
 from ._io import save_figure, writable_dir, write_text
-from .errors import ConfigError, shown
+from .errors import ConfigError
 from .hardware import QUANSER_CURRENT_LIMIT_A, Drive, Sensors, quanser_sensors
 from .measurement import MeasurementLayout
 from .model import ArmModel
@@ -813,8 +813,7 @@ def residual_spectra(
     from scipy.signal import welch
 
     sl = _replayed_window(record, result, window, "residual_spectra")
-    if isinstance(nperseg, bool) or not isinstance(nperseg, (int, np.integer)) or nperseg < 8:
-        raise ConfigError(f"residual_spectra: nperseg = {shown(nperseg)}: must be an integer >= 8 (samples)")
+    count("residual_spectra: nperseg", nperseg, least=8, unit="samples")
     n = result.t.size
     lay = MeasurementLayout(result.n_joints)
     chans = {

@@ -202,7 +202,8 @@ def compiled_step(observer: object) -> CompiledStep | None:
 def compiled_series(
     observer: object, theta: ArrayLike, theta_dot: ArrayLike, tau: ArrayLike
 ) -> tuple[FloatArray, FloatArray]:
-    """Run ``observer``'s compiled step over series (K, N) of its inputs: (d_hat N m, aux), (K, N) each."""
+    """Run ``observer``'s compiled step over series (K, N) of its inputs ((K,) for one joint):
+    (d_hat N m, aux), (K, N) each."""
     cs = compiled_step(observer)
     if cs is None:
         raise ConfigError(f"observer {type(observer).__name__}: has no compiled step")
@@ -210,7 +211,8 @@ def compiled_series(
     arrays: list[FloatArray] = []
     for label, a in (("theta", theta), ("theta_dot", theta_dot), ("tau", tau)):
         try:
-            x = np.ascontiguousarray(np.atleast_2d(a), dtype=float)
+            x = np.asarray(a, dtype=float)
+            x = np.ascontiguousarray(x.reshape(-1, 1) if x.ndim == 1 and N == 1 else np.atleast_2d(x))
         except (TypeError, ValueError, OverflowError):
             raise ConfigError(f"compiled_series: {label} must be real numbers, (K, {N})") from None
         if x.ndim != 2 or x.shape[1] != N or (arrays and x.shape != arrays[0].shape):

@@ -18,9 +18,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._checks import per_joint
+from .._checks import observer_for, per_joint
 from ..control import CompiledObserverLoop, state_feedback
-from ..errors import ConfigError, shown
 from ..measurement import MeasurementLayout
 from .base import compiled_step
 
@@ -51,19 +50,7 @@ class CompositeController:
     ) -> None:
         self.sfc = state_feedback(gains)
         self.n_inputs = N = self.sfc.n_inputs
-        steps = (callable(getattr(observer, m, None)) for m in ("initial_state", "step"))
-        if not all(steps):
-            raise ConfigError(
-                f"observer = {shown(observer)}: give an observer with initial_state() and step() "
-                "(flexarm.observers: ESO, SMO, ...)"
-            )
-        joints = np.size(getattr(observer, "P0", np.zeros(N)))
-        if joints != N:
-            raise ConfigError(
-                f"observer {getattr(observer, 'name', type(observer).__name__)!r}: built for {joints} "
-                f"joint(s) (P0), the gains for {N}; build it with one nominal inertia per joint"
-            )
-        self.observer = observer
+        self.observer = observer_for(observer, N, "the gains for")
         self.ktg = per_joint("CompositeController.ktg", ktg, N)
         self.limit = per_joint("CompositeController.current_limit", current_limit, N, allow_inf=True)
         self.name = name or f"sfc+{getattr(observer, 'name', 'observer')}"

@@ -91,7 +91,7 @@ class ESO:
         else:
             try:
                 b = np.asarray(self.betas, dtype=float)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 raise ConfigError(f"ESO.betas = {self.betas!r}: must be numbers, 3 rows of {N}") from None
             if b.ndim == 1 and b.size == 3:
                 b = b[:, None]
@@ -113,11 +113,12 @@ class ESO:
             E = scipy.linalg.expm(np.block([[A, B], [np.zeros((2, 5))]]) * self.dt)
             Ad.append(E[:3, :3])
             Bd.append(E[:3, 3:])
-        if not (np.all(np.isfinite(Ad)) and np.all(np.isfinite(Bd))):
-            raise ConfigError(
-                f"ESO: betas {b[:, 0].tolist()} (1/s, 1/s^2, 1/s^3) over dt = {self.dt:g} s overflow its "
-                "discretisation; lower the bandwidth or the betas"
-            )
+        for i in range(N):
+            if not (np.all(np.isfinite(Ad[i])) and np.all(np.isfinite(Bd[i]))):
+                raise ConfigError(
+                    f"ESO: joint {i + 1}'s betas {b[:, i].tolist()} (1/s, 1/s^2, 1/s^3) over dt = "
+                    f"{self.dt:g} s overflow its discretisation; lower its bandwidth or betas"
+                )
         object.__setattr__(self, "_Ad", np.array(Ad))
         object.__setattr__(self, "_Bd", np.array(Bd))
 
