@@ -377,10 +377,10 @@ def lqr(
     )
     Rm = np.diag(np.full(N, 1 / 0.5**2)) if R is None else _matrix("R", R, N, N, "lqr")
     for label, M, need in (("Q", Qm, "positive semi-definite"), ("R", Rm, "positive definite")):
-        if not float(np.abs(M - M.T).max()) <= 1e-10 * float(np.abs(M).max()):
+        scale = float(np.abs(M).max()) or 1.0
+        if not float(np.abs(M - M.T).max()) <= 1e-10 * scale:
             raise ConfigError(f"lqr: {label} must be symmetric ({need})")
         low = float(np.linalg.eigvalsh(M).min())
-        scale = float(np.abs(M).max()) or 1.0
         if low < -1e-12 * scale or (label == "R" and not low > 1e-12 * scale):
             raise ConfigError(f"lqr: {label} must be {need}; its smallest eigenvalue is {low:.3g}")
     Qm, Rm = (Qm + Qm.T) / 2, (Rm + Rm.T) / 2  # symmetric to round-off: exactly so for python-control

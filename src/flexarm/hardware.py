@@ -73,7 +73,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from ._checks import as_float, count, is_finite_number
+from ._checks import as_float, count, is_finite_number, is_number
 from ._checks import finite_real as _pos
 from .errors import ConfigError, shown, unknown_choice
 
@@ -84,8 +84,8 @@ MAX_DELAY_SAMPLES = 10**9
 def _limit(name: str, v: object, unit: str, inf_means: str) -> float:
     """A drive's ``name`` > 0 as a float, finite or exactly ``inf`` (no limit; not an integer too
     large for a float, which would be inf by accident)."""
-    x = as_float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
-    if not x > 0 or (isinstance(v, int) and not math.isfinite(x)):
+    x = as_float(v) if is_number(v) else math.nan
+    if not x > 0 or (isinstance(v, (int, np.integer)) and not math.isfinite(x)):
         raise ConfigError(f"drive.{name} = {shown(v)}: must be a number > 0 ({unit}), or inf ({inf_means})")
     return x
 

@@ -372,7 +372,7 @@ class Arm:
         else:
             raise ConfigError(f"modes = {shown(modes)}: give one count or {self.n_links} counts")
         if len(per) != self.n_links:
-            raise ConfigError(f"modes = {modes!r}: give one count or {self.n_links} counts")
+            raise ConfigError(f"modes = {shown(modes)}: give one count or {self.n_links} counts")
 
         def relinked(ln: Link, k: int) -> Link:
             z = ln.damping_ratio

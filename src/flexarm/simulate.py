@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _loops, _simkernel
-from ._checks import is_number, observer_for
+from ._checks import count, is_number, observer_for, real_array
 from ._checks import positive as _positive
 from ._checks import vector as _vec
 from .control import Controller
@@ -139,7 +139,7 @@ def _evaluated(name: str, signal: Callable[[FloatArray], Any], t: FloatArray) ->
 
 def _sample_array(name: str, spec: Any, t: FloatArray, N: int) -> FloatArray:
     if isinstance(spec, np.ndarray):
-        if np.iscomplexobj(spec) or not np.issubdtype(spec.dtype, np.number) or spec.dtype == bool:
+        if real_array(spec) is None:
             raise ConfigError(f"{name}: array of dtype {spec.dtype}; give real numbers (rad, N m)")
         if spec.shape != (t.size, N):
             raise ConfigError(
@@ -293,11 +293,12 @@ def simulate(
         with ``success = False``.
     deflection_limit : float
         A modal coordinate beyond this multiple of its link's length counts
-        as divergence (default 1).
+        as divergence (default 1; inf: no such check).
     max_memory : float
-        Bytes the run's arrays may take (default :data:`RUN_MAX_MEMORY_BYTES`, 4 GB):
-        a longer run is refused before any work, in one line with its estimate,
-        rather than ending in a MemoryError or the kernel's out-of-memory killer.
+        Bytes the run may take at its peak (:func:`run_bytes`; default
+        :data:`RUN_MAX_MEMORY_BYTES`, 4 GB; inf: no cap): a longer run is refused
+        before any work, in one line with its estimate, rather than ending in a
+        MemoryError or the kernel's out-of-memory killer.
 
     Returns
     -------
@@ -360,9 +361,7 @@ def simulate(
     qd0v = _vec("qd0", qd0, n)
     if substeps is None:
         substeps = default_substeps(model, fs, q0v[:N], drives=drives)
-    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
-        raise ConfigError(f"substeps = {substeps!r}: must be an integer >= 1")
-    substeps = int(substeps)
+    substeps = count("substeps", substeps)
     if not (is_number(max_memory) and max_memory > 0):
         raise ConfigError(f"max_memory = {shown(max_memory)}: must be a number of bytes > 0, or inf (no cap)")
     limit = float(max_memory)

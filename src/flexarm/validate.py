@@ -516,7 +516,7 @@ def _held_raw_gauges(
     exact inverse, neither the sidecar nor the run names one, the run ended early or the record
     has no hold."""
     sl = record.checked_window(window)
-    if not result.success or result.t.size != len(range(*sl.indices(record.t.size))):
+    if not result.success or result.t.size != sl.stop - sl.start:
         return None
     run = Sensors(**result.config["sensors"])
     chain, source = record_gauge_chain(record), "sidecar"

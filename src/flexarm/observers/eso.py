@@ -20,9 +20,9 @@ import scipy.linalg
 from numba import cfunc
 from numpy.typing import ArrayLike, NDArray
 
-from .._checks import inertias, per_joint, scalar
+from .._checks import inertias, per_joint, real_array, scalar
 from .._observer_abi import OBSERVER_STEP
-from ..errors import ConfigError
+from ..errors import ConfigError, shown
 from .base import register
 
 FloatArray = NDArray[np.float64]
@@ -89,10 +89,10 @@ class ESO:
             with np.errstate(over="ignore"):  # an overflow is refused below, in one line
                 b = np.array([3 * w0, 3 * w0**2, w0**3])
         else:
-            try:
-                b = np.asarray(self.betas, dtype=float)
-            except (TypeError, ValueError, OverflowError):
-                raise ConfigError(f"ESO.betas = {self.betas!r}: must be numbers, 3 rows of {N}") from None
+            given = real_array(self.betas)
+            if given is None:
+                raise ConfigError(f"ESO.betas = {shown(self.betas)}: must be numbers, 3 rows of {N}")
+            b = given
             if b.ndim == 1 and b.size == 3:
                 b = b[:, None]
             if b.ndim != 2 or b.shape[0] != 3 or b.shape[1] not in (1, N):
